@@ -1,0 +1,27 @@
+# Two entry points (see README): `make run` runs the default scenario, `make test` runs the tests.
+# Both build .venv from this repository on first use (uv if it can be had, pip otherwise).
+VENV ?= .venv
+PYTHON ?= python3
+BIN := $(VENV)/bin
+
+$(BIN)/.installed: pyproject.toml
+	@if $(PYTHON) -m uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install -q uv; then \
+	  $(PYTHON) -m uv venv -q --allow-existing -p $(PYTHON) $(VENV) && \
+	  $(PYTHON) -m uv pip install -q -p $(BIN)/python -e ".[all,test]"; \
+	else \
+	  $(PYTHON) -m venv $(VENV) && $(BIN)/pip install -q -e ".[all,test]"; \
+	fi
+	@touch $@
+
+.PHONY: run test lint
+run: $(BIN)/.installed
+	$(BIN)/jahir-sim replicate --cohorts 100 --seed 1 --json out/table.json --figures out/figs
+
+test: $(BIN)/.installed
+	$(BIN)/python -m pytest -q
+	$(BIN)/ruff check jahir_sim tests scripts
+	$(BIN)/mypy
+
+lint: $(BIN)/.installed
+	$(BIN)/ruff check jahir_sim tests scripts
+	$(BIN)/mypy

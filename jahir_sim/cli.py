@@ -1,0 +1,50 @@
+"""The `jahir-sim` command: parses arguments and calls one function per verb.
+
+Bad input anywhere below raises `jahir_sim.errors.InputError`; here it becomes a one-line message
+on stderr and exit status 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from jahir_sim import __version__
+from jahir_sim.commands import COMMAND_MODULES
+from jahir_sim.errors import EXIT_INPUT, InputError
+
+__all__ = ["build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="jahir-sim",
+        description="Simulate the JAHIR hand-over cell and the paper's Kalman timer.",
+    )
+    parser.add_argument("--version", action="version", version=f"jahir-sim {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"jahir_sim.commands.{name}").register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return EXIT_INPUT
+    try:
+        return int(args.func(args))
+    except InputError as err:
+        print(f"jahir-sim {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print(f"jahir-sim {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""The JAHIR arm: kinematics (no MuJoCo) and motion generation."""
