@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jahir_sim.robot.kinematics import LOWER, UPPER, RV6SL, forward_kinematics
+from jahir_sim.robot.kinematics import LOWER, RV6SL, UPPER, forward_kinematics
 
 
 def test_zero_pose_matches_published_flange_position() -> None:

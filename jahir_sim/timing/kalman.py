@@ -1,0 +1,183 @@
+"""The paper's Kalman timer (section 3), batched over many independent sequences.
+
+State x = [offset, slope] (seconds, seconds per bolt), random walk x_k = x_{k-1} + w, cov(w) = Q.
+Measurement z_k = H_k x_k + v with H_k = [1, u_k] (u = bolts) and var(v) = r.
+
+Every step, the first included:
+    predict   x̂_{k|k-1} = x̂_{k-1|k-1},   P_{k|k-1} = P_{k-1|k-1} + Q
+    report    ẑ_k = H_k x̂_{k|k-1},       σ_k = sqrt(H_k P_{k|k-1} H_kᵀ)          (the paper's σ)
+              σ_total,k = sqrt(H_k P_{k|k-1} H_kᵀ + r)   (spread of the *measured* duration)
+    update    y = z_k − ẑ_k,  s = H P Hᵀ + r,  K = P Hᵀ / s,  x̂ ← x̂ + K y,  P ← (I − K H) P
+
+The filter is written once, for a batch of B sequences (arrays with a leading axis B); a single
+sequence is the batch of one. `KalmanTimer` is the step-by-step form the closed loop uses,
+`run_filter` the whole-sequence form `predict` and `replicate` use; `run_filter` is a loop of
+`KalmanTimer` steps, so both give the same numbers by construction.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from jahir_sim.errors import InputError
+
+__all__ = ["FilterOutput", "KalmanParams", "KalmanTimer", "run_filter"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class KalmanParams:
+    """x0 (2,), Q (2, 2), r (scalar), P0 (2, 2). P0 defaults to Q, as in the paper's recipe."""
+
+    x0: FloatArray
+    Q: FloatArray
+    r: float
+    P0: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        x0 = np.asarray(self.x0, dtype=np.float64).reshape(-1)
+        q = np.asarray(self.Q, dtype=np.float64)
+        p0 = q if self.P0 is None else np.asarray(self.P0, dtype=np.float64)
+        if x0.shape != (2,):
+            raise InputError(f"x0: must be 2 numbers [offset, slope] (got shape {x0.shape})")
+        for name, m in (("Q", q), ("P0", p0)):
+            if m.shape != (2, 2):
+                raise InputError(f"{name}: must be a 2×2 matrix (got shape {m.shape})")
+            if not np.all(np.isfinite(m)) or not np.allclose(m, m.T):
+                raise InputError(f"{name}: must be a finite symmetric matrix (got {m.tolist()})")
+            if np.min(np.linalg.eigvalsh(m)) < -1e-12:
+                raise InputError(f"{name}: must be positive semi-definite (got {m.tolist()})")
+        if not np.isfinite(self.r) or self.r <= 0:
+            raise InputError(f"r: must be a finite number > 0 (got {self.r})")
+        object.__setattr__(self, "x0", x0)
+        object.__setattr__(self, "Q", q)
+        object.__setattr__(self, "P0", p0)
+        object.__setattr__(self, "r", float(self.r))
+
+    @property
+    def p0(self) -> FloatArray:
+        """P_{0|0} (always set after construction: Q when P0 was not given)."""
+        return cast(FloatArray, self.P0)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"x0": self.x0.tolist(), "Q": self.Q.tolist(), "r": self.r, "P0": self.p0.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "params") -> KalmanParams:
+        missing = [k for k in ("x0", "Q", "r") if k not in d]
+        if missing:
+            raise InputError(f"{source}: missing key(s) {', '.join(missing)} (need x0, Q, r; P0 optional)")
+        try:
+            return cls(
+                x0=np.asarray(d["x0"], dtype=np.float64),
+                Q=np.asarray(d["Q"], dtype=np.float64),
+                r=float(d["r"]),
+                P0=None if d.get("P0") is None else np.asarray(d["P0"], dtype=np.float64),
+            )
+        except (TypeError, ValueError) as err:
+            if isinstance(err, InputError):
+                raise InputError(f"{source}: {err}") from None
+            raise InputError(f"{source}: x0, Q, r, P0 must be numbers ({err})") from None
+
+    @classmethod
+    def load(cls, path: str | Path) -> KalmanParams:
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise InputError(f"{path}: no such file (write one with `jahir-sim fit DATA.csv --out {path}`)") from None
+        except json.JSONDecodeError as err:
+            raise InputError(f"{path}:{err.lineno}:{err.colno}: not valid JSON ({err.msg})") from None
+        if not isinstance(d, dict):
+            raise InputError(f"{path}: expected a JSON object with x0, Q, r, P0")
+        return cls.from_dict(d, source=str(path))
+
+
+@dataclass(frozen=True)
+class FilterOutput:
+    """One-step-ahead forecasts for B sequences of K steps, and the posterior after each update."""
+
+    predicted: FloatArray  # (B, K) ẑ_k = H_k x̂_{k|k-1}
+    sigma: FloatArray  # (B, K) sqrt(H P_{k|k-1} Hᵀ), the paper's σ
+    sigma_total: FloatArray  # (B, K) sqrt(H P_{k|k-1} Hᵀ + r)
+    x_post: FloatArray  # (B, K, 2) x̂_{k|k}
+    P_post: FloatArray  # (B, K, 2, 2) P_{k|k}
+
+
+class KalmanTimer:
+    """The filter's state for a batch of B subjects; `forecast` then `update`, once per step.
+
+    `forecast(u)` is pure (it does not change the state); `update(u, z)` applies the time update
+    P + Q and the measurement update for the step whose duration z was measured.
+    Entries of z that are NaN leave that sequence's state as the time update made it
+    (no measurement), which is how padded sequences of unequal length are handled.
+    """
+
+    def __init__(self, params: KalmanParams, batch: int = 1) -> None:
+        self.params = params
+        self.x: FloatArray = np.tile(params.x0, (batch, 1))
+        self.P: FloatArray = np.tile(params.p0, (batch, 1, 1))
+
+    @property
+    def batch(self) -> int:
+        return int(self.x.shape[0])
+
+    def forecast(self, bolts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """ẑ, σ and σ_total of the coming step for each sequence; `bolts` has shape (B,) or ()."""
+        u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
+        p_prior = self.P + self.params.Q
+        z_hat = self.x[:, 0] + self.x[:, 1] * u
+        hph = p_prior[:, 0, 0] + 2.0 * u * p_prior[:, 0, 1] + u * u * p_prior[:, 1, 1]
+        return z_hat, np.sqrt(hph), np.sqrt(hph + self.params.r)
+
+    def update(self, bolts: ArrayLike, durations: ArrayLike) -> None:
+        """Advance one step: P ← P + Q, then the measurement update with the measured durations."""
+        u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
+        z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
+        p = self.P + self.params.Q
+        h = np.stack([np.ones_like(u), u], axis=-1)  # (B, 2)
+        ph = np.einsum("bij,bj->bi", p, h)  # P Hᵀ, (B, 2)
+        s = np.einsum("bi,bi->b", h, ph) + self.params.r
+        gain = ph / s[:, None]
+        innovation = z - np.einsum("bi,bi->b", h, self.x)
+        seen = np.isfinite(z)
+        gain = np.where(seen[:, None], gain, 0.0)
+        innovation = np.where(seen, innovation, 0.0)
+        self.x = self.x + gain * innovation[:, None]
+        # (I − K H) P
+        self.P = p - np.einsum("bi,bj,bjk->bik", gain, h, p)
+
+
+def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> FilterOutput:
+    """Filter B sequences of K steps at once: `bolts`, `durations` of shape (B, K) (or (K,) for one).
+
+    NaN durations are steps without a measurement (padding): their forecast is still reported.
+    """
+    u = np.asarray(bolts, dtype=np.float64)
+    z = np.asarray(durations, dtype=np.float64)
+    single = u.ndim == 1
+    u, z = np.atleast_2d(u), np.atleast_2d(z)
+    if u.shape != z.shape:
+        raise ValueError(f"bolts and durations must have the same shape (got {u.shape} and {z.shape})")
+    n_seq, n_steps = u.shape
+    timer = KalmanTimer(params, batch=n_seq)
+    predicted = np.empty((n_seq, n_steps))
+    sigma = np.empty_like(predicted)
+    sigma_total = np.empty_like(predicted)
+    x_post = np.empty((n_seq, n_steps, 2))
+    p_post = np.empty((n_seq, n_steps, 2, 2))
+    for k in range(n_steps):
+        predicted[:, k], sigma[:, k], sigma_total[:, k] = timer.forecast(u[:, k])
+        timer.update(u[:, k], z[:, k])
+        x_post[:, k], p_post[:, k] = timer.x, timer.P
+    out = FilterOutput(predicted, sigma, sigma_total, x_post, p_post)
+    if single:
+        return FilterOutput(*(a[0] for a in (predicted, sigma, sigma_total, x_post, p_post)))
+    return out
