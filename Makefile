@@ -19,9 +19,9 @@ run: $(BIN)/.installed
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -q
-	$(BIN)/ruff check jahir_sim tests scripts
+	$(BIN)/ruff check .
 	$(BIN)/mypy
 
 lint: $(BIN)/.installed
-	$(BIN)/ruff check jahir_sim tests scripts
+	$(BIN)/ruff check .
 	$(BIN)/mypy
