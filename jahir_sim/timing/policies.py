@@ -1,0 +1,164 @@
+"""When to deliver: the paper's Kalman timer and the obvious alternatives, batched over episodes.
+
+A policy answers, at the moment the human takes cube k from the gripper (t_pick), "how long will
+this step take?" — the robot then plans to arrive at the hand-over position at t_pick + planned.
+All policies share the light-barrier override (the runner starts the delivery at once when the
+barrier fires first); `reactive` relies on it alone (its planned duration is +inf).
+
+Every policy reports, per step and episode, `predicted` (its planned duration, NaN for reactive),
+`sigma` (the paper's σ of that prediction) and `sigma_total` (σ including the measurement noise r),
+and is told the measured duration after the step (`observe`). Arrays have shape (B,): one entry per
+episode, so one policy object drives B episodes at once in the timing-only mode and B = 1 in physics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
+
+__all__ = [
+    "POLICY_NAMES",
+    "FixedPolicy",
+    "Forecast",
+    "KalmanPolicy",
+    "OraclePolicy",
+    "Policy",
+    "PooledPolicy",
+    "ReactivePolicy",
+    "make_policy",
+]
+
+FloatArray = NDArray[np.float64]
+PolicyName = Literal["kalman", "pooled", "fixed", "reactive", "oracle"]
+POLICY_NAMES: tuple[str, ...] = ("kalman", "pooled", "fixed", "reactive", "oracle")
+
+
+@dataclass(frozen=True)
+class Forecast:
+    """A policy's answer for one step of B episodes (all arrays of shape (B,))."""
+
+    planned: FloatArray  # planned step duration, s; +inf = wait for the light barrier
+    predicted: FloatArray  # reported prediction, s; NaN where the policy makes none
+    sigma: FloatArray
+    sigma_total: FloatArray
+
+
+class Policy(Protocol):
+    name: str
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        """Plan the coming step. `true_duration` is only read by the oracle."""
+        ...
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        """Learn from the step just measured (from the pick to the light barrier)."""
+        ...
+
+
+class KalmanPolicy:
+    """The paper: arrive after the Kalman prediction ẑ, adapting to the subject every step."""
+
+    name = "kalman"
+
+    def __init__(self, params: KalmanParams, batch: int) -> None:
+        self.timer = KalmanTimer(params, batch)
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        z_hat, sigma, sigma_total = self.timer.forecast(bolts)
+        return Forecast(z_hat, z_hat, sigma, sigma_total)
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        self.timer.update(bolts, measured)
+
+
+class PooledPolicy:
+    """The pooled linear model x0 of the fit (no adaptation); σ from P0 and r, never updated."""
+
+    name = "pooled"
+
+    def __init__(self, params: KalmanParams, batch: int) -> None:
+        self.params = params
+        self.batch = batch
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
+        x0, p0 = self.params.x0, self.params.p0
+        z_hat = x0[0] + x0[1] * u
+        hph = p0[0, 0] + 2.0 * u * p0[0, 1] + u * u * p0[1, 1]
+        return Forecast(z_hat, z_hat, np.sqrt(hph), np.sqrt(hph + self.params.r))
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        return None
+
+
+class FixedPolicy:
+    """A constant planned duration for every step (what a robot without a human model does)."""
+
+    name = "fixed"
+
+    def __init__(self, duration: float, batch: int) -> None:
+        if not np.isfinite(duration) or duration <= 0:
+            raise ValueError(f"policy fixed: duration must be a finite number > 0 s (got {duration})")
+        self.duration = float(duration)
+        self.batch = batch
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        planned = np.full(self.batch, self.duration)
+        zeros = np.zeros(self.batch)
+        return Forecast(planned, planned, zeros, zeros)
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        return None
+
+
+class ReactivePolicy:
+    """Deliver only when the light barrier fires: the human always waits one delivery motion."""
+
+    name = "reactive"
+
+    def __init__(self, batch: int) -> None:
+        self.batch = batch
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        nan = np.full(self.batch, np.nan)
+        return Forecast(np.full(self.batch, np.inf), nan, nan, nan)
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        return None
+
+
+class OraclePolicy:
+    """Knows the sampled duration in advance: the lower bound on wait and hold."""
+
+    name = "oracle"
+
+    def __init__(self, batch: int) -> None:
+        self.batch = batch
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        planned = np.broadcast_to(np.asarray(true_duration, dtype=np.float64), (self.batch,)).copy()
+        zeros = np.zeros(self.batch)
+        return Forecast(planned, planned, zeros, zeros)
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        return None
+
+
+def make_policy(name: str, params: KalmanParams, batch: int, fixed_duration: float = 11.445) -> Policy:
+    """Build a policy by name; `fixed_duration` defaults to the paper's mean step duration."""
+    if name == "kalman":
+        return KalmanPolicy(params, batch)
+    if name == "pooled":
+        return PooledPolicy(params, batch)
+    if name == "fixed":
+        return FixedPolicy(fixed_duration, batch)
+    if name == "reactive":
+        return ReactivePolicy(batch)
+    if name == "oracle":
+        return OraclePolicy(batch)
+    raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(POLICY_NAMES)}")
