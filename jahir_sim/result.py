@@ -1,0 +1,175 @@
+"""The episode result: per-step records and a summary — the JSON contract other tools read.
+
+```
+{"scenario", "seed", "mode",
+ "steps": [{step, trial, bolts, true_duration, measured_duration, predicted, sigma, sigma_total,
+            t_pick, t_finish, t_robot_start, t_robot_arrive, barrier_triggered, human_wait, robot_hold}],
+ "summary": {human_wait_mean, human_wait_total, robot_hold_mean, robot_hold_total, rms_all,
+             rms_after_adaptation, makespan, barrier_deliveries, limit_ratio_velocity,
+             limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,
+             mujoco_warnings, physics_steps, wall_time, real_time_factor}}
+```
+Times are seconds of simulated time from the episode start, distances metres. Values that do not
+exist for a policy or mode (a reactive policy's prediction, the robot–hand distance without
+physics) are JSON `null`. Everything but `wall_time` and `real_time_factor` is identical for the
+same seed. Extra keys may be added; none of these is renamed or dropped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.timing.schedule import StepEvents
+
+__all__ = [
+    "ADAPTATION_STEPS",
+    "STEP_FIELDS",
+    "SUMMARY_FIELDS",
+    "EpisodeResult",
+    "PhysicsStats",
+    "summarize",
+    "write_json",
+]
+
+STEP_FIELDS: tuple[str, ...] = (
+    "step", "trial", "bolts", "true_duration", "measured_duration", "predicted", "sigma", "sigma_total",
+    "t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "barrier_triggered", "human_wait", "robot_hold",
+)
+SUMMARY_FIELDS: tuple[str, ...] = (
+    "human_wait_mean", "human_wait_total", "robot_hold_mean", "robot_hold_total", "rms_all",
+    "rms_after_adaptation", "makespan", "barrier_deliveries", "limit_ratio_velocity",
+    "limit_ratio_acceleration", "limit_ratio_jerk", "min_robot_hand_distance", "robot_hand_contacts",
+    "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor",
+)
+# The paper's adaptation phase: predictions are scored "after adaptation" from step 3 on.
+ADAPTATION_STEPS = 2
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PhysicsStats:
+    """What only a rollout can tell (per episode). The timing-only mode leaves these unknown."""
+
+    limit_ratio_velocity: float
+    limit_ratio_acceleration: float
+    limit_ratio_jerk: float
+    min_robot_hand_distance: float | None = None
+    robot_hand_contacts: int = 0
+    mujoco_warnings: int = 0
+    physics_steps: int = 0
+
+
+def _rms(err: FloatArray, axis: int = -1) -> FloatArray:
+    """RMS over the finite entries (NaN where there are none, e.g. a reactive policy)."""
+    ok = np.isfinite(err)
+    n = ok.sum(axis=axis)
+    sq = np.where(ok, err, 0.0) ** 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.sqrt(sq.sum(axis=axis) / n), dtype=np.float64)
+
+
+def summarize(events: StepEvents, adaptation_steps: int = ADAPTATION_STEPS) -> dict[str, FloatArray]:
+    """The event-derived summary metrics for each of B episodes (arrays of shape (B,))."""
+    err = events.predicted - events.measured_duration
+    return {
+        "human_wait_mean": events.human_wait.mean(axis=1),
+        "human_wait_total": events.human_wait.sum(axis=1),
+        "robot_hold_mean": events.robot_hold.mean(axis=1),
+        "robot_hold_total": events.robot_hold.sum(axis=1),
+        "rms_all": _rms(err),
+        "rms_after_adaptation": _rms(err[:, adaptation_steps:]),
+        "makespan": events.t_finish[:, -1],
+        "barrier_deliveries": events.barrier_triggered.sum(axis=1).astype(np.float64),
+    }
+
+
+def _clean(v: Any) -> Any:
+    """numpy scalars → Python; NaN/inf → None (JSON has neither)."""
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+@dataclass
+class EpisodeResult:
+    scenario: str
+    seed: int
+    mode: str
+    steps: list[dict[str, Any]]
+    summary: dict[str, Any]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_events(
+        cls,
+        *,
+        scenario: str,
+        seed: int,
+        mode: str,
+        events: StepEvents,
+        index: int,
+        bolts: FloatArray,
+        true_duration: FloatArray,
+        steps_per_trial: int,
+        physics: PhysicsStats,
+        wall_time: float,
+    ) -> EpisodeResult:
+        """Episode `index` of a batch of events (timing-only mode), or the single physics episode."""
+        i = index
+        steps = []
+        for k in range(events.t_pick.shape[1]):
+            steps.append({
+                "step": k + 1,
+                "trial": k // steps_per_trial + 1,
+                "bolts": _clean(bolts[k]),
+                "true_duration": _clean(true_duration[k]),
+                "measured_duration": _clean(events.measured_duration[i, k]),
+                "predicted": _clean(events.predicted[i, k]),
+                "sigma": _clean(events.sigma[i, k]),
+                "sigma_total": _clean(events.sigma_total[i, k]),
+                "t_pick": _clean(events.t_pick[i, k]),
+                "t_finish": _clean(events.t_finish[i, k]),
+                "t_robot_start": _clean(events.t_robot_start[i, k]),
+                "t_robot_arrive": _clean(events.t_robot_arrive[i, k]),
+                "barrier_triggered": bool(events.barrier_triggered[i, k]),
+                "human_wait": _clean(events.human_wait[i, k]),
+                "robot_hold": _clean(events.robot_hold[i, k]),
+            })
+        summary = {name: _clean(values[i]) for name, values in summarize(events).items()}
+        summary["barrier_deliveries"] = int(summary["barrier_deliveries"])
+        summary.update({k: _clean(v) for k, v in physics.__dict__.items()})
+        makespan = float(events.t_finish[i, -1])
+        summary["wall_time"] = wall_time
+        summary["real_time_factor"] = makespan / wall_time if wall_time > 0 else None
+        return cls(scenario, seed, mode, steps, {k: summary[k] for k in SUMMARY_FIELDS})
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "seed": self.seed, "mode": self.mode,
+                "steps": self.steps, "summary": self.summary, **self.extra}
+
+
+def write_json(path: str | Path, data: dict[str, Any]) -> None:
+    """Write JSON atomically (temp file + rename), so a crash never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh, indent=1, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
