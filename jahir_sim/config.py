@@ -1,0 +1,149 @@
+"""Reading validated configuration: TOML files, `--set key.path=value` overrides, and pydantic
+errors turned into one message that lists every problem with its dotted path.
+
+    human.noise_sd: must be ≥ 0 (got -1)
+    policy: must be one of 'kalman', 'pooled', 'fixed', 'reactive', 'oracle' (got 'psychic')
+    timer.q: unknown key (allowed: x0, Q, r, P0, params_file)
+
+Schemas (scenario, sweep) use `StrictModel` so unknown keys are refused everywhere.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from jahir_sim.errors import InputError
+
+__all__ = ["StrictModel", "apply_overrides", "format_validation_error", "load_toml", "validate"]
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class StrictModel(BaseModel):
+    """Base of every config section: unknown keys are errors, values are checked on assignment."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file; syntax errors name the file, line and column."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, expected a .toml file") from None
+    except UnicodeDecodeError as err:
+        raise InputError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        # Python 3.11's message ends in "(at line L, column C)"; keep it, name the file.
+        raise InputError(f"{path}: TOML syntax error: {err}") from None
+
+
+def _parse_value(text: str) -> Any:
+    """A `--set` value is a TOML value (`2.5`, `true`, `[1, 2]`, `"x"`); a bare word is a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
+    """Apply `key.path=value` overrides to a nested dict (a copy); the result is validated later."""
+    out: dict[str, Any] = _deep_copy(data)
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise InputError(f"--set {item!r}: expected key.path=value, e.g. --set human.noise_sd=2")
+        node = out
+        parts = key.split(".")
+        for i, part in enumerate(parts[:-1]):
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise InputError(f"--set {item!r}: {'.'.join(parts[: i + 1])} is a value, not a table")
+            node = child
+        node[parts[-1]] = _parse_value(value.strip())
+    return out
+
+
+def _deep_copy(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in d.items()}
+
+
+def _fields_at(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str] | None:
+    """The allowed keys of the (sub)model at `loc`, for 'unknown key' messages."""
+    current: Any = model
+    for part in loc:
+        if not (isinstance(current, type) and issubclass(current, BaseModel)):
+            return None
+        info = current.model_fields.get(str(part))
+        if info is None:
+            return None
+        current = info.annotation
+        # Optional[Sub] / Sub | None
+        args = getattr(current, "__args__", ())
+        subs = [a for a in args if isinstance(a, type) and issubclass(a, BaseModel)]
+        if subs:
+            current = subs[0]
+    if isinstance(current, type) and issubclass(current, BaseModel):
+        return list(current.model_fields)
+    return None
+
+
+_OPS = {"greater_than_equal": ("≥", "ge"), "greater_than": (">", "gt"),
+        "less_than_equal": ("≤", "le"), "less_than": ("<", "lt")}
+
+
+def _describe(err: dict[str, Any], model: type[BaseModel]) -> str:
+    kind = err["type"]
+    ctx = err.get("ctx") or {}
+    got = err.get("input")
+    loc = tuple(err["loc"])
+    if kind in _OPS:
+        sym, key = _OPS[kind]
+        return f"must be {sym} {ctx.get(key)} (got {got!r})"
+    if kind == "extra_forbidden":
+        allowed = _fields_at(model, loc[:-1])
+        hint = f" (allowed: {', '.join(allowed)})" if allowed else ""
+        return f"unknown key{hint}"
+    if kind == "missing":
+        return "required, but not given"
+    if kind in ("literal_error", "enum"):
+        return f"must be one of {ctx.get('expected')} (got {got!r})"
+    if kind in ("float_parsing", "float_type", "int_parsing", "int_type", "int_from_float"):
+        what = "a whole number" if kind.startswith("int") else "a number"
+        return f"must be {what} (got {got!r})"
+    if kind in ("bool_parsing", "bool_type"):
+        return f"must be true or false (got {got!r})"
+    if kind in ("too_short", "too_long"):
+        return f"{err['msg'].lower()} (got {got!r})"
+    msg = str(err["msg"])
+    msg = msg.removeprefix("Value error, ")
+    return f"{msg} (got {got!r})" if got is not None and not isinstance(got, dict) else msg
+
+
+def format_validation_error(err: ValidationError, model: type[BaseModel], source: str) -> str:
+    """One message listing every problem: `source: N problem(s)` then `  dotted.path: what`."""
+    lines = []
+    for e in err.errors():
+        path = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        lines.append(f"  {path}: {_describe(dict(e), model)}")
+    n = len(lines)
+    return f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(lines)
+
+
+def validate(model: type[M], data: dict[str, Any], source: str) -> M:
+    """Validate `data` against `model`, raising one InputError that lists every problem."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        raise InputError(format_validation_error(err, model, source)) from None
