@@ -2,12 +2,20 @@
 
 `trial` is the tower (1..6 in the paper), `step` the assembly step inside it (1..5), `bolts` the
 step's complexity u, `duration` in seconds. A subject's sequence is its rows ordered by
-(trial, step). Bad files raise `InputError` naming file, line and column.
+(trial, step).
+
+`read_csv` refuses, with an `InputError` that names file, line and column:
+an empty file, a header without one of the five columns or with a column twice, a row with a
+different number of fields than the header, an empty subject id, a value that is not a number,
+a trial or step that is not a whole number, a negative or non-finite bolts or duration, the same
+(subject, trial, step) twice, and a subject with fewer than 2 distinct bolt counts (its line
+cannot be fitted).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,17 +23,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.errors import InputError
+from jahir_sim.fileio import atomic_open
 
 __all__ = ["REQUIRED_COLUMNS", "DurationTable", "read_csv", "write_csv"]
 
 REQUIRED_COLUMNS: tuple[str, ...] = ("subject", "trial", "step", "bolts", "duration")
+_HEADER = ",".join(REQUIRED_COLUMNS)
 
 
 @dataclass
 class DurationTable:
     """Rows of the durations CSV as column arrays, in file order.
 
-    `extra` holds any other columns (as strings), so that `predict` can write them back.
+    Attributes:
+        subject, trial, step, bolts, duration: the five required columns, one entry per row.
+        extra: any other columns (as the stripped strings read), so that `predict` can write them back.
+        columns: the header's column order (all columns); empty means `REQUIRED_COLUMNS` then `extra`.
     """
 
     subject: NDArray[np.str_]
@@ -34,6 +47,7 @@ class DurationTable:
     bolts: NDArray[np.float64]
     duration: NDArray[np.float64]
     extra: dict[str, list[str]] = field(default_factory=dict)
+    columns: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.subject)
@@ -48,82 +62,187 @@ class DurationTable:
         rows = np.flatnonzero(self.subject == subject)
         return rows[np.lexsort((self.step[rows], self.trial[rows]))]
 
+    def column_order(self) -> list[str]:
+        """All column names in the order they are written: the header's order if known."""
+        return list(self.columns) if self.columns else [*REQUIRED_COLUMNS, *self.extra]
+
 
 def read_csv(path: str | Path) -> DurationTable:
-    """Read and validate a durations CSV (see module docstring)."""
+    """Read and validate a durations CSV (see the module docstring for what is refused).
+
+    Args:
+        path: the CSV file (UTF-8, optionally with a byte-order mark).
+
+    Returns:
+        The rows in file order; blank lines are skipped.
+
+    Raises:
+        InputError: the file cannot be read or breaks one of the rules; the message starts with
+            `file:line:column` (`file:line` where no single column is at fault).
+    """
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except UnicodeDecodeError as err:
-        raise InputError(f"{path}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
-    reader = csv.reader(text.splitlines())
-    header = next(reader, None)
-    if header is None:
-        raise InputError(f"{path}: empty file (need a header line {','.join(REQUIRED_COLUMNS)})")
+    text = _read_text(path)
+    records = _RecordIter(path, text)
+
+    header_line, header = next(records, (1, []))
+    if not header:
+        raise InputError(f"{path}:1: empty file (the first line must be the header {_HEADER})")
     header = [h.strip() for h in header]
+    seen_names: dict[str, int] = {}
+    for j, name in enumerate(header):
+        if name in seen_names:
+            raise InputError(
+                f"{path}:{header_line}:{j + 1}: column {name!r} appears twice in the header "
+                f"(also column {seen_names[name] + 1}); rename or remove one"
+            )
+        seen_names[name] = j
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise InputError(
-            f"{path}:1: missing column(s) {', '.join(missing)} (the header must have {','.join(REQUIRED_COLUMNS)})"
+            f"{path}:{header_line}: missing column(s) {', '.join(missing)} "
+            f"(got header {','.join(header)}; it must have {_HEADER})"
         )
     col = {name: header.index(name) for name in REQUIRED_COLUMNS}
     extra_names = [h for h in header if h not in REQUIRED_COLUMNS]
-    cols: dict[str, list[str]] = {name: [] for name in header}
-    for lineno, row in enumerate(reader, start=2):
-        if not row or all(not c.strip() for c in row):
-            continue
+
+    subjects: list[str] = []
+    trials: list[int] = []
+    steps: list[int] = []
+    bolts: list[float] = []
+    durations: list[float] = []
+    extra: dict[str, list[str]] = {name: [] for name in extra_names}
+    lines: list[int] = []
+    first_line_of: dict[tuple[str, int, int], int] = {}
+    last_line = header_line
+    for lineno, row in records:
+        last_line = lineno
         if len(row) != len(header):
-            raise InputError(f"{path}:{lineno}: {len(row)} fields, the header has {len(header)}")
-        for name, value in zip(header, row, strict=True):
-            cols[name].append(value.strip())
-        _check_row(path, lineno, row, col)
-    if not cols["subject"]:
-        raise InputError(f"{path}: no data rows")
+            if len(row) < len(header):
+                raise InputError(
+                    f"{path}:{lineno}:{len(row) + 1}: {len(row)} fields, the header has {len(header)} "
+                    f"(column {header[len(row)]} is missing); give every row one value per header column"
+                )
+            raise InputError(
+                f"{path}:{lineno}:{len(header) + 1}: {len(row)} fields, the header has {len(header)}; "
+                "remove the extra fields or name them in the header"
+            )
+        cells = [c.strip() for c in row]
+
+        def where(name: str, lineno: int = lineno) -> str:
+            return f"{path}:{lineno}:{col[name] + 1}: column {name}"
+
+        subject = cells[col["subject"]]
+        if not subject:
+            raise InputError(f"{where('subject')}: empty subject id; give every row a subject")
+        trial = _whole(cells[col["trial"]], where("trial"))
+        step = _whole(cells[col["step"]], where("step"))
+        u = _nonnegative(cells[col["bolts"]], where("bolts"))
+        z = _nonnegative(cells[col["duration"]], where("duration"))
+        key = (subject, trial, step)
+        if key in first_line_of:
+            raise InputError(
+                f"{where('step')}: subject {subject} trial {trial} step {step} appears twice "
+                f"(first at line {first_line_of[key]}); each (subject, trial, step) must be unique"
+            )
+        first_line_of[key] = lineno
+        subjects.append(subject)
+        trials.append(trial)
+        steps.append(step)
+        bolts.append(u)
+        durations.append(z)
+        lines.append(lineno)
+        for name in extra_names:
+            extra[name].append(cells[header.index(name)])
+    if not subjects:
+        raise InputError(f"{path}:{last_line + 1}: no data rows after the header; add rows of {_HEADER}")
+
     table = DurationTable(
-        subject=np.array(cols["subject"], dtype=str),
-        trial=np.array([int(float(v)) for v in cols["trial"]], dtype=np.int64),
-        step=np.array([int(float(v)) for v in cols["step"]], dtype=np.int64),
-        bolts=np.array([float(v) for v in cols["bolts"]], dtype=np.float64),
-        duration=np.array([float(v) for v in cols["duration"]], dtype=np.float64),
-        extra={name: cols[name] for name in extra_names},
+        subject=np.array(subjects, dtype=str),
+        trial=np.array(trials, dtype=np.int64),
+        step=np.array(steps, dtype=np.int64),
+        bolts=np.array(bolts, dtype=np.float64),
+        duration=np.array(durations, dtype=np.float64),
+        extra=extra,
+        columns=header,
     )
     for s in table.subjects():
-        n = len(np.unique(table.bolts[table.subject == s]))
-        if n < 2:
-            line = int(np.flatnonzero(table.subject == s)[0]) + 2
+        rows = np.flatnonzero(table.subject == s)
+        distinct = np.unique(table.bolts[rows])
+        if len(distinct) < 2:
             raise InputError(
-                f"{path}:{line}: column bolts: subject {s} has {n} distinct bolt count(s); "
-                "a line needs at least 2 (add steps with other bolt counts or drop the subject)"
+                f"{path}:{lines[rows[0]]}:{col['bolts'] + 1}: column bolts: subject {s} has only 1 distinct bolt "
+                f"count ({_num(distinct[0])}) in its {len(rows)} row(s); its line cannot be fitted, so each subject "
+                "needs at least 2 (add steps with other bolt counts or remove the subject)"
             )
     return table
 
 
-def _check_row(path: Path, lineno: int, row: list[str], col: dict[str, int]) -> None:
-    def where(name: str) -> str:
-        return f"{path}:{lineno}:{col[name] + 1}: column {name}"
+def _read_text(path: Path) -> str:
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, not a CSV file") from None
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = data[: err.start].count(b"\n") + 1
+        raise InputError(
+            f"{path}:{line}: not UTF-8 text ({err.reason} at byte {err.start}); save it as UTF-8"
+        ) from None
 
-    if not row[col["subject"]].strip():
-        raise InputError(f"{where('subject')}: empty subject id")
-    for name in ("trial", "step"):
-        v = row[col[name]].strip()
-        try:
-            f = float(v)
-        except ValueError:
-            raise InputError(f"{where(name)}: not a number ({v!r})") from None
-        if not np.isfinite(f) or f != int(f):
-            raise InputError(f"{where(name)}: must be a whole number ({v!r})")
-    for name in ("bolts", "duration"):
-        v = row[col[name]].strip()
-        try:
-            f = float(v)
-        except ValueError:
-            raise InputError(f"{where(name)}: not a number ({v!r})") from None
-        if not np.isfinite(f):
-            raise InputError(f"{where(name)}: must be finite ({v!r})")
-        if f < 0:
-            raise InputError(f"{where(name)}: must be ≥ 0 ({v!r})")
+
+class _RecordIter:
+    """Non-blank CSV records with the line each starts on (a quoted field may span lines)."""
+
+    def __init__(self, path: Path, text: str) -> None:
+        self._path = path
+        self._reader = csv.reader(io.StringIO(text, newline=""))
+        self._line = 0
+
+    def __iter__(self) -> _RecordIter:
+        return self
+
+    def __next__(self) -> tuple[int, list[str]]:
+        while True:
+            start = self._line + 1
+            try:
+                row = next(self._reader)
+            except csv.Error as err:
+                raise InputError(f"{self._path}:{start}: not valid CSV ({err})") from None
+            self._line = self._reader.line_num
+            if row and any(c.strip() for c in row):
+                return start, row
+
+
+def _number(value: str, where: str) -> float:
+    if not value:
+        raise InputError(f"{where}: empty value; a number is needed")
+    try:
+        if "_" in value:
+            raise ValueError(value)
+        return float(value)
+    except ValueError:
+        raise InputError(f"{where}: not a number (got {value!r})") from None
+
+
+def _whole(value: str, where: str) -> int:
+    f = _number(value, where)
+    if not np.isfinite(f) or f != int(f):
+        raise InputError(f"{where}: must be a whole number (got {value!r})")
+    return int(f)
+
+
+def _nonnegative(value: str, where: str) -> float:
+    f = _number(value, where)
+    if not np.isfinite(f):
+        raise InputError(f"{where}: must be a finite number (got {value!r})")
+    if f < 0:
+        raise InputError(f"{where}: must be ≥ 0 (got {value!r})")
+    return f
 
 
 def write_csv(
@@ -131,26 +250,43 @@ def write_csv(
     table: DurationTable,
     columns: dict[str, NDArray[np.float64]] | None = None,
 ) -> None:
-    """Write `table` (required columns, then its extra columns, then `columns`) to `path`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    columns = columns or {}
-    header = [*REQUIRED_COLUMNS, *table.extra, *columns]
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
+    """Write `table` and the numeric `columns` to `path`, atomically (temp file + rename).
+
+    The table's columns come first, in the order they were read; a column of `columns` whose name
+    is already an extra column of the table replaces it in place (so `predict` on a predicted file
+    does not double its columns); the others are appended in the order given.
+
+    Args:
+        path: destination; parent directories are created; an existing file is replaced only when
+            the whole file has been written.
+        table: the rows.
+        columns: more columns, one value per row (NaN is written as `nan`).
+
+    Raises:
+        ValueError: a column has the wrong length or would replace a required column.
+    """
+    columns = dict(columns or {})
+    for name, values in columns.items():
+        if name in REQUIRED_COLUMNS:
+            raise ValueError(f"column {name!r} is a required column and cannot be replaced")
+        if len(values) != len(table):
+            raise ValueError(f"column {name!r} has {len(values)} values for {len(table)} rows")
+    header = table.column_order()
+    header += [name for name in columns if name not in header]
+    cells: dict[str, list[str]] = {
+        "subject": [str(s) for s in table.subject],
+        "trial": [str(int(t)) for t in table.trial],
+        "step": [str(int(k)) for k in table.step],
+        "bolts": [_num(u) for u in table.bolts],
+        "duration": [_num(z) for z in table.duration],
+        **table.extra,
+        **{name: [repr(float(v)) for v in values] for name, values in columns.items()},
+    }
+    with atomic_open(path) as fh:
+        w = csv.writer(fh, lineterminator="\n")
         w.writerow(header)
         for i in range(len(table)):
-            w.writerow(
-                [
-                    table.subject[i],
-                    int(table.trial[i]),
-                    int(table.step[i]),
-                    _num(table.bolts[i]),
-                    repr(float(table.duration[i])),
-                    *(vals[i] for vals in table.extra.values()),
-                    *(repr(float(vals[i])) for vals in columns.values()),
-                ]
-            )
+            w.writerow([cells[name][i] for name in header])
 
 
 def _num(x: float) -> str:

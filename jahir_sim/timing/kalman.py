@@ -47,6 +47,8 @@ class KalmanParams:
         p0 = q if self.P0 is None else np.asarray(self.P0, dtype=np.float64)
         if x0.shape != (2,):
             raise InputError(f"x0: must be 2 numbers [offset, slope] (got shape {x0.shape})")
+        if not np.all(np.isfinite(x0)):
+            raise InputError(f"x0: must be finite numbers (got {x0.tolist()})")
         for name, m in (("Q", q), ("P0", p0)):
             if m.shape != (2, 2):
                 raise InputError(f"{name}: must be a 2×2 matrix (got shape {m.shape})")
@@ -90,9 +92,15 @@ class KalmanParams:
     def load(cls, path: str | Path) -> KalmanParams:
         path = Path(path)
         try:
-            d = json.loads(path.read_text())
+            d = json.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise InputError(f"{path}: no such file (write one with `jahir-sim fit DATA.csv --out {path}`)") from None
+        except IsADirectoryError:
+            raise InputError(f"{path}: is a directory, not a params JSON file") from None
+        except OSError as err:
+            raise InputError(f"{path}: cannot read ({err.strerror})") from None
+        except UnicodeDecodeError as err:
+            raise InputError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
         except json.JSONDecodeError as err:
             raise InputError(f"{path}:{err.lineno}:{err.colno}: not valid JSON ({err.msg})") from None
         if not isinstance(d, dict):
@@ -135,6 +143,7 @@ class KalmanTimer:
         p_prior = self.P + self.params.Q
         z_hat = self.x[:, 0] + self.x[:, 1] * u
         hph = p_prior[:, 0, 0] + 2.0 * u * p_prior[:, 0, 1] + u * u * p_prior[:, 1, 1]
+        hph = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
         return z_hat, np.sqrt(hph), np.sqrt(hph + self.params.r)
 
     def update(self, bolts: ArrayLike, durations: ArrayLike) -> None:
@@ -151,8 +160,9 @@ class KalmanTimer:
         gain = np.where(seen[:, None], gain, 0.0)
         innovation = np.where(seen, innovation, 0.0)
         self.x = self.x + gain * innovation[:, None]
-        # (I − K H) P
-        self.P = p - np.einsum("bi,bj,bjk->bik", gain, h, p)
+        # (I − K H) P; a step without a measurement keeps the time update exactly, even when its
+        # bolts are NaN padding too (0 · NaN would otherwise poison P).
+        self.P = np.where(seen[:, None, None], p - np.einsum("bi,bj,bjk->bik", gain, h, p), p)
 
 
 def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> FilterOutput:
@@ -166,6 +176,8 @@ def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> 
     u, z = np.atleast_2d(u), np.atleast_2d(z)
     if u.shape != z.shape:
         raise ValueError(f"bolts and durations must have the same shape (got {u.shape} and {z.shape})")
+    if np.any(np.isfinite(z) & ~np.isfinite(u)):
+        raise ValueError("bolts must be finite wherever a duration is given (NaN bolts only as padding)")
     n_seq, n_steps = u.shape
     timer = KalmanTimer(params, batch=n_seq)
     predicted = np.empty((n_seq, n_steps))

@@ -1,0 +1,147 @@
+"""`jahir-sim fit` and `jahir-sim predict`: the paper's timer on a durations CSV.
+
+jahir-sim fit DATA.csv --out params.json [--p0 "a,b;c,d"]
+jahir-sim predict DATA.csv --params params.json --out pred.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.errors import InputError
+
+__all__ = ["parse_matrix", "register"]
+
+_P0_FORMAT = "'a,b;c,d' (a 2×2 matrix, rows separated by ';') or 'a,d' (its diagonal)"
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the `fit` and `predict` verbs."""
+    fit = subparsers.add_parser(
+        "fit",
+        help="fit x0, Q, r of the Kalman timer from a durations CSV (the paper's recipe)",
+        description=(
+            "Fit the timer's parameters by the paper's recipe: x0 = pooled OLS of duration on bolts, "
+            "Q = diag(median over subjects of the variance over trials of the per-trial OLS offset and slope), "
+            "r = median over subjects of the variance of the subject's OLS residuals. "
+            "Skipped trials and subjects are reported on stderr and in the JSON."
+        ),
+    )
+    fit.add_argument("data", metavar="DATA.csv", help="columns subject,trial,step,bolts,duration (+ any others)")
+    fit.add_argument("--out", required=True, metavar="PARAMS.json", help="where to write x0, Q, r, P0")
+    fit.add_argument(
+        "--p0",
+        metavar="MATRIX",
+        help=f"initial covariance P_0|0 as {_P0_FORMAT}; default: the fitted Q. Write --p0=... if it starts with '-'.",
+    )
+    fit.set_defaults(func=run_fit)
+
+    predict = subparsers.add_parser(
+        "predict",
+        help="one-step-ahead Kalman predictions for every row of a durations CSV",
+        description=(
+            "Run the timer over each subject's sequence (its rows ordered by trial, step) and write the input "
+            "columns plus predicted (ẑ_k, from the steps before k), sigma (the paper's σ = sqrt(H P Hᵀ)) and "
+            "sigma_total (sqrt(H P Hᵀ + r), the spread of the measured duration), in input row order."
+        ),
+    )
+    predict.add_argument("data", metavar="DATA.csv", help="columns subject,trial,step,bolts,duration (+ any others)")
+    predict.add_argument("--params", required=True, metavar="PARAMS.json", help="written by `jahir-sim fit`")
+    predict.add_argument("--out", required=True, metavar="PRED.csv", help="where to write the predictions")
+    predict.set_defaults(func=run_predict)
+
+
+def parse_matrix(text: str, flag: str) -> NDArray[np.float64]:
+    """A 2×2 matrix from 'a,b;c,d', or the diagonal matrix from 'a,d'.
+
+    Raises:
+        InputError: not 4 numbers in 2 rows, nor 2 numbers; the message names `flag`.
+    """
+    rows = [r.strip() for r in text.split(";")]
+    try:
+        values = [[float(v) for v in r.split(",")] for r in rows]
+    except ValueError:
+        raise InputError(f"{flag}: not numbers (got {text!r}); write {_P0_FORMAT}") from None
+    if len(values) == 1 and len(values[0]) == 2:
+        return np.diag(values[0])
+    if len(values) == 2 and all(len(r) == 2 for r in values):
+        return np.array(values, dtype=np.float64)
+    raise InputError(f"{flag}: not a 2×2 matrix (got {text!r}); write {_P0_FORMAT}")
+
+
+def run_fit(args: argparse.Namespace) -> int:
+    """`jahir-sim fit`: read, fit, write params.json; warnings on stderr, summary on stdout."""
+    from jahir_sim.dataset import read_csv
+    from jahir_sim.fileio import atomic_open, check_output_path
+    from jahir_sim.timing.fit import fit_params
+    from jahir_sim.timing.kalman import KalmanParams
+
+    out = check_output_path(args.out, "--out", inputs=(args.data,))
+    p0 = None
+    if args.p0 is not None:
+        p0 = parse_matrix(args.p0, "--p0")
+        try:
+            KalmanParams(x0=np.zeros(2), Q=np.zeros((2, 2)), r=1.0, P0=p0)
+        except InputError as err:
+            raise InputError(f"--p0: {str(err).removeprefix('P0: ')}") from None
+    table = read_csv(args.data)
+    try:
+        result = fit_params(table.subject, table.trial, table.bolts, table.duration, P0=p0)
+    except InputError as err:
+        raise InputError(f"{args.data}: {err}") from None
+    for warning in result.warnings:
+        print(f"jahir-sim fit: warning: {args.data}: {warning}", file=sys.stderr)
+    doc: dict[str, Any] = {**result.to_dict(), "data": str(args.data)}
+    with atomic_open(out) as fh:
+        fh.write(json.dumps(doc, indent=2) + "\n")
+
+    p = result.params
+    n_subjects = len(table.subjects())
+    print(
+        f"fit {result.n_rows} rows of {n_subjects} subject(s) from {args.data} → {out}\n"
+        f"  x0 = [offset {p.x0[0]:.4g} s, slope {p.x0[1]:.4g} s/bolt]\n"
+        f"  Q  = diag({p.Q[0, 0]:.4g}, {p.Q[1, 1]:.4g}) over {len(result.subjects_in_Q)} subject(s)\n"
+        f"  r  = {p.r:.4g} s² over {len(result.subjects_in_r)} subject(s)\n"
+        f"  P0 = {'Q' if p0 is None else np.array2string(p.p0, precision=4, separator=', ')}\n"
+        f"  skipped: {len(result.skipped_trials)} trial(s), {len(result.skipped_subjects)} subject median(s)"
+        + (" (see warnings)" if result.warnings else "")
+    )
+    return 0
+
+
+def run_predict(args: argparse.Namespace) -> int:
+    """`jahir-sim predict`: one batched filter run over all subjects; writes the input plus 3 columns."""
+    from jahir_sim.dataset import read_csv, write_csv
+    from jahir_sim.fileio import check_output_path
+    from jahir_sim.timing.kalman import KalmanParams, run_filter
+
+    out = check_output_path(args.out, "--out", inputs=(args.data, args.params))
+    params = KalmanParams.load(args.params)
+    table = read_csv(args.data)
+    orders = [table.sequence_order(s) for s in table.subjects()]
+    n_steps = max(len(o) for o in orders)
+    bolts = np.full((len(orders), n_steps), np.nan)
+    durations = np.full((len(orders), n_steps), np.nan)
+    for b, rows in enumerate(orders):
+        bolts[b, : len(rows)] = table.bolts[rows]
+        durations[b, : len(rows)] = table.duration[rows]
+    filtered = run_filter(params, bolts, durations)
+    columns = {name: np.empty(len(table)) for name in ("predicted", "sigma", "sigma_total")}
+    for b, rows in enumerate(orders):
+        columns["predicted"][rows] = filtered.predicted[b, : len(rows)]
+        columns["sigma"][rows] = filtered.sigma[b, : len(rows)]
+        columns["sigma_total"][rows] = filtered.sigma_total[b, : len(rows)]
+    write_csv(out, table, columns)
+
+    rms = float(np.sqrt(np.mean((columns["predicted"] - table.duration) ** 2)))
+    print(
+        f"predicted {len(table)} rows of {len(orders)} subject(s) from {args.data} with {args.params} → {out}\n"
+        f"  one-step-ahead RMS error {rms:.4g} s over all rows (mean duration {np.mean(table.duration):.4g} s)"
+    )
+    return 0
