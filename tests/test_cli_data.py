@@ -241,3 +241,21 @@ def test_python_m_prints_one_line_and_no_traceback(tmp_path: Path) -> None:
     assert proc.stdout == ""
     assert proc.stderr == f"jahir-sim fit: error: {bad}:4:5: column duration: must be ≥ 0 (got '-1')\n"
     assert "Traceback" not in proc.stderr
+
+
+def test_unfittable_file_names_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = _write(tmp_path / "d.csv", "subject,trial,step,bolts,duration\nA,1,1,1,3\nA,1,2,2,5\nB,1,1,1,2\nB,1,2,3,7\n")
+    status, stdout, stderr = _run(["fit", str(data), "--out", str(tmp_path / "p.json")], capsys)
+    assert (status, stdout) == (2, "")
+    assert stderr == (
+        f"jahir-sim fit: error: {data}: no subject has 2 trials with ≥ 2 distinct bolt counts each, so Q cannot be "
+        "estimated; record more trials per subject with varied bolt counts\n"
+    )
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_p0_diagonal_form(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = _write_rows(tmp_path / "d.csv", _cohort(np.random.default_rng(2)))
+    out = tmp_path / "p.json"
+    assert _run(["fit", str(data), "--out", str(out), "--p0", "3,0.25"], capsys)[0] == 0
+    assert json.loads(out.read_text())["P0"] == [[3.0, 0.0], [0.0, 0.25]]

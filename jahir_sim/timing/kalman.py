@@ -151,18 +151,19 @@ class KalmanTimer:
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
         p = self.P + self.params.Q
-        h = np.stack([np.ones_like(u), u], axis=-1)  # (B, 2)
-        ph = np.einsum("bij,bj->bi", p, h)  # P Hᵀ, (B, 2)
-        s = np.einsum("bi,bi->b", h, ph) + self.params.r
+        # H = [1, u], written out (2×2 algebra on (B,) columns is ~5× faster than einsum at B = 10⁵)
+        ph = p[:, :, 0] + p[:, :, 1] * u[:, None]  # P Hᵀ, (B, 2)
+        hp = p[:, 0, :] + p[:, 1, :] * u[:, None]  # H P, (B, 2)
+        s = ph[:, 0] + ph[:, 1] * u + self.params.r
         gain = ph / s[:, None]
-        innovation = z - np.einsum("bi,bi->b", h, self.x)
+        innovation = z - (self.x[:, 0] + self.x[:, 1] * u)
         seen = np.isfinite(z)
         gain = np.where(seen[:, None], gain, 0.0)
         innovation = np.where(seen, innovation, 0.0)
         self.x = self.x + gain * innovation[:, None]
         # (I − K H) P; a step without a measurement keeps the time update exactly, even when its
         # bolts are NaN padding too (0 · NaN would otherwise poison P).
-        self.P = np.where(seen[:, None, None], p - np.einsum("bi,bj,bjk->bik", gain, h, p), p)
+        self.P = np.where(seen[:, None, None], p - gain[:, :, None] * hp[:, None, :], p)
 
 
 def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> FilterOutput:
