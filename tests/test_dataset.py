@@ -107,12 +107,10 @@ def test_failed_write_leaves_the_old_file_and_no_temp(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="column 'predicted' has 1 values for 2 rows"):
         write_csv(out, t, {"predicted": np.array([1.0])})
 
-    class Boom(np.ndarray):
-        def __iter__(self):  # type: ignore[no-untyped-def]
-            raise RuntimeError("disk on fire")
-
-    with pytest.raises(RuntimeError, match="disk on fire"):
-        write_csv(out, t, {"predicted": np.array([1.0, 2.0]).view(Boom)})
+    # A failure halfway through the rows (here: an extra column one value short) must leave the old file.
+    broken = DurationTable(t.subject, t.trial, t.step, t.bolts, t.duration, extra={"note": ["only one"]})
+    with pytest.raises(IndexError):
+        write_csv(out, broken)
     assert out.read_text() == "precious\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o.csv"]
     write_csv(out, t)

@@ -151,7 +151,7 @@ class KalmanTimer:
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
         p = self.P + self.params.Q
-        # H = [1, u], written out (2×2 algebra on (B,) columns is ~5× faster than einsum at B = 10⁵)
+        # H = [1, u], written out on (B,) columns (cheaper than einsum: 1.8 s → 1.4 s for 10⁵ × 30 steps)
         ph = p[:, :, 0] + p[:, :, 1] * u[:, None]  # P Hᵀ, (B, 2)
         hp = p[:, 0, :] + p[:, 1, :] * u[:, None]  # H P, (B, 2)
         s = ph[:, 0] + ph[:, 1] * u + self.params.r
