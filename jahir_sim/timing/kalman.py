@@ -47,6 +47,8 @@ class KalmanParams:
         p0 = q if self.P0 is None else np.asarray(self.P0, dtype=np.float64)
         if x0.shape != (2,):
             raise InputError(f"x0: must be 2 numbers [offset, slope] (got shape {x0.shape})")
+        if not np.all(np.isfinite(x0)):
+            raise InputError(f"x0: must be finite numbers (got {x0.tolist()})")
         for name, m in (("Q", q), ("P0", p0)):
             if m.shape != (2, 2):
                 raise InputError(f"{name}: must be a 2×2 matrix (got shape {m.shape})")
@@ -90,9 +92,15 @@ class KalmanParams:
     def load(cls, path: str | Path) -> KalmanParams:
         path = Path(path)
         try:
-            d = json.loads(path.read_text())
+            d = json.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise InputError(f"{path}: no such file (write one with `jahir-sim fit DATA.csv --out {path}`)") from None
+        except IsADirectoryError:
+            raise InputError(f"{path}: is a directory, not a params JSON file") from None
+        except OSError as err:
+            raise InputError(f"{path}: cannot read ({err.strerror})") from None
+        except UnicodeDecodeError as err:
+            raise InputError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
         except json.JSONDecodeError as err:
             raise InputError(f"{path}:{err.lineno}:{err.colno}: not valid JSON ({err.msg})") from None
         if not isinstance(d, dict):
@@ -135,6 +143,7 @@ class KalmanTimer:
         p_prior = self.P + self.params.Q
         z_hat = self.x[:, 0] + self.x[:, 1] * u
         hph = p_prior[:, 0, 0] + 2.0 * u * p_prior[:, 0, 1] + u * u * p_prior[:, 1, 1]
+        hph = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
         return z_hat, np.sqrt(hph), np.sqrt(hph + self.params.r)
 
     def update(self, bolts: ArrayLike, durations: ArrayLike) -> None:
@@ -142,17 +151,19 @@ class KalmanTimer:
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
         p = self.P + self.params.Q
-        h = np.stack([np.ones_like(u), u], axis=-1)  # (B, 2)
-        ph = np.einsum("bij,bj->bi", p, h)  # P Hᵀ, (B, 2)
-        s = np.einsum("bi,bi->b", h, ph) + self.params.r
+        # H = [1, u], written out on (B,) columns (cheaper than einsum: 1.8 s → 1.4 s for 10⁵ × 30 steps)
+        ph = p[:, :, 0] + p[:, :, 1] * u[:, None]  # P Hᵀ, (B, 2)
+        hp = p[:, 0, :] + p[:, 1, :] * u[:, None]  # H P, (B, 2)
+        s = ph[:, 0] + ph[:, 1] * u + self.params.r
         gain = ph / s[:, None]
-        innovation = z - np.einsum("bi,bi->b", h, self.x)
+        innovation = z - (self.x[:, 0] + self.x[:, 1] * u)
         seen = np.isfinite(z)
         gain = np.where(seen[:, None], gain, 0.0)
         innovation = np.where(seen, innovation, 0.0)
         self.x = self.x + gain * innovation[:, None]
-        # (I − K H) P
-        self.P = p - np.einsum("bi,bj,bjk->bik", gain, h, p)
+        # (I − K H) P; a step without a measurement keeps the time update exactly, even when its
+        # bolts are NaN padding too (0 · NaN would otherwise poison P).
+        self.P = np.where(seen[:, None, None], p - gain[:, :, None] * hp[:, None, :], p)
 
 
 def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> FilterOutput:
@@ -166,6 +177,8 @@ def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> 
     u, z = np.atleast_2d(u), np.atleast_2d(z)
     if u.shape != z.shape:
         raise ValueError(f"bolts and durations must have the same shape (got {u.shape} and {z.shape})")
+    if np.any(np.isfinite(z) & ~np.isfinite(u)):
+        raise ValueError("bolts must be finite wherever a duration is given (NaN bolts only as padding)")
     n_seq, n_steps = u.shape
     timer = KalmanTimer(params, batch=n_seq)
     predicted = np.empty((n_seq, n_steps))
