@@ -36,6 +36,7 @@ __all__ = [
     "SUMMARY_FIELDS",
     "EpisodeResult",
     "PhysicsStats",
+    "episode_summary",
     "summarize",
     "write_json",
 ]
@@ -93,6 +94,25 @@ def summarize(events: StepEvents, adaptation_steps: int = ADAPTATION_STEPS) -> d
     }
 
 
+def episode_summary(
+    events: StepEvents,
+    index: int,
+    physics: PhysicsStats,
+    wall_time: float,
+    summaries: dict[str, FloatArray] | None = None,
+) -> dict[str, Any]:
+    """The JSON summary of episode `index` of a batch (`summaries` = `summarize(events)`, if at hand)."""
+    i = index
+    values = summarize(events) if summaries is None else summaries
+    summary = {name: _clean(v[i]) for name, v in values.items()}
+    summary["barrier_deliveries"] = int(summary["barrier_deliveries"])
+    summary.update({k: _clean(v) for k, v in physics.__dict__.items()})
+    makespan = float(events.t_finish[i, -1])
+    summary["wall_time"] = wall_time
+    summary["real_time_factor"] = makespan / wall_time if wall_time > 0 else None
+    return {k: summary[k] for k in SUMMARY_FIELDS}
+
+
 def _clean(v: Any) -> Any:
     """numpy scalars → Python; NaN/inf → None (JSON has neither)."""
     if isinstance(v, np.generic):
@@ -125,8 +145,12 @@ class EpisodeResult:
         steps_per_trial: int,
         physics: PhysicsStats,
         wall_time: float,
+        summaries: dict[str, FloatArray] | None = None,
     ) -> EpisodeResult:
-        """Episode `index` of a batch of events (timing-only mode), or the single physics episode."""
+        """Episode `index` of a batch of events (timing-only mode), or the single physics episode.
+
+        `summaries` is `summarize(events)`, computed once for a whole batch (else here, per call).
+        """
         i = index
         steps = []
         for k in range(events.t_pick.shape[1]):
@@ -147,13 +171,8 @@ class EpisodeResult:
                 "human_wait": _clean(events.human_wait[i, k]),
                 "robot_hold": _clean(events.robot_hold[i, k]),
             })
-        summary = {name: _clean(values[i]) for name, values in summarize(events).items()}
-        summary["barrier_deliveries"] = int(summary["barrier_deliveries"])
-        summary.update({k: _clean(v) for k, v in physics.__dict__.items()})
-        makespan = float(events.t_finish[i, -1])
-        summary["wall_time"] = wall_time
-        summary["real_time_factor"] = makespan / wall_time if wall_time > 0 else None
-        return cls(scenario, seed, mode, steps, {k: summary[k] for k in SUMMARY_FIELDS})
+        summary = episode_summary(events, i, physics, wall_time, summaries)
+        return cls(scenario, seed, mode, steps, summary)
 
     def to_dict(self) -> dict[str, Any]:
         return {"scenario": self.scenario, "seed": self.seed, "mode": self.mode,

@@ -1,0 +1,151 @@
+"""The episode's human: its subject, bolt counts and step durations, drawn ONE way for both modes.
+
+The physics runner and the timing-only mode see the same human for the same (scenario, seed)
+because both take it from `draw_episode`. Everything is drawn in advance, before the episode runs,
+from `numpy.random.default_rng(seed)` in this order (the order of `sample_cohort` for one subject):
+
+1. the subject: `subject_population().sample_subject(rng, forced_disturbances, forced_strategy_change)`
+   — 4 uniforms. With an explicit `human.subject` the population has no spread, so the draw gives
+   exactly that subject (the 4 uniforms are still consumed: the rest of the stream stays the same);
+2. for each tower t = 1..towers, in order:
+   a. its bolt counts: `sample_tower(rng, joins, bolt_min, bolt_max)` — joins + 1 uniforms, consumed
+      even when `task.bolts` gives the counts explicitly (then those replace the drawn ones);
+   b. for each join: `subject.next_duration(bolts, rng)` — 6 uniforms per step.
+
+Any other randomness of an episode (e.g. in the physics runner) must come from other streams,
+`aux_rng(seed, stream)` with stream ≥ 1, never from this one.
+
+`draw_episodes(scenario, seeds)` is the same for many seeds at once: one block of uniforms per
+seed, transformed with array operations (`cohort_from_uniforms`) when the bolts are random — equal,
+value for value, to `draw_episode` per seed (tested) — and a loop of `draw_episode` otherwise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.scenario import Scenario
+
+__all__ = ["COMPONENTS", "EpisodeDraw", "EpisodeDraws", "aux_rng", "draw_episode", "draw_episodes"]
+
+FloatArray = NDArray[np.float64]
+#: What a duration is made of (seconds per step) and the strategy phase (0/1): stored with the draw.
+COMPONENTS: tuple[str, ...] = ("base", "learning", "noise", "disturbance", "strategy_phase")
+_SUBJECT_KEYS: tuple[str, ...] = ("offset", "slope", "noise_sd", "learning_amplitude")
+
+
+@dataclass(frozen=True)
+class EpisodeDraw:
+    """One episode's human, drawn in advance.
+
+    Attributes:
+        bolts: (K,) bolt counts of the K steps (towers one after another).
+        durations: (K,) the subject's sampled step durations (s): from the pick until the hand is back.
+        subject: the subject's initial offset, slope, noise_sd and learning_amplitude.
+        components: `COMPONENTS` → (K,) arrays; durations = max(min_duration, base + learning + noise + disturbance).
+    """
+
+    bolts: FloatArray
+    durations: FloatArray
+    subject: dict[str, float]
+    components: dict[str, FloatArray]
+
+
+@dataclass(frozen=True)
+class EpisodeDraws:
+    """B episodes' humans: arrays of shape (B, K); `subject` values of shape (B,)."""
+
+    bolts: FloatArray
+    durations: FloatArray
+    subject: dict[str, FloatArray]
+    components: dict[str, FloatArray]
+
+    def episode(self, i: int) -> EpisodeDraw:
+        """Episode i as an `EpisodeDraw`."""
+        return EpisodeDraw(
+            self.bolts[i],
+            self.durations[i],
+            {k: float(v[i]) for k, v in self.subject.items()},
+            {k: v[i] for k, v in self.components.items()},
+        )
+
+
+def aux_rng(seed: int, stream: int) -> np.random.Generator:
+    """An independent generator for randomness other than the human's (stream ≥ 1)."""
+    if stream < 1:
+        raise ValueError("stream 0 is the human's (draw_episode); use stream ≥ 1")
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream,)))
+
+
+def _forced(scenario: Scenario) -> tuple[dict[int, float], tuple[int, float, float] | None]:
+    return scenario.disturbance.forced(), scenario.strategy.forced()
+
+
+def draw_episode(scenario: Scenario, seed: int) -> EpisodeDraw:
+    """The human of episode `seed`, step by step with the population API (the reference definition)."""
+    from jahir_sim.human.durations import sample_tower
+
+    rng = np.random.default_rng(seed)
+    pop = scenario.subject_population()
+    forced_d, forced_s = _forced(scenario)
+    subject = pop.sample_subject(rng, forced_disturbances=forced_d, forced_strategy_change=forced_s)
+    info = {k: float(getattr(subject, k)) for k in _SUBJECT_KEYS}
+    explicit = None if scenario.task.bolts == "random" else scenario.bolt_sequence().astype(np.float64)
+    joins = scenario.task.joins
+    bolts: list[float] = []
+    samples = []
+    for t in range(scenario.task.towers):
+        tower = sample_tower(rng, joins, pop.bolt_min, pop.bolt_max).astype(np.float64)
+        if explicit is not None:
+            tower = explicit[t * joins : (t + 1) * joins]
+        for u in tower:
+            samples.append(subject.next_duration(float(u), rng))
+            bolts.append(float(u))
+    components = {name: np.array([getattr(s, name) for s in samples], dtype=np.float64) for name in COMPONENTS}
+    durations = np.array([s.duration for s in samples], dtype=np.float64)
+    return EpisodeDraw(np.array(bolts), durations, info, components)
+
+
+def draw_episodes(scenario: Scenario, seeds: Sequence[int]) -> EpisodeDraws:
+    """The humans of many episodes at once; episode i equals `draw_episode(scenario, seeds[i])`."""
+    if scenario.task.bolts != "random":
+        draws = [draw_episode(scenario, int(s)) for s in seeds]
+        return _stack(draws)
+    from jahir_sim.human.durations import UNIFORMS_PER_SUBJECT, cohort_from_uniforms, uniforms_per_subject_block
+
+    pop = scenario.subject_population()
+    towers, joins = scenario.task.towers, scenario.task.joins
+    block = uniforms_per_subject_block(towers, joins)
+    uniforms = np.empty((len(seeds), block))
+    for i, s in enumerate(seeds):
+        uniforms[i] = np.random.default_rng(int(s)).random(block)
+    forced_d, forced_s = _forced(scenario)
+    cohort = cohort_from_uniforms(pop, uniforms, towers, joins, forced_d, forced_s)
+    params = pop.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])
+    n = len(seeds)
+    components: dict[str, FloatArray] = {
+        name: np.asarray(getattr(cohort, name), dtype=np.float64).reshape(n, towers * joins) for name in COMPONENTS
+    }
+    return EpisodeDraws(
+        bolts=cohort.bolts.reshape(n, towers * joins).astype(np.float64),
+        durations=cohort.duration.reshape(n, towers * joins),
+        subject={k: np.asarray(params[k], dtype=np.float64).reshape(n) for k in _SUBJECT_KEYS},
+        components=components,
+    )
+
+
+def _stack(draws: list[EpisodeDraw]) -> EpisodeDraws:
+    def stack(values: list[Any]) -> FloatArray:
+        return np.asarray(np.stack(values), dtype=np.float64)
+
+    return EpisodeDraws(
+        bolts=stack([d.bolts for d in draws]),
+        durations=stack([d.durations for d in draws]),
+        subject={k: np.array([d.subject[k] for d in draws]) for k in _SUBJECT_KEYS},
+        components={k: stack([d.components[k] for d in draws]) for k in COMPONENTS},
+    )

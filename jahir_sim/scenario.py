@@ -1,0 +1,823 @@
+"""The scenario schema and loader: the ONE place where the defaults of an episode live.
+
+A scenario file is TOML; every key is optional, so an empty file is a valid scenario (the paper's
+population, the Kalman policy, 6 towers of 6 cubes). `load_scenario(path, overrides)` parses the
+file, applies `--set key.path=value` overrides, and validates in two passes, both reported as ONE
+`InputError` that lists every problem with its dotted path, the value given and what is allowed:
+
+1. field checks (types, ranges, unknown keys with the allowed ones listed, choices, and checks
+   between the fields of one table, e.g. `physics.control_dt` a multiple of `physics.timestep`);
+2. checks between tables (bolt list against the task size, forced steps inside the episode, the
+   human population built from its preset and overrides, the timer's parameters, files that must
+   exist). These run only when pass 1 found nothing.
+
+Relative paths in a file (`timer.params`, `human.preset` given as a .json path) are resolved
+against the file's folder; paths given with `--set` against the current directory.
+
+The key reference (generated from the field descriptions below by `reference_table()`) is in the
+README, section "Scenarios"; `tests/test_scenario.py` checks that it is up to date.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, Field, ValidationInfo, field_validator
+
+from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
+from jahir_sim.errors import InputError
+from jahir_sim.timing.kalman import KalmanParams
+
+__all__ = [
+    "MAX_BOLTS",
+    "PAPER_MEAN_DURATION",
+    "PATH_KEYS",
+    "BarrierSection",
+    "CellSection",
+    "DisturbanceSection",
+    "HumanSection",
+    "MotionSection",
+    "PhysicsSection",
+    "Scenario",
+    "StrategySection",
+    "SubjectParams",
+    "TaskSection",
+    "TimerSection",
+    "load_scenario",
+    "reference_table",
+    "scenario_from_dict",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Most bolts one join can take: the cell's cubes have at most 6 holes per face (cell.config.MAX_HOLES).
+MAX_BOLTS = 6
+#: The paper's mean assembly-step duration (s): the default of the `fixed` policy.
+PAPER_MEAN_DURATION = 11.445
+#: Keys holding file paths, resolved against the scenario file's folder.
+PATH_KEYS: tuple[tuple[str, str], ...] = (("timer", "params"), ("human", "preset"))
+
+# Population fields that [disturbance] and [strategy] also set (one of the two places only).
+_SECTION_ALIASES: dict[str, tuple[str, str]] = {
+    "disturbance_rate": ("disturbance", "rate"),
+    "disturbance_median": ("disturbance", "median"),
+    "disturbance_sigma": ("disturbance", "sigma"),
+    "strategy_change_rate": ("strategy", "rate"),
+    "strategy_offset_sd": ("strategy", "offset_sd"),
+    "strategy_slope_sd": ("strategy", "slope_sd"),
+}
+
+
+# --------------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------------
+
+
+class SubjectParams(StrictModel):
+    """Explicit parameters of the one subject (skips the draw from the population)."""
+
+    offset: float = Field(description="offset a of the subject's line (s)")
+    slope: float = Field(description="slope b of the subject's line (s/bolt)")
+    noise_sd: float | None = Field(
+        default=None, ge=0, description="per-step noise sd σ (s); default: the population's noise_sd"
+    )
+    learning_amplitude: float | None = Field(
+        default=None, ge=0, description="extra time at the first step (s); default: the population's learning_amplitude"
+    )
+
+
+class HumanSection(StrictModel):
+    """Who builds the towers: a population preset, overrides of its fields, or one explicit subject.
+
+    Every population field left unset keeps the preset's value.
+    """
+
+    preset: str = Field(
+        default="paper", description="population preset: a shipped name (`paper`) or a preset .json path"
+    )
+    offset_mean: float | None = Field(default=None, description="mean offset a over subjects (s)")
+    slope_mean: float | None = Field(default=None, description="mean slope b over subjects (s/bolt)")
+    offset_sd: float | None = Field(default=None, ge=0, description="between-subject sd of a (s)")
+    slope_sd: float | None = Field(default=None, ge=0, description="between-subject sd of b (s/bolt)")
+    correlation: float | None = Field(default=None, ge=-1, le=1, description="correlation of a and b across subjects")
+    noise_sd: float | None = Field(default=None, ge=0, description="mean per-step noise sd σ (s)")
+    noise_sd_spread: float | None = Field(default=None, ge=0, description="log-sd of σ across subjects")
+    learning_amplitude: float | None = Field(
+        default=None, ge=0, description="mean extra time at a subject's first step (s)"
+    )
+    learning_spread: float | None = Field(
+        default=None, ge=0, description="log-sd of the learning amplitude across subjects"
+    )
+    learning_decay: float | None = Field(default=None, gt=0, description="time constant of the learning effect (steps)")
+    disturbance_rate: float | None = Field(default=None, ge=0, le=1, description="same as `disturbance.rate` (set one)")
+    disturbance_median: float | None = Field(default=None, gt=0, description="same as `disturbance.median` (set one)")
+    disturbance_sigma: float | None = Field(default=None, ge=0, description="same as `disturbance.sigma` (set one)")
+    strategy_change_rate: float | None = Field(
+        default=None, ge=0, le=1, description="same as `strategy.rate` (set one)"
+    )
+    strategy_offset_sd: float | None = Field(default=None, ge=0, description="same as `strategy.offset_sd` (set one)")
+    strategy_slope_sd: float | None = Field(default=None, ge=0, description="same as `strategy.slope_sd` (set one)")
+    bolt_min: int | None = Field(default=None, ge=0, le=MAX_BOLTS, description="fewest bolts per join (random bolts)")
+    bolt_max: int | None = Field(default=None, ge=0, le=MAX_BOLTS, description="most bolts per join (random bolts)")
+    min_duration: float | None = Field(default=None, ge=0, description="durations are clipped below at this (s)")
+    subject: SubjectParams | None = Field(
+        default=None, description="`{offset, slope, noise_sd, learning_amplitude}`: this subject instead of a drawn one"
+    )
+
+    def population_overrides(self) -> dict[str, Any]:
+        """The population fields set in this table (not None)."""
+        skip = {"preset", "subject"}
+        return {k: v for k, v in self.model_dump().items() if k not in skip and v is not None}
+
+
+class DisturbanceSection(StrictModel):
+    """Disturbances (a bolt falls and is picked up: one step much longer), random and forced."""
+
+    rate: float | None = Field(
+        default=None, ge=0, le=1, description="probability of a disturbance per step; default: preset's"
+    )
+    median: float | None = Field(default=None, gt=0, description="median extra time of a random disturbance (s)")
+    sigma: float | None = Field(default=None, ge=0, description="log-sd of a random disturbance's extra time")
+    steps: list[int] = Field(
+        default_factory=list, description="forced disturbances at these steps (1-based), e.g. [21]"
+    )
+    extra: float | list[float] = Field(
+        default=15.0, description="extra seconds of each forced disturbance: one number for all, or one per step"
+    )
+
+    @field_validator("steps")
+    @classmethod
+    def _unique_steps(cls, v: list[int]) -> list[int]:
+        if any(s < 1 for s in v):
+            raise ValueError(f"steps are 1-based: every step must be ≥ 1 (got {v})")
+        if len(set(v)) != len(v):
+            raise ValueError(f"each step at most once (got {v})")
+        return v
+
+    @field_validator("extra", mode="before")
+    @classmethod
+    def _extra_type(cls, v: Any) -> Any:
+        values = v if isinstance(v, list) else [v]
+        if any(isinstance(x, bool) or not isinstance(x, int | float) for x in values):
+            raise ValueError(f"must be a number of seconds or a list of them, one per step (got {v!r})")
+        return v
+
+    @field_validator("extra")
+    @classmethod
+    def _extra(cls, v: float | list[float], info: ValidationInfo) -> float | list[float]:
+        values = v if isinstance(v, list) else [v]
+        if any(not math.isfinite(x) or x < 0 for x in values):
+            raise ValueError(f"extra seconds must be finite numbers ≥ 0 (got {v})")
+        steps = info.data.get("steps")
+        if isinstance(v, list) and steps is not None and len(v) != len(steps):
+            raise ValueError(f"one number per forced step: {len(steps)} step(s) {steps} but {len(v)} value(s)")
+        return v
+
+    def forced(self) -> dict[int, float]:
+        """{step: extra seconds} of the forced disturbances."""
+        extras = self.extra if isinstance(self.extra, list) else [self.extra] * len(self.steps)
+        return {int(s): float(e) for s, e in zip(self.steps, extras, strict=True)}
+
+
+class StrategySection(StrictModel):
+    """The one strategy change of a subject (its offset and slope jump), random or forced."""
+
+    rate: float | None = Field(
+        default=None, ge=0, le=1, description="probability per step of the change; default: preset's"
+    )
+    offset_sd: float | None = Field(default=None, ge=0, description="sd of the random jump of the offset (s)")
+    slope_sd: float | None = Field(default=None, ge=0, description="sd of the random jump of the slope (s/bolt)")
+    step: int | None = Field(default=None, ge=1, description="force the change at this step (1-based)")
+    d_offset: float = Field(default=0.0, description="forced jump of the offset (s)")
+    d_slope: float = Field(default=0.0, description="forced jump of the slope (s/bolt)")
+
+    @field_validator("d_offset", "d_slope")
+    @classmethod
+    def _needs_step(cls, v: float, info: ValidationInfo) -> float:
+        # A field that failed its own check is absent from info.data: only complain about a real None.
+        if v != 0.0 and "step" in info.data and info.data["step"] is None:
+            raise ValueError(f"a forced jump needs strategy.step, the step it happens at (got {info.field_name} = {v})")
+        return v
+
+    def forced(self) -> tuple[int, float, float] | None:
+        """(step, Δoffset, Δslope) of the forced change, or None."""
+        return None if self.step is None else (self.step, self.d_offset, self.d_slope)
+
+
+class TaskSection(StrictModel):
+    """What is built: towers of cubes joined by bolts."""
+
+    towers: int = Field(default=6, ge=1, le=100, description="towers per episode (the paper: 6)")
+    cubes_per_tower: int = Field(
+        default=6, ge=2, le=20, description="cubes per tower; a tower has cubes − 1 joins (steps)"
+    )
+    bolts: Literal["random"] | list[list[int]] | list[int] = Field(
+        default="random",
+        json_schema_extra={"allowed": '`"random"`, `[[2, 4, 1, 5, 3], …]`, `[2, 4, …]`'},
+        description='`"random"` (drawn from the population\'s bolt range) or the counts: one list of joins per '
+        f"tower, or one flat list of towers × joins; each 0..{MAX_BOLTS}",
+    )
+    robot: bool = Field(
+        default=True, description="false = the paper's section-2 experiment: no robot, cubes come down the slide"
+    )
+
+    @field_validator("bolts", mode="before")
+    @classmethod
+    def _bolts_shape(cls, v: Any) -> Any:
+        # Checked here, before pydantic tries each member of the union (whose errors would be 3 lines).
+        if isinstance(v, str):
+            if v != "random":
+                raise ValueError(f'must be "random" or a list of bolt counts (got {v!r})')
+            return v
+        if not isinstance(v, list) or not v:
+            raise ValueError(f'must be "random" or a non-empty list of bolt counts (got {v!r})')
+        nested = isinstance(v[0], list)
+        for i, item in enumerate(v):
+            values = item if nested else [item]
+            if nested != isinstance(item, list) or not all(type(x) is int for x in values):
+                raise ValueError(
+                    f"item {i}: counts are whole numbers, given as one list per tower or one flat "
+                    f"list, not mixed (got {item!r})"
+                )
+        return v
+
+    @property
+    def joins(self) -> int:
+        """Assembly steps per tower."""
+        return self.cubes_per_tower - 1
+
+    @property
+    def n_steps(self) -> int:
+        """Assembly steps per episode."""
+        return self.towers * self.joins
+
+
+class TimerSection(StrictModel):
+    """The Kalman timer's parameters: a params.json, inline numbers, or (default) fitted on a cohort."""
+
+    params: str | None = Field(
+        default=None, description="params.json written by `jahir-sim fit` (a path, relative to the scenario file)"
+    )
+    x0: list[float] | None = Field(default=None, description="inline: initial state [offset s, slope s/bolt]")
+    Q: list[list[float]] | None = Field(default=None, description="inline: 2×2 process noise covariance")
+    r: float | None = Field(default=None, gt=0, description="inline: measurement noise variance (s²)")
+    P0: list[list[float]] | None = Field(default=None, description="inline: 2×2 initial covariance; default Q")
+    fit_seed: int = Field(
+        default=0,
+        ge=0,
+        description="default parameters: seed of the synthetic cohort of the population they are fitted on",
+    )
+    fit_subjects: int | None = Field(
+        default=None, ge=2, le=10000, description="default parameters: cohort size; default: the preset's (paper: 23)"
+    )
+
+    @field_validator("P0")
+    @classmethod
+    def _inline_complete(cls, v: list[list[float]] | None, info: ValidationInfo) -> list[list[float]] | None:
+        if any(k not in info.data for k in ("params", "x0", "Q", "r")):
+            return v  # one of them failed its own check; that error is reported
+        given = {k for k in ("x0", "Q", "r") if info.data.get(k) is not None} | ({"P0"} if v is not None else set())
+        if info.data.get("params") is not None and given:
+            raise ValueError(
+                "give either timer.params (a file) or inline x0, Q, r — not both "
+                f"(got params and {', '.join(sorted(given))})"
+            )
+        missing = [k for k in ("x0", "Q", "r") if info.data.get(k) is None]
+        if given and missing:
+            raise ValueError(f"inline timer parameters need x0, Q and r (missing: {', '.join(missing)})")
+        return v
+
+    @property
+    def inline(self) -> bool:
+        return self.x0 is not None
+
+
+class MotionSection(StrictModel):
+    """The robot's motions: planner, delivery time and joint limits."""
+
+    type: Literal["ruckig", "minjerk"] = Field(
+        default="ruckig",
+        description="`ruckig` (joint-space, jerk-limited) or `minjerk` (Cartesian minimum jerk via IK)",
+    )
+    delivery_time: float = Field(
+        default=1.5, ge=0.2, le=10.0, description="ready pose → hand-over position (s); the paper: 1.5"
+    )
+    velocity_scale: float = Field(
+        default=0.5, gt=0, le=1, description="velocity limit as a fraction of the RV-6SL's published joint speeds"
+    )
+    accel_time: float = Field(
+        default=0.3, gt=0, le=5, description="seconds to reach the velocity limit (acceleration = v / this)"
+    )
+    jerk_time: float = Field(
+        default=0.1, gt=0, le=5, description="seconds to reach the acceleration limit (jerk = a / this)"
+    )
+    velocity: list[float] | None = Field(
+        default=None, description="per-joint velocity limits j1..j6 (rad/s); replaces the scale"
+    )
+    acceleration: list[float] | None = Field(default=None, description="per-joint acceleration limits j1..j6 (rad/s²)")
+    jerk: list[float] | None = Field(default=None, description="per-joint jerk limits j1..j6 (rad/s³)")
+    gripper_time: float = Field(default=0.4, ge=0, le=5, description="closing or opening the gripper (s)")
+    transfer_time: float = Field(
+        default=1.5,
+        gt=0,
+        le=20,
+        description="hand-over → slide and slide → ready pose, each (s) (until computed by the planners)",
+    )
+
+    @field_validator("velocity", "acceleration", "jerk")
+    @classmethod
+    def _six_positive(cls, v: list[float] | None) -> list[float] | None:
+        if v is None:
+            return v
+        if len(v) != 6:
+            raise ValueError(f"one limit per joint j1..j6: 6 numbers (got {len(v)})")
+        if any(not math.isfinite(x) or x <= 0 for x in v):
+            raise ValueError(f"limits must be finite numbers > 0 (got {v})")
+        return v
+
+    @field_validator("velocity")
+    @classmethod
+    def _within_hardware(cls, v: list[float] | None) -> list[float] | None:
+        from jahir_sim.robot.kinematics import RV6SL
+
+        if v is None:
+            return v
+        over = [
+            f"j{i + 1} {x:g} > {j.max_speed:.4g}"
+            for i, (x, j) in enumerate(zip(v, RV6SL, strict=True))
+            if x > j.max_speed * (1 + 1e-9)
+        ]
+        if over:
+            raise ValueError(f"above the RV-6SL's published joint speed (rad/s): {', '.join(over)}")
+        return v
+
+    @property
+    def fetch_time(self) -> float:
+        """From the human's pick until the robot waits at its ready pose with the next cube:
+        release + return to the slide + grasp + approach to the ready pose."""
+        return 2.0 * self.gripper_time + 2.0 * self.transfer_time
+
+    @property
+    def first_ready(self) -> float:
+        """The robot starts over the slide with the gripper open: grasp cube 1, go to the ready pose."""
+        return self.gripper_time + self.transfer_time
+
+
+class BarrierSection(StrictModel):
+    """The light barrier at the hand-over position."""
+
+    offset: tuple[float, float, float] = Field(
+        default=(0.0, 0.0, 0.0),
+        description="beam centre relative to the hand-over site [x, y, z] (m), each within ±0.3",
+    )
+    debounce_ticks: int = Field(
+        default=2, ge=1, le=100, description="control ticks the beam must stay broken before it fires (≥ 1)"
+    )
+
+    @field_validator("offset")
+    @classmethod
+    def _near(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(not math.isfinite(x) or abs(x) > 0.3 for x in v):
+            raise ValueError(f"each component must be within ±0.3 m of the hand-over site (got {list(v)})")
+        return v
+
+
+class CellSection(StrictModel):
+    """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default."""
+
+    cube_size: float | None = Field(default=None, ge=0.03, le=0.06, description="cube edge (m)")
+    cube_mass: float | None = Field(default=None, gt=0, le=1.0, description="cube mass (kg)")
+    table_height: float | None = Field(default=None, ge=0.5, le=1.1, description="table top above the floor (m)")
+    slide_angle_deg: float | None = Field(default=None, ge=5, le=45, description="slide inclination (deg)")
+    slide_length: float | None = Field(default=None, ge=0.1, le=0.8, description="slide length (m)")
+    slide_pick_xy: tuple[float, float] | None = Field(
+        default=None, description="where the robot picks from the slide [x, y] (m)"
+    )
+    tower_xy: tuple[float, float] | None = Field(default=None, description="tower base on the table [x, y] (m)")
+    tray_xy: tuple[float, float] | None = Field(default=None, description="bolt tray on the table [x, y] (m)")
+    handover: tuple[float, float, float] | None = Field(
+        default=None, description="hand-over position [x, y, height above the table] (m)"
+    )
+    robot_base_xy: tuple[float, float] | None = Field(default=None, description="robot base on the table [x, y] (m)")
+    barrier_span: float | None = Field(
+        default=None, ge=0.1, le=0.8, description="light barrier emitter–receiver distance (m)"
+    )
+
+    def options(self) -> dict[str, Any]:
+        """The options that are set, as CellConfig keyword arguments."""
+        return {k: v for k, v in self.model_dump().items() if v is not None}
+
+
+class PhysicsSection(StrictModel):
+    """MuJoCo timing and recording."""
+
+    timestep: float = Field(default=0.002, gt=0, le=0.01, description="MuJoCo timestep (s)")
+    control_dt: float = Field(
+        default=0.01,
+        gt=0,
+        le=0.1,
+        description="control tick (s): the runner's loop, the barrier read; a multiple of timestep",
+    )
+    record_hz: float = Field(default=30.0, gt=0, le=1000, description="body poses per second in a Rerun recording")
+
+    @field_validator("control_dt")
+    @classmethod
+    def _multiple(cls, v: float, info: ValidationInfo) -> float:
+        dt = info.data.get("timestep")
+        if dt is None:
+            return v
+        n = v / dt
+        if round(n) < 1 or abs(n - round(n)) > 1e-6:
+            raise ValueError(
+                f"control timestep ({v}) must be an integer multiple of the physics timestep ({dt}); "
+                f"e.g. {max(1, round(n)) * dt:g}"
+            )
+        return v
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control tick."""
+        return round(self.control_dt / self.timestep)
+
+
+# --------------------------------------------------------------------------------------------------
+# The scenario
+# --------------------------------------------------------------------------------------------------
+
+
+class Scenario(StrictModel):
+    """Everything one episode needs. Build it with `load_scenario` or `scenario_from_dict`."""
+
+    name: str | None = Field(default=None, description="scenario name in results; default: the file's stem")
+    seed: int = Field(default=0, ge=0, description="default episode seed (`--seed` overrides)")
+    mode: Literal["physics", "timing"] = Field(
+        default="physics", description="`physics` (MuJoCo) or `timing` (discrete events, batched); `--mode` overrides"
+    )
+    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle"] = Field(
+        default="kalman",
+        description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`",
+    )
+    fixed_duration: float = Field(
+        default=PAPER_MEAN_DURATION, gt=0, le=600, description="planned step duration of the `fixed` policy (s)"
+    )
+    human: HumanSection = Field(default_factory=lambda: HumanSection(), description="the subject")
+    disturbance: DisturbanceSection = Field(default_factory=lambda: DisturbanceSection(), description="disturbances")
+    strategy: StrategySection = Field(default_factory=lambda: StrategySection(), description="strategy change")
+    task: TaskSection = Field(default_factory=lambda: TaskSection(), description="towers and bolts")
+    timer: TimerSection = Field(default_factory=lambda: TimerSection(), description="Kalman timer parameters")
+    motion: MotionSection = Field(default_factory=lambda: MotionSection(), description="robot motion")
+    barrier: BarrierSection = Field(default_factory=lambda: BarrierSection(), description="light barrier")
+    cell: CellSection = Field(default_factory=lambda: CellSection(), description="cell builder options")
+    physics: PhysicsSection = Field(default_factory=lambda: PhysicsSection(), description="physics timing")
+
+    # ---- derived objects -------------------------------------------------------------------------
+
+    @property
+    def experiment(self) -> bool:
+        """The paper's section-2 experiment (no robot): `task.robot = false`."""
+        return not self.task.robot
+
+    def population(self) -> Any:
+        """The population: the preset with this scenario's overrides ([human], [disturbance], [strategy])."""
+        from jahir_sim.human.durations import Population
+
+        base = _load_preset(self.human.preset).population.model_dump()
+        return Population.model_validate({**base, **self._population_overrides()})
+
+    def subject_population(self) -> Any:
+        """The population the episode's subject is drawn from: `population()`, or, with an explicit
+        `human.subject`, a population without spread whose every draw is exactly that subject."""
+        pop = self.population()
+        s = self.human.subject
+        if s is None:
+            return pop
+        return pop.model_copy(
+            update={
+                "offset_mean": float(s.offset),
+                "slope_mean": float(s.slope),
+                "offset_sd": 0.0,
+                "slope_sd": 0.0,
+                "correlation": 0.0,
+                "noise_sd": pop.noise_sd if s.noise_sd is None else float(s.noise_sd),
+                "noise_sd_spread": 0.0,
+                "learning_amplitude": pop.learning_amplitude
+                if s.learning_amplitude is None
+                else float(s.learning_amplitude),
+                "learning_spread": 0.0,
+            }
+        )
+
+    def timer_params(self) -> KalmanParams:
+        """x0, Q, r, P0: from `timer.params`, inline, or fitted (paper's recipe) on a synthetic cohort of
+        `population()` (the preset's cohort shape, `timer.fit_seed`); deterministic and cached."""
+        t = self.timer
+        if t.params is not None:
+            return KalmanParams.load(t.params)
+        if t.inline:
+            return KalmanParams.from_dict({"x0": t.x0, "Q": t.Q, "r": t.r, "P0": t.P0}, source="timer")
+        pop = self.population()
+        preset = _load_preset(self.human.preset)
+        n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
+        return _fit_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed)
+
+    def bolt_sequence(self, rng: np.random.Generator | None = None) -> NDArray[np.int64]:
+        """The episode's bolt counts (towers × joins,) in order.
+
+        Random bolts: one `sample_tower(rng, joins, bolt_min, bolt_max)` per tower (joins + 1 uniforms
+        each). Explicit bolts are returned as given (no `rng` needed).
+        """
+        bolts = self.task.bolts
+        if bolts != "random":
+            return np.asarray(_flat_bolts(bolts), dtype=np.int64)
+        if rng is None:
+            raise ValueError("random bolts need a numpy Generator")
+        from jahir_sim.human.durations import sample_tower
+
+        pop = self.population()
+        return np.concatenate(
+            [sample_tower(rng, self.task.joins, pop.bolt_min, pop.bolt_max) for _ in range(self.task.towers)]
+        ).astype(np.int64)
+
+    def joint_limits(self) -> Any:
+        """`jahir_sim.robot.motion.JointLimits` from [motion] (explicit lists replace the scaled defaults)."""
+        from jahir_sim.robot.motion import JointLimits
+
+        m = self.motion
+        default = JointLimits.default(m.velocity_scale, m.accel_time, m.jerk_time)
+        return JointLimits(
+            tuple(m.velocity) if m.velocity is not None else default.velocity,
+            tuple(m.acceleration) if m.acceleration is not None else default.acceleration,
+            tuple(m.jerk) if m.jerk is not None else default.jerk,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as plain JSON-able data (paths absolute), stored with results; loads back
+        with `scenario_from_dict`."""
+        return self.model_dump(mode="json")
+
+    # ---- checks between tables -------------------------------------------------------------------
+
+    def _population_overrides(self) -> dict[str, Any]:
+        out = self.human.population_overrides()
+        for field_name, (section, key) in _SECTION_ALIASES.items():
+            value = getattr(getattr(self, section), key)
+            if value is not None:
+                out[field_name] = value
+        return out
+
+    def problems(self) -> list[str]:
+        """Checks between tables: `path: what is wrong (got X); what to do` lines (empty = valid)."""
+        out: list[str] = []
+        n = self.task.n_steps
+        for field_name, (section, key) in _SECTION_ALIASES.items():
+            if getattr(self.human, field_name) is not None and getattr(getattr(self, section), key) is not None:
+                out.append(f"human.{field_name}: set twice, also as {section}.{key}; keep one of the two")
+        bad = [s for s in self.disturbance.steps if s > n]
+        if bad:
+            out.append(
+                f"disturbance.steps: must be within 1..{n}, the episode's steps "
+                f"({self.task.towers} towers × {self.task.joins} joins) (got {bad})"
+            )
+        if self.strategy.step is not None and self.strategy.step > n:
+            out.append(f"strategy.step: must be within 1..{n}, the episode's steps (got {self.strategy.step})")
+        if self.task.bolts != "random":
+            out.extend(_bolt_problems(self.task))
+        for section, key in PATH_KEYS:
+            value = getattr(getattr(self, section), key)
+            if value is None or (section == "human" and not _is_path(value)):
+                continue
+            if not Path(value).is_file():
+                hint = " (write one with `jahir-sim fit DATA.csv --out FILE`)" if section == "timer" else ""
+                out.append(f"{section}.{key}: no such file {value!r}{hint}")
+        if out:
+            return out
+        try:
+            pop = self.population()
+        except InputError as err:
+            return [f"human.preset: {err}"]
+        except ValueError as err:  # pydantic ValidationError of the population's own checks
+            return [f"human: {_first_pydantic(err)}"]
+        if self.task.bolts == "random" and pop.bolt_max > MAX_BOLTS:
+            out.append(f"human.bolt_max: must be ≤ {MAX_BOLTS}, the most holes a cube face has (got {pop.bolt_max})")
+        if self.timer.inline:
+            try:
+                self.timer_params()
+            except InputError as err:
+                out.append(f"timer.{err}")
+        elif self.timer.params is not None:
+            try:
+                self.timer_params()
+            except InputError as err:
+                out.append(f"timer.params: {err}")
+        return out
+
+
+def _first_pydantic(err: ValueError) -> str:
+    errors = getattr(err, "errors", None)
+    if callable(errors):
+        first = errors()[0]
+        msg = str(first["msg"]).removeprefix("Value error, ")
+        return msg
+    return str(err)
+
+
+def _is_path(value: str) -> bool:
+    return value.endswith(".json") or "/" in value
+
+
+def _flat_bolts(bolts: Sequence[Any]) -> list[int]:
+    if bolts and isinstance(bolts[0], list):
+        return [int(b) for tower in bolts for b in tower]
+    return [int(b) for b in bolts]
+
+
+def _bolt_problems(task: TaskSection) -> list[str]:
+    bolts = task.bolts
+    assert bolts != "random"
+    out: list[str] = []
+    nested = bool(bolts) and isinstance(bolts[0], list)
+    if nested:
+        if len(bolts) != task.towers:
+            out.append(
+                f"task.bolts: one list per tower: {task.towers} lists of {task.joins} counts (got {len(bolts)} lists)"
+            )
+        for i, tower in enumerate(bolts):
+            assert isinstance(tower, list)
+            if len(tower) != task.joins:
+                out.append(
+                    f"task.bolts.{i}: tower {i + 1} needs {task.joins} counts, one per join "
+                    f"(cubes_per_tower − 1) (got {len(tower)}: {tower})"
+                )
+    elif len(bolts) != task.n_steps:
+        out.append(
+            f"task.bolts: needs {task.n_steps} counts ({task.towers} towers × {task.joins} joins), "
+            f"or one list per tower (got {len(bolts)})"
+        )
+    flat = _flat_bolts(bolts)
+    off = sorted({b for b in flat if not 0 <= b <= MAX_BOLTS})
+    if off:
+        out.append(f"task.bolts: each count must be within 0..{MAX_BOLTS} (got {off})")
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _load_preset(name: str) -> Any:
+    from jahir_sim.human.durations import load_preset
+
+    return load_preset(name)
+
+
+@functools.lru_cache(maxsize=64)
+def _fit_on_cohort(population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int) -> KalmanParams:
+    """The paper's recipe on a synthetic cohort: deterministic in its arguments, cached per process."""
+    from jahir_sim.human.durations import Population, sample_cohort
+    from jahir_sim.timing.fit import fit_params
+
+    pop = Population.model_validate(json.loads(population_json))
+    cohort = sample_cohort(pop, n_subjects, n_trials, n_steps, np.random.default_rng(seed))
+    table = cohort.to_table()
+    return fit_params(table.subject, table.trial, table.bolts, table.duration).params
+
+
+# --------------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------------
+
+
+def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
+    """Make the path keys of a file's data absolute against `base` (a copy)."""
+    out = apply_overrides(data, [])
+    for section, key in PATH_KEYS:
+        table = out.get(section)
+        if not isinstance(table, dict):
+            continue
+        value = table.get(key)
+        if isinstance(value, str) and (section != "human" or _is_path(value)):
+            p = Path(value).expanduser()
+            table[key] = str(p if p.is_absolute() else (base / p).resolve())
+    return out
+
+
+def scenario_from_dict(data: dict[str, Any], source: str = "scenario", name: str | None = None) -> Scenario:
+    """Validate plain data (both passes); one InputError lists every problem.
+
+    Args:
+        data: the scenario as nested dicts (a parsed file, or `Scenario.to_dict()`); relative paths are
+            taken relative to the current directory.
+        source: named at the start of the message (the file).
+        name: the scenario's name when `data` gives none.
+    """
+    scenario = validate(Scenario, data, source)
+    problems = scenario.problems()
+    if problems:
+        n = len(problems)
+        raise InputError(f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(f"  {p}" for p in problems))
+    if scenario.name is None and name is not None:
+        scenario.name = name
+    return scenario
+
+
+def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
+    """TOML file → `--set` overrides → validated Scenario (relative paths against the file's folder).
+
+    Raises:
+        InputError: the file cannot be read or parsed (file:line:col), or lists every problem.
+    """
+    path = Path(path)
+    data = _resolve_paths(load_toml(path), path.resolve().parent)
+    data = apply_overrides(data, list(overrides))
+    return scenario_from_dict(data, source=str(path), name=path.stem)
+
+
+# --------------------------------------------------------------------------------------------------
+# Documentation
+# --------------------------------------------------------------------------------------------------
+
+
+def _type_name(annotation: Any) -> str:
+    text = str(annotation).replace("typing.", "").replace("NoneType", "none")
+    for mod in ("jahir_sim.scenario.",):
+        text = text.replace(mod, "")
+    return text.replace("<class '", "").replace("'>", "")
+
+
+def _default(info: Any) -> str:
+    if info.default_factory is not None:
+        value = info.default_factory()
+        if isinstance(value, BaseModel):
+            return ""
+    else:
+        value = info.default
+    if value is None:
+        return "—"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, tuple):
+        value = list(value)
+    return f"{value}"
+
+
+def _ranges(info: Any) -> str:
+    parts = []
+    for m in info.metadata:
+        for attr, sym in (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<")):
+            v = getattr(m, attr, None)
+            if v is not None:
+                parts.append(f"{sym} {v}")
+    return ", ".join(parts)
+
+
+_TYPE_WORDS = {
+    "float": "number",
+    "str": "text",
+    "int": "whole number",
+    "bool": "true, false",
+    "list[int]": "list of whole numbers",
+    "list[float]": "list of numbers",
+    "list[list[float]]": "2×2 matrix",
+    "float | list[float]": "number or list of numbers",
+    "tuple[float, float]": "[x, y]",
+    "tuple[float, float, float]": "[x, y, z]",
+}
+
+
+def reference_table() -> str:
+    """The README's key reference: one row per key (dotted), default, allowed values, meaning."""
+    rows = ["| key | default | allowed | meaning |", "|---|---|---|---|"]
+
+    def walk(model: type[BaseModel], prefix: str) -> None:
+        for name, info in model.model_fields.items():
+            annotation = info.annotation
+            sub = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
+            if sub is not None:
+                walk(sub, f"{prefix}{name}.")
+                continue
+            if name == "subject" and model is HumanSection:
+                for sname, sinfo in SubjectParams.model_fields.items():
+                    rows.append(
+                        f"| `human.subject.{sname}` | {'required' if sinfo.is_required() else '—'} | "
+                        f"{_ranges(sinfo) or 'number'} | {sinfo.description} |"
+                    )
+                continue
+            allowed = _ranges(info)
+            ann = _type_name(annotation)
+            extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+            if "allowed" in extra:
+                allowed = str(extra["allowed"])
+            elif "Literal" in ann:
+                allowed = ", ".join(f"`{a}`" for a in getattr(annotation, "__args__", ()))
+            elif not allowed:
+                allowed = _TYPE_WORDS.get(ann.replace(" | None", ""), ann)
+            rows.append(f"| `{prefix}{name}` | {_default(info)} | {allowed} | {info.description} |")
+
+    walk(Scenario, "")
+    return "\n".join(rows)

@@ -1,0 +1,188 @@
+"""The episode as discrete events, without physics, batched over many seeds (numpy only).
+
+For B seeds: the humans come from `draw.draw_episodes` (the same draw as the physics runner's),
+one policy object drives all B episodes at once, and `timing.schedule.simulate_steps` applies the
+shared hand-over rule on the control-tick grid. The robot's motion times come from `cell_timing`:
+
+    deliver      = motion.delivery_time                         (ready pose → hand-over)
+    fetch        = 2·gripper_time + 2·transfer_time              (release, hand-over → slide, grasp,
+                                                                  slide → ready pose)
+    first_ready  = gripper_time + transfer_time                  (the robot starts over the slide)
+    control_dt   = physics.control_dt
+
+`transfer_time` and `gripper_time` are documented constants of the scenario for now.
+TODO(motion): compute them from the planners (`robot.motion.minimum_duration` between the cell's
+pick, ready and hand-over poses) once the cell and the motion module are both on main; then the
+limit ratios of the planned trajectories go into the summary too (NaN → null until then).
+
+Light barrier: it fires `barrier.debounce_ticks − 1` ticks after the tick at which the hand
+arrives (it must see the hand on `debounce_ticks` consecutive ticks), so the timeline uses the
+sampled duration plus that delay; `true_duration` in the result is the sampled one.
+
+Experiment mode (`task.robot = false`, the paper's section 2): no robot; the cube is always there
+and the durations between grasps at the slide are the sampled durations. The steps' robot fields,
+wait and hold are null; `predicted` is what the scenario's policy would have forecast.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.dataset import DurationTable
+from jahir_sim.draw import EpisodeDraws, draw_episodes
+from jahir_sim.result import EpisodeResult, PhysicsStats, episode_summary, summarize
+from jahir_sim.scenario import Scenario
+from jahir_sim.timing.kalman import KalmanParams
+from jahir_sim.timing.policies import Policy, make_policy
+from jahir_sim.timing.schedule import CellTiming, StepEvents, simulate_steps
+
+__all__ = [
+    "TIMING_STATS",
+    "cell_timing",
+    "experiment_events",
+    "experiment_table",
+    "make_scenario_policy",
+    "run_timing_batch",
+    "timing_summaries",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: What the timing-only mode cannot know: no trajectories sampled (yet), no contacts, no MuJoCo.
+TIMING_STATS = PhysicsStats(
+    limit_ratio_velocity=float("nan"),
+    limit_ratio_acceleration=float("nan"),
+    limit_ratio_jerk=float("nan"),
+    min_robot_hand_distance=None,
+    robot_hand_contacts=0,
+    mujoco_warnings=0,
+    physics_steps=0,
+)
+
+
+def cell_timing(scenario: Scenario) -> CellTiming:
+    """Durations of the robot's motions and the control tick (see the module docstring)."""
+    m = scenario.motion
+    return CellTiming(
+        deliver=m.delivery_time, fetch=m.fetch_time, control_dt=scenario.physics.control_dt, first_ready=m.first_ready
+    )
+
+
+def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
+    """The scenario's policy for `batch` episodes (the timer's parameters only where needed)."""
+    needs_params = scenario.policy in ("kalman", "pooled")
+    params = scenario.timer_params() if needs_params else _UNUSED_PARAMS
+    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration)
+
+
+_UNUSED_PARAMS = KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0)  # fixed/reactive/oracle ignore the timer
+
+
+def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, StepEvents]:
+    draws = draw_episodes(scenario, seeds)
+    if scenario.experiment:
+        return draws, experiment_events(scenario, draws)
+    timing = cell_timing(scenario)
+    delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
+    policy = make_scenario_policy(scenario, len(seeds))
+    return draws, simulate_steps(draws.bolts, draws.durations + delay, policy, timing)
+
+
+def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeResult]:
+    """B episodes (one per seed) in the timing-only mode; in experiment mode without the robot.
+
+    `wall_time` of each is the batch's wall time divided by B.
+    """
+    start = time.perf_counter()
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        return []
+    draws, events = _batch_events(scenario, seeds)
+    summaries = summarize(events)
+    wall = (time.perf_counter() - start) / len(seeds)
+    name = scenario.name or "scenario"
+    return [
+        EpisodeResult.from_events(
+            scenario=name,
+            seed=seed,
+            mode="timing",
+            events=events,
+            index=i,
+            bolts=draws.bolts[i],
+            true_duration=draws.durations[i],
+            steps_per_trial=scenario.task.joins,
+            physics=TIMING_STATS,
+            wall_time=wall,
+            summaries=summaries,
+        )
+        for i, seed in enumerate(seeds)
+    ]
+
+
+def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """Only the summaries of `run_timing_batch` (no per-step records): what a sweep stores."""
+    start = time.perf_counter()
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        return []
+    _, events = _batch_events(scenario, seeds)
+    summaries = summarize(events)
+    wall = (time.perf_counter() - start) / len(seeds)
+    return [episode_summary(events, i, TIMING_STATS, wall, summaries) for i in range(len(seeds))]
+
+
+def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
+    """The section-2 experiment as events: grasps at the slide back to back, no robot."""
+    d = draws.durations
+    n_ep, n_steps = d.shape
+    t_finish = np.cumsum(d, axis=1)
+    t_pick = t_finish - d
+    policy = make_scenario_policy(scenario, n_ep)
+    predicted, sigma, sigma_total = (np.empty_like(d) for _ in range(3))
+    for k in range(n_steps):
+        fc = policy.forecast(draws.bolts[:, k], d[:, k])
+        predicted[:, k], sigma[:, k], sigma_total[:, k] = fc.predicted, fc.sigma, fc.sigma_total
+        policy.observe(draws.bolts[:, k], d[:, k])
+    nan = np.full_like(d, np.nan)
+    return StepEvents(
+        t_pick=t_pick,
+        t_finish=t_finish,
+        t_robot_start=nan,
+        t_robot_arrive=nan,
+        measured_duration=d.copy(),
+        predicted=predicted,
+        sigma=sigma,
+        sigma_total=sigma_total,
+        barrier_triggered=np.zeros(d.shape, dtype=bool),
+        human_wait=nan,
+        robot_hold=nan,
+        late=np.zeros_like(d),
+    )
+
+
+def experiment_table(scenario: Scenario, seeds: Sequence[int]) -> tuple[DurationTable, dict[str, FloatArray]]:
+    """The experiment's durations as a `DurationTable` (one subject per seed, `seed<N>`) and the extra
+    columns of `jahir-sim cohort` (learning, noise, disturbance; strategy_phase is a table column).
+
+    Write it with `dataset.write_csv(path, table, columns)`.
+    """
+    seeds = [int(s) for s in seeds]
+    draws = draw_episodes(scenario, seeds)
+    n_ep, n_steps = draws.durations.shape
+    joins = scenario.task.joins
+    k = np.arange(n_steps)
+    table = DurationTable(
+        subject=np.repeat(np.array([f"seed{s}" for s in seeds], dtype=str), n_steps),
+        trial=np.tile(k // joins + 1, n_ep).astype(np.int64),
+        step=np.tile(k % joins + 1, n_ep).astype(np.int64),
+        bolts=draws.bolts.reshape(-1),
+        duration=draws.durations.reshape(-1),
+    )
+    table.extra["strategy_phase"] = [str(int(v)) for v in draws.components["strategy_phase"].reshape(-1)]
+    columns = {name: draws.components[name].reshape(-1) for name in ("learning", "noise", "disturbance")}
+    return table, columns
