@@ -110,7 +110,10 @@ def _describe(err: dict[str, Any], model: type[BaseModel]) -> str:
     loc = tuple(err["loc"])
     if kind in _OPS:
         sym, key = _OPS[kind]
-        return f"must be {sym} {ctx.get(key)} (got {got!r})"
+        bound = ctx.get(key)
+        if isinstance(bound, float) and bound.is_integer():
+            bound = int(bound)  # a float field's `ge=0` reads "≥ 0", not "≥ 0.0"
+        return f"must be {sym} {bound} (got {got!r})"
     if kind == "extra_forbidden":
         allowed = _fields_at(model, loc[:-1])
         hint = f" (allowed: {', '.join(allowed)})" if allowed else ""

@@ -1,0 +1,178 @@
+"""`jahir-sim run` and `jahir-sim validate`: one episode of a scenario file, or only its check.
+
+jahir-sim run SCENARIO [--seed N] [--mode physics|timing] [--json OUT] [--csv OUT] [--rerun OUT.rrd] [--set k=v …]
+jahir-sim validate SCENARIO [--set k=v …]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, TextIO
+
+from jahir_sim.errors import InputError
+
+__all__ = ["ProgressPrinter", "format_summary", "register"]
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the `run` and `validate` verbs."""
+    run = subparsers.add_parser(
+        "run",
+        help="run one episode of a scenario file (physics or timing-only)",
+        description=(
+            "Run one episode of SCENARIO: the human builds the towers, the robot delivers the cubes when its "
+            "policy says, the light barrier overrides. Prints each step as it finishes and a summary at the end. "
+            "Scenarios with task.robot = false run the paper's section-2 experiment (no robot) and can write "
+            "the durations CSV (--csv)."
+        ),
+    )
+    run.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file (see scenarios/)")
+    run.add_argument("--seed", type=int, default=None, help="episode seed (default: the scenario's `seed`)")
+    run.add_argument("--mode", choices=("physics", "timing"), default=None, help="default: the scenario's `mode`")
+    run.add_argument("--json", metavar="OUT.json", default=None, help="write the episode result (the JSON contract)")
+    run.add_argument("--csv", metavar="OUT.csv", default=None, help="experiment scenarios: write the durations CSV")
+    run.add_argument("--rerun", metavar="OUT.rrd", default=None, help="physics mode: write a Rerun recording")
+    _add_set(run)
+    run.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+    run.set_defaults(func=run_run)
+
+    val = subparsers.add_parser(
+        "validate",
+        help="check a scenario file (and --set overrides) without running it",
+        description="Validate SCENARIO: prints 'ok: …' and exits 0, or lists every problem and exits 2.",
+    )
+    val.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file")
+    _add_set(val)
+    val.set_defaults(func=run_validate)
+
+
+def _add_set(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set human.noise_sd=2 --set policy=reactive (a TOML value)",
+    )
+
+
+def _describe(scenario: Any) -> str:
+    t = scenario.task
+    what = "experiment (no robot)" if scenario.experiment else f"policy {scenario.policy}"
+    bolts = "random bolts" if t.bolts == "random" else "given bolts"
+    return (
+        f"{scenario.name}: {what}, mode {scenario.mode}, {t.towers} towers × {t.joins} joins = {t.n_steps} steps, "
+        f"{bolts}, human preset {scenario.human.preset}"
+        + (" (explicit subject)" if scenario.human.subject is not None else "")
+    )
+
+
+def run_validate(args: argparse.Namespace) -> int:
+    """`jahir-sim validate`: load (both validation passes) and report."""
+    from jahir_sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    if not scenario.experiment and scenario.policy in ("kalman", "pooled"):
+        scenario.timer_params()  # a broken params file is an error here too
+    print(f"ok: {args.scenario}: {_describe(scenario)}")
+    return 0
+
+
+class ProgressPrinter:
+    """An episode observer that prints `step k/K …` as each step finishes."""
+
+    def __init__(self, stream: TextIO | None = None) -> None:
+        self.stream = stream or sys.stdout
+
+    def on_step(self, step: dict[str, Any], n_steps: int) -> None:
+        width = len(str(n_steps))
+        print(
+            f"step {step['step']:>{width}}/{n_steps}  tower {step['trial']}  bolts {_num(step['bolts'], 0)}  "
+            f"duration {_num(step['measured_duration'])} s  predicted {_num(step['predicted'])} s  "
+            f"wait {_num(step['human_wait'])} s  hold {_num(step['robot_hold'])} s"
+            + ("  [barrier]" if step["barrier_triggered"] else ""),
+            file=self.stream,
+        )
+
+    def on_end(self, result: Any) -> None:
+        return None
+
+
+def _num(v: Any, digits: int = 2) -> str:
+    if v is None:
+        return "–"
+    return f"{v:.{digits}f}"
+
+
+def format_summary(result: Any) -> str:
+    """The short human-readable summary of an `EpisodeResult`."""
+    s = result.summary
+    n = len(result.steps)
+    rtf = s["real_time_factor"]
+    lines = [
+        f"{result.scenario} (seed {result.seed}, {result.mode} mode): {n} steps, makespan {_num(s['makespan'], 1)} s",
+        f"  human wait          mean {_num(s['human_wait_mean'], 3)} s   total {_num(s['human_wait_total'])} s",
+        f"  robot early hold    mean {_num(s['robot_hold_mean'], 3)} s   total {_num(s['robot_hold_total'])} s",
+        f"  prediction RMS      all {_num(s['rms_all'], 3)} s   after adaptation {_num(s['rms_after_adaptation'], 3)} s",
+        f"  barrier deliveries  {s['barrier_deliveries']} of {n}",
+        f"  worst limit ratio   velocity {_num(s['limit_ratio_velocity'], 3)}   acceleration "
+        f"{_num(s['limit_ratio_acceleration'], 3)}   jerk {_num(s['limit_ratio_jerk'], 3)}",
+        f"  robot–hand          min distance {_num(s['min_robot_hand_distance'], 3)} m   contacts "
+        f"{s['robot_hand_contacts']}   MuJoCo warnings {s['mujoco_warnings']}",
+        f"  wall time           {s['wall_time']:.3g} s   real-time factor "
+        + ("–" if rtf is None else f"{rtf:.3g}×"),
+    ]
+    return "\n".join(lines)
+
+
+def run_run(args: argparse.Namespace) -> int:
+    """`jahir-sim run`: one episode; progress, summary, and the requested output files."""
+    from jahir_sim.episodes import EpisodeObserver, physics_runner, run_episode
+    from jahir_sim.fileio import check_output_path
+    from jahir_sim.result import write_json
+    from jahir_sim.scenario import load_scenario
+
+    outputs = {flag: getattr(args, flag.lstrip("-")) for flag in ("--json", "--csv", "--rerun")}
+    paths = {f: check_output_path(p, f, inputs=(args.scenario,)) for f, p in outputs.items() if p is not None}
+    if args.seed is not None and args.seed < 0:
+        raise InputError(f"--seed: must be a whole number ≥ 0 (got {args.seed})")
+    scenario = load_scenario(args.scenario, args.overrides)
+    seed = scenario.seed if args.seed is None else args.seed
+    mode = args.mode or scenario.mode
+    if "--csv" in paths and not scenario.experiment:
+        raise InputError("--csv: only experiment scenarios (task.robot = false) write a durations CSV; use --json")
+    observers: list[EpisodeObserver] = [] if args.quiet else [ProgressPrinter()]
+    if "--rerun" in paths:
+        if mode != "physics" or scenario.experiment:
+            raise InputError("--rerun: a recording needs the physics mode with the robot (--mode physics)")
+        physics_runner()  # exits 2 with its message before anything else when physics is missing
+        observers.append(_rerun_observer(paths["--rerun"], scenario))
+    if mode == "physics":
+        physics_runner()
+    result = run_episode(scenario, seed, mode, observers)
+    print(format_summary(result))
+    if "--json" in paths:
+        write_json(paths["--json"], result.to_dict())
+        print(f"wrote {paths['--json']}")
+    if "--csv" in paths:
+        from jahir_sim.dataset import write_csv
+        from jahir_sim.timing_mode import experiment_table
+
+        table, columns = experiment_table(scenario, [seed])
+        write_csv(paths["--csv"], table, columns)
+        print(f"wrote {paths['--csv']}")
+    return 0
+
+
+def _rerun_observer(path: Any, scenario: Any) -> Any:
+    """The Rerun recorder as an episode observer (wired by the physics runner's owner)."""
+    try:
+        from jahir_sim.viz import rerun_recorder
+    except ModuleNotFoundError:
+        raise InputError("--rerun: Rerun recording is not available yet") from None
+    make = getattr(rerun_recorder, "RerunObserver", None)
+    if make is None:
+        raise InputError("--rerun: Rerun recording is not available yet")
+    return make(path, scenario)
