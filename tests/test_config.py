@@ -29,7 +29,7 @@ def test_every_problem_is_listed_with_path_value_and_rule() -> None:
     assert str(info.value).splitlines() == [
         "s.toml: 4 problems",
         "  policy: must be one of 'kalman' or 'reactive' (got 'psychic')",
-        "  human.noise_sd: must be ≥ 0.0 (got -1)",
+        "  human.noise_sd: must be ≥ 0 (got -1)",
         "  human.steps: must be a whole number (got 'many')",
         "  human.colour: unknown key (allowed: noise_sd, steps)",
     ]
@@ -39,7 +39,7 @@ def test_overrides_go_through_the_same_validation() -> None:
     data = apply_overrides({"human": {"noise_sd": 1.0}}, ["human.noise_sd=2.5", "policy=reactive"])
     cfg = validate(Demo, data, "s.toml")
     assert cfg.human.noise_sd == 2.5 and cfg.policy == "reactive"
-    with pytest.raises(InputError, match=r"human.noise_sd: must be ≥ 0.0 \(got -3\)"):
+    with pytest.raises(InputError, match=r"human.noise_sd: must be ≥ 0 \(got -3\)"):
         validate(Demo, apply_overrides({}, ["human.noise_sd=-3"]), "s.toml")
     with pytest.raises(InputError, match=r"--set 'human': expected key.path=value"):
         apply_overrides({}, ["human"])
