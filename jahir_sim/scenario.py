@@ -177,7 +177,7 @@ class DisturbanceSection(StrictModel):
             raise ValueError(f"extra seconds must be finite numbers ≥ 0 (got {v})")
         steps = info.data.get("steps")
         if isinstance(v, list) and steps is not None and len(v) != len(steps):
-            raise ValueError(f"one number per forced step: {len(steps)} step(s) {steps} but {len(v)} value(s)")
+            raise ValueError(f"needs one number per forced step, {len(steps)} for disturbance.steps = {steps}")
         return v
 
     def forced(self) -> dict[int, float]:
@@ -203,7 +203,7 @@ class StrategySection(StrictModel):
     def _needs_step(cls, v: float, info: ValidationInfo) -> float:
         # A field that failed its own check is absent from info.data: only complain about a real None.
         if v != 0.0 and "step" in info.data and info.data["step"] is None:
-            raise ValueError(f"a forced jump needs strategy.step, the step it happens at (got {info.field_name} = {v})")
+            raise ValueError("a forced jump needs strategy.step, the step it happens at")
         return v
 
     def forced(self) -> tuple[int, float, float] | None:
@@ -278,25 +278,33 @@ class TimerSection(StrictModel):
         default=None, ge=2, le=10000, description="default parameters: cohort size; default: the preset's (paper: 23)"
     )
 
-    @field_validator("P0")
-    @classmethod
-    def _inline_complete(cls, v: list[list[float]] | None, info: ValidationInfo) -> list[list[float]] | None:
-        if any(k not in info.data for k in ("params", "x0", "Q", "r")):
-            return v  # one of them failed its own check; that error is reported
-        given = {k for k in ("x0", "Q", "r") if info.data.get(k) is not None} | ({"P0"} if v is not None else set())
-        if info.data.get("params") is not None and given:
-            raise ValueError(
-                "give either timer.params (a file) or inline x0, Q, r — not both "
-                f"(got params and {', '.join(sorted(given))})"
-            )
-        missing = [k for k in ("x0", "Q", "r") if info.data.get(k) is None]
-        if given and missing:
-            raise ValueError(f"inline timer parameters need x0, Q and r (missing: {', '.join(missing)})")
-        return v
-
     @property
     def inline(self) -> bool:
-        return self.x0 is not None
+        """Inline parameters given (x0, Q and r; checked by `Scenario.problems`)."""
+        return self.x0 is not None and self.Q is not None and self.r is not None
+
+    def problems(self) -> list[str]:
+        """Inline parameters: all of x0, Q, r (P0 optional), not together with a file; valid matrices."""
+        given = [k for k in ("x0", "Q", "r", "P0") if getattr(self, k) is not None]
+        if not given:
+            return []
+        if self.params is not None:
+            return [f"timer.params: give either a params file or inline x0, Q, r — not both (got {', '.join(given)})"]
+        missing = [k for k in ("x0", "Q", "r") if getattr(self, k) is None]
+        if missing:
+            return [f"timer.{k}: required with inline parameters (give x0, Q and r; P0 optional)" for k in missing]
+        try:
+            KalmanParams(
+                x0=np.asarray(self.x0, dtype=np.float64),
+                Q=np.asarray(self.Q, dtype=np.float64),
+                r=float(self.r or 0),
+                P0=None if self.P0 is None else np.asarray(self.P0, dtype=np.float64),
+            )
+        except InputError as err:
+            return [f"timer.{err}"]
+        except ValueError as err:  # ragged lists
+            return [f"timer: x0 must be 2 numbers, Q and P0 2×2 matrices ({err})"]
+        return []
 
 
 class MotionSection(StrictModel):
@@ -435,9 +443,10 @@ class PhysicsSection(StrictModel):
             return v
         n = v / dt
         if round(n) < 1 or abs(n - round(n)) > 1e-6:
+            lo, hi = max(1, math.floor(n)) * dt, max(1, math.ceil(n)) * dt
             raise ValueError(
-                f"control timestep ({v}) must be an integer multiple of the physics timestep ({dt}); "
-                f"e.g. {max(1, round(n)) * dt:g}"
+                f"must be an integer multiple of physics.timestep ({dt}), the control tick is whole physics steps; "
+                f"the nearest are {lo:.6g} and {hi:.6g}"
             )
         return v
 
@@ -521,7 +530,12 @@ class Scenario(StrictModel):
         if t.params is not None:
             return KalmanParams.load(t.params)
         if t.inline:
-            return KalmanParams.from_dict({"x0": t.x0, "Q": t.Q, "r": t.r, "P0": t.P0}, source="timer")
+            return KalmanParams(
+                x0=np.asarray(t.x0, dtype=np.float64),
+                Q=np.asarray(t.Q, dtype=np.float64),
+                r=float(t.r or 0),
+                P0=None if t.P0 is None else np.asarray(t.P0, dtype=np.float64),
+            )
         pop = self.population()
         preset = _load_preset(self.human.preset)
         n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
@@ -589,6 +603,7 @@ class Scenario(StrictModel):
             out.append(f"strategy.step: must be within 1..{n}, the episode's steps (got {self.strategy.step})")
         if self.task.bolts != "random":
             out.extend(_bolt_problems(self.task))
+        out.extend(self.timer.problems())
         for section, key in PATH_KEYS:
             value = getattr(getattr(self, section), key)
             if value is None or (section == "human" and not _is_path(value)):
@@ -599,19 +614,23 @@ class Scenario(StrictModel):
         if out:
             return out
         try:
-            pop = self.population()
+            base = _load_preset(self.human.preset).population.model_dump()
         except InputError as err:
-            return [f"human.preset: {err}"]
+            return [f"human.preset: {str(err).removeprefix('--preset: ')}"]
+        lo = self.human.bolt_min if self.human.bolt_min is not None else base["bolt_min"]
+        hi = self.human.bolt_max if self.human.bolt_max is not None else base["bolt_max"]
+        if hi <= lo:
+            return [
+                f"human.bolt_max: must exceed human.bolt_min, a tower needs 2 distinct counts "
+                f"(got bolt_min {lo}, bolt_max {hi})"
+            ]
+        try:
+            pop = self.population()
         except ValueError as err:  # pydantic ValidationError of the population's own checks
             return [f"human: {_first_pydantic(err)}"]
         if self.task.bolts == "random" and pop.bolt_max > MAX_BOLTS:
             out.append(f"human.bolt_max: must be ≤ {MAX_BOLTS}, the most holes a cube face has (got {pop.bolt_max})")
-        if self.timer.inline:
-            try:
-                self.timer_params()
-            except InputError as err:
-                out.append(f"timer.{err}")
-        elif self.timer.params is not None:
+        if self.timer.params is not None:
             try:
                 self.timer_params()
             except InputError as err:
