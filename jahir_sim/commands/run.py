@@ -115,7 +115,8 @@ def format_summary(result: Any) -> str:
         f"{result.scenario} (seed {result.seed}, {result.mode} mode): {n} steps, makespan {_num(s['makespan'], 1)} s",
         f"  human wait          mean {_num(s['human_wait_mean'], 3)} s   total {_num(s['human_wait_total'])} s",
         f"  robot early hold    mean {_num(s['robot_hold_mean'], 3)} s   total {_num(s['robot_hold_total'])} s",
-        f"  prediction RMS      all {_num(s['rms_all'], 3)} s   after adaptation {_num(s['rms_after_adaptation'], 3)} s",
+        f"  prediction RMS      all {_num(s['rms_all'], 3)} s   "
+        f"after adaptation {_num(s['rms_after_adaptation'], 3)} s",
         f"  barrier deliveries  {s['barrier_deliveries']} of {n}",
         f"  worst limit ratio   velocity {_num(s['limit_ratio_velocity'], 3)}   acceleration "
         f"{_num(s['limit_ratio_acceleration'], 3)}   jerk {_num(s['limit_ratio_jerk'], 3)}",

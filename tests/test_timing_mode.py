@@ -1,0 +1,293 @@
+"""The timing-only mode: shipped scenarios, determinism, batches, the one human draw, policy facts, the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from jahir_sim.cli import main
+from jahir_sim.dataset import read_csv
+from jahir_sim.draw import draw_episode, draw_episodes
+from jahir_sim.episodes import run_batch, run_episode
+from jahir_sim.result import STEP_FIELDS, SUMMARY_FIELDS
+from jahir_sim.scenario import Scenario, load_scenario, scenario_from_dict
+from jahir_sim.timing.fit import fit_params
+from jahir_sim.timing_mode import cell_timing, run_timing_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
+WALL = ("wall_time", "real_time_factor")
+
+
+def _without_wall(d: dict[str, Any]) -> dict[str, Any]:
+    out = json.loads(json.dumps(d))
+    for k in WALL:
+        out["summary"].pop(k)
+    return out
+
+
+def _col(result: Any, name: str) -> np.ndarray:
+    return np.array([np.nan if s[name] is None else s[name] for s in result.steps], dtype=float)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_every_shipped_scenario_runs_in_timing_mode(path: Path) -> None:
+    s = load_scenario(path)
+    r = run_episode(s, s.seed, "timing")
+    d = r.to_dict()
+    assert list(d) == ["scenario", "seed", "mode", "steps", "summary"]
+    assert (d["scenario"], d["seed"], d["mode"]) == (path.stem, s.seed, "timing")
+    assert len(r.steps) == s.task.n_steps
+    draw = draw_episode(s, s.seed)
+    np.testing.assert_array_equal(_col(r, "true_duration"), draw.durations)
+    np.testing.assert_array_equal(_col(r, "bolts"), draw.bolts)
+    t_pick, t_finish = _col(r, "t_pick"), _col(r, "t_finish")
+    assert np.all(np.diff(t_pick) > 0)
+    if s.experiment:
+        np.testing.assert_allclose(t_finish - t_pick, draw.durations, atol=1e-9)
+        for k in ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold"):
+            assert all(step[k] is None for step in r.steps)
+        return
+    dt = s.physics.control_dt
+    delay = (s.barrier.debounce_ticks - 1) * dt
+    measured = _col(r, "measured_duration")
+    # measured = from the pick until the barrier fires: the sampled duration + debounce, up to the next tick
+    assert np.all(measured - draw.durations >= delay - 1e-9)
+    assert np.all(measured - draw.durations < delay + dt + 1e-9)
+    arrive = _col(r, "t_robot_arrive")
+    np.testing.assert_allclose(arrive - _col(r, "t_robot_start"), s.motion.delivery_time, atol=1e-9)
+    np.testing.assert_allclose(_col(r, "human_wait"), np.maximum(0, arrive - t_finish), atol=1e-9)
+    np.testing.assert_allclose(_col(r, "robot_hold"), np.maximum(0, t_finish - arrive), atol=1e-9)
+    np.testing.assert_allclose(t_pick[1:], np.maximum(arrive, t_finish)[:-1], atol=1e-9)
+    np.testing.assert_allclose(r.summary["makespan"], t_finish[-1])
+
+
+def test_json_keys_are_the_contract_exactly() -> None:
+    r = run_episode(scenario_from_dict({}), 1, "timing").to_dict()
+    assert set(r) == {"scenario", "seed", "mode", "steps", "summary"}
+    assert all(tuple(step) == STEP_FIELDS for step in r["steps"])
+    assert tuple(r["summary"]) == SUMMARY_FIELDS
+    json.dumps(r, allow_nan=False)  # no NaN in the JSON: unknowns are null
+    assert r["summary"]["min_robot_hand_distance"] is None  # no physics, no distance
+
+
+def test_same_seed_same_json_different_seed_differs() -> None:
+    s = load_scenario(ROOT / "scenarios" / "nominal.toml")
+    a, b = (run_episode(s, 11, "timing").to_dict() for _ in range(2))
+    assert _without_wall(a) == _without_wall(b)
+    c = run_episode(s, 12, "timing").to_dict()
+    assert [x["true_duration"] for x in a["steps"]] != [x["true_duration"] for x in c["steps"]]
+    assert a["summary"]["makespan"] != c["summary"]["makespan"]
+
+
+def test_a_batch_equals_single_runs() -> None:
+    s = scenario_from_dict({"disturbance": {"rate": 0.1}})
+    seeds = [3, 1, 4, 1, 5, 9]
+    batch = run_timing_batch(s, seeds)
+    for seed, r in zip(seeds, batch, strict=True):
+        assert _without_wall(r.to_dict()) == _without_wall(run_episode(s, seed, "timing").to_dict())
+    summaries = run_batch(s.to_dict(), seeds, "timing")
+    for r, summ in zip(batch, summaries, strict=True):
+        assert {k: v for k, v in summ.items() if k not in WALL} == {k: v for k, v in r.summary.items() if k not in WALL}
+    assert run_batch({}, [], "timing") == []
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        {"disturbance": {"rate": 0.2, "steps": [4, 21], "extra": [5.0, 15.0]}, "strategy": {"rate": 0.05}},
+        {"strategy": {"step": 9, "d_offset": -2.0, "d_slope": 0.5}, "human": {"learning_amplitude": 8.0}},
+        {"human": {"subject": {"offset": 2.0, "slope": 3.0, "noise_sd": 0.5}}, "task": {"towers": 3}},
+    ],
+)
+def test_batched_draw_equals_the_step_by_step_draw(data: dict[str, Any]) -> None:
+    s = scenario_from_dict(data)
+    seeds = [0, 7, 123456789]
+    many = draw_episodes(s, seeds)
+    for i, seed in enumerate(seeds):
+        one = draw_episode(s, seed)
+        np.testing.assert_array_equal(many.bolts[i], one.bolts)
+        np.testing.assert_allclose(many.durations[i], one.durations, rtol=0, atol=1e-12)
+        for k, v in one.components.items():
+            np.testing.assert_allclose(many.components[k][i], v, rtol=0, atol=1e-12)
+        for k, v in one.subject.items():
+            assert many.subject[k][i] == pytest.approx(v, abs=1e-12)
+
+
+def test_explicit_bolts_keep_the_rest_of_the_stream() -> None:
+    """Explicit bolts replace the drawn ones but consume the same uniforms: the noise is the same."""
+    rnd = scenario_from_dict({"human": {"subject": {"offset": 3.0, "slope": 2.0}}})
+    drawn = draw_episode(rnd, 5)
+    given = scenario_from_dict({"human": {"subject": {"offset": 3.0, "slope": 2.0}},
+                                "task": {"bolts": drawn.bolts.astype(int).tolist()}})
+    np.testing.assert_array_equal(draw_episode(given, 5).durations, drawn.durations)
+    fives = scenario_from_dict({"human": {"subject": {"offset": 3.0, "slope": 2.0}}, "task": {"bolts": [5] * 30}})
+    d5 = draw_episode(fives, 5)
+    np.testing.assert_array_equal(d5.components["noise"], drawn.components["noise"])
+    np.testing.assert_allclose(d5.components["base"], 3.0 + 2.0 * 5)
+
+
+def _policy_runs(policy: str, seeds: list[int], **human: Any) -> list[Any]:
+    s = scenario_from_dict({"policy": policy, "human": human})
+    return run_timing_batch(s, seeds)
+
+
+def test_oracle_waits_and_holds_at_most_a_tick_when_the_robot_is_ready() -> None:
+    s = scenario_from_dict({"policy": "oracle"})
+    timing = cell_timing(s)
+    results = run_timing_batch(s, list(range(20)))
+    ready = 0
+    for r in results:
+        d = _col(r, "measured_duration")
+        ok = d >= timing.fetch + timing.deliver  # the robot could be ready in time
+        ready += int(ok.sum())
+        assert np.all(_col(r, "human_wait")[ok] <= timing.control_dt + 1e-9)
+        assert np.all(_col(r, "robot_hold")[ok] <= timing.control_dt + 1e-9)
+    assert ready > 0.9 * 20 * 30
+    others = {p: np.mean([r.summary["human_wait_mean"] + r.summary["robot_hold_mean"]
+                          for r in _policy_runs(p, list(range(20)))])
+              for p in ("kalman", "pooled", "fixed", "reactive")}
+    oracle = np.mean([r.summary["human_wait_mean"] + r.summary["robot_hold_mean"] for r in results])
+    assert all(oracle < v for v in others.values()), (oracle, others)
+
+
+def test_reactive_wait_is_the_delivery_time() -> None:
+    s = scenario_from_dict({"policy": "reactive", "motion": {"delivery_time": 1.2}})
+    timing = cell_timing(s)
+    for r in run_timing_batch(s, list(range(10))):
+        d = _col(r, "measured_duration")
+        ready = d >= timing.fetch
+        np.testing.assert_allclose(_col(r, "human_wait")[ready], 1.2, atol=1e-9)
+        assert np.all(_col(r, "human_wait")[~ready] > 1.2)  # the robot was still fetching
+        assert r.summary["barrier_deliveries"] == 30
+        assert r.summary["rms_all"] is None and r.summary["robot_hold_total"] == 0
+
+
+def test_kalman_predicts_better_than_pooled_after_adaptation() -> None:
+    # The paper's population (per-step noise sd 1.4 s, subjects differ by ±2.4 s offsets): over 400 seeds
+    # kalman 1.63 s vs pooled 2.20 s. (At noise_sd = 2 the two are even: the recipe's Q, fitted from
+    # per-trial lines, grows with the noise and the filter then chases it.)
+    seeds = list(range(40))
+    kalman = [r.summary["rms_after_adaptation"] for r in _policy_runs("kalman", seeds)]
+    pooled = [r.summary["rms_after_adaptation"] for r in _policy_runs("pooled", seeds)]
+    assert np.mean(kalman) < np.mean(pooled)
+    assert np.mean(np.array(kalman) < np.array(pooled)) > 0.5  # on most subjects, paired by seed
+
+
+def test_barrier_override_is_counted_and_starts_the_robot_at_once() -> None:
+    s = load_scenario(ROOT / "scenarios" / "early_finisher.toml")
+    r = run_episode(s, s.seed, "timing")
+    dt, deliver = s.physics.control_dt, s.motion.delivery_time
+    t_pick, t_finish, start = _col(r, "t_pick"), _col(r, "t_finish"), _col(r, "t_robot_start")
+    scheduled = np.ceil((t_pick + s.fixed_duration - deliver) / dt - 1e-9) * dt
+    fired = t_finish < scheduled  # independent of the runner: the hand came back before the planned start
+    assert fired.all()
+    assert r.summary["barrier_deliveries"] == int(fired.sum()) == 30
+    assert all(step["barrier_triggered"] for step in r.steps)
+    assert np.all(np.abs(start - t_finish) <= dt + 1e-9)
+    assert np.all(_col(r, "human_wait") <= deliver + dt + 1e-9)
+    # a policy planning shorter than the subject never needs the barrier
+    slow = run_episode(scenario_from_dict({**s.to_dict(), "fixed_duration": 3.0}), s.seed, "timing")
+    assert slow.summary["barrier_deliveries"] == 0
+
+
+def test_debounce_delays_the_barrier_by_whole_ticks() -> None:
+    one = run_episode(scenario_from_dict({"barrier": {"debounce_ticks": 1}}), 2, "timing")
+    four = run_episode(scenario_from_dict({"barrier": {"debounce_ticks": 4}}), 2, "timing")
+    np.testing.assert_allclose(_col(four, "measured_duration") - _col(one, "measured_duration"), 0.03, atol=1e-9)
+
+
+def test_dropped_bolt_makes_the_predictions_jump_and_relapse() -> None:
+    base = load_scenario(ROOT / "scenarios" / "dropped_bolt.toml", ["human.subject.noise_sd=0.2"])
+    clean = scenario_from_dict({**base.to_dict(), "disturbance": {"rate": 0.0}})
+    with_d = run_episode(base, base.seed, "timing")
+    without = run_episode(clean, base.seed, "timing")
+    diff_true = _col(with_d, "true_duration") - _col(without, "true_duration")
+    np.testing.assert_allclose(diff_true[20], 15.0)  # step 21
+    assert np.count_nonzero(diff_true) == 1  # the same human otherwise
+    jump = _col(with_d, "predicted") - _col(without, "predicted")
+    assert np.all(jump[:21] == 0)  # steps 1..21: predicted before the disturbance
+    assert jump[21] > 1.0  # step 22: the timer took it as a slower subject
+    assert abs(jump[29]) < 0.5 * jump[21]  # and relapses
+
+
+def test_learning_scenario_adapts() -> None:
+    s = load_scenario(ROOT / "scenarios" / "learning.toml")
+    rs = run_timing_batch(s, list(range(10)))
+    assert np.mean([r.summary["rms_all"] for r in rs]) > np.mean([r.summary["rms_after_adaptation"] for r in rs])
+
+
+def test_experiment_csv_is_the_cohort_format_and_fits(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "exp.csv"
+    assert main(["run", str(ROOT / "scenarios" / "experiment.toml"), "--csv", str(out), "--quiet",
+                 "--json", str(tmp_path / "e.json")]) == 0
+    table = read_csv(out)
+    s = load_scenario(ROOT / "scenarios" / "experiment.toml")
+    draw = draw_episode(s, s.seed)
+    np.testing.assert_allclose(table.duration, draw.durations)
+    assert table.trial.tolist() == [t for t in range(1, 7) for _ in range(5)]
+    assert table.step.tolist() == list(range(1, 6)) * 6
+    assert table.column_order()[:5] == ["subject", "trial", "step", "bolts", "duration"]
+    assert {"learning", "noise", "disturbance", "strategy_phase"} <= set(table.column_order())
+    fit_params(table.subject, table.trial, table.bolts, table.duration)  # ready for `jahir-sim fit`
+    result = json.loads((tmp_path / "e.json").read_text())
+    assert all(step["human_wait"] is None for step in result["steps"])
+
+
+def test_cli_run_prints_progress_and_summary_and_writes_the_json(tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out.json"
+    path = ROOT / "scenarios" / "nominal.toml"
+    assert main(["run", str(path), "--mode", "timing", "--seed", "4", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "step  1/30" in text and "step 30/30" in text
+    assert "nominal (seed 4, timing mode): 30 steps" in text and "prediction RMS" in text
+    written = json.loads(out.read_text())
+    assert _without_wall(written) == _without_wall(run_episode(load_scenario(path), 4, "timing").to_dict())
+
+
+def test_cli_run_set_and_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(ROOT / "scenarios" / "nominal.toml")
+    assert main(["run", path, "--mode", "timing", "--quiet", "--set", "policy=reactive"]) == 0
+    assert "barrier deliveries  30 of 30" in capsys.readouterr().out
+    assert main(["run", path, "--mode", "physics"]) == 2 or _physics_exists()
+    err = capsys.readouterr().err
+    if not _physics_exists():
+        assert "physics mode is not available yet" in err
+    assert main(["run", path, "--mode", "timing", "--csv", str(tmp_path / "x.csv")]) == 2
+    assert "--csv: only experiment scenarios" in capsys.readouterr().err
+    assert main(["run", path, "--mode", "timing", "--set", "human.noise_sd=-1"]) == 2
+    err = capsys.readouterr().err
+    assert "human.noise_sd: must be ≥ 0 (got -1)" in err and "Traceback" not in err
+    assert main(["run", path, "--mode", "timing", "--rerun", str(tmp_path / "x.rrd")]) == 2
+    assert "--rerun: a recording needs the physics mode" in capsys.readouterr().err
+
+
+def _physics_exists() -> bool:
+    try:
+        import jahir_sim.episode as ep
+    except ModuleNotFoundError:
+        return False
+    return hasattr(ep, "run_physics_episode")
+
+
+def test_cli_validate(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["validate", str(ROOT / "scenarios" / "dropped_bolt.toml")]) == 0
+    assert capsys.readouterr().out.startswith("ok: ")
+    bad = ROOT / "tests" / "data" / "bad_scenarios" / "several.toml"
+    assert main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: 4 problems" in err and "barrier.debounce_ticks: must be ≥ 1 (got 0)" in err
+    assert main(["validate", str(ROOT / "scenarios" / "nominal.toml"), "--set", "task.towers=0"]) == 2
+    assert "task.towers: must be ≥ 1 (got 0)" in capsys.readouterr().err
+
+
+def test_wall_time_is_positive_and_real_time_factor_consistent() -> None:
+    r = run_episode(Scenario(), 0, "timing")
+    assert r.summary["wall_time"] > 0
+    assert math.isclose(r.summary["real_time_factor"], r.summary["makespan"] / r.summary["wall_time"])
