@@ -55,6 +55,7 @@ __all__ = [
     "DEFAULT_SPEED_FACTOR",
     "JointLimits",
     "JointTrajectory",
+    "MinJerkPath",
     "MinJerkTrajectory",
     "MotionKind",
     "RuckigTrajectory",
@@ -296,17 +297,15 @@ class RuckigTrajectory:
     def sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(q, qd, qdd) at time(s) t; shape t.shape + (6,). Holds q0 before 0 and q1 after the end."""
         tt = np.clip(np.asarray(t, dtype=np.float64), 0.0, self.duration)
-        flat = tt.reshape(-1)
-        q = np.empty((flat.size, N_JOINTS))
-        qd = np.empty_like(q)
-        qdd = np.empty_like(q)
-        for d in range(N_JOINTS):
-            k = np.clip(np.searchsorted(self.knots[d], flat, side="right") - 1, 0, 7)
-            h = flat - self.knots[d, k]
-            jk, ak, vk = self.j[d, k], self.a[d, k], self.v[d, k]
-            q[:, d] = self.p[d, k] + h * (vk + h * (ak / 2.0 + h * jk / 6.0))
-            qd[:, d] = vk + h * (ak + h * jk / 2.0)
-            qdd[:, d] = ak + h * jk
+        flat = tt.reshape(-1, 1)
+        joints = np.arange(N_JOINTS)
+        # phase index per (time, joint): number of knots 1..7 at or before t (knot 0 is t = 0)
+        k = np.stack([np.searchsorted(self.knots[d, 1:], flat[:, 0], side="right") for d in joints], axis=1)
+        h = flat - self.knots[joints, k]
+        jk, ak, vk = self.j[joints, k], self.a[joints, k], self.v[joints, k]
+        q = self.p[joints, k] + h * (vk + h * (ak / 2.0 + h * jk / 6.0))
+        qd = vk + h * (ak + h * jk / 2.0)
+        qdd = ak + h * jk
         shape = (*tt.shape, N_JOINTS)
         return q.reshape(shape), qd.reshape(shape), qdd.reshape(shape)
 
@@ -449,112 +448,172 @@ def _check_pose(name: str, pose: ArrayLike) -> FloatArray:
     return t
 
 
-_GRID = 401  # τ grid for the IK branch (continuity reference)
-_LIMIT_GRID = 4001  # τ grid on which minjerk limit ratios (and so minimum durations) are evaluated
-_MAX_GRID_STEP = 0.2  # rad between neighbouring grid points: more means the path jumps IK branches
+_GRID = 401  # coarse τ grid on which the IK branch is followed by continuity (a Python loop)
+_FINE_GRID = 4001  # fine τ grid: exact IK + derivatives, Hermite knots, limit ratios
+_MAX_GRID_STEP = 0.2  # rad between neighbouring coarse grid points: more means the path jumps IK branches
+
+
+def _tool_state(
+    pose0: FloatArray, pose1: FloatArray, tau: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Tool pose at τ and the τ-derivatives 1..3 of its twist direction (duration 1)."""
+    s, ds, dds, ddds = quintic(tau)
+    dx = pose1[:3, 3] - pose0[:3, 3]
+    w = _log_so3(pose0[:3, :3].T @ pose1[:3, :3])
+    direction = np.concatenate([dx, pose0[:3, :3] @ w])  # [Δx; rotation vector in the base frame]
+    pose = np.broadcast_to(np.eye(4), (*tau.shape, 4, 4)).copy()
+    pose[..., :3, :3] = pose0[:3, :3] @ _exp_so3(s[..., None] * w)
+    pose[..., :3, 3] = pose0[:3, 3] + s[..., None] * dx
+    return pose, ds[..., None] * direction, dds[..., None] * direction, ddds[..., None] * direction
 
 
 @dataclass(frozen=True)
-class MinJerkTrajectory:
-    """The tool moves from pose0 to pose1 along a straight line and a fixed rotation axis, quintic-timed.
+class MinJerkPath:
+    """The duration-independent part of a minimum-jerk motion: the joint path q(τ), τ ∈ [0, 1].
 
-    pose0/pose1 are tool poses (flange · tool) in the base frame; `tool` the flange → tool
-    transform. `grid_q` (401, 6) is the IK branch reference on τ = linspace(0, 1, 401).
+    `q`, `dq`, `ddq`, `dddq` (4001, 6) are q and its τ-derivatives at τ = linspace(0, 1, 4001), from
+    exact IK and the Jacobian; `coef` (4000, 6, 6) the quintic Hermite polynomial of each interval
+    (in the local coordinate u ∈ [0, 1], coefficient index first) matching q, dq, ddq at both knots.
     """
 
     pose0: FloatArray
     pose1: FloatArray
+    tool: FloatArray = field(repr=False)
+    q: FloatArray = field(repr=False)
+    dq: FloatArray = field(repr=False)
+    ddq: FloatArray = field(repr=False)
+    dddq: FloatArray = field(repr=False)
+    coef: FloatArray = field(repr=False)
+
+    def unit_ratios(self, limits: JointLimits) -> tuple[float, float, float]:
+        """Worst |qd|/v, |qdd|/a, |qddd|/j over the knots when the path takes 1 s."""
+        v, a, j = limits.arrays
+        return (float(np.max(np.abs(self.dq) / v)), float(np.max(np.abs(self.ddq) / a)),
+                float(np.max(np.abs(self.dddq) / j)))
+
+
+def _hermite_coefficients(q: FloatArray, dq: FloatArray, ddq: FloatArray, h: float) -> FloatArray:
+    """Quintic Hermite coefficients c0..c5 per interval, shape (N-1, 6, joints)."""
+    y0, y1 = q[:-1], q[1:]
+    d0, d1 = h * dq[:-1], h * dq[1:]
+    e0, e1 = h * h * ddq[:-1], h * h * ddq[1:]
+    c0, c1, c2 = y0, d0, e0 / 2.0
+    big_a = y1 - (c0 + c1 + c2)
+    big_b = d1 - (c1 + 2.0 * c2)
+    big_c = e1 - 2.0 * c2
+    c3 = 10.0 * big_a - 4.0 * big_b + big_c / 2.0
+    c4 = -15.0 * big_a + 7.0 * big_b - big_c
+    c5 = 6.0 * big_a - 3.0 * big_b + big_c / 2.0
+    return np.stack([c0, c1, c2, c3, c4, c5], axis=1)
+
+
+@dataclass(frozen=True)
+class MinJerkTrajectory:
+    """The tool moves from pose0 to pose1 on a straight line and about a fixed axis, quintic-timed.
+
+    `sample` evaluates the quintic Hermite interpolant of the exact joint path (knots every
+    1/4000 of the motion; see the tests for its accuracy); `exact_sample` solves the IK at the
+    requested times instead (slower; used to verify).
+    """
+
+    path: MinJerkPath
     duration: float
     requested_duration: float | None
-    tool: FloatArray = field(repr=False)
-    grid_q: FloatArray = field(repr=False)
 
     @property
     def q0(self) -> FloatArray:
         """Start joint vector (6,)."""
-        return self.grid_q[0]
+        return self.path.q[0]
 
     @property
     def q1(self) -> FloatArray:
         """End joint vector (6,)."""
-        return self.grid_q[-1]
+        return self.path.q[-1]
 
     @property
     def lateness(self) -> float:
         """duration − requested_duration when the request was infeasible, else 0 (s)."""
         return _lateness(self.duration, self.requested_duration)
 
-    def _rotvec(self) -> FloatArray:
-        return _log_so3(self.pose0[:3, :3].T @ self.pose1[:3, :3])
-
-    def tool_state(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Analytic Cartesian state of the tool at time(s) t.
+    def tool_state(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Analytic Cartesian state of the tool at time(s) t (held at the ends outside [0, duration]).
 
         Returns:
-            (pose (*T, 4, 4), twist [v; ω] (*T, 6), twist rate [a; α] (*T, 6)), base frame.
+            (pose (*T, 4, 4), twist [v; ω], its first and second time derivatives (each *T, 6)), base frame.
         """
-        tt = np.asarray(t, dtype=np.float64)
-        s, ds, dds, _ = quintic(tt / self.duration)
-        ds, dds = ds / self.duration, dds / self.duration**2
-        dx = self.pose1[:3, 3] - self.pose0[:3, 3]
-        w = self._rotvec()
-        w_world = self.pose0[:3, :3] @ w
-        pose = np.broadcast_to(np.eye(4), (*tt.shape, 4, 4)).copy()
-        pose[..., :3, :3] = self.pose0[:3, :3] @ _exp_so3(s[..., None] * w)
-        pose[..., :3, 3] = self.pose0[:3, 3] + s[..., None] * dx
-        twist = np.concatenate([ds[..., None] * dx, ds[..., None] * w_world], axis=-1)
-        rate = np.concatenate([dds[..., None] * dx, dds[..., None] * w_world], axis=-1)
-        return pose, twist, rate
-
-    def _ik(self, tt: FloatArray, pose: FloatArray) -> FloatArray:
-        tau = np.clip(tt / self.duration, 0.0, 1.0)
-        grid = np.linspace(0.0, 1.0, self.grid_q.shape[0])
-        ref = np.stack([np.interp(tau, grid, self.grid_q[:, d]) for d in range(N_JOINTS)], axis=-1)
-        return ik_nearest(pose @ np.linalg.inv(self.tool), ref)
-
-    def positions(self, t: ArrayLike) -> FloatArray:
-        """q only at time(s) t (cheaper than `sample`); shape t.shape + (6,)."""
-        tt = np.asarray(t, dtype=np.float64)
-        pose, _, _ = self.tool_state(tt)
-        return self._ik(tt, pose)
+        big_t = self.duration
+        pose, d1, d2, d3 = _tool_state(self.path.pose0, self.path.pose1, np.asarray(t, dtype=np.float64) / big_t)
+        return pose, d1 / big_t, d2 / big_t**2, d3 / big_t**3
 
     def sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(q, qd, qdd) at time(s) t by exact IK of the tool pose; shape t.shape + (6,)."""
+        """(q, qd, qdd) at time(s) t; shape t.shape + (6,). Holds q0 / q1 at rest outside [0, duration]."""
         tt = np.asarray(t, dtype=np.float64)
-        pose, twist, rate = self.tool_state(tt)
-        q = self._ik(tt, pose)
-        return q, *_joint_rates(q, twist, rate, self.tool[:3, 3])
+        n = self.path.coef.shape[0]
+        x = np.clip(tt / self.duration, 0.0, 1.0) * n
+        k = np.minimum(x.astype(np.int64), n - 1)
+        u = (x - k)[..., None]
+        c0, c1, c2, c3, c4, c5 = np.moveaxis(self.path.coef[k], -2, 0)  # each (*T, 6)
+        q = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
+        dq = c1 + u * (2.0 * c2 + u * (3.0 * c3 + u * (4.0 * c4 + u * 5.0 * c5)))
+        ddq = 2.0 * c2 + u * (6.0 * c3 + u * (12.0 * c4 + u * 20.0 * c5))
+        scale = n / self.duration  # d/dt = (n / T) d/du
+        inside = ((tt >= 0.0) & (tt <= self.duration))[..., None]
+        return q, np.where(inside, dq * scale, 0.0), np.where(inside, ddq * scale**2, 0.0)
+
+    def exact_sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(q, qd, qdd, qddd) at time(s) t by IK of the tool pose and the Jacobian; shape t.shape + (6,)."""
+        tt = np.asarray(t, dtype=np.float64)
+        pose, twist, rate, jerk = self.tool_state(tt)
+        q_ref, _, _ = self.sample(tt)
+        q = ik_nearest(pose @ np.linalg.inv(self.path.tool), q_ref)
+        return (q, *_joint_rates(q, twist, rate, jerk, self.path.tool[:3, 3]))
 
 
 def _joint_rates(
-    q: FloatArray, twist: FloatArray, rate: FloatArray, point: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """qd = J⁻¹ ξ and qdd = J⁻¹ (ξ̇ − J̇ qd), J̇ qd by a central difference of J along qd."""
+    q: FloatArray, twist: FloatArray, rate: FloatArray, jerk: FloatArray, point: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Joint velocity, acceleration and jerk from the tool twist ξ and its derivatives.
+
+    ξ = J q̇,  ξ̇ = J q̈ + J̇ q̇,  ξ̈ = J q⃛ + 2 J̇ q̈ + J̈ q̇  with J̇ = DJ[q̇], J̈ = DJ[q̈] + D²J[q̇, q̇]:
+    directional derivatives of the (analytic) Jacobian by central differences along unit directions.
+    """
     jac = geometric_jacobian(q, point)
-    qd: FloatArray = np.linalg.solve(jac, twist[..., None])[..., 0].astype(np.float64)
-    speed = np.linalg.norm(qd, axis=-1, keepdims=True)
-    u = qd / np.where(speed > 0.0, speed, 1.0)
-    h = 1e-5  # rad along qd: truncation ~h², round-off ~eps/h, both < 1e-9 relative
-    djac = (geometric_jacobian(q + h * u, point) - geometric_jacobian(q - h * u, point)) / (2.0 * h)
-    jdot_qd = (djac @ u[..., None])[..., 0] * speed**2
-    qdd: FloatArray = np.linalg.solve(jac, (rate - jdot_qd)[..., None])[..., 0]
-    return qd, qdd
+
+    def unit(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        n = np.linalg.norm(x, axis=-1, keepdims=True)
+        return x / np.where(n > 0.0, n, 1.0), n
+
+    def solve(rhs: FloatArray) -> FloatArray:
+        return np.asarray(np.linalg.solve(jac, rhs[..., None])[..., 0], dtype=np.float64)
+
+    def apply(m: FloatArray, x: FloatArray) -> FloatArray:
+        return np.asarray((m @ x[..., None])[..., 0], dtype=np.float64)
+
+    h1, h2 = 1e-5, 2e-4  # rad: first/second differences; truncation and round-off both ≲ 1e-8 relative
+    qd = solve(twist)
+    u, speed = unit(qd)
+    jp, jm = geometric_jacobian(q + h1 * u, point), geometric_jacobian(q - h1 * u, point)
+    dj_u = (jp - jm) / (2.0 * h1)
+    qdd = solve(rate - apply(dj_u, qd) * speed)
+    u2, acc = unit(qdd)
+    dj_u2 = (geometric_jacobian(q + h1 * u2, point) - geometric_jacobian(q - h1 * u2, point)) / (2.0 * h1)
+    d2j_uu = (geometric_jacobian(q + h2 * u, point) - 2.0 * jac + geometric_jacobian(q - h2 * u, point)) / h2**2
+    qddd = solve(jerk - 2.0 * apply(dj_u, qdd) * speed - apply(dj_u2, qd) * acc - apply(d2j_uu, qd) * speed**2)
+    return qd, qdd, qddd
 
 
-def _continuity_grid(pose0: FloatArray, pose1: FloatArray, tool: FloatArray, q_ref: FloatArray) -> FloatArray:
-    """IK on the τ grid, each point nearest its predecessor, the first nearest q_ref."""
-    probe = MinJerkTrajectory(pose0, pose1, 1.0, None, tool, np.zeros((2, N_JOINTS)))
-    poses, _, _ = probe.tool_state(np.linspace(0.0, 1.0, _GRID))
-    flange = poses @ np.linalg.inv(tool)
+def _continuity_grid(flange: FloatArray, q_ref: FloatArray) -> FloatArray:
+    """IK at the coarse grid's flange poses, each point nearest its predecessor, the first nearest q_ref."""
     cand, valid = ik_candidates(flange)
-    out = np.empty((_GRID, N_JOINTS))
+    n = flange.shape[0]
+    out = np.empty((n, N_JOINTS))
     prev = q_ref
-    for i in range(_GRID):
+    for i in range(n):
         if not valid[i].any():
             try:
                 ik_nearest(flange[i], prev)
             except UnreachableError as err:
-                raise UnreachableError(f"minimum-jerk path at τ = {i / (_GRID - 1):.3f}: {err}") from None
+                raise UnreachableError(f"minimum-jerk path at τ = {i / (n - 1):.3f}: {err}") from None
         dist = np.where(valid[i], np.max(np.abs(cand[i] - prev), axis=-1), np.inf)
         prev = cand[i, int(np.argmin(dist))]
         out[i] = prev
@@ -562,7 +621,7 @@ def _continuity_grid(pose0: FloatArray, pose1: FloatArray, tool: FloatArray, q_r
     if step.max() > _MAX_GRID_STEP:
         i = int(np.argmax(step))
         raise UnreachableError(
-            f"minimum-jerk path jumps {np.rad2deg(step[i]):.1f}° in the joints near τ = {i / (_GRID - 1):.3f} "
+            f"minimum-jerk path jumps {np.rad2deg(step[i]):.1f}° in the joints near τ = {i / (n - 1):.3f} "
             "(it passes through or near a singularity or a joint limit); choose other start/end poses "
             "or use motion = 'ruckig'")
     return out
@@ -572,26 +631,21 @@ def _pose_key(t: FloatArray) -> tuple[float, ...]:
     return tuple(np.asarray(t, dtype=np.float64).ravel().tolist())
 
 
-@lru_cache(maxsize=1024)
+@lru_cache(maxsize=256)
 def _minjerk_path(
     pose0: tuple[float, ...], pose1: tuple[float, ...], tool: tuple[float, ...], q_ref: tuple[float, ...]
-) -> FloatArray:
+) -> MinJerkPath:
     p0, p1, tl = (np.array(x).reshape(4, 4) for x in (pose0, pose1, tool))
-    return _readonly(_continuity_grid(p0, p1, tl, np.array(q_ref)))
-
-
-@lru_cache(maxsize=1024)
-def _minjerk_unit_ratios(
-    pose0: tuple[float, ...], pose1: tuple[float, ...], tool: tuple[float, ...], q_ref: tuple[float, ...],
-    limits: JointLimits,
-) -> tuple[float, float, float]:
-    """limit_ratios of the duration-1 trajectory sampled on the fine τ grid."""
-    grid = _minjerk_path(pose0, pose1, tool, q_ref)
-    p0, p1, tl = (np.array(x).reshape(4, 4) for x in (pose0, pose1, tool))
-    traj = MinJerkTrajectory(p0, p1, 1.0, None, tl, grid)
-    n = _LIMIT_GRID
-    q = traj.positions(np.linspace(-3.0 / (n - 1), 1.0 + 3.0 / (n - 1), n + 6))  # with the rest on both sides
-    return limit_ratios(q, 1.0 / (n - 1), limits)
+    inv_tool = np.linalg.inv(tl)
+    coarse_tau = np.linspace(0.0, 1.0, _GRID)
+    coarse = _continuity_grid(_tool_state(p0, p1, coarse_tau)[0] @ inv_tool, np.array(q_ref))
+    tau = np.linspace(0.0, 1.0, _FINE_GRID)
+    pose, d1, d2, d3 = _tool_state(p0, p1, tau)
+    ref = np.stack([np.interp(tau, coarse_tau, coarse[:, d]) for d in range(N_JOINTS)], axis=-1)
+    q = ik_nearest(pose @ inv_tool, ref)
+    dq, ddq, dddq = _joint_rates(q, d1, d2, d3, tl[:3, 3])
+    coef = _hermite_coefficients(q, dq, ddq, 1.0 / (_FINE_GRID - 1))
+    return MinJerkPath(*(_readonly(x) for x in (p0, p1, tl, q, dq, ddq, dddq, coef)))
 
 
 def _minjerk_inputs(
@@ -605,9 +659,13 @@ def _minjerk_inputs(
     return _pose_key(p0), _pose_key(p1), _pose_key(tl), tuple(ref.tolist())
 
 
-def _duration_from_unit_ratios(ratios: tuple[float, float, float]) -> float:
-    rv, ra, rj = ratios
-    # a 1e-6 relative margin covers the finite-difference estimate of the peak (it converges from below)
+@lru_cache(maxsize=1024)
+def _minjerk_fastest(
+    pose0: tuple[float, ...], pose1: tuple[float, ...], tool: tuple[float, ...], q_ref: tuple[float, ...],
+    limits: JointLimits,
+) -> float:
+    rv, ra, rj = _minjerk_path(pose0, pose1, tool, q_ref).unit_ratios(limits)
+    # the 1e-6 relative margin covers maxima between grid points (missed by O(Δτ²) ≈ 1e-7)
     return float(max(rv, np.sqrt(ra), np.cbrt(rj))) * (1.0 + 1e-6)
 
 
@@ -617,11 +675,12 @@ def minjerk_minimum_duration(
     """The shortest minimum-jerk tool motion pose0 → pose1 whose joint trajectory respects `limits` (s).
 
     The joint path is fixed and traversed by s(t/T), so its worst ratios at duration T are
-    (r_v / T, r_a / T², r_j / T³) with r the ratios at T = 1 (evaluated by `limit_ratios` on a
-    4001-point grid): T_min = max(r_v, √r_a, ∛r_j).
+    (r_v / T, r_a / T², r_j / T³) with r the ratios at T = 1 (joint velocity, acceleration and jerk
+    from the Jacobian on a 4001-point τ grid): T_min = max(r_v, √r_a, ∛r_j) (+1e-6 relative margin).
+    Derivatives come from the Jacobian, not finite differences of q, so the quintic's jerk peak at
+    the start and end (a jump from rest) is caught exactly.
     """
-    key = _minjerk_inputs(pose0, pose1, ik_reference_q, tool)
-    return _duration_from_unit_ratios(_minjerk_unit_ratios(*key, limits))
+    return _minjerk_fastest(*_minjerk_inputs(pose0, pose1, ik_reference_q, tool), limits)
 
 
 def plan_minjerk(
@@ -648,12 +707,11 @@ def plan_minjerk(
     if not np.isfinite(duration) or duration <= 0.0:
         raise ValueError(f"duration must be a number of seconds > 0 (got {duration})")
     key = _minjerk_inputs(pose0, pose1, ik_reference_q, tool)
-    grid = _minjerk_path(*key)
+    path = _minjerk_path(*key)
     planned = float(duration)
     if limits is not None:
-        planned = max(planned, _duration_from_unit_ratios(_minjerk_unit_ratios(*key, limits)))
-    p0, p1, tl = (np.array(x).reshape(4, 4) for x in key[:3])
-    return MinJerkTrajectory(_readonly(p0), _readonly(p1), planned, float(duration), _readonly(tl), grid)
+        planned = max(planned, _minjerk_fastest(*key, limits))
+    return MinJerkTrajectory(path, planned, float(duration))
 
 
 # --------------------------------------------------------------------------------------------------
