@@ -28,7 +28,7 @@ def _rotation_angle(r: np.ndarray) -> float:
 def _regular_samples(n: int, seed: int) -> np.ndarray:
     """Random joint vectors within limits, at least 0.1 rad-ish away from the three singularities."""
     rng = np.random.default_rng(seed)
-    out = []
+    out: list[np.ndarray] = []
     while len(out) < n:
         q = rng.uniform(LOWER, UPPER)
         t = forward_kinematics(q)
@@ -60,7 +60,8 @@ def test_every_solution_reproduces_the_pose_and_respects_limits() -> None:
 def test_at_most_eight_geometric_configurations() -> None:
     for q in _regular_samples(50, seed=2):
         sols = inverse_kinematics(forward_kinematics(q))
-        geometric = {tuple(np.round(np.r_[s[:5], np.mod(s[5], 2 * np.pi)], 6)) for s in sols}
+        wrapped = np.concatenate([sols[:, :5], np.mod(sols[:, 5:], 2 * np.pi)], axis=1)
+        geometric = {tuple(row) for row in np.round(wrapped, 6).tolist()}
         assert len(geometric) <= 8
         # j6 aliases: every solution's j6 ∓ 2π is listed too when within [−360°, 360°]
         for s in sols:

@@ -10,12 +10,14 @@ physics episode and the timing-only mode use the same planners and get the same 
   Ruckig into numpy arrays, so `sample` is a vectorised polynomial evaluation (the tests check it
   equals `Trajectory.at_time`) and the trajectory pickles (process pools, sweeps).
 * `plan_minjerk`: the tool follows the Flash & Hogan quintic in position and a quintic-timed
-  rotation about a fixed axis (axis-angle / slerp) in orientation, mapped through the closed-form IK
-  *at every sample time*: `sample(t)` is exact in Cartesian space, not an interpolation. The IK branch
-  is fixed at planning time by continuity on a τ grid (each grid point takes the solution nearest the
-  previous one, starting from the solution nearest `ik_reference_q`); `sample` picks the solution
-  nearest the grid interpolated at t. qd = J⁻¹ [v; ω] and qdd = J⁻¹ ([a; α] − J̇ qd) use the analytic
-  Cartesian derivatives of the quintic.
+  rotation about a fixed axis (axis-angle, i.e. slerp) in orientation, mapped through the closed-form
+  IK. The joint path q(τ), τ = t/T ∈ [0, 1], does not depend on the duration T, so it is computed
+  once per (start pose, end pose, tool, IK reference) and memoised: exact IK at 4001 values of τ
+  (branch chosen by continuity on a coarse 401-point grid, starting from the solution nearest
+  `ik_reference_q`), with dq/dτ, d²q/dτ², d³q/dτ³ from the Jacobian and the analytic Cartesian
+  derivatives. `sample(t)` evaluates the quintic Hermite interpolant of those knots (C², error far
+  below 1e-9 rad; the tests compare it with exact IK at random times), so it is as cheap as the
+  Ruckig sampler; `exact_sample(t)` solves the IK at t instead.
 
 Scheduled arrival: a planner is given the requested duration (the time left until the arrival the
 scheduler wants). Ruckig treats `minimum_duration` as a lower bound; when the request is shorter than
@@ -182,7 +184,9 @@ def limit_ratios(q_samples: ArrayLike, dt: float, limits: JointLimits) -> tuple[
 
     Velocity, acceleration and jerk are the first, second and third forward differences divided by
     dt, dt², dt³; each is a weighted average of the true derivative over the stencil, so these ratios
-    never exceed the true worst ratios of a smooth trajectory.
+    never exceed the true worst ratios of a trajectory with piecewise-continuous jerk. (Round-off in
+    the third difference grows as eps·|q|/dt³: ≈ 1e-6 of a 70 rad/s³ jerk limit at dt = 0.1 ms, so
+    do not evaluate jerk on grids much finer than that.)
 
     Args:
         q_samples: joint positions, shape (N, 6), N ≥ 4, uniformly spaced in time.
