@@ -22,7 +22,9 @@ _A2, _L3 = RV6SL[1].a, float(np.hypot(RV6SL[2].a, RV6SL[3].d))
 
 
 def _rotation_angle(r: np.ndarray) -> float:
-    return float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
+    """Angle of a rotation matrix, accurate near 0 (arccos of the trace alone resolves only ~1e-8 rad)."""
+    sin_th = np.linalg.norm([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / 2.0
+    return float(np.arctan2(sin_th, (np.trace(r) - 1.0) / 2.0))
 
 
 def _regular_samples(n: int, seed: int) -> np.ndarray:
@@ -55,6 +57,18 @@ def test_every_solution_reproduces_the_pose_and_respects_limits() -> None:
         # the generating joint vector is one of the solutions
         assert np.min(np.max(np.abs(sols - q), axis=1)) < 1e-9
     assert checked >= 250
+
+
+def test_unfiltered_random_poses_batched() -> None:
+    """Also near singularities: every valid candidate of 2000 random poses reproduces its pose."""
+    q = np.random.default_rng(11).uniform(LOWER, UPPER, size=(2000, 6))
+    target = forward_kinematics(q)
+    cand, valid = ik_candidates(target)
+    assert valid.any(axis=1).all()
+    got = forward_kinematics(cand)[valid]
+    want = np.broadcast_to(target[:, None], (*cand.shape[:2], 4, 4))[valid]
+    assert np.max(np.linalg.norm(got[:, :3, 3] - want[:, :3, 3], axis=-1)) < 1e-6
+    assert max(_rotation_angle(a[:3, :3].T @ b[:3, :3]) for a, b in zip(got, want, strict=True)) < 1e-6
 
 
 def test_at_most_eight_geometric_configurations() -> None:
