@@ -261,6 +261,22 @@ def test_minjerk_rotation_is_a_quintic_timed_rotation_about_a_fixed_axis() -> No
         np.testing.assert_allclose(pose[:3, :3], expected, atol=1e-6)
 
 
+def test_minjerk_with_a_tool_offset_moves_the_tool_point_on_the_quintic() -> None:
+    tool = np.eye(4)
+    tool[:3, 3] = [0.0, 0.01, 0.12]  # grasp point 12 cm beyond the flange
+    start, end = READY @ tool, HANDOVER @ tool
+    traj = plan_minjerk(start, end, 1.5, Q_READY, tool=tool)
+    ts = np.linspace(0.0, 1.5, 101)
+    q, qd, _ = traj.sample(ts)
+    tcp = forward_kinematics(q) @ tool
+    s = quintic(ts / 1.5)[0]
+    np.testing.assert_allclose(tcp[:, :3, 3], start[:3, 3] + s[:, None] * (end[:3, 3] - start[:3, 3]), atol=1e-6)
+    # and the tool-point Jacobian maps qd to the quintic's velocity
+    v = (geometric_jacobian(q, tool[:3, 3]) @ qd[..., None])[..., :3, 0]
+    ds = quintic(ts / 1.5)[1] / 1.5
+    np.testing.assert_allclose(v, ds[:, None] * (end[:3, 3] - start[:3, 3]), atol=1e-8)
+
+
 def test_minjerk_stretches_to_respect_limits_and_reports_lateness() -> None:
     fastest = minjerk_minimum_duration(READY, HANDOVER, LIMITS, Q_READY)
     late = plan_minjerk(READY, HANDOVER, 0.5, Q_READY, limits=LIMITS)
