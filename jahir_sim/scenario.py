@@ -542,10 +542,11 @@ class Scenario(StrictModel):
         return _fit_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed)
 
     def bolt_sequence(self, rng: np.random.Generator | None = None) -> NDArray[np.int64]:
-        """The episode's bolt counts (towers × joins,) in order.
+        """A bolt sequence (towers × joins,) in order: `task.bolts` as given, or random towers from `rng`.
 
         Random bolts: one `sample_tower(rng, joins, bolt_min, bolt_max)` per tower (joins + 1 uniforms
-        each). Explicit bolts are returned as given (no `rng` needed).
+        each), back to back. An *episode's* bolts come from `draw.draw_episode(scenario, seed)`, which
+        draws each tower's bolts between the steps' durations (same towers for explicit bolts).
         """
         bolts = self.task.bolts
         if bolts != "random":
@@ -659,8 +660,9 @@ def _flat_bolts(bolts: Sequence[Any]) -> list[int]:
 
 def _bolt_problems(task: TaskSection) -> list[str]:
     bolts = task.bolts
-    assert bolts != "random"
     out: list[str] = []
+    if isinstance(bolts, str):  # "random": nothing to check
+        return out
     nested = bool(bolts) and isinstance(bolts[0], list)
     if nested:
         if len(bolts) != task.towers:
@@ -668,8 +670,7 @@ def _bolt_problems(task: TaskSection) -> list[str]:
                 f"task.bolts: one list per tower: {task.towers} lists of {task.joins} counts (got {len(bolts)} lists)"
             )
         for i, tower in enumerate(bolts):
-            assert isinstance(tower, list)
-            if len(tower) != task.joins:
+            if isinstance(tower, list) and len(tower) != task.joins:
                 out.append(
                     f"task.bolts.{i}: tower {i + 1} needs {task.joins} counts, one per join "
                     f"(cubes_per_tower − 1) (got {len(tower)}: {tower})"
