@@ -198,3 +198,9 @@ def test_every_key_is_documented() -> None:
 
 def test_model_defaults_construct_without_data() -> None:
     assert Scenario() == scenario_from_dict({})
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_shipped_scenarios_round_trip_through_to_dict(path: Path) -> None:
+    s = load_scenario(path)
+    assert scenario_from_dict(json.loads(json.dumps(s.to_dict()))) == s

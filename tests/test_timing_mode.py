@@ -291,3 +291,41 @@ def test_wall_time_is_positive_and_real_time_factor_consistent() -> None:
     r = run_episode(Scenario(), 0, "timing")
     assert r.summary["wall_time"] > 0
     assert math.isclose(r.summary["real_time_factor"], r.summary["makespan"] / r.summary["wall_time"])
+
+
+def test_aux_streams_are_not_the_human_stream() -> None:
+    from jahir_sim.draw import aux_rng
+
+    human = np.random.default_rng(5).random(4)
+    assert not np.array_equal(aux_rng(5, 1).random(4), human)
+    assert not np.array_equal(aux_rng(5, 1).random(4), aux_rng(5, 2).random(4))
+    np.testing.assert_array_equal(aux_rng(5, 1).random(4), aux_rng(5, 1).random(4))
+    with pytest.raises(ValueError, match="stream 0 is the human's"):
+        aux_rng(5, 0)
+
+
+def test_physics_mode_calls_the_runner_with_scenario_seed_observers(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The wiring the physics runner plugs into: `jahir_sim.episode.run_physics_episode(scenario, seed, observers)`."""
+    import sys
+    import types
+
+    calls: list[tuple[Any, int, list[Any]]] = []
+
+    def fake(scenario: Scenario, seed: int, observers: list[Any]) -> Any:
+        calls.append((scenario, seed, observers))
+        r = run_episode(scenario, seed, "timing")
+        for obs in observers:
+            for step in r.steps:
+                obs.on_step(step, len(r.steps))
+        return r
+
+    module = types.ModuleType("jahir_sim.episode")
+    module.run_physics_episode = fake  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "jahir_sim.episode", module)
+    path = ROOT / "scenarios" / "nominal.toml"
+    assert main(["run", str(path), "--seed", "6"]) == 0  # the scenario's mode: physics
+    (scenario, seed, observers), = calls
+    assert seed == 6 and scenario.name == "nominal" and len(observers) == 1
+    assert "step 30/30" in capsys.readouterr().out
