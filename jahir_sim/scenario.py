@@ -269,6 +269,10 @@ class TimerSection(StrictModel):
     Q: list[list[float]] | None = Field(default=None, description="inline: 2×2 process noise covariance")
     r: float | None = Field(default=None, gt=0, description="inline: measurement noise variance (s²)")
     P0: list[list[float]] | None = Field(default=None, description="inline: 2×2 initial covariance; default Q")
+    fit_on: Literal["population", "preset"] = Field(
+        default="population",
+        description="default parameters: fit on the scenario's population (preset + overrides) or on the bare preset",
+    )
     fit_seed: int = Field(
         default=0,
         ge=0,
@@ -525,7 +529,8 @@ class Scenario(StrictModel):
 
     def timer_params(self) -> KalmanParams:
         """x0, Q, r, P0: from `timer.params`, inline, or fitted (paper's recipe) on a synthetic cohort of
-        `population()` (the preset's cohort shape, `timer.fit_seed`); deterministic and cached."""
+        `population()` (or the bare preset's, `timer.fit_on`) with the preset's cohort shape and seed
+        `timer.fit_seed`; deterministic and cached. An explicit `human.subject` is not what is fitted on."""
         t = self.timer
         if t.params is not None:
             return KalmanParams.load(t.params)
@@ -536,8 +541,8 @@ class Scenario(StrictModel):
                 r=float(t.r or 0),
                 P0=None if t.P0 is None else np.asarray(t.P0, dtype=np.float64),
             )
-        pop = self.population()
         preset = _load_preset(self.human.preset)
+        pop = self.population() if t.fit_on == "population" else preset.population
         n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
         return _fit_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed)
 

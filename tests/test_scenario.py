@@ -204,3 +204,12 @@ def test_model_defaults_construct_without_data() -> None:
 def test_shipped_scenarios_round_trip_through_to_dict(path: Path) -> None:
     s = load_scenario(path)
     assert scenario_from_dict(json.loads(json.dumps(s.to_dict()))) == s
+
+
+def test_default_timer_fit_on_population_or_preset() -> None:
+    paper = scenario_from_dict({}).timer_params()
+    noisy = scenario_from_dict({"human": {"noise_sd": 3.0}}).timer_params()
+    bare = scenario_from_dict({"human": {"noise_sd": 3.0}, "timer": {"fit_on": "preset"}}).timer_params()
+    assert noisy.r > paper.r + 3.0  # fitted on the noisier population: r grows by about 3² − 1.4²
+    np.testing.assert_array_equal(bare.x0, paper.x0)  # the bare preset: the overrides are ignored
+    assert bare.r == paper.r
