@@ -577,6 +577,12 @@ class Scenario(StrictModel):
             tuple(m.jerk) if m.jerk is not None else default.jerk,
         )
 
+    def cell_options(self) -> dict[str, Any]:
+        """Keyword arguments for the cell builder's `CellConfig`: the `[cell]` keys that are set, and the
+        MuJoCo timestep from `[physics]` (one place for it). The cubes and their holes follow from the
+        bolts of the episode (`draw.draw_episode`), e.g. `CellConfig.from_bolts(bolts, **options)`."""
+        return {**self.cell.options(), "timestep": self.physics.timestep}
+
     def to_dict(self) -> dict[str, Any]:
         """The scenario as plain JSON-able data (paths absolute), stored with results; loads back
         with `scenario_from_dict`."""

@@ -46,8 +46,13 @@ def test_one_line_scenario(tmp_path: Path) -> None:
 
 
 def test_overrides_reach_the_population_from_either_table() -> None:
-    s = scenario_from_dict({"human": {"noise_sd": 3.0, "bolt_max": 6}, "disturbance": {"rate": 0.2, "median": 4.0},
-                            "strategy": {"rate": 0.1}})
+    s = scenario_from_dict(
+        {
+            "human": {"noise_sd": 3.0, "bolt_max": 6},
+            "disturbance": {"rate": 0.2, "median": 4.0},
+            "strategy": {"rate": 0.1},
+        }
+    )
     pop = s.population()
     paper = load_preset("paper").population
     assert (pop.noise_sd, pop.bolt_max, pop.disturbance_rate, pop.disturbance_median) == (3.0, 6, 0.2, 4.0)
@@ -69,8 +74,13 @@ def test_explicit_subject_is_drawn_exactly() -> None:
 
 
 def test_to_dict_round_trips_and_is_json() -> None:
-    s = scenario_from_dict({"policy": "fixed", "disturbance": {"steps": [7], "extra": 12.0},
-                            "task": {"towers": 2, "bolts": [[1, 2, 3, 4, 5], [5, 4, 3, 2, 1]]}})
+    s = scenario_from_dict(
+        {
+            "policy": "fixed",
+            "disturbance": {"steps": [7], "extra": 12.0},
+            "task": {"towers": 2, "bolts": [[1, 2, 3, 4, 5], [5, 4, 3, 2, 1]]},
+        }
+    )
     d = json.loads(json.dumps(s.to_dict()))
     again = scenario_from_dict(d)
     assert again == s
@@ -121,8 +131,10 @@ def test_set_overrides_are_validated_the_same_way(tmp_path: Path) -> None:
     assert lines[0] == f"{path}: 3 problems"
     assert "  human.noise_sd: must be ≥ 0 (got -1)" in lines
     assert any(line.startswith("  human.nosie: unknown key (allowed: preset, offset_mean,") for line in lines)
-    assert any(line.startswith("  physics.control_dt: must be an integer multiple of physics.timestep (0.002)")
-               for line in lines)
+    assert any(
+        line.startswith("  physics.control_dt: must be an integer multiple of physics.timestep (0.002)")
+        for line in lines
+    )
     with pytest.raises(InputError, match=r"task.bolts: needs 30 counts"):
         load_scenario(path, ["task.bolts=[1, 2]"])
     with pytest.raises(InputError, match=r"expected key.path=value"):
@@ -161,8 +173,15 @@ def test_broken_scenario_files_give_the_expected_message(path: Path) -> None:
 
 def test_the_bad_corpus_covers_the_required_cases() -> None:
     names = {p.stem for p in BAD.glob("*.toml")}
-    assert {"unknown_key", "out_of_range", "wrong_type", "control_dt_not_multiple", "bolt_list_length",
-            "syntax_error", "missing_params"} <= names
+    assert {
+        "unknown_key",
+        "out_of_range",
+        "wrong_type",
+        "control_dt_not_multiple",
+        "bolt_list_length",
+        "syntax_error",
+        "missing_params",
+    } <= names
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
@@ -173,14 +192,22 @@ def test_every_shipped_scenario_validates(path: Path) -> None:
 
 def test_shipped_scenarios_are_the_promised_ones() -> None:
     names = {p.stem for p in SHIPPED}
-    assert {"nominal", "early_finisher", "dropped_bolt", "strategy_change", "learning", "experiment",
-            *(f"policy_{p}" for p in ("kalman", "pooled", "fixed", "reactive", "oracle"))} <= names
+    assert {
+        "nominal",
+        "early_finisher",
+        "dropped_bolt",
+        "strategy_change",
+        "learning",
+        "experiment",
+        *(f"policy_{p}" for p in ("kalman", "pooled", "fixed", "reactive", "oracle")),
+    } <= names
 
 
 def test_readme_key_table_is_up_to_date() -> None:
     readme = (ROOT / "README.md").read_text()
-    assert reference_table() in readme, "regenerate with: python -c 'from jahir_sim.scenario import " \
-                                        "reference_table; print(reference_table())'"
+    assert reference_table() in readme, (
+        "regenerate with: python -c 'from jahir_sim.scenario import reference_table; print(reference_table())'"
+    )
 
 
 def test_every_key_is_documented() -> None:
@@ -190,8 +217,17 @@ def test_every_key_is_documented() -> None:
     for row in table.splitlines()[2:]:
         assert not row.endswith("| None |"), row
     # a key of every section appears
-    for section in ("human.", "disturbance.", "strategy.", "task.", "timer.", "motion.", "barrier.", "cell.",
-                    "physics."):
+    for section in (
+        "human.",
+        "disturbance.",
+        "strategy.",
+        "task.",
+        "timer.",
+        "motion.",
+        "barrier.",
+        "cell.",
+        "physics.",
+    ):
         assert any(k.startswith(section) for k in keys)
     assert "fixed_duration" in keys and "human.subject.offset" in keys
 
@@ -213,3 +249,19 @@ def test_default_timer_fit_on_population_or_preset() -> None:
     assert noisy.r > paper.r + 3.0  # fitted on the noisier population: r grows by about 3² − 1.4²
     np.testing.assert_array_equal(bare.x0, paper.x0)  # the bare preset: the overrides are ignored
     assert bare.r == paper.r
+
+
+def test_cell_options_are_cell_config_fields() -> None:
+    cell = pytest.importorskip("jahir_sim.cell.config")  # the cell builder's branch
+    s = scenario_from_dict(
+        {
+            "cell": {"table_height": 0.8, "handover": [-0.2, 0.0, 0.3]},
+            "physics": {"timestep": 0.001, "control_dt": 0.01},
+        }
+    )
+    opts = s.cell_options()
+    assert opts == {"table_height": 0.8, "handover": (-0.2, 0.0, 0.3), "timestep": 0.001}
+    from jahir_sim.scenario import CellSection
+
+    assert set(CellSection.model_fields) <= set(cell.CellConfig.model_fields)
+    cell.CellConfig.from_dict(opts)
