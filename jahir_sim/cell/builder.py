@@ -1,0 +1,386 @@
+"""Compose the JAHIR cell from the assets in `assets/` and a `CellConfig`, with `mujoco.MjSpec`.
+
+Parts loaded from MJCF files and attached with name scoping (`MjSpec.attach`):
+    assets/rv6sl/rv6sl.xml    the arm, prefix `robot/`, on a frame at `robot_base_xy` facing the human
+    assets/gripper/gripper.xml  at the arm's flange site, prefix `gripper/`
+    assets/hand/hand.xml      the human's mocap hand, prefix `hand/` (its body renamed to `hand`)
+Parts generated here because their shape is a function of the config: table, slide (chute),
+bolt tray with bolts, tower base, cubes with their hole patterns, light barrier, sites.
+
+The contract names (see README "The cell") are bare where the issue names them: sites
+`robot_base`, `flange`, `handover`, `barrier_emitter`, `barrier_receiver`, `slide_pick`,
+`tower_base`, bodies `cube_<n>` and `hand`; joints keep their prefix (`robot/j1` … `robot/j6`).
+
+Collision bits (contype / conaffinity), chosen so only pairs that can physically touch are checked:
+    static cell parts (floor, table top, chute, tray, tower base)   1 / 0
+    cubes                                                          2 / 3   (cube–static, cube–cube)
+    gripper pads and palm                                          4 / 2   (only with cubes)
+    arm links, hand, bolts, barrier, decoration                    0 / 0   (never)
+The hand reaches the light barrier only through its group-5 `hand/sensor` geom.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.cell.config import CellConfig
+from jahir_sim.cell.handles import GRIPPER_OPEN, CellHandles
+
+__all__ = ["ASSETS", "BARRIER_GROUP", "Cell", "build_cell", "build_spec", "hole_layout", "load_part"]
+
+ASSETS = Path(__file__).resolve().parents[2] / "assets"
+#: Geom group seen only by the light barrier (the hand's sensor geom is its only member).
+BARRIER_GROUP = 5
+
+_STATIC = (1, 0)
+_CUBE = (2, 3)
+_NONE = (0, 0)
+
+_BOX = mujoco.mjtGeom.mjGEOM_BOX
+_CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
+_CAPSULE = mujoco.mjtGeom.mjGEOM_CAPSULE
+_PLANE = mujoco.mjtGeom.mjGEOM_PLANE
+
+FloatArray = NDArray[np.float64]
+
+
+def load_part(relpath: str) -> mujoco.MjSpec:
+    """Load an asset MJCF (path relative to `assets/`) as a spec to attach."""
+    path = ASSETS / relpath
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{path}: cell asset not found; jahir_sim reads its MJCF assets from the repository's assets/ "
+            "folder, so run from a checkout (or an editable install) of jahir_sim"
+        )
+    return mujoco.MjSpec.from_file(str(path))
+
+
+def _quat_axis(axis: tuple[float, float, float], angle: float) -> list[float]:
+    s = math.sin(angle / 2)
+    return [math.cos(angle / 2), axis[0] * s, axis[1] * s, axis[2] * s]
+
+
+def _rot_y(angle: float) -> FloatArray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def hole_layout(count: int, size: float) -> list[tuple[float, float]]:
+    """Hole centres (x, y) on a cube face for `count` holes: dice patterns on a 3×3 grid."""
+    g = 0.27 * size
+    patterns: dict[int, list[tuple[int, int]]] = {
+        0: [],
+        1: [(0, 0)],
+        2: [(-1, -1), (1, 1)],
+        3: [(-1, -1), (0, 0), (1, 1)],
+        4: [(-1, -1), (-1, 1), (1, -1), (1, 1)],
+        5: [(-1, -1), (-1, 1), (0, 0), (1, -1), (1, 1)],
+        6: [(-1, -1), (-1, 0), (-1, 1), (1, -1), (1, 0), (1, 1)],
+    }
+    if count not in patterns:
+        raise ValueError(f"hole count must be 0..6 (got {count})")
+    return [(i * g, j * g) for i, j in patterns[count]]
+
+
+def _geom(
+    body: mujoco.MjsBody,
+    name: str,
+    gtype: mujoco.mjtGeom,
+    size: list[float],
+    material: str,
+    bits: tuple[int, int] = _NONE,
+    *,
+    pos: list[float] | FloatArray | None = None,
+    quat: list[float] | None = None,
+    fromto: list[float] | FloatArray | None = None,
+    friction: float | None = None,
+    group: int | None = None,
+) -> mujoco.MjsGeom:
+    g = body.add_geom(name=name, type=gtype, size=list(size) + [0.0] * (3 - len(size)), material=material)
+    g.contype, g.conaffinity = bits
+    g.group = group if group is not None else (0 if bits != _NONE else 2)
+    if bits == _NONE:
+        g.density = 0.0
+    if pos is not None:
+        g.pos = list(pos)
+    if quat is not None:
+        g.quat = quat
+    if fromto is not None:
+        g.fromto = list(fromto)
+    if friction is not None:
+        g.friction = [friction, 0.005, 0.0001]
+    return g
+
+
+def _materials(spec: mujoco.MjSpec) -> None:
+    sky = spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX)
+    sky.builtin = mujoco.mjtBuiltin.mjBUILTIN_GRADIENT
+    sky.rgb1, sky.rgb2, sky.width, sky.height = [0.78, 0.84, 0.9], [0.35, 0.4, 0.48], 256, 1536
+    floor = spec.add_texture(name="floor_tex", type=mujoco.mjtTexture.mjTEXTURE_2D)
+    floor.builtin = mujoco.mjtBuiltin.mjBUILTIN_CHECKER
+    floor.rgb1, floor.rgb2, floor.width, floor.height = [0.42, 0.43, 0.45], [0.38, 0.39, 0.41], 300, 300
+    floor.mark = mujoco.mjtMark.mjMARK_EDGE
+    floor.markrgb = [0.3, 0.31, 0.33]
+    mat = spec.add_material(name="floor", texrepeat=[8, 8], reflectance=0.05)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor_tex"
+    palette = {
+        "table_top": [0.80, 0.78, 0.74, 1], "table_frame": [0.25, 0.27, 0.3, 1],
+        "mat_human": [0.36, 0.5, 0.62, 1], "plate_robot": [0.55, 0.57, 0.6, 1],
+        "chute": [0.75, 0.77, 0.8, 1], "chute_rail": [0.95, 0.6, 0.1, 1],
+        "tray": [0.2, 0.45, 0.3, 1], "bolt": [0.82, 0.82, 0.86, 1], "tower_base": [0.3, 0.3, 0.32, 1],
+        "hole": [0.12, 0.08, 0.05, 1], "barrier_housing": [0.95, 0.8, 0.1, 1], "barrier_post": [0.2, 0.2, 0.22, 1],
+        "beam": [1.0, 0.1, 0.1, 0.7], "handover_marker": [0.1, 0.8, 0.3, 0.25],
+    }
+    for name, rgba in palette.items():
+        spec.add_material(name=name, rgba=rgba, specular=0.3)
+    woods = ([0.86, 0.68, 0.45, 1], [0.8, 0.6, 0.38, 1], [0.9, 0.74, 0.52, 1])
+    for i, rgba in enumerate(woods):
+        spec.add_material(name=f"wood_{i}", rgba=rgba, specular=0.15)
+
+
+def _table(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
+    h = cfg.table_height
+    table = spec.worldbody.add_body(name="table")
+    x0, x1, hy = -0.55, 0.78, 0.6
+    cx, hx = (x0 + x1) / 2, (x1 - x0) / 2
+    _geom(table, "table_top", _BOX, [hx, hy, 0.02], "table_top", _STATIC, pos=[cx, 0, h - 0.02], friction=0.5)
+    for i, (lx, ly) in enumerate([(x0 + 0.05, -hy + 0.05), (x0 + 0.05, hy - 0.05), (x1 - 0.05, -hy + 0.05),
+                                  (x1 - 0.05, hy - 0.05)]):
+        _geom(table, f"table_leg_{i}", _BOX, [0.025, 0.025, (h - 0.04) / 2], "table_frame",
+              pos=[lx, ly, (h - 0.04) / 2])
+    _geom(table, "table_apron", _BOX, [hx - 0.03, hy - 0.03, 0.03], "table_frame", pos=[cx, 0, h - 0.07])
+    # Human side: a blue work mat; robot side: a steel mounting plate under the arm.
+    _geom(table, "human_mat", _BOX, [0.27, 0.45, 0.0006], "mat_human", pos=[-0.26, 0.05, h + 0.0006])
+    rx, ry = cfg.robot_base_xy
+    _geom(table, "robot_plate", _BOX, [0.2, 0.2, 0.0015], "plate_robot", pos=[rx, ry, h + 0.0015])
+
+
+def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray]:
+    """Chute rising from its lower end (end stop at `slide_pick_xy`) towards +x; returns frame (origin, R)."""
+    h, s, length = cfg.table_height, cfg.cube_size, cfg.slide_length
+    alpha = math.radians(cfg.slide_angle_deg)
+    origin = np.array([cfg.slide_pick_xy[0], cfg.slide_pick_xy[1], h + cfg.slide_height + 0.02])
+    rot = _rot_y(-alpha)
+    slide = spec.worldbody.add_body(name="slide", pos=origin.tolist(), quat=_quat_axis((0, 1, 0), -alpha))
+    w_in = s / 2 + 0.004
+    fr = 0.2  # lacquered chute; the cube's 0.3 wins (MuJoCo uses the max), see config.SLIDE_FRICTION
+    _geom(slide, "chute_floor", _BOX, [length / 2 + 0.004, w_in + 0.006, 0.004], "chute", _STATIC,
+          pos=[length / 2 - 0.004, 0, -0.004], friction=fr)
+    for side, name in ((1, "left"), (-1, "right")):
+        _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, 0.014], "chute_rail", _STATIC,
+              pos=[length / 2, side * (w_in + 0.003), 0.010], friction=fr)
+    _geom(slide, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC,
+          pos=[-0.004, 0, 0.018], friction=fr)
+    # Legs: vertical posts from the table to the chute's underside (decoration, no collision).
+    for i, u in enumerate((0.03, length - 0.03)):
+        top = origin + rot @ np.array([u, 0, -0.008])
+        _geom(spec.worldbody, f"chute_leg_{i}", _BOX, [0.012, 0.02, (top[2] - h) / 2], "table_frame",
+              pos=[top[0], top[1], (top[2] + h) / 2])
+    return origin, rot
+
+
+def _cube(spec: mujoco.MjSpec, cfg: CellConfig, n: int, pos: FloatArray, quat: list[float]) -> None:
+    s, c = cfg.cube_size, cfg.cubes[n]
+    body = spec.worldbody.add_body(name=f"cube_{n}", pos=pos.tolist(), quat=quat)
+    body.add_freejoint(name=f"cube_{n}_free")
+    g = _geom(body, f"cube_{n}_box", _BOX, [s / 2] * 3, f"wood_{n % 3}", _CUBE, friction=0.3, group=0)
+    g.mass = cfg.cube_mass
+    # stiff wood-on-wood contacts: a 6-cube tower compresses < 0.2 mm per layer (default solref sinks ~0.7 mm)
+    g.solref = [max(0.004, 2 * cfg.timestep), 1.0]
+    g.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+    for face, count in ((1, c.top_holes), (-1, c.bottom_holes)):
+        tag = "top" if face > 0 else "bottom"
+        for k, (hx, hy) in enumerate(hole_layout(count, s)):
+            _geom(body, f"cube_{n}_{tag}_hole_{k}", _CYL, [0.0042, 0.0008], "hole",
+                  pos=[hx, hy, face * (s / 2 - 0.0007)])
+    body.add_site(name=f"cube_{n}_center", size=[0.004, 0, 0], group=4)
+
+
+def _tray(spec: mujoco.MjSpec, cfg: CellConfig, bolts: int) -> None:
+    h = cfg.table_height
+    tx, ty = cfg.tray_xy
+    tray = spec.worldbody.add_body(name="bolt_tray", pos=[tx, ty, h])
+    hx, hy, wall = 0.075, 0.065, 0.004
+    _geom(tray, "tray_floor", _BOX, [hx, hy, 0.003], "tray", _STATIC, pos=[0, 0, 0.003])
+    for name, pos, size in (
+        ("tray_wall_front", [-hx + wall, 0, 0.015], [wall, hy, 0.015]),
+        ("tray_wall_back", [hx - wall, 0, 0.015], [wall, hy, 0.015]),
+        ("tray_wall_left", [0, hy - wall, 0.015], [hx, wall, 0.015]),
+        ("tray_wall_right", [0, -hy + wall, 0.015], [hx, wall, 0.015]),
+    ):
+        _geom(tray, name, _BOX, size, "tray", _STATIC, pos=pos)
+    # Bolts lie in the tray in rows (decoration: 8 mm × 30 mm dowels, no collision).
+    cols, rows = 3, 9
+    for k in range(min(bolts, cols * rows)):
+        i, j = divmod(k, rows)
+        x = -0.04 + 0.04 * i
+        y = -0.048 + 0.012 * j
+        _geom(tray, f"bolt_{k}", _CYL, [0.004, 0.015], "bolt", pos=[x, y, 0.0105],
+              quat=_quat_axis((0, 1, 0), math.pi / 2))
+
+
+def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None:
+    h = cfg.table_height
+    yaw = math.radians(cfg.barrier_yaw_deg)
+    u = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    centre = handover + np.array([0, 0, cfg.barrier_height_offset])
+    ends = {"barrier_emitter": centre - u * cfg.barrier_span / 2, "barrier_receiver": centre + u * cfg.barrier_span / 2}
+    body = spec.worldbody.add_body(name="light_barrier")
+    for name, p in ends.items():
+        body.add_site(name=name, pos=p.tolist(), size=[0.006, 0, 0], group=4)
+        _geom(body, f"{name}_post", _CYL, [0.008, (p[2] - h) / 2], "barrier_post", pos=[p[0], p[1], (p[2] + h) / 2])
+        _geom(body, f"{name}_foot", _CYL, [0.03, 0.004], "barrier_post", pos=[p[0], p[1], h + 0.004])
+        back = p - u * 0.012 * (1 if name == "barrier_emitter" else -1)
+        _geom(body, f"{name}_housing", _BOX, [0.014, 0.014, 0.03], "barrier_housing", pos=back.tolist(),
+              quat=_quat_axis((0, 0, 1), yaw))
+    _geom(body, "barrier_beam", _CAPSULE, [0.0018], "beam",
+          fromto=np.concatenate([ends["barrier_emitter"], ends["barrier_receiver"]]))
+
+
+def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
+    """The cell as an (uncompiled) spec, with keyframe `home`. See `build_cell` for the compiled form."""
+    cfg = config or CellConfig()
+    h, s = cfg.table_height, cfg.cube_size
+    spec = mujoco.MjSpec()
+    spec.modelname = "jahir_cell"
+    spec.compiler.degree = False
+    spec.compiler.autolimits = True
+    spec.option.timestep = cfg.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    if cfg.sleep:
+        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    spec.visual.global_.offwidth = 1600
+    spec.visual.global_.offheight = 1200
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    spec.visual.quality.shadowsize = 4096
+    spec.stat.center = [0.0, 0.0, h]
+    spec.stat.extent = 1.2
+    _materials(spec)
+
+    world = spec.worldbody
+    _geom(world, "floor", _PLANE, [0, 0, 0.05], "floor", _STATIC, friction=0.8)
+    world.add_light(name="key_light", pos=[-0.6, -1.0, 2.6], dir=[0.3, 0.45, -1.0], castshadow=True,
+                    diffuse=[0.55, 0.55, 0.55])
+    world.add_light(name="fill_light", pos=[1.2, 1.0, 2.4], dir=[-0.5, -0.4, -1.0], castshadow=False,
+                    diffuse=[0.3, 0.3, 0.3])
+    world.add_camera(name="overview", pos=[-1.45, -1.45, 1.95], xyaxes=[0.71, -0.71, 0, 0.38, 0.38, 0.84])
+    world.add_camera(name="human_view", pos=[-0.95, 0.0, 1.35], xyaxes=[0, -1, 0, 0.55, 0, 0.83])
+
+    _table(spec, cfg)
+
+    # Arm, facing the human (its base x axis along world -x), and the gripper on its flange.
+    arm = load_part("rv6sl/rv6sl.xml")
+    for key in list(arm.keys):
+        arm.delete(key)
+    rx, ry = cfg.robot_base_xy
+    mount = world.add_frame(name="robot_mount", pos=[rx, ry, h], quat=[0.0, 0.0, 0.0, 1.0])
+    spec.attach(arm, prefix="robot/", frame=mount)
+    gripper = load_part("gripper/gripper.xml")
+    spec.attach(gripper, prefix="gripper/", site=spec.site("robot/flange"))
+    spec.site("robot/flange").name = "flange"
+    spec.site("robot/robot_base").name = "robot_base"
+
+    origin, rot = _slide(spec, cfg)
+    slide_quat = _quat_axis((0, 1, 0), -math.radians(cfg.slide_angle_deg))
+    pick = origin + rot @ np.array([s / 2 + 0.0005, 0, s / 2])
+    world.add_site(name="slide_pick", pos=pick.tolist(), quat=slide_quat, size=[0.006, 0, 0], group=4)
+
+    tx, ty = cfg.tower_xy
+    tower = world.add_body(name="tower_stand", pos=[tx, ty, h])
+    _geom(tower, "tower_plate", _BOX, [0.04, 0.04, 0.004], "tower_base", _STATIC, pos=[0, 0, 0.004], friction=0.6)
+    world.add_site(name="tower_base", pos=[tx, ty, h + 0.008], size=[0.006, 0, 0], group=4)
+
+    handover = np.array([cfg.handover[0], cfg.handover[1], h + cfg.handover[2]])
+    world.add_site(name="handover", pos=handover.tolist(), size=[0.01, 0, 0], group=4)
+    _barrier(spec, cfg, handover)
+    _tray(spec, cfg, sum(c.top_holes for c in cfg.cubes))
+
+    for n in range(len(cfg.cubes)):
+        if n < cfg.tower_cubes:
+            p = np.array([tx, ty, h + 0.008 + s / 2 + n * (s + 0.0002) + 0.0001])
+            _cube(spec, cfg, n, p, [1, 0, 0, 0])
+        else:
+            k = n - cfg.tower_cubes
+            p = origin + rot @ np.array([s / 2 + 0.0005 + k * cfg.slide_pitch, 0, s / 2 + 0.0003])
+            _cube(spec, cfg, n, p, slide_quat)
+
+    hand = load_part("hand/hand.xml")
+    hx, hy, hz = cfg.hand_rest
+    hand_frame = world.add_frame(name="hand_rest", pos=[hx, hy, h + hz])
+    spec.attach(hand, prefix="hand/", frame=hand_frame)
+    spec.body("hand/hand").name = "hand"
+
+    for n in range(len(cfg.cubes)):
+        # relpose is rewritten from the live poses when the grasp is switched on (CellHandles.hand_grasp).
+        spec.add_equality(name=f"hand_grasp_{n}", type=mujoco.mjtEq.mjEQ_WELD, name1="hand", name2=f"cube_{n}",
+                          objtype=mujoco.mjtObj.mjOBJ_BODY, active=0, solref=[0.01, 1.0],
+                          data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0])
+    _add_home_key(spec, cfg)
+    return spec
+
+
+def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
+    """Keyframe `home`: arm in a ready pose above the table (gripper down, open), hand at rest."""
+    model = spec.compile()
+    handles = CellHandles.from_model(model)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    q = home_joint_angles(model, data, handles, cfg)
+    qpos = model.qpos0.copy()
+    qpos[handles.arm_qpos_adr] = q
+    qpos[handles.finger_qpos_adr] = GRIPPER_OPEN
+    ctrl = np.zeros(model.nu)
+    ctrl[handles.arm_actuator_ids] = q
+    ctrl[handles.gripper_actuator_id] = GRIPPER_OPEN
+    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist(),
+                 mpos=data.mocap_pos.ravel().tolist(), mquat=data.mocap_quat.ravel().tolist())
+
+
+def home_joint_angles(model: mujoco.MjModel, data: mujoco.MjData, handles: CellHandles, cfg: CellConfig) -> FloatArray:
+    """Ready pose: TCP 25 cm above the table, between the slide's pick end and the hand-over point."""
+    target = np.eye(4)
+    target[:3, :3] = np.diag([1.0, -1.0, -1.0])  # tool pointing down, fingers closing along world y
+    target[:3, 3] = [0.02, -0.12, cfg.table_height + 0.25]
+    return handles.ik_tcp(model, data, target, q0=np.array([0.0, 0.5, 1.0, 0.0, 1.5, 0.0]))
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A built cell: the config it came from, the spec (for `to_xml`), the compiled model, its handles."""
+
+    config: CellConfig
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    handles: CellHandles
+
+    def to_xml(self) -> str:
+        """Self-contained MJCF of the compiled cell (no external files; opens in any MuJoCo viewer)."""
+        return self.spec.to_xml()
+
+    def make_data(self, key: str = "home") -> mujoco.MjData:
+        """Fresh MjData reset to keyframe `key`, with kinematics computed."""
+        data = mujoco.MjData(self.model)
+        key_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, key)
+        if key_id < 0:
+            raise KeyError(f"keyframe {key!r} not in the cell; available: home")
+        mujoco.mj_resetDataKeyframe(self.model, data, key_id)
+        mujoco.mj_forward(self.model, data)
+        return data
+
+
+def build_cell(config: CellConfig | None = None) -> Cell:
+    """Build and compile the cell for `config` (default: `CellConfig()`)."""
+    cfg = config or CellConfig()
+    spec = build_spec(cfg)
+    model = spec.compile()
+    return Cell(config=cfg, spec=spec, model=model, handles=CellHandles.from_model(model))
+

@@ -1,0 +1,124 @@
+"""Typed configuration of the JAHIR cell (what the scene builder needs to know).
+
+World frame: origin on the floor under the table centre, z up, +x from the human's seat towards the
+robot; the human sits at x < 0 facing +x, so the human's left is +y and right is -y. Positions given
+"above the table" are heights over the table top.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from jahir_sim.errors import InputError
+
+__all__ = ["DEFAULT_BOLTS", "MAX_HOLES", "CellConfig", "CubeConfig"]
+
+#: Bolts per join of the default 6-cube tower (5 joins); any sequence of 0…MAX_HOLES works.
+DEFAULT_BOLTS: tuple[int, ...] = (2, 4, 1, 5, 3)
+#: Hole positions on a face form a 3×3 grid, so at most 9 per face; 6 is what a 45 mm cube fits nicely.
+MAX_HOLES = 6
+#: Coulomb friction of cube against chute (MuJoCo takes the larger of the two geoms' coefficients).
+SLIDE_FRICTION = 0.3
+
+
+class CubeConfig(BaseModel):
+    """One cube: number of bolt holes on its bottom (−z) and top (+z) face."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    bottom_holes: int = Field(0, ge=0, le=MAX_HOLES)
+    top_holes: int = Field(0, ge=0, le=MAX_HOLES)
+
+
+def _cubes_from_bolts(bolts: Sequence[int]) -> tuple[CubeConfig, ...]:
+    cubes = []
+    for k in range(len(bolts) + 1):
+        cubes.append(
+            CubeConfig(
+                bottom_holes=bolts[k - 1] if k > 0 else 0,
+                top_holes=bolts[k] if k < len(bolts) else 0,
+            )
+        )
+    return tuple(cubes)
+
+
+class CellConfig(BaseModel):
+    """Everything the scene builder varies. Lengths in m, angles in degrees, time in s.
+
+    Cubes `cubes[:tower_cubes]` start stacked on `tower_base` (cube 0 at the bottom); the others
+    start queued on the slide, the first of them at `slide_pick`.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    cubes: tuple[CubeConfig, ...] = Field(default_factory=lambda: _cubes_from_bolts(DEFAULT_BOLTS), min_length=1)
+    tower_cubes: int = Field(0, ge=0)
+    cube_size: float = Field(0.045, ge=0.03, le=0.06)
+    cube_mass: float = Field(0.064, gt=0.0, le=1.0)
+    table_height: float = Field(0.75, ge=0.5, le=1.1)
+    slide_angle_deg: float = Field(25.0, ge=5.0, le=45.0)
+    slide_length: float = Field(0.42, ge=0.1, le=0.8)
+    slide_pick_xy: tuple[float, float] = (-0.06, -0.30)
+    slide_height: float = Field(0.08, ge=0.0, le=0.4)
+    tower_xy: tuple[float, float] = (-0.36, 0.0)
+    tray_xy: tuple[float, float] = (-0.36, 0.30)
+    handover: tuple[float, float, float] = (-0.20, 0.0, 0.30)
+    barrier_span: float = Field(0.30, ge=0.1, le=0.8)
+    barrier_yaw_deg: float = 90.0
+    barrier_height_offset: float = Field(0.0, ge=-0.2, le=0.2)
+    robot_base_xy: tuple[float, float] = (0.50, 0.0)
+    hand_rest: tuple[float, float, float] = (-0.48, -0.12, 0.08)
+    timestep: float = Field(0.002, gt=0.0, le=0.01)
+    sleep: bool = True
+
+    @model_validator(mode="after")
+    def _check(self) -> CellConfig:
+        if self.tower_cubes > len(self.cubes):
+            raise ValueError(f"tower_cubes ({self.tower_cubes}) exceeds the number of cubes ({len(self.cubes)})")
+        friction_angle = math.degrees(math.atan(SLIDE_FRICTION))
+        if self.slide_angle_deg < friction_angle + 3.0:
+            raise ValueError(
+                f"slide_angle_deg {self.slide_angle_deg} is too flat for cubes to slide (friction angle "
+                f"{friction_angle:.1f} deg); use at least {friction_angle + 3.0:.1f}"
+            )
+        on_slide = len(self.cubes) - self.tower_cubes
+        if on_slide > self.slide_capacity:
+            raise ValueError(
+                f"{on_slide} cubes do not fit on a {self.slide_length} m slide (room for {self.slide_capacity}); "
+                "increase slide_length or put more cubes in the tower (tower_cubes)"
+            )
+        return self
+
+    @property
+    def slide_pitch(self) -> float:
+        """Centre-to-centre spacing of cubes queued on the slide (1 mm gap so they settle)."""
+        return self.cube_size + 0.001
+
+    @property
+    def slide_capacity(self) -> int:
+        """How many cubes fit on the chute."""
+        return int((self.slide_length - 0.01) // self.slide_pitch)
+
+    @classmethod
+    def from_bolts(cls, bolts: Sequence[int], **kwargs: Any) -> CellConfig:
+        """Config for a tower whose join k uses `bolts[k]` bolts (len(bolts) + 1 cubes).
+
+        Cube k gets `bolts[k-1]` holes at the bottom and `bolts[k]` on top, so the scenario's bolt
+        sequence is visible on the cubes. Other fields as in the constructor.
+        """
+        return cls.from_dict({**kwargs, "cubes": [c.model_dump() for c in _cubes_from_bolts(list(bolts))]})
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "cell") -> CellConfig:
+        """Validated config from plain data; errors become `InputError` naming `source.field`."""
+        try:
+            return cls.model_validate(dict(data))
+        except ValidationError as err:
+            first = err.errors()[0]
+            where = ".".join(str(p) for p in (source, *first["loc"]))
+            got = first.get("input")
+            raise InputError(f"{where}: {first['msg']} (got {got!r}); see jahir_sim.cell.CellConfig") from None

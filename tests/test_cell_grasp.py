@@ -1,0 +1,127 @@
+"""Grasping: the gripper picks a cube from the slide and holds it through a fast delivery; the hand's weld."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from cell_support import jerk_limited, sample, warnings_of
+
+from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, Cell, CellConfig, build_cell
+from jahir_sim.sensors import LightBarrier
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return build_cell(CellConfig())
+
+
+def _move(cell: Cell, data: mujoco.MjData, q1: np.ndarray, duration: float, scale: float = 0.6,
+          probe: object = None) -> None:
+    traj = jerk_limited(cell.handles.arm_q(data), q1, duration, scale)
+    t0 = data.time
+    for _ in range(int(round((traj.duration + 0.1) / cell.model.opt.timestep))):
+        p, v = sample(traj, data.time - t0)
+        cell.handles.set_arm(data, p, v)
+        mujoco.mj_step(cell.model, data)
+        if callable(probe):
+            probe(data)
+
+
+def _hold(cell: Cell, data: mujoco.MjData, seconds: float) -> None:
+    for _ in range(int(round(seconds / cell.model.opt.timestep))):
+        mujoco.mj_step(cell.model, data)
+
+
+def _tcp_target(pos: np.ndarray, z_axis: np.ndarray, y_axis: np.ndarray) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([np.cross(y_axis, z_axis), y_axis, z_axis])
+    pose[:3, 3] = pos
+    return pose
+
+
+def _cube_in_tcp(cell: Cell, data: mujoco.MjData, cube: int) -> np.ndarray:
+    tcp = cell.handles.site_pose(data, "gripper/tcp")
+    return tcp[:3, :3].T @ (cell.handles.cube_pos(data, cube) - tcp[:3, 3])
+
+
+def pick_from_slide(cell: Cell, data: mujoco.MjData) -> None:
+    """Approach cube 0 at slide_pick along the chute's normal, close, lift 8 cm (the recipe for issue 4)."""
+    m, h = cell.model, cell.handles
+    pick = h.site_pose(data, "slide_pick")
+    normal, across = pick[:3, 2], pick[:3, 1]
+    q = h.arm_q(data)
+    above = h.ik_tcp(m, data, _tcp_target(pick[:3, 3] + 0.08 * normal, -normal, across), q)
+    at = h.ik_tcp(m, data, _tcp_target(pick[:3, 3], -normal, across), above)
+    h.set_gripper(data, GRIPPER_OPEN)
+    _move(cell, data, above, 1.0)
+    _move(cell, data, at, 0.6, 0.3)
+    h.set_gripper(data, GRIPPER_CLOSED)
+    _hold(cell, data, 0.25)
+    _move(cell, data, above, 0.6, 0.3)
+
+
+def test_gripper_picks_from_slide_and_holds_cube_through_delivery(cell: Cell) -> None:
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    pick_from_slide(cell, data)
+    lifted = _cube_in_tcp(cell, data, 0)
+    assert np.linalg.norm(lifted) < 3e-3  # the cube is centred between the pads
+    assert h.cube_pos(data, 0)[2] > data.site_xpos[h.site["slide_pick"]][2] + 0.05
+
+    # 1.5 s jerk-limited delivery to the hand-over pose (tool towards the human, fingers left/right)
+    ho = data.site_xpos[h.site["handover"]].copy()
+    q_ho = h.ik_tcp(m, data, _tcp_target(ho, np.array([-1.0, 0, 0]), np.array([0, 1.0, 0])), h.arm_q(data))
+    drift: list[float] = []
+    speeds: list[float] = []
+
+    def probe(d: mujoco.MjData) -> None:
+        drift.append(float(np.linalg.norm(_cube_in_tcp(cell, d, 0) - lifted)))
+        speeds.append(float(np.abs(d.qvel[h.arm_dof_adr]).max()))
+
+    _move(cell, data, q_ho, 1.5, 0.6, probe)
+    assert max(drift) < 2e-3
+    assert max(speeds) > 1.5  # rad/s: a real handover-speed motion, not a crawl
+    assert np.linalg.norm(h.cube_pos(data, 0) - ho) < 3e-3
+    assert warnings_of(data) == {}
+
+    # with the cube at the hand-over position the light barrier stays clear (gripper and cube are not seen)
+    barrier = LightBarrier(m)
+    assert not barrier.blocked(data)
+    # the next cube slid into the pick position
+    assert np.linalg.norm(h.cube_pos(data, 1) - data.site_xpos[h.site["slide_pick"]]) < 3e-3
+
+
+def test_hand_takes_cube_from_gripper_with_weld(cell: Cell) -> None:
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    pick_from_slide(cell, data)
+    ho = data.site_xpos[h.site["handover"]].copy()
+    q_ho = h.ik_tcp(m, data, _tcp_target(ho, np.array([-1.0, 0, 0]), np.array([0, 1.0, 0])), h.arm_q(data))
+    _move(cell, data, q_ho, 1.5)
+
+    # hand comes over the cube (palm down, grasp site on the cube centre), grasps, gripper opens
+    hand = h.hand_mocap_id
+    grasp_offset = data.site_xpos[h.site["hand/grasp"]] - data.mocap_pos[hand]
+    data.mocap_pos[hand] = h.cube_pos(data, 0) - grasp_offset
+    mujoco.mj_forward(m, data)
+    assert LightBarrier(m).blocked(data)
+    before = h.cube_pos(data, 0)
+    h.hand_grasp(m, data, 0)
+    h.set_gripper(data, GRIPPER_OPEN)
+    _hold(cell, data, 0.3)
+    assert np.linalg.norm(h.cube_pos(data, 0) - before) < 1e-3  # no jump when the weld switches on
+
+    # the hand carries the cube 20 cm to the left and 5 cm down, the cube follows rigidly
+    for _ in range(400):
+        data.mocap_pos[hand] += np.array([0.0, 0.0005, -0.000125])
+        mujoco.mj_step(m, data)
+    _hold(cell, data, 0.1)
+    np.testing.assert_allclose(h.cube_pos(data, 0) - before, [0.0, 0.2, -0.05], atol=2e-3)
+
+    # release: the weld is off and the cube falls
+    h.hand_release(data, 0)
+    z = h.cube_pos(data, 0)[2]
+    _hold(cell, data, 0.1)
+    assert h.cube_pos(data, 0)[2] < z - 0.03
+    assert warnings_of(data) == {}
