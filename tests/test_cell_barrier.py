@@ -74,5 +74,6 @@ def test_gripper_with_cube_at_handover_stays_clear(cell: Cell) -> None:
 
 
 def test_unknown_site_lists_available_names(cell: Cell) -> None:
-    with pytest.raises(KeyError, match=r"site 'nope' does not exist in the model; available site names: \[.*'handover'"):
+    expected = r"site 'nope' does not exist in the model; available site names: \[.*'handover'"
+    with pytest.raises(KeyError, match=expected):
         LightBarrier(cell.model, emitter="nope")

@@ -20,7 +20,7 @@ def _move(cell: Cell, data: mujoco.MjData, q1: np.ndarray, duration: float, scal
           probe: object = None) -> None:
     traj = jerk_limited(cell.handles.arm_q(data), q1, duration, scale)
     t0 = data.time
-    for _ in range(int(round((traj.duration + 0.1) / cell.model.opt.timestep))):
+    for _ in range(round((traj.duration + 0.1) / cell.model.opt.timestep)):
         p, v = sample(traj, data.time - t0)
         cell.handles.set_arm(data, p, v)
         mujoco.mj_step(cell.model, data)
@@ -29,7 +29,7 @@ def _move(cell: Cell, data: mujoco.MjData, q1: np.ndarray, duration: float, scal
 
 
 def _hold(cell: Cell, data: mujoco.MjData, seconds: float) -> None:
-    for _ in range(int(round(seconds / cell.model.opt.timestep))):
+    for _ in range(round(seconds / cell.model.opt.timestep)):
         mujoco.mj_step(cell.model, data)
 
 

@@ -33,7 +33,7 @@ def _rollout(cell: Cell, seconds: float, seed: int) -> tuple[mujoco.MjData, floa
     q_home = h.arm_q(data)
     lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
     deepest = 0.0
-    for i in range(int(round(seconds / m.opt.timestep))):
+    for i in range(round(seconds / m.opt.timestep)):
         if i % 10 == 0:
             ctrl = data.ctrl.copy()
             ctrl[h.arm_actuator_ids] = q_home + rng.normal(0.0, 0.05, 6)

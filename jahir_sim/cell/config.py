@@ -30,8 +30,8 @@ class CubeConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    bottom_holes: int = Field(0, ge=0, le=MAX_HOLES)
-    top_holes: int = Field(0, ge=0, le=MAX_HOLES)
+    bottom_holes: int = Field(default=0, ge=0, le=MAX_HOLES)
+    top_holes: int = Field(default=0, ge=0, le=MAX_HOLES)
 
 
 def _cubes_from_bolts(bolts: Sequence[int]) -> tuple[CubeConfig, ...]:
@@ -56,23 +56,23 @@ class CellConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     cubes: tuple[CubeConfig, ...] = Field(default_factory=lambda: _cubes_from_bolts(DEFAULT_BOLTS), min_length=1)
-    tower_cubes: int = Field(0, ge=0)
-    cube_size: float = Field(0.045, ge=0.03, le=0.06)
-    cube_mass: float = Field(0.064, gt=0.0, le=1.0)
-    table_height: float = Field(0.75, ge=0.5, le=1.1)
-    slide_angle_deg: float = Field(25.0, ge=5.0, le=45.0)
-    slide_length: float = Field(0.42, ge=0.1, le=0.8)
+    tower_cubes: int = Field(default=0, ge=0)
+    cube_size: float = Field(default=0.045, ge=0.03, le=0.06)
+    cube_mass: float = Field(default=0.064, gt=0.0, le=1.0)
+    table_height: float = Field(default=0.75, ge=0.5, le=1.1)
+    slide_angle_deg: float = Field(default=25.0, ge=5.0, le=45.0)
+    slide_length: float = Field(default=0.42, ge=0.1, le=0.8)
     slide_pick_xy: tuple[float, float] = (-0.06, -0.30)
-    slide_height: float = Field(0.08, ge=0.0, le=0.4)
+    slide_height: float = Field(default=0.08, ge=0.0, le=0.4)
     tower_xy: tuple[float, float] = (-0.36, 0.0)
     tray_xy: tuple[float, float] = (-0.36, 0.30)
     handover: tuple[float, float, float] = (-0.20, 0.0, 0.30)
-    barrier_span: float = Field(0.30, ge=0.1, le=0.8)
+    barrier_span: float = Field(default=0.30, ge=0.1, le=0.8)
     barrier_yaw_deg: float = 90.0
-    barrier_height_offset: float = Field(0.0, ge=-0.2, le=0.2)
+    barrier_height_offset: float = Field(default=0.0, ge=-0.2, le=0.2)
     robot_base_xy: tuple[float, float] = (0.50, 0.0)
     hand_rest: tuple[float, float, float] = (-0.48, -0.12, 0.08)
-    timestep: float = Field(0.002, gt=0.0, le=0.01)
+    timestep: float = Field(default=0.002, gt=0.0, le=0.01)
     sleep: bool = True
 
     @model_validator(mode="after")

@@ -77,7 +77,7 @@ class CellHandles:
         joints = np.array([_id(model, mujoco.mjtObj.mjOBJ_JOINT, f"robot/j{i}") for i in range(1, 7)])
         acts = np.array([_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"robot/a{i}") for i in range(1, 7)])
         fingers = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, f"gripper/finger_{s}") for s in ("left", "right")]
-        cubes = []
+        cubes: list[int] = []
         while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"cube_{len(cubes)}") >= 0:
             cubes.append(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"cube_{len(cubes)}"))
         cube_ids = np.array(cubes, dtype=np.int64)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +68,8 @@ def _run(args: argparse.Namespace) -> int:
     except ValueError:
         raise InputError(f"--size: expected WIDTHxHEIGHT like 1200x900 (got {args.size!r})") from None
     config = _load_config(args)
+    if args.png is not None and "mujoco" not in sys.modules and not os.environ.get("DISPLAY"):
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless: render offscreen with EGL
 
     import mujoco
 
