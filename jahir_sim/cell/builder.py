@@ -66,6 +66,16 @@ def _quat_axis(axis: tuple[float, float, float], angle: float) -> list[float]:
     return [math.cos(angle / 2), axis[0] * s, axis[1] * s, axis[2] * s]
 
 
+def _look_at(eye: list[float], target: list[float]) -> list[float]:
+    """Camera `xyaxes` looking from eye to target with the image's up towards +z."""
+    forward = np.asarray(target) - np.asarray(eye)
+    forward /= np.linalg.norm(forward)
+    x = np.cross(forward, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(x, forward)
+    return [*x.tolist(), *y.tolist()]
+
+
 def _rot_y(angle: float) -> FloatArray:
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
@@ -124,9 +134,9 @@ def _materials(spec: mujoco.MjSpec) -> None:
     sky.rgb1, sky.rgb2, sky.width, sky.height = [0.78, 0.84, 0.9], [0.35, 0.4, 0.48], 256, 1536
     floor = spec.add_texture(name="floor_tex", type=mujoco.mjtTexture.mjTEXTURE_2D)
     floor.builtin = mujoco.mjtBuiltin.mjBUILTIN_CHECKER
-    floor.rgb1, floor.rgb2, floor.width, floor.height = [0.42, 0.43, 0.45], [0.38, 0.39, 0.41], 300, 300
+    floor.rgb1, floor.rgb2, floor.width, floor.height = [0.46, 0.47, 0.49], [0.44, 0.45, 0.47], 300, 300
     floor.mark = mujoco.mjtMark.mjMARK_EDGE
-    floor.markrgb = [0.3, 0.31, 0.33]
+    floor.markrgb = [0.4, 0.41, 0.43]
     mat = spec.add_material(name="floor", texrepeat=[8, 8], reflectance=0.05)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor_tex"
     palette = {
@@ -135,7 +145,7 @@ def _materials(spec: mujoco.MjSpec) -> None:
         "chute": [0.75, 0.77, 0.8, 1], "chute_rail": [0.95, 0.6, 0.1, 1],
         "tray": [0.2, 0.45, 0.3, 1], "bolt": [0.82, 0.82, 0.86, 1], "tower_base": [0.3, 0.3, 0.32, 1],
         "hole": [0.12, 0.08, 0.05, 1], "barrier_housing": [0.95, 0.8, 0.1, 1], "barrier_post": [0.2, 0.2, 0.22, 1],
-        "beam": [1.0, 0.1, 0.1, 0.7], "handover_marker": [0.1, 0.8, 0.3, 0.25],
+        "beam": [1.0, 0.1, 0.1, 0.7], "human_shirt": [0.2, 0.3, 0.5, 1], "human_trousers": [0.15, 0.15, 0.18, 1], "human_skin": [0.87, 0.69, 0.56, 1], "handover_marker": [0.1, 0.8, 0.3, 0.25],
     }
     for name, rgba in palette.items():
         spec.add_material(name=name, rgba=rgba, specular=0.3)
@@ -157,6 +167,21 @@ def _table(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
     _geom(table, "table_apron", _BOX, [hx - 0.03, hy - 0.03, 0.03], "table_frame", pos=[cx, 0, h - 0.07])
     # Human side: a blue work mat; robot side: a steel mounting plate under the arm.
     _geom(table, "human_mat", _BOX, [0.27, 0.45, 0.0006], "mat_human", pos=[-0.26, 0.05, h + 0.0006])
+    # The human, sitting at the table's front edge (decoration only; the hand is its own mocap body).
+    human = spec.worldbody.add_body(name="human", pos=[x0 - 0.32, -0.05, 0.0])
+    seat = h - 0.29
+    _geom(human, "chair_seat", _BOX, [0.2, 0.2, 0.02], "table_frame", pos=[0, 0, seat])
+    _geom(human, "chair_post", _CYL, [0.025, seat / 2], "table_frame", pos=[0, 0, seat / 2])
+    _geom(human, "chair_foot", _CYL, [0.25, 0.01], "table_frame", pos=[0, 0, 0.01])
+    _geom(human, "torso", _CAPSULE, [0.14], "human_shirt", fromto=[-0.02, 0, seat + 0.2, 0.02, 0, seat + 0.52])
+    _geom(human, "shoulders", _CAPSULE, [0.07], "human_shirt", fromto=[0.03, -0.19, seat + 0.58, 0.03, 0.19, seat + 0.58])
+    _geom(human, "head", mujoco.mjtGeom.mjGEOM_SPHERE, [0.1], "human_skin", pos=[0.06, 0, seat + 0.79])
+    _geom(human, "left_upper_arm", _CAPSULE, [0.045], "human_shirt",
+          fromto=[0.04, 0.2, seat + 0.56, 0.16, 0.24, seat + 0.33])
+    _geom(human, "left_forearm", _CAPSULE, [0.04], "human_shirt",
+          fromto=[0.16, 0.24, seat + 0.33, 0.42, 0.28, h + 0.05])
+    _geom(human, "thighs", _CAPSULE, [0.08], "human_trousers", fromto=[0, 0, seat + 0.1, 0.38, 0, seat + 0.12])
+    _geom(human, "shins", _CAPSULE, [0.06], "human_trousers", fromto=[0.4, 0, seat + 0.1, 0.42, 0, 0.06])
     rx, ry = cfg.robot_base_xy
     _geom(table, "robot_plate", _BOX, [0.2, 0.2, 0.0015], "plate_robot", pos=[rx, ry, h + 0.0015])
 
@@ -272,8 +297,10 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
                     diffuse=[0.55, 0.55, 0.55])
     world.add_light(name="fill_light", pos=[1.2, 1.0, 2.4], dir=[-0.5, -0.4, -1.0], castshadow=False,
                     diffuse=[0.3, 0.3, 0.3])
-    world.add_camera(name="overview", pos=[-1.45, -1.45, 1.95], xyaxes=[0.71, -0.71, 0, 0.38, 0.38, 0.84])
-    world.add_camera(name="human_view", pos=[-0.95, 0.0, 1.35], xyaxes=[0, -1, 0, 0.55, 0, 0.83])
+    eye = [-0.55, -1.55, h + 0.95]
+    world.add_camera(name="overview", pos=eye, xyaxes=_look_at(eye, [-0.05, 0.0, h + 0.18]))
+    world.add_camera(name="human_view", pos=[-0.95, 0.0, h + 0.6], xyaxes=_look_at([-0.95, 0.0, h + 0.6],
+                                                                                [0.1, 0.0, h + 0.05]))
 
     _table(spec, cfg)
 

@@ -71,7 +71,7 @@ class CellConfig(BaseModel):
     barrier_yaw_deg: float = 90.0
     barrier_height_offset: float = Field(default=0.0, ge=-0.2, le=0.2)
     robot_base_xy: tuple[float, float] = (0.50, 0.0)
-    hand_rest: tuple[float, float, float] = (-0.48, -0.12, 0.08)
+    hand_rest: tuple[float, float, float] = (-0.50, -0.20, 0.06)
     timestep: float = Field(default=0.002, gt=0.0, le=0.01)
     sleep: bool = True
 
