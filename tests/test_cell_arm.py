@@ -86,3 +86,20 @@ def test_arm_tracks_a_jerk_limited_delivery(cell: Cell, feedforward: bool, toler
         peak_speed = np.maximum(peak_speed, np.abs(v))
     assert worst * 1000 < tolerance_mm
     assert peak_speed.max() > 1.0  # a real, fast motion (rad/s)
+
+
+@pytest.mark.parametrize("asset", ["rv6sl/rv6sl.xml", "rv6sl/scene.xml", "gripper/gripper.xml", "hand/hand.xml"])
+def test_asset_files_compile_and_step_1s_without_warnings(asset: str) -> None:
+    """Menagerie's check: every asset stands alone, steps 1 s under deterministic control noise."""
+    model = mujoco.MjModel.from_xml_path(str(ASSETS / asset))
+    data = mujoco.MjData(model)
+    if model.nkey:
+        mujoco.mj_resetDataKeyframe(model, data, 0)
+    rng = np.random.default_rng(11)
+    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    for i in range(round(1.0 / model.opt.timestep)):
+        if model.nu and i % 10 == 0:
+            data.ctrl[:] = np.clip(data.ctrl + rng.normal(0.0, 0.02, model.nu), lo, hi)
+        mujoco.mj_step(model, data)
+    assert [w.number for w in data.warning] == [0] * len(data.warning)
+    assert np.all(np.isfinite(data.qpos))

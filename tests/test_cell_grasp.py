@@ -125,3 +125,24 @@ def test_hand_takes_cube_from_gripper_with_weld(cell: Cell) -> None:
     _hold(cell, data, 0.1)
     assert h.cube_pos(data, 0)[2] < z - 0.03
     assert warnings_of(data) == {}
+
+
+def test_hand_takes_sleeping_cube_from_slide_and_next_cube_slides_in(cell: Cell) -> None:
+    """Experiment 1 of the paper: the human grasps from the slide; the queue moves up by gravity."""
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    _hold(cell, data, 1.0)  # the queue settles and falls asleep
+    assert data.ntree_awake < m.ntree
+    hand = h.hand_mocap_id
+    grasp_offset = data.site_xpos[h.site["hand/grasp"]] - data.mocap_pos[hand]
+    data.mocap_pos[hand] = h.cube_pos(data, 0) - grasp_offset
+    mujoco.mj_forward(m, data)
+    start = h.cube_pos(data, 0)
+    h.hand_grasp(m, data, 0)  # switching the weld on wakes the cube
+    for _ in range(300):
+        data.mocap_pos[hand] += np.array([0.0, 0.0, 0.0005])
+        mujoco.mj_step(m, data)
+    _hold(cell, data, 0.5)
+    np.testing.assert_allclose(h.cube_pos(data, 0) - start, [0.0, 0.0, 0.15], atol=2e-3)
+    assert np.linalg.norm(h.cube_pos(data, 1) - data.site_xpos[h.site["slide_pick"]]) < 2e-3
+    assert warnings_of(data) == {}

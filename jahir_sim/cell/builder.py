@@ -145,7 +145,8 @@ def _materials(spec: mujoco.MjSpec) -> None:
         "chute": [0.75, 0.77, 0.8, 1], "chute_rail": [0.95, 0.6, 0.1, 1],
         "tray": [0.2, 0.45, 0.3, 1], "bolt": [0.82, 0.82, 0.86, 1], "tower_base": [0.3, 0.3, 0.32, 1],
         "hole": [0.12, 0.08, 0.05, 1], "barrier_housing": [0.95, 0.8, 0.1, 1], "barrier_post": [0.2, 0.2, 0.22, 1],
-        "beam": [1.0, 0.1, 0.1, 0.7], "human_shirt": [0.2, 0.3, 0.5, 1], "human_trousers": [0.15, 0.15, 0.18, 1], "human_skin": [0.87, 0.69, 0.56, 1], "handover_marker": [0.1, 0.8, 0.3, 0.25],
+        "beam": [1.0, 0.1, 0.1, 0.7], "human_shirt": [0.2, 0.3, 0.5, 1], "human_trousers": [0.15, 0.15, 0.18, 1],
+        "human_skin": [0.87, 0.69, 0.56, 1],
     }
     for name, rgba in palette.items():
         spec.add_material(name=name, rgba=rgba, specular=0.3)
@@ -174,7 +175,8 @@ def _table(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
     _geom(human, "chair_post", _CYL, [0.025, seat / 2], "table_frame", pos=[0, 0, seat / 2])
     _geom(human, "chair_foot", _CYL, [0.25, 0.01], "table_frame", pos=[0, 0, 0.01])
     _geom(human, "torso", _CAPSULE, [0.14], "human_shirt", fromto=[-0.02, 0, seat + 0.2, 0.02, 0, seat + 0.52])
-    _geom(human, "shoulders", _CAPSULE, [0.07], "human_shirt", fromto=[0.03, -0.19, seat + 0.58, 0.03, 0.19, seat + 0.58])
+    _geom(human, "shoulders", _CAPSULE, [0.07], "human_shirt",
+          fromto=[0.03, -0.19, seat + 0.58, 0.03, 0.19, seat + 0.58])
     _geom(human, "head", mujoco.mjtGeom.mjGEOM_SPHERE, [0.1], "human_skin", pos=[0.06, 0, seat + 0.79])
     _geom(human, "left_upper_arm", _CAPSULE, [0.045], "human_shirt",
           fromto=[0.04, 0.2, seat + 0.56, 0.16, 0.24, seat + 0.33])
