@@ -154,3 +154,15 @@ def test_bad_config_names_the_field() -> None:
         CellConfig.from_dict({"slide_angle_deg": 12})
     with pytest.raises(InputError, match=r"do not fit on a 0.1 m slide"):
         CellConfig.from_dict({"slide_length": 0.1})
+
+
+def test_check_warnings_raises_physics_error_naming_the_warning() -> None:
+    from jahir_sim.cell.handles import check_warnings
+    from jahir_sim.errors import PhysicsError
+
+    cell = build_cell(VARIANTS["single_cube_nosleep"])
+    data = cell.make_data()
+    check_warnings(data)  # clean: no exception
+    data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 1
+    with pytest.raises(PhysicsError, match=r"MuJoCo warnings at t=0.0000 s: \{'mjWARN_BADQACC': 1\}"):
+        check_warnings(data)

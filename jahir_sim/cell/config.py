@@ -47,10 +47,32 @@ def _cubes_from_bolts(bolts: Sequence[int]) -> tuple[CubeConfig, ...]:
 
 
 class CellConfig(BaseModel):
-    """Everything the scene builder varies. Lengths in m, angles in degrees, time in s.
+    """Everything the scene builder varies. Lengths in m, angles in degrees, time in s (world frame above).
 
-    Cubes `cubes[:tower_cubes]` start stacked on `tower_base` (cube 0 at the bottom); the others
-    start queued on the slide, the first of them at `slide_pick`.
+    Attributes:
+        cubes: per cube, the bolt holes on its bottom and top face (default: the 6-cube tower of
+            `DEFAULT_BOLTS`; see `from_bolts`).
+        tower_cubes: cubes `cubes[:tower_cubes]` start stacked on `tower_base` (cube 0 at the
+            bottom); the others start queued on the slide, the first at `slide_pick`.
+        cube_size: edge of a cube (JAHIR: wooden cubes of about 4–5 cm).
+        cube_mass: mass of a cube (45 mm beech ≈ 64 g).
+        table_height: height of the table top above the floor.
+        slide_angle_deg: inclination of the chute; must exceed the friction angle (16.7°) by 3°.
+        slide_length: length of the chute (sets how many cubes fit).
+        slide_pick_xy: x, y of the chute's lower end (its end stop); `slide_pick` is half a cube
+            up the chute from there.
+        slide_height: height of the chute floor's lower end above the table.
+        tower_xy, tray_xy: x, y of the tower plate (in front of the human) and of the bolt tray
+            (on the human's left).
+        handover: hand-over position: x, y and height above the table (default: in front of the
+            human, 0.7 m from the robot's base, 30 cm above the table, within reach of both).
+        barrier_span: distance emitter–receiver, centred on `handover`.
+        barrier_yaw_deg: direction of the beam in the table plane, from +x (90: across, along y).
+        barrier_height_offset: beam height relative to `handover`.
+        robot_base_xy: x, y of the robot's mounting point on the table (robot faces −x).
+        hand_rest: where the hand starts: x, y and height above the table.
+        timestep: physics timestep.
+        sleep: let cubes that have come to rest sleep (cheaper contacts; woken by a touch or weld).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -72,7 +94,7 @@ class CellConfig(BaseModel):
     barrier_height_offset: float = Field(default=0.0, ge=-0.2, le=0.2)
     robot_base_xy: tuple[float, float] = (0.50, 0.0)
     hand_rest: tuple[float, float, float] = (-0.50, -0.20, 0.06)
-    timestep: float = Field(default=0.002, gt=0.0, le=0.01)
+    timestep: float = Field(default=0.002, gt=0.0, le=0.005)
     sleep: bool = True
 
     @model_validator(mode="after")
