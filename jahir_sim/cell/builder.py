@@ -279,7 +279,9 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
     spec.compiler.degree = False
     spec.compiler.autolimits = True
     spec.option.timestep = cfg.timestep
+    # implicitfast: the servos' large kv (damping) is integrated implicitly, so 2 ms steps stay stable
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # elliptic cones with impratio 10: stiffer, more accurate friction for the gripper's friction grasp
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
     if cfg.sleep:
@@ -363,7 +365,7 @@ def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
     handles = CellHandles.from_model(model)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    q = home_joint_angles(model, data, handles, cfg)
+    q = _home_joint_angles(model, data, handles, cfg)
     qpos = model.qpos0.copy()
     qpos[handles.arm_qpos_adr] = q
     qpos[handles.finger_qpos_adr] = GRIPPER_OPEN
@@ -374,7 +376,7 @@ def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
                  mpos=data.mocap_pos.ravel().tolist(), mquat=data.mocap_quat.ravel().tolist())
 
 
-def home_joint_angles(model: mujoco.MjModel, data: mujoco.MjData, handles: CellHandles, cfg: CellConfig) -> FloatArray:
+def _home_joint_angles(model: mujoco.MjModel, data: mujoco.MjData, handles: CellHandles, cfg: CellConfig) -> FloatArray:
     """Ready pose: TCP 25 cm above the table, between the slide's pick end and the hand-over point."""
     target = np.eye(4)
     target[:3, :3] = np.diag([1.0, -1.0, -1.0])  # tool pointing down, fingers closing along world y
