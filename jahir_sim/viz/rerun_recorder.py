@@ -1,0 +1,519 @@
+"""Turn one episode (its MuJoCo model, its recorded frames and its result JSON) into a Rerun `.rrd`.
+
+`write_rrd` runs once, after the episode: every column goes out through `send_columns` in one
+batch (static geometry with a single static row per entity). Nothing here runs inside the physics
+loop; the runner only fills a `jahir_sim.viz.frames.FrameRecorder`.
+
+What the file holds (entity paths):
+    world                           view coordinates: right-handed, Z up (MuJoCo's)
+    world/static/<geom>             geoms of the world body (floor, table, slide, …), static
+    world/bodies/<body>             the body's world pose on the `sim_time` timeline (Transform3D),
+                                    or one static pose for a body that is not animated
+    world/bodies/<body>/<geom>      the body's visual geoms in its frame, static
+    world/barrier/beam              the light barrier: a line from site barrier_emitter to
+                                    barrier_receiver, green while clear, red while blocked
+    world/sites/handover            a marker at site handover
+    plots/duration/{measured, predicted, predicted_plus_sigma, predicted_minus_sigma,
+                    predicted_plus_sigma_total, predicted_minus_sigma_total}
+    plots/handover/{human_wait, robot_hold}
+                                    one value per step, at the step's t_finish (the moment the light
+                                    barrier reports the hand back and the duration is measured), and
+                                    also on a `step` sequence timeline (1…30) for the paper's
+                                    step-by-step view
+    plots/barrier/blocked           0/1 per recorded frame
+    plots/joints/<joint>/{q, q_lower, q_upper, qd, qd_max, qd_min}
+                                    joint positions (rad) and velocities (rad/s) and their limits
+    events                          TextLog; level = the event kind (pick, delivery_start, arrival,
+                                    barrier, disturbance), so the log view can filter by kind
+    summary                         TextDocument: the episode's summary metrics
+
+A default blueprint (3-D view large on the left above the event log; plots on the right) is
+written with the recording, so `rerun episode.rrd` opens in a useful layout.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import uuid
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.errors import InputError
+from jahir_sim.viz.frames import EVENT_KINDS, EpisodeFrames, Event, events_from_steps
+
+__all__ = [
+    "DEFAULT_GEOM_GROUPS",
+    "MISSING_RERUN",
+    "TIMELINE",
+    "blueprint",
+    "require_rerun",
+    "write_rrd",
+]
+
+FloatArray = NDArray[np.float64]
+
+TIMELINE = "sim_time"
+STEP_TIMELINE = "step"
+MISSING_RERUN = "--rerun needs the optional rerun-sdk: pip install 'jahir-sim[rerun]'"
+DEFAULT_GEOM_GROUPS: tuple[int, ...] = (0, 1, 2)
+"""Geom groups drawn: MuJoCo's viewer shows 0–2 by default; collision-only geoms go in group 3."""
+
+EMITTER_SITE, RECEIVER_SITE, HANDOVER_SITE = "barrier_emitter", "barrier_receiver", "handover"
+
+# mjtGeom values (stable across MuJoCo 2.x–4.x).
+_PLANE, _HFIELD, _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX, _MESH = 0, 1, 2, 3, 4, 5, 6, 7
+_PLANE_HALF_EXTENT = 2.0  # an infinite plane (size 0) is drawn as a 4 m × 4 m slab
+_PLANE_THICKNESS = 0.002
+_MUJOCO_DEFAULT_RGBA = (0.5, 0.5, 0.5, 1.0)
+
+CLEAR_RGBA = (40, 220, 90, 255)
+BLOCKED_RGBA = (240, 50, 40, 255)
+EVENT_RGBA: dict[str, tuple[int, int, int, int]] = {
+    "pick": (120, 180, 255, 255),
+    "delivery_start": (255, 170, 60, 255),
+    "arrival": (255, 220, 90, 255),
+    "barrier": (90, 230, 120, 255),
+    "disturbance": (255, 80, 80, 255),
+}
+MEASURED_RGBA = (235, 235, 235, 255)
+PREDICTED_RGBA = (255, 150, 30, 255)
+SIGMA_RGBA = (255, 150, 30, 150)
+SIGMA_TOTAL_RGBA = (200, 110, 255, 140)
+WAIT_RGBA = (240, 70, 60, 255)
+HOLD_RGBA = (70, 160, 255, 255)
+LIMIT_RGBA = (240, 60, 60, 200)
+JOINT_RGBA = [(230, 230, 230, 255), (255, 150, 30, 255), (90, 200, 255, 255),
+              (120, 230, 120, 255), (230, 120, 230, 255), (255, 230, 90, 255)]
+
+
+def require_rerun() -> Any:
+    """Import rerun-sdk, or raise the InputError that tells the user how to install it.
+
+    Call this when parsing `--rerun`, so a missing extra is reported before an episode runs.
+    """
+    try:
+        import rerun
+    except ImportError:
+        raise InputError(MISSING_RERUN) from None
+    return rerun
+
+
+# ----------------------------------------------------------------------------------------- helpers
+def _quat_to_mat(q: FloatArray) -> FloatArray:
+    """Rotation matrices (..., 3, 3) of MuJoCo quaternions (..., 4) in (w, x, y, z) order."""
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
+
+
+def _xyzw(wxyz: FloatArray) -> FloatArray:
+    """MuJoCo (w, x, y, z) → Rerun (x, y, z, w)."""
+    return np.ascontiguousarray(np.roll(wxyz, -1, axis=-1))
+
+
+def _rgba8(rgba: Sequence[float] | FloatArray) -> tuple[int, int, int, int]:
+    c = np.clip(np.round(np.asarray(rgba, dtype=np.float64) * 255.0), 0, 255).astype(int)
+    return int(c[0]), int(c[1]), int(c[2]), int(c[3])
+
+
+def _part(rr: Any, name: str) -> str:
+    return str(rr.escape_entity_path_part(name))
+
+
+def _geom_rgba(model: Any, g: int) -> tuple[int, int, int, int]:
+    """The geom's colour as MuJoCo draws it: its material's unless the geom's own rgba was set."""
+    rgba = np.asarray(model.geom_rgba[g], dtype=np.float64)
+    mat = int(model.geom_matid[g])
+    if mat >= 0 and np.allclose(rgba, _MUJOCO_DEFAULT_RGBA):
+        rgba = np.asarray(model.mat_rgba[mat], dtype=np.float64)
+    return _rgba8(rgba)
+
+
+def _finite(v: Any) -> float | None:
+    if v is None or isinstance(v, bool):
+        return None
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+class _Scene:
+    """Rest-pose kinematics and name lookups of the model, computed once."""
+
+    def __init__(self, model: Any, frames: EpisodeFrames | None) -> None:
+        import mujoco
+
+        self.model = model
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        self.rest_xpos = np.array(data.xpos)
+        self.rest_xquat = np.array(data.xquat)
+        self.rest_site_xpos = np.array(data.site_xpos)
+        self.body_names = [model.body(i).name for i in range(model.nbody)]
+        self.site_names = [model.site(i).name for i in range(model.nsite)]
+        self.frames = frames
+        self.animated: dict[int, int] = {}  # body id → column in frames
+        if frames is not None and len(frames) > 0:
+            for col, name in enumerate(frames.body_names):
+                if name not in self.body_names:
+                    raise ValueError(f"frames body {name!r} is not in the model; the frames belong to another model")
+                self.animated[self.body_names.index(name)] = col
+
+    def body_entity(self, rr: Any, b: int) -> str:
+        name = self.body_names[b] or f"body{b}"
+        return f"world/bodies/{_part(rr, name)}"
+
+    def site_world(self, name: str) -> tuple[FloatArray, bool] | None:
+        """The site's world position: ((3,), True) if it is static, ((T, 3), False) if it moves."""
+        if name not in self.site_names:
+            return None
+        s = self.site_names.index(name)
+        b = int(self.model.site_bodyid[s])
+        if b not in self.animated or self.frames is None:
+            return self.rest_site_xpos[s].copy(), True
+        col = self.animated[b]
+        rot = _quat_to_mat(self.frames.xquat[:, col])
+        local = np.asarray(self.model.site_pos[s], dtype=np.float64)
+        return self.frames.xpos[:, col] + rot @ local, False
+
+
+# ------------------------------------------------------------------------------------------ geoms
+def _log_geoms(rr: Any, rec: Any, scene: _Scene, geom_groups: Sequence[int]) -> list[str]:
+    """Log every visual geom once, static, under its body's entity; return the entity paths."""
+    model = scene.model
+    paths: list[str] = []
+    solid = rr.components.FillMode.Solid
+    for g in range(model.ngeom):
+        if int(model.geom_group[g]) not in geom_groups:
+            continue
+        rgba = _geom_rgba(model, g)
+        if rgba[3] == 0:
+            continue
+        b = int(model.geom_bodyid[g])
+        parent = "world/static" if b == 0 else scene.body_entity(rr, b)
+        path = f"{parent}/{_part(rr, model.geom(g).name or f'geom{g}')}"
+        kind = int(model.geom_type[g])
+        size = np.asarray(model.geom_size[g], dtype=np.float64)
+        pos = np.asarray(model.geom_pos[g], dtype=np.float64)
+        quat = np.asarray(model.geom_quat[g], dtype=np.float64)
+        rot = _quat_to_mat(quat)
+        q = [_xyzw(quat)]
+        if kind == _BOX:
+            arch = rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=q, colors=[rgba], fill_mode=solid)
+        elif kind == _PLANE:
+            half = [size[0] or _PLANE_HALF_EXTENT, size[1] or _PLANE_HALF_EXTENT, _PLANE_THICKNESS / 2]
+            center = pos - rot[:, 2] * _PLANE_THICKNESS / 2  # the top face is the plane
+            arch = rr.Boxes3D(half_sizes=[half], centers=[center], quaternions=q, colors=[rgba], fill_mode=solid)
+        elif kind == _SPHERE:
+            arch = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], centers=[pos], quaternions=q, colors=[rgba],
+                                   fill_mode=solid)
+        elif kind == _ELLIPSOID:
+            arch = rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=q, colors=[rgba], fill_mode=solid)
+        elif kind == _CAPSULE:
+            # MuJoCo: centred on pos, half-length size[1] along local z. Rerun: from the origin to +z·length.
+            start = pos - rot[:, 2] * size[1]
+            arch = rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[start], quaternions=q,
+                                 colors=[rgba], fill_mode=solid)
+        elif kind == _CYLINDER:
+            arch = rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=q,
+                                  colors=[rgba], fill_mode=solid)
+        elif kind == _MESH:
+            arch = _mesh(rr, model, g, pos, rot, rgba)
+        else:  # height fields and SDFs are not drawn
+            continue
+        rec.log(path, arch, static=True)
+        paths.append(path)
+    return paths
+
+
+def _mesh(rr: Any, model: Any, g: int, pos: FloatArray, rot: FloatArray, rgba: tuple[int, int, int, int]) -> Any:
+    """A mesh geom's triangles in its body's frame, with area-weighted vertex normals."""
+    m = int(model.geom_dataid[g])
+    v0, nv = int(model.mesh_vertadr[m]), int(model.mesh_vertnum[m])
+    f0, nf = int(model.mesh_faceadr[m]), int(model.mesh_facenum[m])
+    verts = np.asarray(model.mesh_vert[v0:v0 + nv], dtype=np.float64) @ rot.T + pos
+    faces = np.asarray(model.mesh_face[f0:f0 + nf], dtype=np.int64)
+    tri = verts[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normals = np.zeros_like(verts)
+    for k in range(3):
+        np.add.at(normals, faces[:, k], fn)
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    return rr.Mesh3D(vertex_positions=verts, triangle_indices=faces.astype(np.uint32), vertex_normals=normals,
+                     albedo_factor=rgba)
+
+
+# ------------------------------------------------------------------------------------------ poses
+def _log_bodies(rr: Any, rec: Any, scene: _Scene) -> None:
+    """Animated bodies: a Transform3D column over sim_time. Others: one static rest pose."""
+    frames = scene.frames
+    model = scene.model
+    for b in range(1, model.nbody):
+        path = scene.body_entity(rr, b)
+        if b in scene.animated and frames is not None:
+            col = scene.animated[b]
+            rec.send_columns(
+                path,
+                indexes=[rr.TimeColumn(TIMELINE, duration=frames.time)],
+                columns=rr.Transform3D.columns(translation=frames.xpos[:, col], quaternion=_xyzw(frames.xquat[:, col])),
+            )
+        else:
+            rec.log(path, rr.Transform3D(translation=scene.rest_xpos[b],
+                                         quaternion=_xyzw(scene.rest_xquat[b])), static=True)
+
+
+def _log_barrier(rr: Any, rec: Any, scene: _Scene) -> None:
+    emitter, receiver = scene.site_world(EMITTER_SITE), scene.site_world(RECEIVER_SITE)
+    frames = scene.frames
+    if emitter is not None and receiver is not None:
+        path = "world/barrier/beam"
+        (pe, e_static), (pr, r_static) = emitter, receiver
+        if frames is None or len(frames) == 0:
+            rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[0.004], colors=[CLEAR_RGBA]), static=True)
+        else:
+            blocked = frames.barrier_blocked
+            colors = np.where(blocked[:, None], np.asarray(BLOCKED_RGBA), np.asarray(CLEAR_RGBA)).astype(np.uint8)
+            t = frames.time
+            if e_static and r_static:
+                rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[0.004]), static=True)
+                # Only the frames where the state changes: the colour holds until the next change.
+                change = np.flatnonzero(np.r_[True, blocked[1:] != blocked[:-1]])
+                rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t[change])],
+                                 columns=rr.LineStrips3D.columns(colors=colors[change]))
+            else:
+                n = len(t)
+                pe_t = np.broadcast_to(pe, (n, 3))
+                pr_t = np.broadcast_to(pr, (n, 3))
+                strips = np.stack([pe_t, pr_t], axis=1)
+                rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+                                 columns=rr.LineStrips3D.columns(strips=list(strips), colors=colors))
+    if frames is not None and len(frames) > 0:
+        rec.log("plots/barrier/blocked", rr.SeriesLines(colors=[BLOCKED_RGBA], names=["barrier blocked"],
+                                                        widths=[1.5]), static=True)
+        rec.send_columns("plots/barrier/blocked", indexes=[rr.TimeColumn(TIMELINE, duration=frames.time)],
+                         columns=rr.Scalars.columns(scalars=frames.barrier_blocked.astype(np.float64)))
+    handover = scene.site_world(HANDOVER_SITE)
+    if handover is not None:
+        p, static = handover
+        style = {"radii": [0.025], "colors": [(255, 220, 90, 255)], "labels": ["hand-over"], "show_labels": True}
+        if static:
+            rec.log("world/sites/handover", rr.Points3D([p], **style), static=True)
+        elif frames is not None:
+            rec.log("world/sites/handover", rr.Points3D.from_fields(radii=style["radii"], colors=style["colors"],
+                                                                    labels=style["labels"]), static=True)
+            rec.send_columns("world/sites/handover", indexes=[rr.TimeColumn(TIMELINE, duration=frames.time)],
+                             columns=rr.Points3D.columns(positions=p))
+
+
+# ---------------------------------------------------------------------------------------- series
+def _series(rr: Any, rec: Any, path: str, t: Sequence[float | None], steps: Sequence[Any],
+            values: Sequence[Any], style: Any) -> int:
+    """One scalar series: rows where both the time and the value are finite. Returns the row count."""
+    rows = [(ti, s, v) for ti, s, v in zip(t, steps, (_finite(v) for v in values), strict=True)
+            if ti is not None and v is not None]
+    rec.log(path, style, static=True)
+    if not rows:
+        return 0
+    tt, ss, vv = (np.asarray(c) for c in zip(*rows, strict=True))
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=tt.astype(np.float64)),
+                                    rr.TimeColumn(STEP_TIMELINE, sequence=ss.astype(np.int64))],
+                     columns=rr.Scalars.columns(scalars=vv.astype(np.float64)))
+    return len(rows)
+
+
+def _log_steps(rr: Any, rec: Any, steps: Sequence[Mapping[str, Any]]) -> None:
+    t = [_finite(s.get("t_finish")) for s in steps]
+    k = [int(s.get("step", i + 1)) for i, s in enumerate(steps)]
+
+    def col(name: str) -> list[Any]:
+        return [s.get(name) for s in steps]
+
+    def pm(a: str, b: str, sign: float) -> list[float | None]:
+        out: list[float | None] = []
+        for s in steps:
+            x, d = _finite(s.get(a)), _finite(s.get(b))
+            out.append(None if x is None or d is None else x + sign * d)
+        return out
+
+    lines = rr.SeriesLines
+    _series(rr, rec, "plots/duration/measured", t, k, col("measured_duration"),
+            rr.SeriesPoints(colors=[MEASURED_RGBA], names=["measured duration"], marker_sizes=[3.0]))
+    _series(rr, rec, "plots/duration/predicted", t, k, col("predicted"),
+            lines(colors=[PREDICTED_RGBA], names=["predicted ẑ"], widths=[2.0]))
+    for suffix, key, rgba, label in (("sigma", "sigma", SIGMA_RGBA, "σ"),
+                                     ("sigma_total", "sigma_total", SIGMA_TOTAL_RGBA, "σ_total")):
+        for sign, word in ((1.0, "plus"), (-1.0, "minus")):
+            _series(rr, rec, f"plots/duration/predicted_{word}_{suffix}", t, k, pm("predicted", key, sign),
+                    lines(colors=[rgba], names=[f"ẑ {'+' if sign > 0 else '−'} {label}"], widths=[1.0]))
+    _series(rr, rec, "plots/handover/human_wait", t, k, col("human_wait"),
+            lines(colors=[WAIT_RGBA], names=["human wait"], widths=[2.0]))
+    _series(rr, rec, "plots/handover/robot_hold", t, k, col("robot_hold"),
+            lines(colors=[HOLD_RGBA], names=["robot hold"], widths=[2.0]))
+
+
+def _log_joints(rr: Any, rec: Any, frames: EpisodeFrames) -> None:
+    t = frames.time
+    idx = [rr.TimeColumn(TIMELINE, duration=t)]
+    ends = [rr.TimeColumn(TIMELINE, duration=np.array([t[0], t[-1]]))]
+    for j, name in enumerate(frames.joint_names):
+        base = f"plots/joints/{_part(rr, name)}"
+        rgba = JOINT_RGBA[j % len(JOINT_RGBA)]
+        for key, values, unit in (("q", frames.qpos[:, j], "rad"), ("qd", frames.qvel[:, j], "rad/s")):
+            rec.log(f"{base}/{key}", rr.SeriesLines(colors=[rgba], names=[f"{name} {key} [{unit}]"], widths=[1.5]),
+                    static=True)
+            rec.send_columns(f"{base}/{key}", indexes=idx, columns=rr.Scalars.columns(scalars=values))
+        limits = (("q_lower", frames.joint_lower[j]), ("q_upper", frames.joint_upper[j]),
+                  ("qd_max", frames.joint_vel_limit[j]), ("qd_min", -frames.joint_vel_limit[j]))
+        for key, value in limits:
+            if not math.isfinite(float(value)):
+                continue
+            rec.log(f"{base}/{key}", rr.SeriesLines(colors=[LIMIT_RGBA], names=[f"{name} {key}"], widths=[1.0]),
+                    static=True)
+            rec.send_columns(f"{base}/{key}", indexes=ends, columns=rr.Scalars.columns(scalars=[value, value]))
+
+
+def _log_events(rr: Any, rec: Any, events: Sequence[Event]) -> None:
+    if not events:
+        return
+    ordered = sorted(events, key=lambda e: e.time)
+    rec.send_columns(
+        "events",
+        indexes=[rr.TimeColumn(TIMELINE, duration=np.array([e.time for e in ordered], dtype=np.float64))],
+        columns=rr.TextLog.columns(
+            text=[f"{e.kind}: {e.text}" if e.text else e.kind for e in ordered],
+            level=[e.kind for e in ordered],
+            color=[EVENT_RGBA.get(e.kind, (200, 200, 200, 255)) for e in ordered],
+        ),
+    )
+
+
+def _summary_markdown(result: Mapping[str, Any]) -> str:
+    lines = [f"# {result.get('scenario', 'episode')} · seed {result.get('seed')} · {result.get('mode', '')}", "",
+             "| metric | value |", "|---|---|"]
+    for key, value in (result.get("summary") or {}).items():
+        shown = f"{value:.4g}" if isinstance(value, float) else ("—" if value is None else str(value))
+        lines.append(f"| {key} | {shown} |")
+    return "\n".join(lines)
+
+
+# -------------------------------------------------------------------------------------- blueprint
+def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | None = None,
+              scene_extent: float = 1.5) -> Any:
+    """The default layout: the 3-D cell large on the left above the event log, plots on the right."""
+    rr = require_rerun()
+    rrb = rr.blueprint
+    eye = None
+    if scene_center is not None:
+        c = np.asarray(scene_center, dtype=np.float64)
+        eye = rrb.EyeControls3D(position=c + scene_extent * np.array([1.1, -1.3, 0.9]), look_target=c,
+                                eye_up=[0.0, 0.0, 1.0])
+    cell = rrb.Spatial3DView(origin="world", name="Cell", eye_controls=eye,
+                             line_grid=rrb.LineGrid3D(visible=False))
+    log_tabs = rrb.Tabs(
+        rrb.TextLogView(origin="events", name="Events"),
+        rrb.TextDocumentView(origin="summary", name="Summary"),
+    )
+    durations = rrb.TimeSeriesView(origin="plots/duration", name="Step duration: measured vs predicted ẑ ± σ [s]")
+    handover = rrb.TimeSeriesView(origin="plots/handover", name="Per step: human wait / robot hold [s]")
+    right: list[Any] = [durations, handover]
+    shares = [3.0, 2.0]
+    if frames is not None and frames.joint_names:
+        def per_joint(keys: Sequence[str], title: str) -> Any:
+            views = [rrb.TimeSeriesView(origin=f"plots/joints/{_part(rr, n)}", name=f"{n} {title}",
+                                        contents=[f"$origin/{k}" for k in keys],
+                                        plot_legend=rrb.PlotLegend(visible=False))
+                     for n in frames.joint_names]
+            return rrb.Grid(*views, name=f"Joint {title}")
+        right.append(rrb.Tabs(per_joint(("q", "q_lower", "q_upper"), "positions [rad]"),
+                              per_joint(("qd", "qd_max", "qd_min"), "velocities [rad/s]"),
+                              rrb.TimeSeriesView(origin="plots/barrier", name="Light barrier")))
+        shares.append(3.0)
+    layout = rrb.Horizontal(
+        rrb.Vertical(cell, log_tabs, row_shares=[3.0, 1.0]),
+        rrb.Vertical(*right, row_shares=shares),
+        column_shares=[3.0, 2.0],
+    )
+    return rrb.Blueprint(
+        layout,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        collapse_panels=False,
+    )
+
+
+# ------------------------------------------------------------------------------------------ write
+def write_rrd(
+    path: str | Path,
+    model: Any,
+    frames: EpisodeFrames | None,
+    result: Mapping[str, Any],
+    *,
+    geom_groups: Sequence[int] = DEFAULT_GEOM_GROUPS,
+    application_id: str = "jahir_sim",
+) -> Path:
+    """Write one episode as a Rerun recording with its default blueprint.
+
+    Args:
+        path: the `.rrd` file to write (parent folders are created; written to a temp file and
+            renamed, so a crash never leaves half a file).
+        model: the episode's `mujoco.MjModel` (geometry, sites, rest pose of bodies not animated).
+        frames: what the runner's FrameRecorder recorded, or None (timing-only mode: the cell is
+            drawn in its rest pose and only the per-step plots and events are written).
+        result: the episode JSON (`jahir_sim.result.EpisodeResult.to_dict()`).
+        geom_groups: which geom groups are drawn.
+        application_id: Rerun's application id (the blueprint is stored per application).
+
+    Events: `frames.events` if the runner noted any, else those implied by the steps
+    (`events_from_steps`).
+
+    Raises:
+        InputError: rerun-sdk is not installed.
+    """
+    rr = require_rerun()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    steps = list(result.get("steps") or [])
+    scene = _Scene(model, frames)
+    if scene.model.ngeom:
+        lo = np.min(scene.rest_xpos, axis=0)
+        hi = np.max(scene.rest_xpos, axis=0)
+        center = (lo + hi) / 2
+        extent = max(float(np.linalg.norm(hi - lo)), 0.5)
+    else:
+        center, extent = np.zeros(3), 1.5
+    bp = blueprint(frames, scene_center=center, scene_extent=extent)
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4(), send_properties=False)
+    try:
+        rec.save(tmp, default_blueprint=bp)
+        rec.send_recording_name(f"{result.get('scenario', 'episode')} seed {result.get('seed')}")
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        _log_geoms(rr, rec, scene, geom_groups)
+        _log_bodies(rr, rec, scene)
+        _log_barrier(rr, rec, scene)
+        _log_steps(rr, rec, steps)
+        if frames is not None and len(frames) > 0:
+            _log_joints(rr, rec, frames)
+        events = frames.events if frames is not None and frames.events else events_from_steps(steps)
+        _log_events(rr, rec, [e for e in events if e.kind in EVENT_KINDS])
+        rec.log("summary", rr.TextDocument(_summary_markdown(result), media_type="text/markdown"), static=True)
+        rec.flush()
+        rec.disconnect()
+        os.replace(tmp, path)
+    except BaseException:
+        rec.disconnect()
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
