@@ -20,8 +20,13 @@ TINY = """
 <mujoco model="tiny">
   <compiler angle="radian"/>
   <option timestep="0.002"/>
+  <asset>
+    <texture name="checker" type="2d" builtin="checker" rgb1="1 0 0" rgb2="0 0 1" width="64" height="64"/>
+    <material name="floor" texture="checker"/>
+    <mesh name="tet" vertex="0 0 0  0.1 0 0  0 0.1 0  0 0 0.1"/>
+  </asset>
   <worldbody>
-    <geom name="floor" type="plane" size="1 1 0.1" rgba="0.3 0.3 0.3 1"/>
+    <geom name="floor" type="plane" size="1 1 0.1" material="floor"/>
     <site name="barrier_emitter" pos="0.4 -0.3 0.8"/>
     <site name="barrier_receiver" pos="0.4 0.3 0.8"/>
     <site name="handover" pos="0.4 0 0.8" size="0.02"/>
@@ -30,6 +35,7 @@ TINY = """
       <body name="link1" pos="0 0 0.1">
         <joint name="j1" type="hinge" axis="1 0 0" range="-2 2" damping="0.05"/>
         <geom name="link1_capsule" type="capsule" fromto="0 0 0 0 0 0.4" size="0.04" rgba="1 0.5 0 1"/>
+        <geom name="link1_tet" type="mesh" mesh="tet" pos="0.1 0 0.2" contype="0" conaffinity="0"/>
         <body name="link2" pos="0 0 0.4">
           <joint name="j2" type="hinge" axis="1 0 0" range="-1.5 1.5"/>
           <geom name="link2_cylinder" type="cylinder" fromto="0 0 0 0 0.3 0" size="0.03"/>
@@ -192,6 +198,7 @@ def test_events_from_steps() -> None:
 # ------------------------------------------------------------------------------------------ write_rrd
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any, EpisodeFrames, dict[str, Any]]:
+    pytest.importorskip("rerun", reason="rerun-sdk is an optional extra")
     from jahir_sim.viz.rerun_recorder import write_rrd
 
     model, rec, _ = _rollout()
@@ -206,7 +213,8 @@ def test_rrd_has_the_cell_and_one_transform_per_frame(recording: tuple) -> None:
     chunks = _read(path)
     expected = {
         "/world/static/floor", "/world/bodies/base/base_box", "/world/bodies/link1/link1_capsule",
-        "/world/bodies/link2/link2_cylinder", "/world/bodies/link2/tool", "/world/bodies/link2/pad",
+        "/world/bodies/link2/link2_cylinder", "/world/bodies/link2/tool", "/world/bodies/link1/link1_tet",
+        "/world/bodies/link2/pad",
         "/world/bodies/cube/cube_geom", "/world/barrier/beam", "/world/sites/handover", "/events",
         "/plots/duration/measured", "/plots/duration/predicted", "/plots/handover/human_wait",
         "/plots/joints/j1/q", "/plots/joints/j2/qd", "/plots/joints/j1/q_upper", "/plots/joints/j2/qd_min",
@@ -226,6 +234,16 @@ def test_rrd_has_the_cell_and_one_transform_per_frame(recording: tuple) -> None:
     np.testing.assert_allclose(_column(cyl, "Cylinders3D:centers")[0][0], [0, 0.15, 0], atol=1e-6)
     assert _column(cyl, "Cylinders3D:lengths") == [[pytest.approx(0.3)]]
     assert _column(chunks["/world/bodies/link2/tool"], "Ellipsoids3D:half_sizes") == [[pytest.approx([0.05] * 3)]]
+    # A mesh: MuJoCo re-centres its vertices on the centroid; drawn in the body frame they are back
+    # where the MJCF put them (vertex + geom pos).
+    tet = np.asarray(_column(chunks["/world/bodies/link1/link1_tet"], "Mesh3D:vertex_positions")[0]).round(6)
+    want = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]]) + np.array([0.1, 0, 0.2])
+    np.testing.assert_allclose(tet[np.lexsort(tet.T)], want[np.lexsort(want.T)], atol=1e-6)
+    assert len(_column(chunks["/world/bodies/link1/link1_tet"], "Mesh3D:triangle_indices")[0]) == 4
+    # A textured material is drawn in the texture's mean colour: a red/blue checker → purple.
+    (floor_rgba,) = _column(chunks["/world/static/floor"], "Boxes3D:colors")[0]
+    r, g, b, a = (floor_rgba >> 24) & 255, (floor_rgba >> 16) & 255, (floor_rgba >> 8) & 255, floor_rgba & 255
+    assert abs(r - 128) <= 1 and g == 0 and abs(b - 128) <= 1 and a == 255
     # Static base: one static pose. Animated bodies: T transforms on sim_time, equal to the frames.
     assert all(b.num_rows == 1 and "sim_time" not in b.schema.names for b in chunks["/world/bodies/base"])
     for col, name in enumerate(frames.body_names):
@@ -300,6 +318,7 @@ def test_rrd_events_and_blueprint(recording: tuple) -> None:
 
 
 def test_rrd_without_frames_derives_events_from_steps(tmp_path: Path) -> None:
+    pytest.importorskip("rerun", reason="rerun-sdk is an optional extra")
     from jahir_sim.viz.rerun_recorder import write_rrd
 
     model = mujoco.MjModel.from_xml_string(TINY)

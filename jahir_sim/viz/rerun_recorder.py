@@ -131,11 +131,19 @@ def _part(rr: Any, name: str) -> str:
 
 
 def _geom_rgba(model: Any, g: int) -> tuple[int, int, int, int]:
-    """The geom's colour as MuJoCo draws it: its material's unless the geom's own rgba was set."""
+    """The geom's colour as MuJoCo draws it: its material's unless the geom's own rgba was set; a
+    textured material (e.g. a checker floor) is tinted by the texture's mean colour."""
     rgba = np.asarray(model.geom_rgba[g], dtype=np.float64)
     mat = int(model.geom_matid[g])
     if mat >= 0 and np.allclose(rgba, _MUJOCO_DEFAULT_RGBA):
-        rgba = np.asarray(model.mat_rgba[mat], dtype=np.float64)
+        rgba = np.asarray(model.mat_rgba[mat], dtype=np.float64).copy()
+        texids = np.asarray(model.mat_texid[mat]).reshape(-1)
+        tex = int(texids[1]) if texids.size > 1 else int(texids[0])  # role 1 = RGB (MuJoCo ≥ 3.2)
+        if tex >= 0:
+            adr, nc = int(model.tex_adr[tex]), int(model.tex_nchannel[tex])
+            n = int(model.tex_width[tex]) * int(model.tex_height[tex]) * nc
+            texels = np.asarray(model.tex_data[adr:adr + n], dtype=np.float64).reshape(-1, nc)
+            rgba[: min(3, nc)] *= texels[:, :3].mean(axis=0)[: min(3, nc)] / 255.0
     return _rgba8(rgba)
 
 
@@ -158,6 +166,8 @@ class _Scene:
         self.rest_xpos = np.array(data.xpos)
         self.rest_xquat = np.array(data.xquat)
         self.rest_site_xpos = np.array(data.site_xpos)
+        self.rest_geom_xpos = np.array(data.geom_xpos)
+        self.rest_geom_xmat = np.array(data.geom_xmat).reshape(-1, 3, 3)
         self.body_names = [model.body(i).name for i in range(model.nbody)]
         self.site_names = [model.site(i).name for i in range(model.nsite)]
         self.frames = frames
@@ -278,13 +288,13 @@ def _log_barrier(rr: Any, rec: Any, scene: _Scene) -> None:
         path = "world/barrier/beam"
         (pe, e_static), (pr, r_static) = emitter, receiver
         if frames is None or len(frames) == 0:
-            rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[0.004], colors=[CLEAR_RGBA]), static=True)
+            rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[0.006], colors=[CLEAR_RGBA]), static=True)
         else:
             blocked = frames.barrier_blocked
             colors = np.where(blocked[:, None], np.asarray(BLOCKED_RGBA), np.asarray(CLEAR_RGBA)).astype(np.uint8)
             t = frames.time
             if e_static and r_static:
-                rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[0.004]), static=True)
+                rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[0.006]), static=True)
                 # Only the frames where the state changes: the colour holds until the next change.
                 change = np.flatnonzero(np.r_[True, blocked[1:] != blocked[:-1]])
                 rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t[change])],
@@ -304,7 +314,7 @@ def _log_barrier(rr: Any, rec: Any, scene: _Scene) -> None:
     handover = scene.site_world(HANDOVER_SITE)
     if handover is not None:
         p, static = handover
-        style = {"radii": [0.025], "colors": [(255, 220, 90, 255)], "labels": ["hand-over"], "show_labels": True}
+        style = {"radii": [0.018], "colors": [(255, 220, 90, 255)], "labels": ["hand-over"], "show_labels": True}
         if static:
             rec.log("world/sites/handover", rr.Points3D([p], **style), static=True)
         elif frames is not None:
@@ -406,15 +416,15 @@ def _summary_markdown(result: Mapping[str, Any]) -> str:
 
 
 # -------------------------------------------------------------------------------------- blueprint
-def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | None = None,
-              scene_extent: float = 1.5) -> Any:
+def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | FloatArray | None = None,
+              scene_extent: float = 1.5, t_end: float | None = None) -> Any:
     """The default layout: the 3-D cell large on the left above the event log, plots on the right."""
     rr = require_rerun()
     rrb = rr.blueprint
     eye = None
     if scene_center is not None:
         c = np.asarray(scene_center, dtype=np.float64)
-        eye = rrb.EyeControls3D(position=c + scene_extent * np.array([1.1, -1.3, 0.9]), look_target=c,
+        eye = rrb.EyeControls3D(position=c + scene_extent * np.array([0.40, -0.52, 0.30]), look_target=c,
                                 eye_up=[0.0, 0.0, 1.0])
     cell = rrb.Spatial3DView(origin="world", name="Cell", eye_controls=eye,
                              line_grid=rrb.LineGrid3D(visible=False))
@@ -422,20 +432,29 @@ def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | None
         rrb.TextLogView(origin="events", name="Events"),
         rrb.TextDocumentView(origin="summary", name="Summary"),
     )
-    durations = rrb.TimeSeriesView(origin="plots/duration", name="Step duration: measured vs predicted ẑ ± σ [s]")
-    handover = rrb.TimeSeriesView(origin="plots/handover", name="Per step: human wait / robot hold [s]")
+    boundary = rrb.TimeRangeBoundary
+    whole = None if t_end is None else rrb.TimeAxis(
+        view_range=rrb.TimeRange(boundary.absolute(seconds=0.0), boundary.absolute(seconds=max(t_end, 1e-3))))
+    window = rrb.TimeAxis(view_range=rrb.TimeRange(boundary.cursor_relative(seconds=-10.0),
+                                                   boundary.cursor_relative(seconds=10.0)))
+    legend = rrb.PlotLegend(rrb.Corner2D.LeftTop)
+    durations = rrb.TimeSeriesView(
+        origin="plots/duration", name="Duration [s]: measured ●, ẑ ± σ, ± σ_total",
+        axis_x=whole, plot_legend=rrb.PlotLegend(visible=False))
+    handover = rrb.TimeSeriesView(origin="plots/handover", name="Per step: human wait / robot hold [s]",
+                                  axis_x=whole, plot_legend=legend)
     right: list[Any] = [durations, handover]
     shares = [3.0, 2.0]
     if frames is not None and frames.joint_names:
         def per_joint(keys: Sequence[str], title: str) -> Any:
-            views = [rrb.TimeSeriesView(origin=f"plots/joints/{_part(rr, n)}", name=f"{n} {title}",
-                                        contents=[f"$origin/{k}" for k in keys],
+            views = [rrb.TimeSeriesView(origin=f"plots/joints/{_part(rr, n)}", name=f"{n.split('/')[-1]} {title}",
+                                        contents=[f"$origin/{k}" for k in keys], axis_x=window,
                                         plot_legend=rrb.PlotLegend(visible=False))
                      for n in frames.joint_names]
-            return rrb.Grid(*views, name=f"Joint {title}")
-        right.append(rrb.Tabs(per_joint(("q", "q_lower", "q_upper"), "positions [rad]"),
-                              per_joint(("qd", "qd_max", "qd_min"), "velocities [rad/s]"),
-                              rrb.TimeSeriesView(origin="plots/barrier", name="Light barrier")))
+            return rrb.Grid(*views, name=f"Joint {title} (±10 s)")
+        right.append(rrb.Tabs(per_joint(("q", "q_lower", "q_upper"), "q [rad]"),
+                              per_joint(("qd", "qd_max", "qd_min"), "q̇ [rad/s]"),
+                              rrb.TimeSeriesView(origin="plots/barrier", name="Light barrier (±10 s)", axis_x=window)))
         shares.append(3.0)
     layout = rrb.Horizontal(
         rrb.Vertical(cell, log_tabs, row_shares=[3.0, 1.0]),
@@ -449,6 +468,20 @@ def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | None
         rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
         collapse_panels=False,
     )
+
+
+def _bounds(scene: _Scene, geom_groups: Sequence[int]) -> tuple[FloatArray, float]:
+    """Centre and size (bounding-box diagonal, m) of the drawn geoms other than planes, at rest."""
+    model = scene.model
+    keep = np.isin(np.asarray(model.geom_group), list(geom_groups)) & (np.asarray(model.geom_type) != _PLANE)
+    if not keep.any():
+        return np.zeros(3), 1.5
+    aabb = np.asarray(model.geom_aabb, dtype=np.float64).reshape(-1, 6)[keep]  # local centre, half sizes
+    rot = scene.rest_geom_xmat[keep]
+    center = scene.rest_geom_xpos[keep] + np.einsum("gij,gj->gi", rot, aabb[:, :3])
+    half = np.einsum("gij,gj->gi", np.abs(rot), aabb[:, 3:])
+    lo, hi = (center - half).min(axis=0), (center + half).max(axis=0)
+    return (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)), 0.3)
 
 
 # ------------------------------------------------------------------------------------------ write
@@ -484,18 +517,14 @@ def write_rrd(
     path.parent.mkdir(parents=True, exist_ok=True)
     steps = list(result.get("steps") or [])
     scene = _Scene(model, frames)
-    if scene.model.ngeom:
-        lo = np.min(scene.rest_xpos, axis=0)
-        hi = np.max(scene.rest_xpos, axis=0)
-        center = (lo + hi) / 2
-        extent = max(float(np.linalg.norm(hi - lo)), 0.5)
-    else:
-        center, extent = np.zeros(3), 1.5
-    bp = blueprint(frames, scene_center=center, scene_extent=extent)
+    center, extent = _bounds(scene, geom_groups)
+    t_end = max([float(frames.time[-1])] if frames is not None and len(frames) else [0.0]
+                + [t for t in (_finite(st.get("t_finish")) for st in steps) if t is not None])
+    bp = blueprint(frames, scene_center=center, scene_extent=extent, t_end=t_end)
 
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
-    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4(), send_properties=False)
+    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
     try:
         rec.save(tmp, default_blueprint=bp)
         rec.send_recording_name(f"{result.get('scenario', 'episode')} seed {result.get('seed')}")
