@@ -1,9 +1,11 @@
 """What recording an episode for Rerun costs, against stepping the same model for the same sim time.
 
-Runs the same driven rollout twice: bare (mj_step + the control update), then with a
-FrameRecorder.record every `decimation` steps (30 Hz of sim time), and finally write_rrd of the
-frames plus a synthetic 30-step episode JSON. Prints the times and the ratio
-(recorded rollout + write_rrd) / bare rollout; the issue's target is ≤ 1.10.
+Steps the model for the sim time with a precomputed motion (arm actuators on sinusoids, a mocap
+hand; applying it costs ~nothing), without and with a FrameRecorder.record every `decimation`
+steps (30 Hz of sim time), measures the time spent inside record(), and times write_rrd of the
+frames plus a synthetic 30-step episode JSON. Prints (stepping + record + write_rrd) / stepping;
+the issue's target is ≤ 1.10. CPU time of this process (all threads), best of --repeat interleaved
+runs: the machine may be shared.
 
     PYTHONPATH=$PWD /work/venv/bin/python scripts/bench_rerun.py [--xml CELL.xml] [--seconds 150]
         [--rate 30] [--rrd out/bench.rrd]
@@ -108,44 +110,37 @@ def synthetic_episode(n_steps: int = 30, seed: int = 1) -> dict[str, Any]:
             "summary": {"human_wait_mean": float(np.mean(waits)), "makespan": steps[-1]["t_finish"]}}
 
 
-class Driver:
-    """Arm joints follow slow sinusoids about the home pose; the hand (a mocap body, if any) moves
-    between the hand-over site and a point 0.4 m beyond it, at the hand-over site at each t_finish."""
+class Motion:
+    """The driven motion, precomputed per control tick so that applying it costs ~nothing: arm
+    actuators on slow sinusoids about the home pose; the hand (a mocap body, if any) swinging
+    between the hand-over site and a point 0.4 m beyond it, back at the hand-over site at each
+    t_finish, where the light barrier is blocked for ±0.25 s."""
 
-    def __init__(self, model: mujoco.MjModel, episode: dict[str, Any]) -> None:
-        self.model = model
+    def __init__(self, model: mujoco.MjModel, episode: dict[str, Any], n_ticks: int, control_dt: float) -> None:
+        t = np.arange(n_ticks) * control_dt
         lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
-        self.center = np.clip(model.key_ctrl[0] if model.nkey else np.zeros(model.nu), lo, hi)
-        self.amp = np.minimum(0.35, 0.4 * (hi - lo))
-        self.phase = np.arange(model.nu) * 0.9
-        self.finish = np.array([s["t_finish"] for s in episode["steps"]])
-        self.handover = model.site("handover").pos.copy() if _has_site(model, "handover") else np.zeros(3)
+        center = np.clip(model.key_ctrl[0] if model.nkey else np.zeros(model.nu), lo, hi)
+        amp = np.minimum(0.35, 0.4 * (hi - lo))
+        phase = np.arange(model.nu) * 0.9
+        self.ctrl = center + amp * np.sin(2 * np.pi * t[:, None] / 6.0 + phase)
+        finish = np.array([st["t_finish"] for st in episode["steps"]])
+        k = np.searchsorted(finish, t)
+        t0 = np.where(k > 0, finish[np.maximum(k - 1, 0)], 0.0)
+        t1 = np.where(k < len(finish), finish[np.minimum(k, len(finish) - 1)], t0 + 5.0)
+        swing = np.sin(np.pi * np.clip((t - t0) / np.maximum(t1 - t0, 1e-6), 0.0, 1.0))
+        handover = model.site("handover").pos.copy() if _has_site(model, "handover") else np.zeros(3)
         self.mocap = int(model.body_mocapid[np.flatnonzero(model.body_mocapid >= 0)[0]]) if model.nmocap else -1
-        self.away = self.handover + np.array([0.0, 0.4, 0.0])
-
-    def blocked(self, t: float) -> bool:
-        k = np.searchsorted(self.finish, t)
-        near = [abs(t - self.finish[i]) for i in (k - 1, k) if 0 <= i < len(self.finish)]
-        return bool(near) and min(near) < 0.25
-
-    def __call__(self, data: mujoco.MjData) -> None:
-        t = data.time
-        data.ctrl[:] = self.center + self.amp * np.sin(2 * np.pi * t / 6.0 + self.phase)
-        if self.mocap >= 0:
-            k = np.searchsorted(self.finish, t)
-            t0 = self.finish[k - 1] if k > 0 else 0.0
-            t1 = self.finish[k] if k < len(self.finish) else t0 + 5.0
-            s = np.sin(np.pi * np.clip((t - t0) / max(t1 - t0, 1e-6), 0.0, 1.0))
-            data.mocap_pos[self.mocap] = self.handover + s * (self.away - self.handover)
+        self.hand = handover + swing[:, None] * np.array([0.0, 0.4, 0.0])
+        self.blocked = (np.minimum(np.abs(t - t0), np.abs(t1 - t)) < 0.25).tolist()
 
 
 def _has_site(model: mujoco.MjModel, name: str) -> bool:
     return any(model.site(i).name == name for i in range(model.nsite))
 
 
-def rollout(model: mujoco.MjModel, drive: Driver, n_steps: int, control_every: int,
+def rollout(model: mujoco.MjModel, motion: Motion, n_steps: int, control_every: int,
             recorder: FrameRecorder | None) -> tuple[float, float]:
-    """Process CPU seconds of the whole loop, and of the record calls within it."""
+    """Process CPU seconds of the loop, and of the record calls within it."""
     data = mujoco.MjData(model)
     if model.nkey:
         mujoco.mj_resetDataKeyframe(model, data, 0)
@@ -153,15 +148,18 @@ def rollout(model: mujoco.MjModel, drive: Driver, n_steps: int, control_every: i
     every = recorder.decimation(model.opt.timestep) if recorder is not None else 0
     clock = time.process_time
     in_record = 0.0
+    ctrl, hand, blocked, mocap = motion.ctrl, motion.hand, motion.blocked, motion.mocap
     start = clock()
     for i in range(n_steps):
         if i % control_every == 0:
-            drive(data)
+            k = i // control_every
+            data.ctrl[:] = ctrl[k]
+            if mocap >= 0:
+                data.mocap_pos[mocap] = hand[k]
         mujoco.mj_step(model, data)
         if recorder is not None and i % every == 0:
-            blocked = drive.blocked(data.time)
             t0 = clock()
-            recorder.record(data.time, data, barrier_blocked=blocked)
+            recorder.record(data.time, data, barrier_blocked=blocked[i // control_every])
             in_record += clock() - t0
     return clock() - start, in_record
 
@@ -178,17 +176,17 @@ def main(argv: list[str] | None = None) -> int:
 
     model, label = load_model(args.xml)
     episode = synthetic_episode()
-    drive = Driver(model, episode)
     n_steps = round(args.seconds / model.opt.timestep)
     control_every = max(1, round(args.control_dt / model.opt.timestep))
+    motion = Motion(model, episode, n_steps // control_every + 1, control_every * model.opt.timestep)
     arm = [model.joint(i).name for i in range(model.njnt) if model.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
     arm = [n for n in arm if "finger" not in n][:6]
     # Interleaved repeats, best of each: the machine is shared, so single timings are noisy.
     bare, recorded, in_record = np.inf, np.inf, np.inf
     for _ in range(args.repeat):
-        bare = min(bare, rollout(model, drive, n_steps, control_every, None)[0])
+        bare = min(bare, rollout(model, motion, n_steps, control_every, None)[0])
         recorder = FrameRecorder(model, joint_names=arm, rate=args.rate)
-        loop, inside = rollout(model, drive, n_steps, control_every, recorder)
+        loop, inside = rollout(model, motion, n_steps, control_every, recorder)
         recorded, in_record = min(recorded, loop), min(in_record, inside)
     for s in episode["steps"]:
         recorder.event(s["t_pick"], "pick", f"step {s['step']}: human takes cube")
@@ -214,14 +212,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"sim time {args.seconds:.0f} s = {n_steps} steps; {len(frames)} frames at {args.rate:g} Hz "
           f"of {len(frames.body_names)} bodies, {len(frames.joint_names)} joints")
     print("CPU seconds (process time), best of", args.repeat)
-    print(f"  bare rollout              {bare:8.3f} s")
-    print(f"  rollout with recording    {recorded:8.3f} s   (A/B difference {recorded - bare:+.3f} s; noisy)")
-    print(f"  inside record() calls     {in_record:8.3f} s   ({in_record / max(len(frames), 1) * 1e6:.1f} µs/frame)")
-    print(f"  write_rrd                 {write:8.3f} s   ({size / 1e6:.2f} MB; "
+    per_frame = in_record / max(len(frames), 1) * 1e6
+    print(f"  stepping (mj_step, controls)   {bare:8.3f} s   ({bare / n_steps * 1e6:.1f} µs/step)")
+    print(f"  the same with recording        {recorded:8.3f} s   (A/B difference {recorded - bare:+.3f} s; noisy)")
+    print(f"  inside record() calls          {in_record:8.3f} s   ({per_frame:.1f} µs/frame)")
+    print(f"  write_rrd                      {write:8.3f} s   ({size / 1e6:.2f} MB; "
           f"import rerun once: {import_rerun:.2f} s)")
-    print(f"ratio (bare + record + write_rrd) / bare = {ratio:.3f}   (target ≤ 1.10)")
-    print(f"ratio A/B (rollout with recording + write_rrd) / bare = {(recorded + write) / bare:.3f}")
-    print(f"ratio including the one-off rerun import = {(bare + in_record + write + import_rerun) / bare:.3f}")
+    print(f"ratio (stepping + record + write_rrd) / stepping = {ratio:.3f}   (target ≤ 1.10)")
+    print(f"  A/B: (stepping with recording + write_rrd) / stepping = {(recorded + write) / bare:.3f}")
+    print(f"  the same including the one-off rerun import = {(bare + in_record + write + import_rerun) / bare:.3f}")
     if args.rrd:
         print(f"recording kept: {args.rrd}")
     return 0

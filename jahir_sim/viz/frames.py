@@ -233,16 +233,17 @@ class FrameRecorder:
     def record(self, time: float, data: Any, barrier_blocked: bool = False) -> None:
         """Copy the current state of `data` (a `mujoco.MjData` after mj_step) as the frame at `time`.
 
-        `np.take(..., out=)` writes straight into the buffer row: no temporaries per call.
+        `ndarray.take(ids, out=row)` writes straight into the buffer row: no temporaries per call
+        (the method, not `np.take`, which costs twice as much in dispatch).
         """
         i = self._n
-        if i == self.capacity:
+        if i == self._time.shape[0]:
             self._grow()
         self._time[i] = time
-        np.take(data.xpos, self._body_ids, axis=0, out=self._xpos[i])
-        np.take(data.xquat, self._body_ids, axis=0, out=self._xquat[i])
-        np.take(data.qpos, self._qpos_adr, out=self._qpos[i])
-        np.take(data.qvel, self._dof_adr, out=self._qvel[i])
+        data.xpos.take(self._body_ids, 0, self._xpos[i])
+        data.xquat.take(self._body_ids, 0, self._xquat[i])
+        data.qpos.take(self._qpos_adr, None, self._qpos[i])
+        data.qvel.take(self._dof_adr, None, self._qvel[i])
         self._blocked[i] = barrier_blocked
         self._n = i + 1
 
