@@ -340,3 +340,38 @@ def test_missing_rerun_is_an_input_error(monkeypatch: pytest.MonkeyPatch) -> Non
         rerun_recorder.write_rrd("never.rrd", None, None, {})
     assert str(err.value) == "--rerun needs the optional rerun-sdk: pip install 'jahir-sim[rerun]'"
     assert not Path("never.rrd").exists()
+
+
+def test_rrd_sites_on_a_moving_body_follow_it(tmp_path: Path) -> None:
+    """With the sites on a swinging link, the beam and the hand-over marker are written per frame,
+    at the positions MuJoCo computed for the sites (data.site_xpos) in each recorded frame."""
+    pytest.importorskip("rerun", reason="rerun-sdk is an optional extra")
+    from jahir_sim.viz.rerun_recorder import write_rrd
+
+    xml = TINY.replace('<site name="handover" pos="0.4 0 0.8" size="0.02"/>', "")
+    xml = xml.replace('<site name="barrier_emitter" pos="0.4 -0.3 0.8"/>', "")
+    xml = xml.replace('<site name="barrier_receiver" pos="0.4 0.3 0.8"/>', "")
+    xml = xml.replace('<geom name="tool" type="sphere"', '<site name="handover" pos="0 0.3 0.05"/>'
+                      '<site name="barrier_emitter" pos="0.05 0.2 0"/><site name="barrier_receiver" pos="-0.05 0.2 0"/>'
+                      '<geom name="tool" type="sphere"')
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    data.qpos[model.joint("j1").qposadr[0]] = 0.6
+    mujoco.mj_forward(model, data)
+    rec = FrameRecorder(model, rate=50.0)
+    sites: dict[str, list[np.ndarray]] = defaultdict(list)
+    for i in range(101):
+        if i % rec.decimation(model.opt.timestep) == 0:
+            rec.record(data.time, data, barrier_blocked=bool(i > 50))
+            for name in ("handover", "barrier_emitter", "barrier_receiver"):
+                sites[name].append(data.site(name).xpos.copy())
+        mujoco.mj_step(model, data)
+    frames = rec.frames()
+    chunks = _read(write_rrd(tmp_path / "moving.rrd", model, frames, _result(2)))
+    marker = np.asarray([row[0] for row in _column(chunks["/world/sites/handover"], "Points3D:positions")])
+    np.testing.assert_allclose(marker, sites["handover"], atol=1e-6)
+    strips = [row[0] for row in _column(chunks["/world/barrier/beam"], "LineStrips3D:strips")]
+    assert len(strips) == len(frames) == 11
+    np.testing.assert_allclose([s[0] for s in strips], sites["barrier_emitter"], atol=1e-6)
+    np.testing.assert_allclose([s[1] for s in strips], sites["barrier_receiver"], atol=1e-6)
+    assert np.ptp(np.asarray(sites["handover"])[:, 2]) > 0.01  # the link really swung
