@@ -314,7 +314,7 @@ def _log_barrier(rr: Any, rec: Any, scene: _Scene) -> None:
     handover = scene.site_world(HANDOVER_SITE)
     if handover is not None:
         p, static = handover
-        style = {"radii": [0.018], "colors": [(255, 220, 90, 255)], "labels": ["hand-over"], "show_labels": True}
+        style = {"radii": [0.018], "colors": [(255, 220, 90, 255)], "labels": ["hand-over"], "show_labels": False}
         if static:
             rec.log("world/sites/handover", rr.Points3D([p], **style), static=True)
         elif frames is not None:
