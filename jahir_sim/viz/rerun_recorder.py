@@ -526,7 +526,10 @@ def write_rrd(
     os.close(fd)
     rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
     try:
-        rec.save(tmp, default_blueprint=bp)
+        rec.save(tmp)
+        # Active, not only default: a viewer that kept a layout for this application id from an
+        # earlier file would otherwise show that one until "reset blueprint".
+        rec.send_blueprint(bp, make_active=True, make_default=True)
         rec.send_recording_name(f"{result.get('scenario', 'episode')} seed {result.get('seed')}")
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         _log_geoms(rr, rec, scene, geom_groups)
