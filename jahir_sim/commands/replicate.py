@@ -1,0 +1,89 @@
+"""`jahir-sim cohort` (synthetic durations CSV) and `jahir-sim replicate` (the paper's table and figures)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from jahir_sim.errors import InputError
+
+__all__ = ["register"]
+
+
+def _whole(flag: str, value: int, minimum: int) -> int:
+    if value < minimum:
+        raise InputError(f"{flag}: must be a whole number ≥ {minimum} (got {value})")
+    return value
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "cohort",
+        help="write synthetic subjects' durations as a CSV",
+        description="Draw a synthetic cohort from a preset population and write subject,trial,step,bolts,duration "
+        "(plus the components: learning, noise, disturbance, strategy_phase).",
+    )
+    p.add_argument("--preset", default="paper", help="preset name (shipped: paper) or a preset .json path")
+    p.add_argument("--seed", type=int, default=0, help="seed of the numpy Generator (default 0)")
+    p.add_argument("--subjects", type=int, default=None, help="override the preset's number of subjects")
+    p.add_argument("--out", type=Path, required=True, help="CSV file to write")
+    p.set_defaults(func=run_cohort)
+
+    r = subparsers.add_parser(
+        "replicate",
+        help="the paper's evaluation table (and figures) over synthetic cohorts",
+        description="Generate N cohorts of a preset, fit the timer and predict each (in-sample, as the paper did, "
+        "and leave-one-subject-out), and print mean ± std over cohorts beside the paper's values.",
+    )
+    r.add_argument("--preset", default="paper", help="preset name (shipped: paper) or a preset .json path")
+    r.add_argument("--cohorts", type=int, default=100, help="number of cohorts (default 100)")
+    r.add_argument("--seed", type=int, default=1, help="seed of the numpy Generator (default 1)")
+    r.add_argument("--json", type=Path, default=None, help="write the statistics as JSON here")
+    r.add_argument("--figures", type=Path, default=None, help="write the paper-style figures (PNG) into this folder")
+    r.add_argument("--no-loso", action="store_true", help="skip the leave-one-subject-out variant")
+    r.set_defaults(func=run_replicate)
+
+
+def run_cohort(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from jahir_sim.dataset import write_csv
+    from jahir_sim.human.durations import load_preset, sample_cohort
+
+    _whole("--seed", args.seed, 0)
+    preset = load_preset(args.preset)
+    n_subjects = preset.n_subjects if args.subjects is None else _whole("--subjects", args.subjects, 1)
+    cohort = sample_cohort(preset.population, n_subjects, preset.n_trials, preset.n_steps,
+                           np.random.default_rng(args.seed))
+    table = cohort.to_table()
+    table.extra["strategy_phase"] = [str(int(v)) for v in cohort.strategy_phase.reshape(-1)]
+    columns = {name: getattr(cohort, name).reshape(-1) for name in ("learning", "noise", "disturbance")}
+    write_csv(args.out, table, columns=columns)
+    print(f"wrote {args.out}: {n_subjects} subjects × {preset.n_trials} towers × {preset.n_steps} steps "
+          f"(preset {preset.name}, seed {args.seed})")
+    return 0
+
+
+def run_replicate(args: argparse.Namespace) -> int:
+    from jahir_sim.human.durations import load_preset
+    from jahir_sim.replicate import replicate
+
+    _whole("--cohorts", args.cohorts, 1)
+    _whole("--seed", args.seed, 0)
+    preset = load_preset(args.preset)
+    if preset.n_subjects < 2 and not args.no_loso:
+        raise InputError(f"--preset: {preset.name} has 1 subject; leave-one-subject-out needs 2 (or pass --no-loso)")
+    result = replicate(preset, args.cohorts, args.seed, loso=not args.no_loso)
+    print(result.table())
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+        print(f"wrote {args.json}")
+    if args.figures is not None:
+        from jahir_sim.figures import write_figures
+
+        for path in write_figures(result, args.figures):
+            print(f"wrote {path}")
+    return 0

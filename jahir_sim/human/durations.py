@@ -1,0 +1,450 @@
+"""Synthetic assembly-step durations: population → subject → the next step's duration (numpy only).
+
+A subject has an offset a and a slope b (seconds, seconds per bolt), drawn once from the
+population (bivariate normal: means, spreads, correlation). Its k-th step (k = 1, 2, … over the
+whole session, towers one after another) with u bolts lasts
+
+    z_k = max(min_duration,  a + b·u  +  L·exp(−(k−1)/τ)  +  σ·ε_k  +  D_k)
+
+- L·exp(−(k−1)/τ) is the learning effect: extra time at the start of the session, decaying with
+  time constant τ steps. L is drawn per subject from a lognormal with mean `learning_amplitude`
+  and log-spread `learning_spread` (a large spread makes it strong in single subjects only, as the
+  paper's Fig. 4 saw).
+- σ·ε_k is Gaussian noise, ε ~ N(0, 1); σ is drawn per subject (lognormal, mean `noise_sd`,
+  log-spread `noise_sd_spread`).
+- D_k is a disturbance (a bolt falls and is picked up: one step much longer, as Fig. 7 step 21):
+  with probability `disturbance_rate` per step, lognormal extra seconds with median
+  `disturbance_median` and log-sd `disturbance_sigma` (heavy right tail); 0 otherwise.
+- A strategy change makes (a, b) jump once: at each step, with probability
+  `strategy_change_rate` while the subject has not changed yet, a += N(0, strategy_offset_sd²),
+  b += N(0, strategy_slope_sd²), from that step on.
+Forced disturbances (step → extra seconds) and a forced strategy change (step, Δa, Δb) can be set
+explicitly on a subject.
+
+Random numbers. Every draw is a uniform double from an explicit `np.random.Generator`
+(`rng.random`), turned into normals by the Box–Muller transform, and every object consumes a
+FIXED number of them whatever happens: a subject 4 (`UNIFORMS_PER_SUBJECT`), a tower of n joins
+n + 1, a step 6 (`UNIFORMS_PER_STEP`). Hence `sample_cohort`, which draws one block of uniforms
+for the whole cohort and transforms it with array operations, gives exactly the numbers of the
+step-by-step loop (`Population.sample_subject`, `sample_tower`, `Subject.next_duration` in the
+order subject, then for each tower its bolts and its steps), and calibration can hold the
+uniforms fixed (common random numbers) while it varies the population parameters.
+
+Bolt counts. Each join of a tower (5 joins per 6-cube tower) needs between `bolt_min` and
+`bolt_max` bolts (1–5 by default: the cubes have up to 5 holes per face), drawn uniformly and
+independently; a tower whose joins would all have the same count (probability 1/625 for 1–5) has
+its last join moved to another count, so that every tower can be regressed on its own (the
+paper's per-trial fit needs 2 distinct counts).
+
+Use, one step at a time (what the human agent of the physics simulation does):
+
+    population = load_preset("paper").population
+    rng = np.random.default_rng(seed)
+    subject = population.sample_subject(rng, forced_disturbances={21: 12.0})
+    for u in sample_tower(rng, 5, population.bolt_min, population.bolt_max):
+        sample = subject.next_duration(u, rng)   # sample.duration, .base, .learning, .noise, ...
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from jahir_sim.errors import InputError
+
+__all__ = [
+    "UNIFORMS_PER_STEP",
+    "UNIFORMS_PER_SUBJECT",
+    "Cohort",
+    "Population",
+    "Preset",
+    "StepSample",
+    "Subject",
+    "available_presets",
+    "cohort_from_uniforms",
+    "load_preset",
+    "sample_cohort",
+    "sample_tower",
+    "uniforms_per_subject_block",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+UNIFORMS_PER_SUBJECT = 4  # offset/slope normals (2), learning and noise log-normals (2)
+UNIFORMS_PER_STEP = 6  # noise + disturbance-size normals (2), disturbance? (1), change? (1), jump normals (2)
+
+
+def _box_muller(u1: ArrayLike, u2: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Two independent N(0, 1) from two independent U[0, 1) (1 − u1 keeps the log finite)."""
+    radius = np.sqrt(-2.0 * np.log1p(-np.asarray(u1, dtype=np.float64)))
+    angle = 2.0 * np.pi * np.asarray(u2, dtype=np.float64)
+    return radius * np.cos(angle), radius * np.sin(angle)
+
+
+class Population(BaseModel):
+    """The distribution subjects are drawn from. Times in seconds, slopes in seconds per bolt."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    offset_mean: float = Field(5.5, description="mean offset a (s)")
+    slope_mean: float = Field(2.0, description="mean slope b (s/bolt)")
+    offset_sd: float = Field(1.0, ge=0, description="between-subject sd of a (s)")
+    slope_sd: float = Field(0.5, ge=0, description="between-subject sd of b (s/bolt)")
+    correlation: float = Field(0.0, ge=-1, le=1, description="correlation of a and b across subjects")
+    noise_sd: float = Field(2.0, ge=0, description="mean per-step noise sd σ (s)")
+    noise_sd_spread: float = Field(0.0, ge=0, description="log-sd of σ across subjects (mean kept)")
+    learning_amplitude: float = Field(0.0, ge=0, description="mean extra time L at a subject's first step (s)")
+    learning_spread: float = Field(1.0, ge=0, description="log-sd of L across subjects (mean kept)")
+    learning_decay: float = Field(1.0, gt=0, description="time constant τ of the learning effect (steps)")
+    disturbance_rate: float = Field(0.0, ge=0, le=1, description="probability of a disturbance per step")
+    disturbance_median: float = Field(10.0, gt=0, description="median extra time of a disturbance (s)")
+    disturbance_sigma: float = Field(0.5, ge=0, description="log-sd of a disturbance's extra time")
+    strategy_change_rate: float = Field(0.0, ge=0, le=1, description="probability per step of the one change")
+    strategy_offset_sd: float = Field(2.0, ge=0, description="sd of the jump of a at a strategy change (s)")
+    strategy_slope_sd: float = Field(0.5, ge=0, description="sd of the jump of b at a strategy change (s/bolt)")
+    bolt_min: int = Field(1, ge=0, description="fewest bolts per join")
+    bolt_max: int = Field(5, ge=0, description="most bolts per join")
+    min_duration: float = Field(0.5, ge=0, description="durations are clipped below at this (s)")
+
+    @model_validator(mode="after")
+    def _check_bolts(self) -> Population:
+        if self.bolt_max <= self.bolt_min:
+            raise ValueError(
+                f"bolt_max ({self.bolt_max}) must exceed bolt_min ({self.bolt_min}): towers need 2 distinct counts"
+            )
+        return self
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "population") -> Population:
+        """Validate a mapping; errors become `InputError` naming the dotted field."""
+        try:
+            return cls.model_validate(dict(d))
+        except ValidationError as err:
+            first = err.errors()[0]
+            loc = ".".join(str(p) for p in first["loc"])
+            where = f"{source}.{loc}" if loc else source
+            raise InputError(f"{where}: {first['msg']} (got {first.get('input')!r})") from None
+
+    def sample_subject(
+        self,
+        rng: np.random.Generator,
+        forced_disturbances: Mapping[int, float] | None = None,
+        forced_strategy_change: tuple[int, float, float] | None = None,
+    ) -> Subject:
+        """Draw one subject (consumes exactly `UNIFORMS_PER_SUBJECT` uniforms from `rng`)."""
+        return _subject_from_uniforms(self, rng.random(UNIFORMS_PER_SUBJECT), forced_disturbances,
+                                      forced_strategy_change)
+
+    def subject_parameters(self, u: FloatArray) -> dict[str, FloatArray]:
+        """Offset, slope, learning amplitude and noise sd from uniforms of shape (..., 4)."""
+        n1, n2 = _box_muller(u[..., 0], u[..., 1])
+        n3, n4 = _box_muller(u[..., 2], u[..., 3])
+        rho = self.correlation
+        offset = self.offset_mean + self.offset_sd * n1
+        slope = self.slope_mean + self.slope_sd * (rho * n1 + np.sqrt(max(0.0, 1.0 - rho * rho)) * n2)
+        s_l, s_n = self.learning_spread, self.noise_sd_spread
+        learning = self.learning_amplitude * np.exp(s_l * n3 - 0.5 * s_l * s_l)
+        noise_sd = self.noise_sd * np.exp(s_n * n4 - 0.5 * s_n * s_n)
+        return {"offset": offset, "slope": slope, "learning_amplitude": learning, "noise_sd": noise_sd}
+
+
+def _subject_from_uniforms(
+    pop: Population,
+    u: FloatArray,
+    forced_disturbances: Mapping[int, float] | None,
+    forced_strategy_change: tuple[int, float, float] | None,
+) -> Subject:
+    p = pop.subject_parameters(np.asarray(u, dtype=np.float64))
+    return Subject(
+        population=pop,
+        offset=float(p["offset"]),
+        slope=float(p["slope"]),
+        learning_amplitude=float(p["learning_amplitude"]),
+        noise_sd=float(p["noise_sd"]),
+        forced_disturbances=dict(forced_disturbances or {}),
+        forced_strategy_change=forced_strategy_change,
+    )
+
+
+@dataclass(frozen=True)
+class StepSample:
+    """One step's duration and what made it (all in seconds; `duration` is the clipped sum)."""
+
+    step: int  # 1-based index over the subject's whole session
+    bolts: float
+    duration: float
+    base: float  # a + b·u with the subject's current (a, b)
+    learning: float  # L·exp(−(k−1)/τ)
+    noise: float  # σ·ε
+    disturbance: float  # D_k (0 when none)
+    strategy_phase: int  # 0 before the strategy change, 1 from its step on
+
+
+@dataclass
+class Subject:
+    """One synthetic person. `next_duration(bolts, rng)` gives its next step; it counts its steps.
+
+    This is the interface the human agent in the physics simulation calls, once per assembly
+    step. The subject's parameters are plain attributes; `step` is the number of steps done so far.
+    `forced_disturbances` maps a 1-based step to extra seconds added at that step (instead of a
+    random disturbance there); `forced_strategy_change` = (step, Δoffset, Δslope) makes the
+    strategy change happen at that step with that jump (if no random one came before).
+    """
+
+    population: Population
+    offset: float
+    slope: float
+    learning_amplitude: float
+    noise_sd: float
+    forced_disturbances: dict[int, float] = field(default_factory=dict)
+    forced_strategy_change: tuple[int, float, float] | None = None
+    step: int = 0
+    strategy_phase: int = 0
+
+    def next_duration(self, bolts: float, rng: np.random.Generator) -> StepSample:
+        """Sample the duration of the subject's next step with `bolts` bolts.
+
+        Consumes exactly `UNIFORMS_PER_STEP` uniforms from `rng` and advances `step` by one.
+        """
+        if not np.isfinite(bolts) or bolts < 0:
+            raise InputError(f"bolts: must be a finite number ≥ 0 (got {bolts})")
+        u = rng.random(UNIFORMS_PER_STEP)
+        k = self.step + 1
+        s = _step_terms(self.population, u, self.learning_amplitude, self.noise_sd, np.asarray(k, dtype=np.float64))
+        if self.strategy_phase == 0:
+            forced = self.forced_strategy_change
+            if forced is not None and forced[0] == k:
+                self.offset += float(forced[1])
+                self.slope += float(forced[2])
+                self.strategy_phase = 1
+            elif bool(s["change"]):
+                self.offset += float(s["jump_offset"])
+                self.slope += float(s["jump_slope"])
+                self.strategy_phase = 1
+        disturbance = float(self.forced_disturbances[k]) if k in self.forced_disturbances else float(s["disturbance"])
+        base = self.offset + self.slope * float(bolts)
+        learning, noise = float(s["learning"]), float(s["noise"])
+        duration = max(self.population.min_duration, base + learning + noise + disturbance)
+        self.step = k
+        return StepSample(k, float(bolts), duration, base, learning, noise, disturbance, self.strategy_phase)
+
+
+def _step_terms(
+    pop: Population, u: FloatArray, learning_amplitude: ArrayLike, noise_sd: ArrayLike, k: FloatArray
+) -> dict[str, FloatArray]:
+    """The random terms of steps from uniforms (..., 6); shared by the loop and the batch."""
+    n_noise, n_dist = _box_muller(u[..., 0], u[..., 1])
+    n_jump_a, n_jump_b = _box_muller(u[..., 4], u[..., 5])
+    occurs = u[..., 2] < pop.disturbance_rate
+    size = pop.disturbance_median * np.exp(pop.disturbance_sigma * n_dist)
+    return {
+        "noise": np.asarray(noise_sd) * n_noise,
+        "learning": np.asarray(learning_amplitude) * np.exp(-(k - 1.0) / pop.learning_decay),
+        "disturbance": np.where(occurs, size, 0.0),
+        "change": u[..., 3] < pop.strategy_change_rate,
+        "jump_offset": pop.strategy_offset_sd * n_jump_a,
+        "jump_slope": pop.strategy_slope_sd * n_jump_b,
+    }
+
+
+def _tower_from_uniforms(u: FloatArray, bolt_min: int, bolt_max: int) -> IntArray:
+    """Bolt counts of towers from uniforms (..., n_joins + 1); see the module docstring."""
+    levels = bolt_max - bolt_min + 1
+    n_joins = u.shape[-1] - 1
+    idx = np.minimum(np.floor(u[..., :n_joins] * levels).astype(np.int64), levels - 1)
+    if n_joins >= 2:
+        constant = np.all(idx == idx[..., :1], axis=-1)
+        shift = 1 + np.minimum(np.floor(u[..., n_joins] * (levels - 1)).astype(np.int64), levels - 2)
+        last = np.where(constant, (idx[..., -1] + shift) % levels, idx[..., -1])
+        idx = np.concatenate([idx[..., :-1], last[..., None]], axis=-1)
+    return idx + bolt_min
+
+
+def sample_tower(rng: np.random.Generator, n_joins: int = 5, bolt_min: int = 1, bolt_max: int = 5) -> IntArray:
+    """Bolt counts of one tower's `n_joins` joins (consumes n_joins + 1 uniforms from `rng`)."""
+    if n_joins < 1:
+        raise InputError(f"n_joins: must be ≥ 1 (got {n_joins})")
+    if bolt_max <= bolt_min:
+        raise InputError(f"bolt_max: must exceed bolt_min (got {bolt_min}..{bolt_max})")
+    return _tower_from_uniforms(rng.random(n_joins + 1), bolt_min, bolt_max)
+
+
+def uniforms_per_subject_block(n_trials: int, n_steps: int) -> int:
+    """How many uniforms one subject of a cohort consumes: itself, then per tower bolts and steps."""
+    return UNIFORMS_PER_SUBJECT + n_trials * (n_steps + 1 + n_steps * UNIFORMS_PER_STEP)
+
+
+@dataclass(frozen=True)
+class Cohort:
+    """Subjects × towers × steps of synthetic data and its components (arrays of shape (S, T, K)).
+
+    A subject's sequence is its towers one after another: `.reshape(S, T * K)` of any array.
+    """
+
+    bolts: IntArray
+    duration: FloatArray
+    base: FloatArray
+    learning: FloatArray
+    noise: FloatArray
+    disturbance: FloatArray
+    strategy_phase: IntArray
+    offset: FloatArray  # (S,) initial offsets
+    slope: FloatArray  # (S,) initial slopes
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        s, t, k = self.duration.shape
+        return int(s), int(t), int(k)
+
+    def to_table(self) -> Any:
+        """The cohort as a `jahir_sim.dataset.DurationTable` (subjects s01, s02, …; trials, steps 1-based)."""
+        from jahir_sim.dataset import DurationTable
+
+        n_s, n_t, n_k = self.shape
+        width = max(2, len(str(n_s)))
+        subj, trial, step = np.meshgrid(np.arange(n_s), np.arange(1, n_t + 1), np.arange(1, n_k + 1), indexing="ij")
+        return DurationTable(
+            subject=np.array([f"s{i + 1:0{width}d}" for i in subj.reshape(-1)], dtype=str),
+            trial=trial.reshape(-1).astype(np.int64),
+            step=step.reshape(-1).astype(np.int64),
+            bolts=self.bolts.reshape(-1).astype(np.float64),
+            duration=self.duration.reshape(-1),
+        )
+
+
+def cohort_from_uniforms(
+    population: Population,
+    uniforms: FloatArray,
+    n_trials: int,
+    n_steps: int,
+    forced_disturbances: Mapping[int, float] | None = None,
+    forced_strategy_change: tuple[int, float, float] | None = None,
+) -> Cohort:
+    """Transform a block of uniforms (S, `uniforms_per_subject_block(n_trials, n_steps)`) into a cohort.
+
+    The forced events (see `Subject`) apply to every subject. Identical, value for value, to the
+    step-by-step loop over the same uniforms.
+    """
+    n_s = uniforms.shape[0]
+    per_tower = n_steps + 1 + n_steps * UNIFORMS_PER_STEP
+    if uniforms.shape[1:] != (uniforms_per_subject_block(n_trials, n_steps),):
+        raise ValueError(f"uniforms must have shape (S, {uniforms_per_subject_block(n_trials, n_steps)})")
+    p = population.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])
+    towers = uniforms[:, UNIFORMS_PER_SUBJECT:].reshape(n_s, n_trials, per_tower)
+    bolts = _tower_from_uniforms(towers[..., : n_steps + 1], population.bolt_min, population.bolt_max)
+    u_steps = towers[..., n_steps + 1 :].reshape(n_s, n_trials * n_steps, UNIFORMS_PER_STEP)
+    n_seq = n_trials * n_steps
+    k = np.arange(1, n_seq + 1, dtype=np.float64)
+    terms = _step_terms(population, u_steps, p["learning_amplitude"][:, None], p["noise_sd"][:, None], k[None, :])
+    disturbance = terms["disturbance"]
+    for step, extra in (forced_disturbances or {}).items():
+        if 1 <= step <= n_seq:
+            disturbance[:, step - 1] = float(extra)
+    # The one strategy change: the first step where it triggers (forced step competes with random ones).
+    trigger = terms["change"].copy()
+    jump_a, jump_b = terms["jump_offset"].copy(), terms["jump_slope"].copy()
+    if forced_strategy_change is not None and 1 <= forced_strategy_change[0] <= n_seq:
+        j = forced_strategy_change[0] - 1
+        forced_first = ~np.any(trigger[:, :j], axis=1)
+        trigger[forced_first, j] = True
+        jump_a[forced_first, j] = float(forced_strategy_change[1])
+        jump_b[forced_first, j] = float(forced_strategy_change[2])
+    any_change = np.any(trigger, axis=1)
+    first = np.argmax(trigger, axis=1)
+    phase = (np.arange(n_seq)[None, :] >= first[:, None]) & any_change[:, None]
+    rows = np.arange(n_s)
+    offset = p["offset"][:, None] + np.where(phase, jump_a[rows, first][:, None], 0.0)
+    slope = p["slope"][:, None] + np.where(phase, jump_b[rows, first][:, None], 0.0)
+    u_seq = bolts.reshape(n_s, n_seq).astype(np.float64)
+    base = offset + slope * u_seq
+    duration = np.maximum(population.min_duration, base + terms["learning"] + terms["noise"] + disturbance)
+    shape = (n_s, n_trials, n_steps)
+    return Cohort(
+        bolts=bolts,
+        duration=duration.reshape(shape),
+        base=base.reshape(shape),
+        learning=np.broadcast_to(terms["learning"], (n_s, n_seq)).reshape(shape).copy(),
+        noise=terms["noise"].reshape(shape),
+        disturbance=disturbance.reshape(shape),
+        strategy_phase=phase.astype(np.int64).reshape(shape),
+        offset=p["offset"],
+        slope=p["slope"],
+    )
+
+
+def sample_cohort(
+    population: Population,
+    n_subjects: int,
+    n_trials: int,
+    n_steps: int,
+    rng: np.random.Generator,
+    forced_disturbances: Mapping[int, float] | None = None,
+    forced_strategy_change: tuple[int, float, float] | None = None,
+) -> Cohort:
+    """Draw `n_subjects` subjects with `n_trials` towers of `n_steps` joins each, vectorised.
+
+    Gives the same numbers as, for each subject in turn, `population.sample_subject(rng)` and then,
+    for each tower, `sample_tower(rng, n_steps, …)` followed by `subject.next_duration(u, rng)` for
+    its joins. Many cohorts of S subjects are one call with n_subjects = C·S, reshaped.
+    """
+    for name, v in (("n_subjects", n_subjects), ("n_trials", n_trials), ("n_steps", n_steps)):
+        if int(v) != v or v < 1:
+            raise InputError(f"{name}: must be a whole number ≥ 1 (got {v})")
+    u = rng.random((n_subjects, uniforms_per_subject_block(n_trials, n_steps)))
+    return cohort_from_uniforms(population, u, n_trials, n_steps, forced_disturbances, forced_strategy_change)
+
+
+class Preset(BaseModel):
+    """A named population with the cohort shape it is used with (and how it was calibrated)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str
+    description: str = ""
+    n_subjects: int = Field(ge=1)
+    n_trials: int = Field(ge=1)
+    n_steps: int = Field(ge=1)
+    population: Population
+    calibration: dict[str, Any] | None = None
+
+
+def available_presets() -> list[str]:
+    """Names of the presets shipped in `jahir_sim/presets/*.json`."""
+    folder = resources.files("jahir_sim") / "presets"
+    return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def load_preset(name: str) -> Preset:
+    """A shipped preset by name, or a preset JSON file by path."""
+    if name.endswith(".json") or "/" in name:
+        path = Path(name)
+        try:
+            text = path.read_text()
+        except FileNotFoundError:
+            raise InputError(f"--preset: no such file {path}") from None
+        source = str(path)
+    else:
+        names = available_presets()
+        if name not in names:
+            raise InputError(f"--preset: unknown preset {name!r} (available: {', '.join(names)}; or a .json path)")
+        text = (resources.files("jahir_sim") / "presets" / f"{name}.json").read_text()
+        source = f"preset {name}"
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise InputError(f"{source}:{err.lineno}:{err.colno}: not valid JSON ({err.msg})") from None
+    try:
+        return Preset.model_validate(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        raise InputError(f"{source}: {loc}: {first['msg']} (got {first.get('input')!r})") from None
