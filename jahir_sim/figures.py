@@ -74,6 +74,8 @@ def fig5(result: ReplicationResult) -> Figure:
     ax.bar(k - w / 2, result.rms_per_step_kalman, w, color="0.3", label="Kalman filter")
     ax.bar(k + w / 2, result.rms_per_step_pooled, w, color="0.75", label="pooled linear model")
     ax.axvline(ADAPTATION_STEPS + 0.5, color="k", ls=":", lw=1)
+    top = float(max(result.rms_per_step_kalman.max(), result.rms_per_step_pooled.max()))
+    ax.text(ADAPTATION_STEPS + 0.7, 0.97 * top, "after adaptation →", fontsize=9, va="top")
     ax.set_xlabel("step")
     ax.set_ylabel("RMS of measured − predicted (s)")
     ax.set_xticks(k)

@@ -239,7 +239,7 @@ class ReplicationResult:
             f"{self.n_cohorts} cohorts of preset {self.preset.name!r} "
             f"({self.preset.n_subjects}×{self.preset.n_trials}×{self.preset.n_steps}), seed {self.seed}; "
             "mean ± std over cohorts (deviation of the mean from the paper)",
-            f"{'statistic':34} {'paper':>7}  {'in-sample':^26}  {'leave-one-subject-out':^26}",
+            f"{'statistic':34} {'paper':>7}  {'in-sample':^26}  {'leave-one-subject-out':^26}".rstrip(),
         ]
 
         def cell(v: dict[str, float], paper: float) -> str:

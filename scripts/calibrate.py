@@ -6,9 +6,9 @@ The objective is Σ over the paper's 8 statistics of (mean over cohorts / paper 
 statistics computed exactly as `jahir-sim replicate` does (in-sample fit + filter). The cohorts
 are drawn ONCE as blocks of uniforms (common random numbers) and only transformed with each trial
 parameter set, so the objective is a deterministic, nearly smooth function of the parameters; it
-is minimised by Nelder–Mead (in stages: a cheap one on 40 cohorts, then a refinement on 80) over
-unconstrained transforms (log for spreads and amplitudes, logit
-for the disturbance rate, tanh for the correlation). Parameters not in FREE keep the values in
+is minimised by Nelder–Mead (in stages: one on 60 cohorts, then a refinement on 120) over
+unconstrained transforms (log for spreads and amplitudes, 0.9·tanh for
+the correlation). Parameters not in FREE keep the values in
 FIXED. The result is then checked on fresh cohorts (another seed), and the preset JSON records the
 settings, the objective, and the values achieved in both runs.
 """
@@ -31,29 +31,35 @@ from jahir_sim.replicate import PAPER, STATISTICS, evaluate
 N_SUBJECTS, N_TRIALS, N_STEPS = 23, 6, 5
 
 # Held fixed (choices, not fitted): the paper saw no strategy changes; spreads of the per-subject
-# learning amplitude and noise, and the tail of the disturbances, are shape choices.
+# learning amplitude and noise are shape choices; disturbances are held at a modest rate and size
+# (the paper removed the subjects with huge outliers). Left free, the optimiser turned the
+# disturbances into the main source of residual variance (noise sd 0.66 s, 1 % of steps +12 s
+# median), fitting the particular rare events of its common random numbers rather than the
+# population: fresh cohorts then scattered widely (Kalman RMS per cohort 1.7–4.3 s).
 FIXED: dict[str, Any] = {
     "noise_sd_spread": 0.3,
     "learning_spread": 0.5,
-    "disturbance_sigma": 0.7,
+    "disturbance_rate": 0.01,
+    "disturbance_median": 4.0,
+    "disturbance_sigma": 0.6,
     "strategy_change_rate": 0.0,
     "bolt_min": 1,
     "bolt_max": 5,
     "min_duration": 0.5,
 }
-# Fitted: name → (transform, starting value).
+# Fitted: name → (transform, starting value). The correlation is kept within ±0.9 (0.9·tanh): at
+# ±1 all subjects' lines would cross in one point, a degenerate population the optimiser drifts to.
 FREE: dict[str, tuple[str, float]] = {
-    "offset_mean": ("id", 4.0),
-    "slope_mean": ("log", 2.0),
-    "offset_sd": ("log", 2.0),
+    "offset_mean": ("id", 3.7),
+    "slope_mean": ("log", 2.2),
+    "offset_sd": ("log", 2.4),
     "slope_sd": ("log", 0.6),
-    "correlation": ("tanh", -0.5),
-    "noise_sd": ("log", 1.5),
-    "learning_amplitude": ("log", 9.0),
-    "learning_decay": ("log", 0.5),
-    "disturbance_rate": ("logit", 0.01),
-    "disturbance_median": ("log", 4.0),
+    "correlation": ("tanh", -0.85),
+    "noise_sd": ("log", 1.4),
+    "learning_amplitude": ("log", 6.7),
+    "learning_decay": ("log", 4.3),
 }
+CORRELATION_BOUND = 0.9
 
 
 def to_free(name: str, value: float) -> float:
@@ -63,7 +69,7 @@ def to_free(name: str, value: float) -> float:
     if kind == "logit":
         return float(np.log(value / (1.0 - value)))
     if kind == "tanh":
-        return float(np.arctanh(value))
+        return float(np.arctanh(value / CORRELATION_BOUND))
     return value
 
 
@@ -75,7 +81,7 @@ def from_free(vector: np.ndarray) -> dict[str, float]:
         elif kind == "logit":
             out[name] = float(1.0 / (1.0 + np.exp(-v)))
         elif kind == "tanh":
-            out[name] = float(np.tanh(v))
+            out[name] = float(CORRELATION_BOUND * np.tanh(v))
         else:
             out[name] = float(v)
     return out
@@ -102,7 +108,7 @@ def parse_stages(text: str) -> list[tuple[int, int]]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--stages", default="40:1500,80:2500",
+    ap.add_argument("--stages", default="60:1200,120:1000",
                     help="COHORTS:EVALUATIONS[,...]: Nelder–Mead runs in turn, each starting where the last "
                     "stopped, each on its own common random numbers (the first COHORTS cohorts of --seed)")
     ap.add_argument("--seed", type=int, default=20260101, help="seed of the common random numbers")

@@ -58,6 +58,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from jahir_sim.dataset import DurationTable
 from jahir_sim.errors import InputError
 
 __all__ = [
@@ -305,10 +306,8 @@ class Cohort:
         s, t, k = self.duration.shape
         return int(s), int(t), int(k)
 
-    def to_table(self) -> Any:
+    def to_table(self) -> DurationTable:
         """The cohort as a `jahir_sim.dataset.DurationTable` (subjects s01, s02, …; trials, steps 1-based)."""
-        from jahir_sim.dataset import DurationTable
-
         n_s, n_t, n_k = self.shape
         width = max(2, len(str(n_s)))
         subj, trial, step = np.meshgrid(np.arange(n_s), np.arange(1, n_t + 1), np.arange(1, n_k + 1), indexing="ij")
