@@ -42,6 +42,7 @@ __all__ = [
     "BatchFit",
     "ReplicationResult",
     "cohort_statistics",
+    "evaluate",
     "fit_batch",
     "fit_loso",
     "ols_lines",
@@ -251,11 +252,13 @@ class ReplicationResult:
         return "\n".join(lines)
 
 
-def evaluate(cohorts: Cohort, n_cohorts: int, loso: bool = True) -> tuple[dict[str, FloatArray], ...]:
+def evaluate(
+    cohorts: Cohort, n_cohorts: int, loso: bool = True
+) -> tuple[dict[str, FloatArray], dict[str, FloatArray], dict[str, FloatArray]]:
     """Statistics of C cohorts stacked along the subject axis of `cohorts` (C·S subjects).
 
-    Returns (in-sample statistics, LOSO statistics or {}, Kalman forecasts (C, S, N),
-    pooled predictions (C, S, N)).
+    Returns (in-sample statistics name → (C,), LOSO statistics or {} when `loso` is False,
+    the in-sample sequences {"z", "predicted", "pooled"} each (C, S, N)).
     """
     n_all, n_t, n_k = cohorts.shape
     n_s = n_all // n_cohorts
