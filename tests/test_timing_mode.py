@@ -169,9 +169,9 @@ def test_reactive_wait_is_the_delivery_time() -> None:
 
 
 def test_kalman_predicts_better_than_pooled_after_adaptation() -> None:
-    # The paper's population (per-step noise sd 1.4 s, subjects differ by ±2.4 s offsets): over 400 seeds
-    # kalman 1.63 s vs pooled 2.20 s. (At noise_sd = 2 the two are even: the recipe's Q, fitted from
-    # per-trial lines, grows with the noise and the filter then chases it.)
+    # The paper's population: over 400 seeds kalman 1.95 s vs pooled 2.37 s (the paper: 2.06 vs 2.5).
+    # At noise_sd = 2 the gap nearly closes (2.66 vs 2.77): the recipe's Q, fitted from per-trial lines,
+    # grows with the noise and the filter then chases it.
     seeds = list(range(40))
     kalman = [r.summary["rms_after_adaptation"] for r in _policy_runs("kalman", seeds)]
     pooled = [r.summary["rms_after_adaptation"] for r in _policy_runs("pooled", seeds)]
