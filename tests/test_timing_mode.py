@@ -264,8 +264,6 @@ def test_cli_run_set_and_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert main(["run", path, "--mode", "timing", "--set", "human.noise_sd=-1"]) == 2
     err = capsys.readouterr().err
     assert "human.noise_sd: must be ≥ 0 (got -1)" in err and "Traceback" not in err
-    assert main(["run", path, "--mode", "timing", "--rerun", str(tmp_path / "x.rrd")]) == 2
-    assert "--rerun: a recording needs the physics mode" in capsys.readouterr().err
 
 
 def _physics_exists() -> bool:
@@ -329,3 +327,22 @@ def test_physics_mode_calls_the_runner_with_scenario_seed_observers(
     (scenario, seed, observers), = calls
     assert seed == 6 and scenario.name == "nominal" and len(observers) == 1
     assert "step 30/30" in capsys.readouterr().out
+
+
+def test_timing_mode_rerun_recording_plots_the_episode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("rerun", reason="rerun-sdk is an optional extra")
+    from rerun.chunk import RrdReader
+
+    path = ROOT / "scenarios" / "dropped_bolt.toml"
+    rrd, out = tmp_path / "ep.rrd", tmp_path / "ep.json"
+    assert main(["run", str(path), "--mode", "timing", "--quiet", "--rerun", str(rrd), "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    values: dict[str, list[Any]] = {}
+    for chunk in RrdReader(rrd).stream():
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" in batch.schema.names:
+            values.setdefault(chunk.entity_path, []).extend(batch.column("Scalars:scalars").to_pylist())
+    measured = [row[0] for row in values["/plots/duration/measured"]]
+    assert measured == [step["measured_duration"] for step in result["steps"]]
+    waits = [row[0] for row in values["/plots/handover/human_wait"]]
+    assert waits == [step["human_wait"] for step in result["steps"]]

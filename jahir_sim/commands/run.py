@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     run.add_argument("--mode", choices=("physics", "timing"), default=None, help="default: the scenario's `mode`")
     run.add_argument("--json", metavar="OUT.json", default=None, help="write the episode result (the JSON contract)")
     run.add_argument("--csv", metavar="OUT.csv", default=None, help="experiment scenarios: write the durations CSV")
-    run.add_argument("--rerun", metavar="OUT.rrd", default=None, help="physics mode: write a Rerun recording")
+    run.add_argument("--rerun", metavar="OUT.rrd", default=None, help="write a Rerun recording (timing mode: plots and events over the cell at rest)")
     _add_set(run)
     run.add_argument("--quiet", action="store_true", help="no per-step progress lines")
     run.set_defaults(func=run_run)
@@ -146,14 +146,19 @@ def run_run(args: argparse.Namespace) -> int:
         raise InputError("--csv: only experiment scenarios (task.robot = false) write a durations CSV; use --json")
     observers: list[EpisodeObserver] = [] if args.quiet else [ProgressPrinter()]
     if "--rerun" in paths:
-        if mode != "physics" or scenario.experiment:
-            raise InputError("--rerun: a recording needs the physics mode with the robot (--mode physics)")
-        physics_runner()  # exits 2 with its message before anything else when physics is missing
-        observers.append(_rerun_observer(paths["--rerun"], scenario))
+        from jahir_sim.viz.rerun_recorder import require_rerun
+
+        require_rerun()  # a missing optional extra is reported before the episode runs
+        if mode == "physics":
+            physics_runner()  # exits 2 with its message before anything else when physics is missing
+            observers.append(_rerun_observer(paths["--rerun"], scenario))
     if mode == "physics":
         physics_runner()
     result = run_episode(scenario, seed, mode, observers)
     print(format_summary(result))
+    if "--rerun" in paths and mode == "timing":
+        _write_timing_rrd(paths["--rerun"], scenario, seed, result)
+        print(f"wrote {paths['--rerun']}")
     if "--json" in paths:
         write_json(paths["--json"], result.to_dict())
         print(f"wrote {paths['--json']}")
@@ -165,6 +170,20 @@ def run_run(args: argparse.Namespace) -> int:
         write_csv(paths["--csv"], table, columns)
         print(f"wrote {paths['--csv']}")
     return 0
+
+
+def _write_timing_rrd(path: Any, scenario: Any, seed: int, result: Any) -> None:
+    """Timing mode: the per-step plots and events over the cell in its rest pose (no motion to record).
+
+    The cell shows the episode's first tower: its cubes carry that tower's bolt holes.
+    """
+    from jahir_sim.cell import CellConfig, build_cell
+    from jahir_sim.draw import draw_episode
+    from jahir_sim.viz.rerun_recorder import write_rrd
+
+    bolts = draw_episode(scenario, seed).bolts[: scenario.task.joins]
+    config = CellConfig.from_bolts([int(b) for b in bolts], **scenario.cell_options())
+    write_rrd(path, build_cell(config).model, None, result.to_dict())
 
 
 def _rerun_observer(path: Any, scenario: Any) -> Any:
