@@ -32,7 +32,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     run.add_argument("--mode", choices=("physics", "timing"), default=None, help="default: the scenario's `mode`")
     run.add_argument("--json", metavar="OUT.json", default=None, help="write the episode result (the JSON contract)")
     run.add_argument("--csv", metavar="OUT.csv", default=None, help="experiment scenarios: write the durations CSV")
-    run.add_argument("--rerun", metavar="OUT.rrd", default=None, help="write a Rerun recording (timing mode: plots and events over the cell at rest)")
+    run.add_argument(
+        "--rerun", metavar="OUT.rrd", default=None, help="write a Rerun recording (timing mode: plots and events)"
+    )
     _add_set(run)
     run.add_argument("--quiet", action="store_true", help="no per-step progress lines")
     run.set_defaults(func=run_run)
