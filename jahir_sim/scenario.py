@@ -51,6 +51,7 @@ __all__ = [
     "TaskSection",
     "TimerSection",
     "load_scenario",
+    "load_scenario_data",
     "reference_table",
     "scenario_from_dict",
 ]
@@ -753,6 +754,20 @@ def scenario_from_dict(data: dict[str, Any], source: str = "scenario", name: str
     if scenario.name is None and name is not None:
         scenario.name = name
     return scenario
+
+
+def load_scenario_data(path: str | Path) -> dict[str, Any]:
+    """A scenario file's data, not yet validated: relative paths made absolute against the file's
+    folder, `name` defaulting to the file's stem. For callers that change keys before validating
+    (a sweep setting its axes); `scenario_from_dict` validates the result.
+
+    Raises:
+        InputError: the file cannot be read or parsed (file:line:col).
+    """
+    path = Path(path)
+    data = _resolve_paths(load_toml(path), path.resolve().parent)
+    data.setdefault("name", path.stem)
+    return data
 
 
 def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:

@@ -265,3 +265,18 @@ def test_cell_options_are_cell_config_fields() -> None:
 
     assert set(CellSection.model_fields) <= set(cell.CellConfig.model_fields)
     cell.CellConfig.from_dict(opts)
+
+
+def test_load_scenario_data_resolves_paths_for_later_validation(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from jahir_sim.scenario import load_scenario_data
+
+    (tmp_path / "p.json").write_text(json.dumps({"x0": [1.0, 1.0], "Q": [[1, 0], [0, 1]], "r": 3.0}))
+    (tmp_path / "s.toml").write_text('[timer]\nparams = "p.json"\n')
+    data = load_scenario_data(tmp_path / "s.toml")
+    assert data == {"timer": {"params": str(tmp_path / "p.json")}, "name": "s"}
+    monkeypatch.chdir("/")
+    data["human"] = {"noise_sd": 2.0}  # what a sweep axis does
+    s = scenario_from_dict(data)
+    assert s.timer_params().r == 3.0 and s.name == "s"
