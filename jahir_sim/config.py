@@ -18,6 +18,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from jahir_sim.errors import InputError
+from jahir_sim.fileio import read_text
 
 __all__ = ["StrictModel", "apply_overrides", "format_validation_error", "load_toml", "validate"]
 
@@ -33,14 +34,7 @@ class StrictModel(BaseModel):
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file; syntax errors name the file, line and column."""
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, expected a .toml file") from None
-    except UnicodeDecodeError as err:
-        raise InputError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    text = read_text(path, "a .toml file")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

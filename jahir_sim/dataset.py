@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.errors import InputError
-from jahir_sim.fileio import atomic_open
+from jahir_sim.fileio import atomic_open, read_text
 
 __all__ = ["REQUIRED_COLUMNS", "DurationTable", "read_csv", "write_csv"]
 
@@ -178,21 +178,7 @@ def read_csv(path: str | Path) -> DurationTable:
 
 
 def _read_text(path: Path) -> str:
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, not a CSV file") from None
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as err:
-        line = data[: err.start].count(b"\n") + 1
-        raise InputError(
-            f"{path}:{line}: not UTF-8 text ({err.reason} at byte {err.start}); save it as UTF-8"
-        ) from None
+    return read_text(path, "a CSV file")
 
 
 class _RecordIter:

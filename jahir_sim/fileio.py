@@ -16,7 +16,7 @@ from typing import IO
 
 from jahir_sim.errors import InputError
 
-__all__ = ["atomic_open", "check_output_path"]
+__all__ = ["atomic_open", "check_output_path", "read_text"]
 
 
 def check_output_path(path: str | Path, flag: str = "--out", inputs: tuple[str | Path, ...] = ()) -> Path:
@@ -41,6 +41,32 @@ def check_output_path(path: str | Path, flag: str = "--out", inputs: tuple[str |
         if out.exists() and src_path.exists() and out.resolve() == src_path.resolve():
             raise InputError(f"{flag} {out}: is the input file {src_path} (choose another output path)")
     return out
+
+
+def read_text(path: str | Path, kind: str, missing_hint: str = "") -> str:
+    """Read a user's UTF-8 text file (a byte-order mark is accepted), or raise one clear InputError.
+
+    Args:
+        path: the file.
+        kind: what the file should be, for the directory message ("a CSV file", "a .toml file").
+        missing_hint: appended to "no such file", e.g. " (write one with `jahir-sim fit ...`)".
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file{missing_hint}") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, not {kind}") from None
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = data[: err.start].count(b"\n") + 1
+        raise InputError(
+            f"{path}:{line}: not UTF-8 text ({err.reason} at byte {err.start}); save it as UTF-8"
+        ) from None
 
 
 @contextlib.contextmanager

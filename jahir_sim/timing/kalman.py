@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from jahir_sim.errors import InputError
+from jahir_sim.fileio import read_text
 
 __all__ = ["FilterOutput", "KalmanParams", "KalmanTimer", "run_filter"]
 
@@ -91,16 +92,9 @@ class KalmanParams:
     @classmethod
     def load(cls, path: str | Path) -> KalmanParams:
         path = Path(path)
+        text = read_text(path, "a params JSON file", f" (write one with `jahir-sim fit DATA.csv --out {path}`)")
         try:
-            d = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise InputError(f"{path}: no such file (write one with `jahir-sim fit DATA.csv --out {path}`)") from None
-        except IsADirectoryError:
-            raise InputError(f"{path}: is a directory, not a params JSON file") from None
-        except OSError as err:
-            raise InputError(f"{path}: cannot read ({err.strerror})") from None
-        except UnicodeDecodeError as err:
-            raise InputError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+            d = json.loads(text)
         except json.JSONDecodeError as err:
             raise InputError(f"{path}:{err.lineno}:{err.colno}: not valid JSON ({err.msg})") from None
         if not isinstance(d, dict):
