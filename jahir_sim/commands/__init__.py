@@ -8,4 +8,4 @@ A handler returns the process exit status.
 from __future__ import annotations
 
 # The order here is the order of `jahir-sim --help`.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("sweep",)

@@ -1,0 +1,960 @@
+"""Many episodes: a grid of scenario variants × seeds, run in parallel, stored as Parquet shards.
+
+A sweep file (TOML) names a base scenario and axes over dotted scenario keys:
+
+```toml
+scenario = "nominal.toml"          # relative to this file; or an inline [base] table
+seeds_per_cell = 50
+seed = 1                           # the root of every episode seed
+mode = "timing"                    # or "physics"
+batch_size = 500                   # episodes per task (default 500 timing, 1 physics)
+paired = ["policy"]                # axes that share seeds (common random numbers); the default
+
+[axes]
+"human.noise_sd" = [0.5, 1, 2, 4]                 # grid values
+policy = ["kalman", "pooled", "reactive", "oracle"]
+"disturbance.rate" = {low = 0.0, high = 0.1, n = 3}   # n values drawn uniformly, stored
+"human.subject" = {choices = [1, 2, 3, 4, 5], n = 2}  # n of the choices, drawn without replacement
+```
+
+The cells are the Cartesian product of the axes in file order (the first axis varies slowest);
+`cell` is the index in that product. Each cell runs `seeds_per_cell` episodes with seed indices
+0 … seeds_per_cell−1; the *episode key* is (cell, seed_index).
+
+Seeds (common random numbers). Let G be the cell's values of the axes *not* in `paired`, as the
+canonical JSON object `json.dumps({key: value, ...}, sort_keys=True, separators=(",", ":"))`, and
+w0…w3 the first 16 bytes of its SHA-256 read as four big-endian uint32. The cell's seed set is
+`SeedSequence(entropy=seed, spawn_key=(w0, w1, w2, w3))`, episode i is its i-th spawned child
+(`.spawn(seeds_per_cell)[i]`, i.e. `SeedSequence(seed, spawn_key=(w0, w1, w2, w3, i))`), and the
+integer handed to the episode function (and stored in the `seed` column) is
+`int(child.generate_state(1, numpy.uint64)[0] >> 1)` (63 bits, fits Parquet int64). So cells that
+differ only in paired axes (the policy) get identical seeds, and any other difference — or
+another seed index — gives an independent stream. Random axis values are drawn from
+`default_rng(SeedSequence(seed, spawn_key=(0x5eed, w0, w1, w2, w3)))` with w from the SHA-256 of
+the axis key, and stored in `sweep.json`.
+
+The episode function (`EpisodeFn`) is resolved by name, `"module:function"`, at call time (also
+inside worker processes), default `jahir_sim.episodes:run_batch`. It receives the base scenario
+with the cell's axis values applied, the seeds of a batch, and the mode, and returns one summary
+dict per seed (`jahir_sim.result.SUMMARY_FIELDS`). Each episode's summary must depend only on
+(scenario, its seed, mode) — not on the other seeds of the batch — except `wall_time` and
+`real_time_factor`. If a batch call raises, its episodes are retried one by one; an episode that
+still raises becomes a row with the message in `error`.
+
+Output directory: `sweep.json` (the resolved sweep and its hash), `shards/*.parquet` (one per task,
+written to a temp name and renamed atomically), and after the run `summary.csv`, `summary.md`
+and `plots/` (see `jahir_sim.sweep_report`). `read_results(DIR)` gives one row per episode,
+deduplicated and sorted by episode key, whatever the workers, backend or interruptions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import itertools
+import json
+import math
+import os
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TextIO
+
+import numpy as np
+from pydantic import Field, ValidationError
+
+from jahir_sim.config import StrictModel, format_validation_error, load_toml
+from jahir_sim.errors import InputError
+from jahir_sim.result import SUMMARY_FIELDS
+
+__all__ = [
+    "DEFAULT_EPISODE_FN",
+    "INT_SUMMARY_FIELDS",
+    "KEY_COLUMNS",
+    "EpisodeFn",
+    "Progress",
+    "SweepInterrupted",
+    "SweepPlan",
+    "Task",
+    "episode_seed",
+    "load_sweep",
+    "plan_from_data",
+    "read_manifest",
+    "read_results",
+    "resolve_episode_fn",
+    "run_sweep",
+    "run_task",
+    "write_shard",
+]
+
+EpisodeFn = Callable[[dict[str, Any], Sequence[int], str], list[dict[str, Any]]]
+"""(scenario_data, seeds, mode) -> one summary dict per seed; may raise for a bad episode."""
+
+DEFAULT_EPISODE_FN = "jahir_sim.episodes:run_batch"
+MANIFEST = "sweep.json"
+SHARDS = "shards"
+FORMAT_VERSION = 1
+KEY_COLUMNS: tuple[str, ...] = ("cell", "seed_index", "seed", "mode")
+INT_SUMMARY_FIELDS: frozenset[str] = frozenset(
+    {"barrier_deliveries", "robot_hand_contacts", "mujoco_warnings", "physics_steps"}
+)
+RESERVED = frozenset({*KEY_COLUMNS, *SUMMARY_FIELDS, "error"})
+DEFAULT_BATCH = {"timing": 500, "physics": 1}
+
+Scalar = bool | int | float | str
+AxisType = Literal["bool", "int", "float", "str"]
+
+
+# --------------------------------------------------------------------------------------------
+# The sweep file
+# --------------------------------------------------------------------------------------------
+
+
+class RandomRange(StrictModel):
+    """`{low, high, n}`: n values drawn uniformly from [low, high), sorted."""
+
+    low: float
+    high: float
+    n: int = Field(gt=0)
+
+
+class RandomChoice(StrictModel):
+    """`{choices, n}`: n of the choices drawn without replacement, kept in the choices' order."""
+
+    choices: list[Scalar] = Field(min_length=1)
+    n: int = Field(gt=0)
+
+
+class SweepFile(StrictModel):
+    """The top level of a sweep TOML (axes are checked separately, to name them properly)."""
+
+    scenario: str | None = None
+    base: dict[str, Any] | None = None
+    axes: dict[str, Any] = Field(default_factory=dict)
+    seeds_per_cell: int = Field(gt=0)
+    seed: int = Field(0, ge=0)
+    mode: Literal["timing", "physics"] = "timing"
+    batch_size: int | None = Field(None, gt=0)
+    paired: list[str] = Field(default_factory=lambda: ["policy"])
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Axis:
+    key: str
+    values: tuple[Any, ...]
+    kind: AxisType
+    drawn: bool = False  # values drawn from a random range / choices
+
+    @property
+    def numeric(self) -> bool:
+        return self.kind in ("int", "float")
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """A validated sweep: the base scenario, the axes with their values, seeds and mode."""
+
+    base: dict[str, Any]
+    axes: tuple[Axis, ...]
+    seeds_per_cell: int
+    seed: int
+    mode: str
+    batch_size: int
+    paired: tuple[str, ...]
+    source: str = "<sweep>"
+    description: str = ""
+
+    @property
+    def n_cells(self) -> int:
+        return math.prod(len(a.values) for a in self.axes)
+
+    @property
+    def n_episodes(self) -> int:
+        return self.n_cells * self.seeds_per_cell
+
+    @property
+    def axis_keys(self) -> tuple[str, ...]:
+        return tuple(a.key for a in self.axes)
+
+    def cell_values(self, cell: int) -> dict[str, Any]:
+        """The axis values of cell `cell` (row-major over the axes, first axis slowest)."""
+        if not 0 <= cell < self.n_cells:
+            raise IndexError(f"cell {cell} out of range 0..{self.n_cells - 1}")
+        out: dict[str, Any] = {}
+        rest = cell
+        for axis in reversed(self.axes):
+            rest, i = divmod(rest, len(axis.values))
+            out[axis.key] = axis.values[i]
+        return {a.key: out[a.key] for a in self.axes}
+
+    def cells(self) -> Iterator[tuple[int, dict[str, Any]]]:
+        for cell, combo in enumerate(itertools.product(*(a.values for a in self.axes))):
+            yield cell, dict(zip(self.axis_keys, combo, strict=True))
+
+    def scenario(self, cell: int) -> dict[str, Any]:
+        """The base scenario with the cell's axis values set at their dotted keys (a copy)."""
+        data = _deep_copy(self.base)
+        for key, value in self.cell_values(cell).items():
+            _set_dotted(data, key, value)
+        return data
+
+    def seed_group(self, cell: int) -> tuple[int, ...]:
+        """The spawn key of the cell's seed set: a hash of its non-paired axis values."""
+        values = {k: v for k, v in self.cell_values(cell).items() if k not in self.paired}
+        return _hash_words(_canonical(values))
+
+    def definition(self) -> dict[str, Any]:
+        """Everything that determines the results (hashed into the manifest)."""
+        return {
+            "format": FORMAT_VERSION,
+            "base": self.base,
+            "axes": [{"key": a.key, "values": list(a.values), "kind": a.kind, "drawn": a.drawn} for a in self.axes],
+            "seeds_per_cell": self.seeds_per_cell,
+            "seed": self.seed,
+            "mode": self.mode,
+            "paired": list(self.paired),
+        }
+
+    def digest(self) -> str:
+        return hashlib.sha256(_canonical(self.definition()).encode()).hexdigest()
+
+
+def _canonical(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def _hash_words(text: str) -> tuple[int, ...]:
+    digest = hashlib.sha256(text.encode()).digest()
+    return tuple(int.from_bytes(digest[i : i + 4], "big") for i in range(0, 16, 4))
+
+
+def _deep_copy(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, dict) else (list(v) if isinstance(v, list) else v) for k, v in d.items()}
+
+
+def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    node = data
+    parts = key.split(".")
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise InputError(f"{'.'.join(parts[: i + 1])} is a value ({child!r}) in the base scenario, not a table")
+        node = child
+    node[parts[-1]] = value
+
+
+def _qkey(key: str) -> str:
+    return f'"{key}"' if "." in key else key
+
+
+def episode_seed(root: int, group: Sequence[int], index: int) -> int:
+    """The seed of episode `index` of the seed set `group` (see the module docstring)."""
+    child = np.random.SeedSequence(root, spawn_key=(*group, index))
+    return int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def _kind(values: Sequence[Any]) -> AxisType | None:
+    """One type per axis; ints and floats mix (→ float). None if the types do not go together."""
+    if all(isinstance(v, bool) for v in values):
+        return "bool"
+    if any(isinstance(v, bool) for v in values):
+        return None
+    if all(isinstance(v, int) for v in values):
+        return "int"
+    if all(isinstance(v, int | float) for v in values):
+        return "float"
+    if all(isinstance(v, str) for v in values):
+        return "str"
+    return None
+
+
+def _sub_problems(err: ValidationError, model: type[StrictModel], prefix: str = "") -> list[str]:
+    """The lines of `format_validation_error`, their dotted paths put under `prefix`."""
+    lines = format_validation_error(err, model, "").splitlines()[1:]
+    return [f"  {prefix}.{line.strip()}" if prefix else line for line in lines]
+
+
+def _check_axis(key: str, raw: Any, root: int, problems: list[str]) -> Axis | None:
+    where = f"axes.{_qkey(key)}"
+    if not key or any(not p.strip() for p in key.split(".")):
+        problems.append(f"  {where}: not a dotted scenario key (expected e.g. human.noise_sd)")
+        return None
+    if key in RESERVED:
+        problems.append(f"  {where}: {key!r} is a result column name; sweep a scenario key instead")
+        return None
+    drawn = False
+    if isinstance(raw, list):
+        values: list[Any] = list(raw)
+        if not values:
+            problems.append(f"  {where}: needs at least one value (got [])")
+            return None
+        if any(isinstance(v, dict | list) for v in values):
+            problems.append(f"  {where}: values must be numbers, strings or booleans (got {raw!r})")
+            return None
+    elif isinstance(raw, dict):
+        rng = np.random.default_rng(np.random.SeedSequence(root, spawn_key=(0x5EED, *_hash_words(key))))
+        model: type[StrictModel] = RandomChoice if "choices" in raw else RandomRange
+        try:
+            spec = model.model_validate(raw)
+        except ValidationError as err:
+            problems.extend(_sub_problems(err, model, where))
+            return None
+        drawn = True
+        if isinstance(spec, RandomRange):
+            if not (math.isfinite(spec.low) and math.isfinite(spec.high) and spec.high > spec.low):
+                problems.append(f"  {where}: needs finite low < high (got low={spec.low}, high={spec.high})")
+                return None
+            values = sorted(float(v) for v in rng.uniform(spec.low, spec.high, size=spec.n))
+        else:
+            assert isinstance(spec, RandomChoice)
+            if spec.n > len(spec.choices):
+                problems.append(f"  {where}.n: must be ≤ the number of choices, {len(spec.choices)} (got {spec.n})")
+                return None
+            picked = sorted(int(i) for i in rng.choice(len(spec.choices), size=spec.n, replace=False))
+            values = [spec.choices[i] for i in picked]
+    else:
+        problems.append(
+            f"  {where}: expected a list of values, {{low=…, high=…, n=…}} or {{choices=[…], n=…}} (got {raw!r})"
+        )
+        return None
+    kind = _kind(values)
+    if kind is None:
+        problems.append(f"  {where}: values must all be numbers, all strings or all booleans (got {values!r})")
+        return None
+    if kind == "float":
+        values = [float(v) for v in values]
+    if len(set(values)) != len(values):
+        problems.append(f"  {where}: values repeat (got {values!r}); each value once")
+        return None
+    return Axis(key, tuple(values), kind, drawn)
+
+
+def plan_from_data(data: dict[str, Any], source: str = "<sweep>", base_dir: Path | None = None) -> SweepPlan:
+    """Validate a parsed sweep TOML; one InputError lists every problem with its dotted path."""
+    problems: list[str] = []
+    top: SweepFile | None = None
+    try:
+        top = SweepFile.model_validate(data)
+    except ValidationError as err:
+        problems.extend(_sub_problems(err, SweepFile))
+    raw_axes = data.get("axes", {})
+    root = data.get("seed", 0) if isinstance(data.get("seed", 0), int) else 0
+    axes: list[Axis] = []
+    if isinstance(raw_axes, dict):
+        for key, raw in raw_axes.items():
+            axis = _check_axis(str(key), raw, max(int(root), 0), problems)
+            if axis is not None:
+                axes.append(axis)
+    for axis in axes:
+        for other in axes:
+            if other.key.startswith(axis.key + "."):
+                problems.append(f"  axes.{_qkey(other.key)}: inside axis {_qkey(axis.key)}, which sets a value there; "
+                                "sweep one or the other")
+    base: dict[str, Any] = {}
+    if top is not None:
+        if (top.scenario is None) == (top.base is None):
+            problems.append("  scenario: give exactly one of `scenario = \"file.toml\"` or an inline [base] table")
+        elif top.scenario is not None:
+            path = Path(top.scenario)
+            if not path.is_absolute() and base_dir is not None:
+                path = base_dir / path
+            base = load_toml(path)
+        else:
+            base = dict(top.base or {})
+        if "paired" in top.model_fields_set:
+            for name in top.paired:
+                if name not in raw_axes:
+                    problems.append(f"  paired: {name!r} is not an axis (axes: {', '.join(raw_axes) or 'none'})")
+        for axis in axes:
+            try:
+                _set_dotted(_deep_copy(base), axis.key, axis.values[0])
+            except InputError as err:
+                problems.append(f"  axes.{_qkey(axis.key)}: cannot set it: {err}")
+    if problems:
+        n = len(problems)
+        raise InputError(f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(problems))
+    assert top is not None
+    return SweepPlan(
+        base=base,
+        axes=tuple(axes),
+        seeds_per_cell=top.seeds_per_cell,
+        seed=top.seed,
+        mode=top.mode,
+        batch_size=top.batch_size or DEFAULT_BATCH[top.mode],
+        paired=tuple(top.paired),
+        source=source,
+        description=top.description,
+    )
+
+
+def load_sweep(path: str | Path) -> SweepPlan:
+    """Read and validate a sweep TOML file (a `scenario` path is relative to it)."""
+    path = Path(path)
+    return plan_from_data(load_toml(path), str(path), path.parent)
+
+
+# --------------------------------------------------------------------------------------------
+# Episode function and tasks (run in worker processes)
+# --------------------------------------------------------------------------------------------
+
+_FN_CACHE: dict[str, EpisodeFn] = {}
+
+
+def resolve_episode_fn(name: str) -> EpisodeFn:
+    """Import `module:function`; InputError saying what is missing and what to do."""
+    if name in _FN_CACHE:
+        return _FN_CACHE[name]
+    module_name, sep, attr = name.partition(":")
+    if not sep or not module_name or not attr:
+        raise InputError(f"episode function {name!r}: expected module:function, e.g. {DEFAULT_EPISODE_FN}")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name and module_name.startswith(err.name):
+            raise InputError(
+                f"episode function {name}: no module {module_name!r} (is the episode runner installed?); "
+                "pass --episode-fn module:function"
+            ) from None
+        raise InputError(f"episode function {name}: importing {module_name} failed: {err}") from None
+    fn = getattr(module, attr, None)
+    if not callable(fn):
+        raise InputError(f"episode function {name}: module {module_name} has no function {attr!r}")
+    _FN_CACHE[name] = fn
+    return fn
+
+
+@dataclass(frozen=True)
+class Task:
+    """A batch of episodes of one cell: everything a worker needs, picklable."""
+
+    episode_fn: str
+    cell: int
+    axis_values: dict[str, Any]
+    scenario: dict[str, Any]
+    root: int
+    group: tuple[int, ...]
+    seed_indices: tuple[int, ...]
+    mode: str
+
+    @property
+    def name(self) -> str:
+        first, last = self.seed_indices[0], self.seed_indices[-1]
+        return f"c{self.cell:07d}-s{first:07d}-{last:07d}-n{len(self.seed_indices)}"
+
+
+def _summary_row(summary: Any) -> dict[str, Any]:
+    """The SUMMARY_FIELDS of one episode as float/int/None; ValueError naming a bad field."""
+    if not isinstance(summary, dict):
+        raise ValueError(f"episode function returned {type(summary).__name__}, expected a dict of summary values")
+    missing = [k for k in SUMMARY_FIELDS if k not in summary]
+    if missing:
+        raise ValueError(f"episode summary lacks {', '.join(missing)}")
+    row: dict[str, Any] = {}
+    for k in SUMMARY_FIELDS:
+        v = summary[k]
+        if isinstance(v, np.generic):
+            v = v.item()
+        if v is None:
+            row[k] = None
+        elif isinstance(v, bool) or not isinstance(v, int | float):
+            raise ValueError(f"episode summary {k}: expected a number or None (got {v!r})")
+        elif k in INT_SUMMARY_FIELDS:
+            if not (math.isfinite(v) and float(v).is_integer()):
+                raise ValueError(f"episode summary {k}: expected a whole number (got {v!r})")
+            row[k] = int(v)
+        else:
+            row[k] = float(v) if math.isfinite(v) else None
+    return row
+
+
+def _error_text(err: BaseException) -> str:
+    return f"{type(err).__name__}: {err}"
+
+
+def run_task(task: Task) -> list[dict[str, Any]]:
+    """Run one task: one row per episode, failures as rows with `error`; sorted by seed index.
+
+    The batch is first run in one call; if that raises (or returns the wrong number of
+    summaries), each episode is run alone so that only the bad ones fail.
+    """
+    fn = resolve_episode_fn(task.episode_fn)
+    seeds = [episode_seed(task.root, task.group, i) for i in task.seed_indices]
+    base = {**task.axis_values, "cell": task.cell, "mode": task.mode}
+
+    def row(i: int, seed: int, summary: dict[str, Any] | None, error: str | None) -> dict[str, Any]:
+        empty = dict.fromkeys(SUMMARY_FIELDS)
+        return {**base, "seed_index": i, "seed": seed, **(summary or empty), "error": error}
+
+    rows: list[dict[str, Any]] = []
+    try:
+        out = fn(_deep_copy(task.scenario), list(seeds), task.mode)
+        if not isinstance(out, list | tuple) or len(out) != len(seeds):
+            raise ValueError(f"episode function returned {len(out) if isinstance(out, list | tuple) else out!r} "
+                             f"summaries for {len(seeds)} seeds")
+        rows = [row(i, s, _summary_row(o), None) for i, s, o in zip(task.seed_indices, seeds, out, strict=True)]
+    except Exception:
+        rows = []
+        for i, s in zip(task.seed_indices, seeds, strict=True):
+            try:
+                one = fn(_deep_copy(task.scenario), [s], task.mode)
+                if not isinstance(one, list | tuple) or len(one) != 1:
+                    raise ValueError("episode function did not return exactly one summary for one seed")
+                rows.append(row(i, s, _summary_row(one[0]), None))
+            except Exception as err:
+                rows.append(row(i, s, None, _error_text(err)))
+    return rows
+
+
+# --------------------------------------------------------------------------------------------
+# Parquet shards
+# --------------------------------------------------------------------------------------------
+
+
+def _arrow_schema(axes: Sequence[Axis]) -> Any:
+    import pyarrow as pa
+
+    types = {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64(), "str": pa.string()}
+    fields = [pa.field(a.key, types[a.kind]) for a in axes]
+    fields += [pa.field("cell", pa.int64()), pa.field("seed_index", pa.int64()), pa.field("seed", pa.int64()),
+               pa.field("mode", pa.string())]
+    fields += [pa.field(k, pa.int64() if k in INT_SUMMARY_FIELDS else pa.float64()) for k in SUMMARY_FIELDS]
+    fields.append(pa.field("error", pa.string()))
+    return pa.schema(fields)
+
+
+def write_shard(path: Path, rows: Sequence[dict[str, Any]], axes: Sequence[Axis]) -> None:
+    """Write rows as one Parquet file atomically: a temp name in the same folder, fsync, os.replace."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    schema = _arrow_schema(axes)
+    table = pa.Table.from_pylist(list(rows), schema=schema)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            pq.write_table(table, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _shard_files(out: Path) -> list[Path]:
+    """Finished shards only (temp files start with '.' and end in .tmp), in name order."""
+    folder = out / SHARDS
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.glob("*.parquet") if not p.name.startswith("."))
+
+
+def read_manifest(out: str | Path) -> dict[str, Any]:
+    path = Path(out) / MANIFEST
+    try:
+        data: dict[str, Any] = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file; {out} is not a sweep output directory") from None
+    except json.JSONDecodeError as err:
+        raise InputError(f"{path}: not valid JSON ({err}); the directory is damaged, use a new --out") from None
+    return data
+
+
+def _axes_from_manifest(manifest: dict[str, Any]) -> list[Axis]:
+    return [Axis(a["key"], tuple(a["values"]), a["kind"], a["drawn"]) for a in manifest["definition"]["axes"]]
+
+
+def _read_shards(out: Path, schema: Any, columns: list[str] | None = None) -> Any:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    want = schema if columns is None else pa.schema([schema.field(c) for c in columns])
+    tables = []
+    for path in _shard_files(out):
+        try:
+            tables.append(pq.read_table(path, columns=columns).select(want.names).cast(want))
+        except (OSError, KeyError, pa.ArrowInvalid) as err:
+            raise InputError(f"{path}: unreadable shard ({err}); delete it and run again with --resume") from None
+    if not tables:
+        return want.empty_table()
+    return pa.concat_tables(tables)
+
+
+def _dedupe_sorted(table: Any) -> Any:
+    """Sort by (cell, seed_index) and keep the first row of each episode key."""
+    if table.num_rows == 0:
+        return table
+    cell = table.column("cell").to_numpy()
+    idx = table.column("seed_index").to_numpy()
+    order = np.lexsort((idx, cell))  # stable: the first shard (by name) wins a duplicate
+    c, i = cell[order], idx[order]
+    keep = np.ones(len(order), dtype=bool)
+    keep[1:] = (c[1:] != c[:-1]) | (i[1:] != i[:-1])
+    return table.take(order[keep])
+
+
+def read_results(out: str | Path) -> Any:
+    """All rows of a sweep directory as a pyarrow Table: one per episode key, sorted by it."""
+    out = Path(out)
+    manifest = read_manifest(out)
+    schema = _arrow_schema(_axes_from_manifest(manifest))
+    return _dedupe_sorted(_read_shards(out, schema))
+
+
+# --------------------------------------------------------------------------------------------
+# Progress
+# --------------------------------------------------------------------------------------------
+
+
+def _hms(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    s = round(seconds)
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+class Progress:
+    """A one-line progress bar on a text stream: episodes done / total, rate, ETA, failures.
+
+    On a terminal the line is redrawn in place (at most every `interval` s); otherwise a full
+    line is printed at most every `log_interval` s, and always at the end.
+    """
+
+    def __init__(self, total: int, done: int = 0, stream: TextIO | None = None, interval: float = 0.2,
+                 log_interval: float = 10.0, clock: Callable[[], float] = time.monotonic) -> None:
+        self.total, self.start_done, self.done, self.failed = total, done, done, 0
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.interval = interval if self.tty else log_interval
+        self.clock = clock
+        self.t0 = clock()
+        self.last = -math.inf
+
+    def line(self) -> str:
+        elapsed = self.clock() - self.t0
+        ran = self.done - self.start_done
+        rate = ran / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else (0.0 if self.done >= self.total else math.inf)
+        frac = self.done / self.total if self.total else 1.0
+        width = 24
+        bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
+        failed = f", {self.failed} failed" if self.failed else ""
+        return (f"sweep [{bar}] {self.done}/{self.total} episodes {100 * frac:5.1f}%  "
+                f"{rate:.1f} ep/s  ETA {_hms(eta)}{failed}")
+
+    def update(self, episodes: int, failed: int = 0, force: bool = False) -> None:
+        self.done += episodes
+        self.failed += failed
+        now = self.clock()
+        if force or now - self.last >= self.interval:
+            self.last = now
+            self.stream.write(("\r" + self.line() + "\x1b[K") if self.tty else self.line() + "\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        self.update(0, force=not self.tty)
+        if self.tty:
+            self.stream.write("\r" + self.line() + "\x1b[K\n")
+            self.stream.flush()
+
+
+# --------------------------------------------------------------------------------------------
+# Backends
+# --------------------------------------------------------------------------------------------
+
+
+def _watch_parent(parent: int) -> None:  # pragma: no cover - runs in worker processes
+    """Exit a worker when the sweep process is gone (e.g. SIGKILLed), instead of lingering."""
+    while True:
+        time.sleep(0.5)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _worker_init(parent: int) -> None:  # pragma: no cover - runs in worker processes
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+class SweepInterrupted(RuntimeError):
+    """The executor failed (a worker process died, the scheduler went away); resume to finish."""
+
+
+@dataclass
+class _Outcome:
+    task: Task
+    rows: list[dict[str, Any]] | None
+    error: str | None = None
+
+
+class _Serial:
+    """workers = 1: run tasks in this process, one after the other."""
+
+    def run(self, tasks: Iterator[Task]) -> Iterator[_Outcome]:
+        for task in tasks:
+            try:
+                yield _Outcome(task, run_task(task))
+            except InputError:
+                raise
+            except Exception as err:
+                yield _Outcome(task, None, _error_text(err))
+
+    def close(self) -> None:
+        return None
+
+
+class _Pool:
+    """ProcessPoolExecutor with the spawn context (safe with MuJoCo/OpenGL state), a bounded window."""
+
+    def __init__(self, workers: int) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.window = 2 * workers + 1
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                        initializer=_worker_init, initargs=(os.getpid(),))
+
+    def run(self, tasks: Iterator[Task]) -> Iterator[_Outcome]:
+        from concurrent.futures import FIRST_COMPLETED, Future, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        pending: dict[Future[list[dict[str, Any]]], Task] = {}
+        exhausted = False
+        try:
+            while True:
+                while not exhausted and len(pending) < self.window:
+                    task = next(tasks, None)
+                    if task is None:
+                        exhausted = True
+                        break
+                    pending[self.pool.submit(run_task, task)] = task
+                if not pending:
+                    return
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: pending[f].name):
+                    task = pending.pop(fut)
+                    try:
+                        rows = fut.result()
+                    except (InputError, BrokenProcessPool):
+                        raise
+                    except Exception as err:
+                        yield _Outcome(task, None, _error_text(err))
+                    else:
+                        yield _Outcome(task, rows)
+        except BrokenProcessPool as err:
+            raise SweepInterrupted(
+                f"a worker process died ({err}); the rows written so far are kept: run again with --resume "
+                "(an episode that crashes its process, e.g. a segfault, can be found with --workers 1)"
+            ) from None
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _Dask:
+    """The same tasks on dask.distributed: `Client(address)` or a loopback LocalCluster."""
+
+    def __init__(self, workers: int, scheduler: str | None) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise InputError("--backend dask needs dask.distributed: pip install 'jahir-sim[dask]'") from None
+        self.cluster = None
+        if scheduler is None:
+            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                        dashboard_address=None, worker_dashboard_address=None)
+            self.client = Client(self.cluster)
+        else:
+            try:
+                self.client = Client(scheduler, timeout=30)
+            except OSError as err:
+                raise InputError(f"--scheduler {scheduler}: cannot connect ({err}); is `dask scheduler` running "
+                                 "there and reachable?") from None
+        self.window = 2 * max(workers, len(self.client.scheduler_info(n_workers=-1).get("workers", {})), 1) + 1
+        self.token = uuid.uuid4().hex[:8]
+
+    def run(self, tasks: Iterator[Task]) -> Iterator[_Outcome]:
+        from distributed import as_completed
+
+        pending: dict[str, Task] = {}
+
+        def submit() -> Any:
+            task = next(tasks, None)
+            if task is None:
+                return None
+            key = f"jahir-sweep-{self.token}-{task.name}"
+            pending[key] = task
+            return self.client.submit(run_task, task, key=key, pure=False, retries=0)
+
+        first = [f for f in (submit() for _ in range(self.window)) if f is not None]
+        if not first:
+            return
+        queue = as_completed(first)
+        for fut in queue:
+            task = pending.pop(fut.key)
+            try:
+                yield _Outcome(task, fut.result())
+            except InputError:
+                raise
+            except Exception as err:
+                yield _Outcome(task, None, _error_text(err))
+            fut.release()
+            nxt = submit()
+            if nxt is not None:
+                queue.add(nxt)
+
+    def close(self) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+# --------------------------------------------------------------------------------------------
+# The run
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class SweepReport:
+    """What a run did: counts, and the tasks the executor lost (no rows; rerun with --resume)."""
+
+    out: Path
+    total: int
+    skipped: int
+    ran: int
+    failed_episodes: int
+    lost_tasks: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def _prepare_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> None:
+    manifest_path = out / MANIFEST
+    digest = plan.digest()
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory; choose a new --out")
+    nonempty = out.is_dir() and any(out.iterdir())
+    if nonempty and not resume:
+        raise InputError(f"--out {out}: directory is not empty; add --resume to continue the sweep in it, "
+                         "or choose a new --out directory")
+    if nonempty:
+        if not manifest_path.exists():
+            raise InputError(f"--out {out}: not empty and has no {MANIFEST}, so it is not a sweep directory; "
+                             "choose a new --out directory")
+        old = read_manifest(out)
+        if old.get("hash") != digest:
+            raise InputError(
+                f"--out {out}: was made from a different sweep ({old.get('source')}, hash {str(old.get('hash'))[:12]}; "
+                f"{plan.source} hashes {digest[:12]}); resume only with the same sweep file, or choose a new --out"
+            )
+        if old.get("episode_fn") != episode_fn:
+            raise InputError(f"--out {out}: was made with episode function {old.get('episode_fn')} (now {episode_fn}); "
+                             "resume with the same --episode-fn, or choose a new --out")
+        for tmp in (out / SHARDS).glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)  # a shard half-written when the last run was killed
+        return
+    (out / SHARDS).mkdir(parents=True, exist_ok=True)
+    manifest = {
+        "hash": digest,
+        "source": plan.source,
+        "episode_fn": episode_fn,
+        "batch_size": plan.batch_size,
+        "n_cells": plan.n_cells,
+        "n_episodes": plan.n_episodes,
+        "seeding": "SeedSequence(seed, spawn_key=(*sha256_words(non-paired axis values), seed_index)) "
+                   "-> generate_state(1, uint64)[0] >> 1",
+        "definition": plan.definition(),
+    }
+    tmp = manifest_path.with_name(f".{MANIFEST}.tmp")
+    tmp.write_text(json.dumps(manifest, indent=1, default=str) + "\n")
+    os.replace(tmp, manifest_path)
+
+
+def _done_mask(out: Path, plan: SweepPlan) -> Any:
+    """Boolean (n_cells, seeds_per_cell): which episodes already have a row."""
+    done = np.zeros((plan.n_cells, plan.seeds_per_cell), dtype=bool)
+    table = _read_shards(out, _arrow_schema(plan.axes), ["cell", "seed_index"])
+    if table.num_rows:
+        done[table.column("cell").to_numpy(), table.column("seed_index").to_numpy()] = True
+    return done
+
+
+def _tasks(plan: SweepPlan, episode_fn: str, done: Any) -> Iterator[Task]:
+    for cell, values in plan.cells():
+        todo = np.flatnonzero(~done[cell])
+        if todo.size == 0:
+            continue
+        scenario = plan.scenario(cell)
+        group = plan.seed_group(cell)
+        for start in range(0, todo.size, plan.batch_size):
+            chunk = tuple(int(i) for i in todo[start : start + plan.batch_size])
+            yield Task(episode_fn, cell, values, scenario, plan.seed, group, chunk, plan.mode)
+
+
+def run_sweep(
+    plan: SweepPlan,
+    out: str | Path,
+    *,
+    workers: int = 1,
+    backend: Literal["process", "dask"] = "process",
+    scheduler: str | None = None,
+    resume: bool = False,
+    episode_fn: str = DEFAULT_EPISODE_FN,
+    progress: TextIO | None = None,
+    report: bool = True,
+) -> SweepReport:
+    """Run (or resume) a sweep into `out`; then write the summary table and plots.
+
+    Args:
+        plan: the validated sweep (`load_sweep`).
+        out: the output directory (new or empty, or a previous run of the same sweep with `resume`).
+        workers: worker processes (process backend; 1 runs in this process) or LocalCluster workers.
+        backend: "process" (ProcessPoolExecutor, spawn) or "dask" (dask.distributed).
+        scheduler: a Dask scheduler address (tcp://host:8786); None starts a loopback LocalCluster.
+        resume: skip episodes that already have rows in `out`.
+        episode_fn: "module:function" of the EpisodeFn.
+        progress: stream for the progress bar (default stderr).
+        report: write summary.csv, summary.md and plots/ at the end.
+    """
+    out = Path(out)
+    if workers < 1:
+        raise InputError(f"--workers: must be ≥ 1 (got {workers})")
+    if scheduler is not None and backend != "dask":
+        raise InputError(f"--scheduler {scheduler}: only with --backend dask")
+    resolve_episode_fn(episode_fn)  # fail fast, in this process, with a clear message
+    _prepare_out(out, plan, episode_fn, resume)
+    done = _done_mask(out, plan)
+    skipped = int(done.sum())
+    bar = Progress(plan.n_episodes, skipped, stream=progress)
+    result = SweepReport(out, plan.n_episodes, skipped, 0, 0)
+    t0 = time.monotonic()
+    runner: _Serial | _Pool | _Dask
+    if backend == "dask":
+        runner = _Dask(workers, scheduler)
+    elif backend == "process":
+        runner = _Serial() if workers == 1 else _Pool(workers)
+    else:
+        raise InputError(f"--backend: must be process or dask (got {backend!r})")
+    axes = plan.axes
+    try:
+        for outcome in runner.run(_tasks(plan, episode_fn, done)):
+            if outcome.rows is None:
+                result.lost_tasks.append(f"{outcome.task.name}: {outcome.error}")
+                continue
+            write_shard(out / SHARDS / f"{outcome.task.name}.parquet", outcome.rows, axes)
+            failed = sum(r["error"] is not None for r in outcome.rows)
+            result.ran += len(outcome.rows)
+            result.failed_episodes += failed
+            bar.update(len(outcome.rows), failed)
+    finally:
+        runner.close()
+    bar.close()
+    result.seconds = time.monotonic() - t0
+    if report:
+        from jahir_sim.sweep_report import write_report
+
+        write_report(out)
+    return result

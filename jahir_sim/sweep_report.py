@@ -1,0 +1,193 @@
+"""The end of a sweep: a summary table per cell (CSV and markdown) and plots per metric and axis.
+
+Intervals are the **95 % Student-t interval of the mean**: mean ± t(0.975, n−1) · s/√n over the
+episodes of a cell that have a finite value of the metric (failed episodes and null values — e.g.
+the reactive policy's prediction RMS — are left out; `<metric>_n` counts what went in). With
+n < 2 the interval is empty.
+
+Plots `plots/<metric>_vs_<axis>.png`: for each metric and each numeric axis with ≥ 2 values, one
+line per value of the paired axes (the policy), mean and its t-interval as a band, pooling the
+episodes of all other axes' values at each point (a marginal mean; the title says what is pooled).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["REPORT_METRICS", "cell_summary", "mean_interval", "plot_metrics", "write_report"]
+
+REPORT_METRICS: tuple[str, ...] = ("human_wait_mean", "robot_hold_mean", "rms_after_adaptation", "makespan")
+
+FloatArray = NDArray[np.float64]
+
+
+def mean_interval(values: Sequence[float] | FloatArray, level: float = 0.95) -> tuple[int, float, float, float]:
+    """(n, mean, low, high) of the finite values: the Student-t interval of the mean."""
+    from scipy.special import stdtrit  # the t quantile; scipy.stats takes seconds to import
+
+    x = np.asarray(values, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return 0, math.nan, math.nan, math.nan
+    mean = float(x.mean())
+    if n < 2:
+        return n, mean, math.nan, math.nan
+    half = float(stdtrit(n - 1, 0.5 + level / 2)) * float(x.std(ddof=1)) / math.sqrt(n)
+    return n, mean, mean - half, mean + half
+
+
+def _column(table: Any, name: str) -> FloatArray:
+    import pyarrow.compute as pc
+
+    return np.asarray(pc.fill_null(table.column(name).cast("float64"), math.nan).to_numpy(), dtype=np.float64)
+
+
+def cell_summary(table: Any, axis_keys: Sequence[str], metrics: Sequence[str] = REPORT_METRICS) -> list[dict[str, Any]]:
+    """One dict per cell present in `table` (sorted by cell): axis values, counts, mean and interval."""
+    cells = table.column("cell").to_numpy()
+    ok = np.asarray(table.column("error").is_null().to_numpy(zero_copy_only=False), dtype=bool)
+    axis_cols = {k: table.column(k).to_pylist() for k in axis_keys}
+    values = {m: _column(table, m) for m in metrics}
+    rows = []
+    for cell in np.unique(cells):
+        sel = cells == cell
+        first = int(np.flatnonzero(sel)[0])
+        row: dict[str, Any] = {k: axis_cols[k][first] for k in axis_keys}
+        row.update(cell=int(cell), n_episodes=int(sel.sum()), n_failed=int((sel & ~ok).sum()))
+        for m in metrics:
+            n, mean, lo, hi = mean_interval(values[m][sel & ok])
+            row.update({f"{m}_n": n, f"{m}_mean": mean, f"{m}_ci_low": lo, f"{m}_ci_high": hi})
+        rows.append(row)
+    return rows
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "" if not math.isfinite(v) else repr(v)
+    return str(v)
+
+
+def _short(v: float) -> str:
+    return "–" if not math.isfinite(v) else f"{v:.3f}"
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_tables(out: Path, rows: list[dict[str, Any]], axis_keys: Sequence[str],
+                 metrics: Sequence[str] = REPORT_METRICS) -> None:
+    """summary.csv (full precision, empty = no value) and summary.md (3 decimals)."""
+    import io
+
+    header = [*axis_keys, "cell", "n_episodes", "n_failed"]
+    for m in metrics:
+        header += [f"{m}_n", f"{m}_mean", f"{m}_ci_low", f"{m}_ci_high"]
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    for row in rows:
+        writer.writerow([_fmt(row[h]) for h in header])
+    _write_atomic(out / "summary.csv", buf.getvalue())
+
+    md = ["# Sweep summary", "",
+          "Mean and 95 % Student-t interval of the mean over the cell's successful episodes.", ""]
+    cols = [*axis_keys, "cell", "episodes", "failed", *metrics]
+    md.append("| " + " | ".join(cols) + " |")
+    md.append("|" + "|".join("---" for _ in cols) + "|")
+    for row in rows:
+        cells = [str(row[k]) for k in axis_keys] + [str(row["cell"]), str(row["n_episodes"]), str(row["n_failed"])]
+        for m in metrics:
+            mean, lo, hi = row[f"{m}_mean"], row[f"{m}_ci_low"], row[f"{m}_ci_high"]
+            cells.append(_short(mean) if not math.isfinite(lo) else f"{_short(mean)} [{_short(lo)}, {_short(hi)}]")
+        md.append("| " + " | ".join(cells) + " |")
+    _write_atomic(out / "summary.md", "\n".join(md) + "\n")
+
+
+def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: Sequence[str],
+                 metrics: Sequence[str] = REPORT_METRICS) -> list[Path]:
+    """PNG plots of each metric against each numeric axis, one line per paired-axes value."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    folder = out / "plots"
+    folder.mkdir(exist_ok=True)
+    ok = np.asarray(table.column("error").is_null().to_numpy(zero_copy_only=False), dtype=bool)
+    keys = [a["key"] for a in axes]
+    line_keys = [k for k in keys if k in paired]
+    line_values = _line_values(axes, line_keys)
+    index = {v: j for j, v in enumerate(line_values)}
+    rows_lines = zip(*(table.column(k).to_pylist() for k in line_keys), strict=True) if line_keys else None
+    line_of = (np.array([index[tuple(v)] for v in rows_lines], dtype=np.int64) if rows_lines is not None
+               else np.zeros(table.num_rows, dtype=np.int64))
+    written = []
+    for axis in axes:
+        if axis["kind"] not in ("int", "float") or len(axis["values"]) < 2 or axis["key"] in paired:
+            continue
+        xs = sorted(axis["values"])
+        xcol = _column(table, axis["key"])
+        pooled = [k for k in keys if k != axis["key"] and k not in paired]
+        for metric in metrics:
+            y = _column(table, metric)
+            fig = Figure(figsize=(6.4, 4.2), dpi=110)
+            FigureCanvasAgg(fig)
+            ax = fig.add_subplot()
+            for j, lv in enumerate(line_values):
+                sel_line = ok & (line_of == j)
+                stats = [mean_interval(y[sel_line & (xcol == x)]) for x in xs]
+                mean = np.array([s[1] for s in stats])
+                if not np.isfinite(mean).any():
+                    continue
+                lo, hi = np.array([s[2] for s in stats]), np.array([s[3] for s in stats])
+                label = ", ".join(f"{v}" for v in lv) if lv else metric
+                (h,) = ax.plot(xs, mean, marker="o", label=label)
+                ax.fill_between(xs, lo, hi, color=h.get_color(), alpha=0.2, linewidth=0)
+            ax.set_xlabel(axis["key"])
+            ax.set_ylabel(metric)
+            note = f"; pooled over {', '.join(pooled)}" if pooled else ""
+            ax.set_title(f"{metric} vs {axis['key']}\nmean and 95 % t-interval{note}", fontsize=10)
+            ax.grid(alpha=0.3)
+            if line_keys:
+                ax.legend(title=", ".join(line_keys), fontsize=8)
+            fig.tight_layout()
+            path = folder / f"{metric}_vs_{axis['key']}.png"
+            tmp = path.with_name(f".{path.name}.tmp")
+            fig.savefig(tmp, format="png")
+            os.replace(tmp, path)
+            written.append(path)
+    return written
+
+
+def _line_values(axes: Sequence[dict[str, Any]], keys: Sequence[str]) -> list[tuple[Any, ...]]:
+    """All value combinations of `keys` in axis order (the lines of a plot)."""
+    import itertools
+
+    by_key = {a["key"]: a["values"] for a in axes}
+    return list(itertools.product(*(by_key[k] for k in keys)))
+
+
+def write_report(out: str | Path) -> list[dict[str, Any]]:
+    """Read a sweep directory and write summary.csv, summary.md and plots/; returns the rows."""
+    from jahir_sim.sweep import read_manifest, read_results
+
+    out = Path(out)
+    manifest = read_manifest(out)
+    definition = manifest["definition"]
+    axes = definition["axes"]
+    keys = [a["key"] for a in axes]
+    table = read_results(out)
+    rows = cell_summary(table, keys)
+    write_tables(out, rows, keys)
+    plot_metrics(out, table, axes, definition["paired"])
+    return rows

@@ -1,0 +1,1 @@
+"""Helpers for tests and benchmarks that must be importable by worker processes (no tests/ on the path)."""
