@@ -328,6 +328,9 @@ def _check_axis(key: str, raw: Any, root: int, problems: list[str]) -> Axis | No
         return None
     if kind == "float":
         values = [float(v) for v in values]
+        if not all(math.isfinite(v) for v in values):
+            problems.append(f"  {where}: values must be finite numbers (got {values!r})")
+            return None
     if len(set(values)) != len(values):
         problems.append(f"  {where}: values repeat (got {values!r}); each value once")
         return None
@@ -363,7 +366,10 @@ def plan_from_data(data: dict[str, Any], source: str = "<sweep>", base_dir: Path
             path = Path(top.scenario)
             if not path.is_absolute() and base_dir is not None:
                 path = base_dir / path
-            base = load_toml(path)
+            try:
+                base = load_toml(path)
+            except InputError as err:
+                problems.append(f"  scenario: {err}")
         else:
             base = dict(top.base or {})
         if "paired" in top.model_fields_set:
@@ -836,7 +842,8 @@ def _prepare_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> N
     digest = plan.digest()
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory; choose a new --out")
-    nonempty = out.is_dir() and any(out.iterdir())
+    # a manifest temp file alone is what a run killed while starting leaves: treat as empty
+    nonempty = out.is_dir() and any(p.name != f".{MANIFEST}.tmp" for p in out.iterdir())
     if nonempty and not resume:
         raise InputError(f"--out {out}: directory is not empty; add --resume to continue the sweep in it, "
                          "or choose a new --out directory")
@@ -853,10 +860,11 @@ def _prepare_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> N
         if old.get("episode_fn") != episode_fn:
             raise InputError(f"--out {out}: was made with episode function {old.get('episode_fn')} (now {episode_fn}); "
                              "resume with the same --episode-fn, or choose a new --out")
+        (out / SHARDS).mkdir(exist_ok=True)
         for tmp in (out / SHARDS).glob(".*.tmp"):
             tmp.unlink(missing_ok=True)  # a shard half-written when the last run was killed
         return
-    (out / SHARDS).mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     manifest = {
         "hash": digest,
         "source": plan.source,
@@ -870,7 +878,8 @@ def _prepare_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> N
     }
     tmp = manifest_path.with_name(f".{MANIFEST}.tmp")
     tmp.write_text(json.dumps(manifest, indent=1, default=str) + "\n")
-    os.replace(tmp, manifest_path)
+    os.replace(tmp, manifest_path)  # first the manifest, then shards/: a killed start is resumable
+    (out / SHARDS).mkdir(exist_ok=True)
 
 
 def _done_mask(out: Path, plan: SweepPlan) -> Any:
@@ -951,7 +960,7 @@ def run_sweep(
             bar.update(len(outcome.rows), failed)
     finally:
         runner.close()
-    bar.close()
+        bar.close()
     result.seconds = time.monotonic() - t0
     if report:
         from jahir_sim.sweep_report import write_report

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 from sweep_helpers import REPO, TOY, comparable, write_sweep
 
+from jahir_sim.cli import main
 from jahir_sim.sweep import load_sweep, read_results, run_sweep, run_task
 
 distributed = pytest.importorskip("distributed")
@@ -127,7 +128,7 @@ def dask_cluster(tmp_path: Path) -> Iterator[tuple[str, list[int]]]:
 
 
 def test_dask_scheduler_and_two_workers_give_the_process_backend_rows(
-        tmp_path: Path, dask_cluster: tuple[str, list[int]]) -> None:
+        tmp_path: Path, dask_cluster: tuple[str, list[int]], capsys: pytest.CaptureFixture[str]) -> None:
     address, pids = dask_cluster
     assert address.startswith("tcp://127.0.0.1:")
     listening = _listening(set(pids))
@@ -135,9 +136,10 @@ def test_dask_scheduler_and_two_workers_give_the_process_backend_rows(
     assert all(_is_loopback(a) for a in listening), listening
     plan = load_sweep(write_sweep(tmp_path, seeds=7, batch=3, toy="{work = 20, fail_rate = 0.1}"))
     run_sweep(plan, tmp_path / "process", workers=1, episode_fn=TOY, progress=io.StringIO(), report=False)
-    report = run_sweep(plan, tmp_path / "dask", backend="dask", scheduler=address, episode_fn=TOY,
-                       progress=io.StringIO(), report=False)
-    assert report.ran == plan.n_episodes and not report.lost_tasks
+    status = main(["sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "dask"), "--backend", "dask",
+                   "--scheduler", address, "--episode-fn", TOY])
+    assert status == 0
+    assert "sweep: 42 episodes in 6 cells; ran 42, 0 already done" in capsys.readouterr().err
     a, b = read_results(tmp_path / "process"), read_results(tmp_path / "dask")
     assert a.num_rows == b.num_rows == plan.n_episodes
     assert comparable(a) == comparable(b)

@@ -181,5 +181,11 @@ human = {noise_sd = 1.0}
     ]
     with pytest.raises(InputError, match=r"scenario: give exactly one of `scenario = \"file.toml\"` or an inline"):
         plan_from_data({"seeds_per_cell": 1}, "s.toml")
-    with pytest.raises(InputError, match=r"missing.toml: no such file"):
-        plan_from_data({"seeds_per_cell": 1, "scenario": "missing.toml"}, "s.toml", tmp_path)
+    with pytest.raises(InputError) as info:
+        plan_from_data({"seeds_per_cell": 1, "scenario": "missing.toml", "axes": {"h": [1.0, float("nan")]}},
+                       "s.toml", tmp_path)
+    assert str(info.value).splitlines() == [
+        "s.toml: 2 problems",
+        "  axes.h: values must be finite numbers (got [1.0, nan])",
+        f"  scenario: {tmp_path / 'missing.toml'}: no such file",
+    ]

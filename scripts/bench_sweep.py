@@ -1,0 +1,100 @@
+#!/usr/bin/env python
+"""Sweep throughput: 2 process workers against 1, and Dask (LocalCluster) against the process backend.
+
+    PYTHONPATH=. python scripts/bench_sweep.py [--episodes 8000] [--work 20000] [--episode-fn MOD:FN]
+
+Each configuration runs the same sweep (16 cells: 4 policies × 4 noise levels) into a fresh
+directory, timed from the call to the last shard written (pool / cluster start-up included, the
+report excluded); the configurations are run --repeat times, interleaved, and the fastest run of
+each counts, because a shared machine's load changes from second to second. Prints episodes per second and the ratios
+(issue 6 targets: 2 workers ≥ 1.8 × 1 worker on a quiet 2-core machine; Dask within 10 % of
+process). It also checks that all runs produced the same rows.
+
+Until the episode runner exists the default episode function is the toy
+(`jahir_sim.testing.sweep_toy:run_batch`), whose cost per episode is set by --work (numbers drawn
+per episode); pass --episode-fn jahir_sim.episodes:run_batch --scenario scenarios/nominal.toml for
+the real thing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from jahir_sim.config import load_toml
+from jahir_sim.sweep import SweepPlan, plan_from_data, read_results, run_sweep
+
+TOY = "jahir_sim.testing.sweep_toy:run_batch"
+
+
+def _plan(args: argparse.Namespace) -> SweepPlan:
+    base = load_toml(args.scenario) if args.scenario else {"human": {"noise_sd": 1.0}, "toy": {"work": args.work}}
+    data = {
+        "base": base,
+        "seeds_per_cell": max(1, args.episodes // 16),
+        "seed": 1,
+        "mode": args.mode,
+        "batch_size": args.batch_size,
+        "axes": {"human.noise_sd": [0.5, 1.0, 2.0, 4.0], "policy": ["kalman", "pooled", "reactive", "oracle"]},
+    }
+    return plan_from_data(data, "<bench>")
+
+
+def _run(plan: SweepPlan, out: Path, episode_fn: str, **kw: Any) -> float:
+    t0 = time.perf_counter()
+    run_sweep(plan, out, episode_fn=episode_fn, progress=io.StringIO(), report=False, **kw)
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=8000)
+    parser.add_argument("--batch-size", type=int, default=250)
+    parser.add_argument("--work", type=int, default=20000, help="toy: numbers drawn per episode (cost)")
+    parser.add_argument("--mode", default="timing", choices=("timing", "physics"))
+    parser.add_argument("--episode-fn", default=TOY)
+    parser.add_argument("--scenario", default=None, help="base scenario TOML (default: the toy's inline base)")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="runs per configuration, interleaved; the fastest counts (the machine may be shared)")
+    parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    args = parser.parse_args()
+    plan = _plan(args)
+    print(f"sweep: {plan.n_episodes} episodes, {plan.n_cells} cells, batch {plan.batch_size}, "
+          f"episode function {args.episode_fn}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        runs: dict[str, tuple[Path, dict[str, Any]]] = {
+            "process, 1 worker (in-process)": (root / "p1", {"workers": 1}),
+            "process, 2 workers": (root / "p2", {"workers": 2}),
+            "dask LocalCluster, 2 workers": (root / "d2", {"workers": 2, "backend": "dask"}),
+        }
+        seconds = {name: float("inf") for name in runs}
+        for rep in range(args.repeat):
+            for name, (out, kw) in runs.items():
+                target = out if rep == 0 else root / f"{out.name}-{rep}"
+                seconds[name] = min(seconds[name], _run(plan, target, args.episode_fn, **kw))
+        for name in runs:
+            print(f"  {name:34s} {seconds[name]:7.2f} s  {plan.n_episodes / seconds[name]:10.1f} episodes/s")
+        drop = ["wall_time", "real_time_factor"]
+        tables = [read_results(out).drop_columns(drop).to_pylist() for out, _ in runs.values()]
+        identical = all(t == tables[0] for t in tables[1:])
+    s1, s2, d2 = seconds.values()
+    figures = {"episodes": plan.n_episodes, "speedup_2_workers": s1 / s2, "dask_over_process": d2 / s2,
+               "identical_rows": identical, "seconds": seconds}
+    print(f"2 workers / 1 worker throughput: {s1 / s2:.2f}x   (target >= 1.8x on a quiet 2-core machine)")
+    print(f"dask / process time (2 workers): {d2 / s2:.2f}    (target <= 1.10)")
+    print(f"identical rows in all runs: {identical}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=1) + "\n")
+    return 0 if identical else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
