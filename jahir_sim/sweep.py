@@ -104,6 +104,7 @@ INT_SUMMARY_FIELDS: frozenset[str] = frozenset(
 )
 RESERVED = frozenset({*KEY_COLUMNS, *SUMMARY_FIELDS, "error"})
 DEFAULT_BATCH = {"timing": 500, "physics": 1}
+SCHEDULER_TIMEOUT = 30.0  # seconds to wait for a --scheduler to answer
 
 Scalar = bool | int | float | str
 AxisType = Literal["bool", "int", "float", "str"]
@@ -769,19 +770,32 @@ class _Dask:
             from distributed import Client, LocalCluster
         except ImportError:
             raise InputError("--backend dask needs dask.distributed: pip install 'jahir-sim[dask]'") from None
+        import dask
+
         self.cluster = None
+        # Dask's nanny gives workers MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's adaptive
+        # mmap threshold: every numpy array above 128 kB is then a fresh mmap + page faults, and
+        # numpy-heavy episodes ran 1.5-2x slower than in a process pool. Not for our workers.
+        self._config = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
+        try:
+            self._connect(workers, scheduler, Client, LocalCluster)
+        except BaseException:
+            self._config.__exit__(None, None, None)
+            raise
+        self.window = 2 * max(workers, len(self.client.scheduler_info(n_workers=-1).get("workers", {})), 1) + 1
+        self.token = uuid.uuid4().hex[:8]
+
+    def _connect(self, workers: int, scheduler: str | None, Client: Any, LocalCluster: Any) -> None:
         if scheduler is None:
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                         dashboard_address=None, worker_dashboard_address=None)
             self.client = Client(self.cluster)
         else:
             try:
-                self.client = Client(scheduler, timeout=30)
-            except OSError as err:
+                self.client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+            except (OSError, ValueError, TypeError) as err:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({err}); is `dask scheduler` running "
-                                 "there and reachable?") from None
-        self.window = 2 * max(workers, len(self.client.scheduler_info(n_workers=-1).get("workers", {})), 1) + 1
-        self.token = uuid.uuid4().hex[:8]
+                                 "there and reachable? (expected e.g. tcp://10.0.0.5:8786)") from None
 
     def run(self, tasks: Iterator[Task]) -> Iterator[_Outcome]:
         from distributed import as_completed
@@ -817,6 +831,7 @@ class _Dask:
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+        self._config.__exit__(None, None, None)
 
 
 # --------------------------------------------------------------------------------------------
@@ -837,7 +852,8 @@ class SweepReport:
     seconds: float = 0.0
 
 
-def _prepare_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> None:
+def _check_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> bool:
+    """Refuse an unusable --out (nothing is written); True if it is new or empty."""
     manifest_path = out / MANIFEST
     digest = plan.digest()
     if out.exists() and not out.is_dir():
@@ -860,14 +876,23 @@ def _prepare_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> N
         if old.get("episode_fn") != episode_fn:
             raise InputError(f"--out {out}: was made with episode function {old.get('episode_fn')} (now {episode_fn}); "
                              "resume with the same --episode-fn, or choose a new --out")
+        return False
+    return True
+
+
+def _init_out(out: Path, plan: SweepPlan, episode_fn: str, fresh: bool) -> None:
+    """Write the manifest of a new sweep directory, or tidy up a resumed one."""
+    if not fresh:
         (out / SHARDS).mkdir(exist_ok=True)
         for tmp in (out / SHARDS).glob(".*.tmp"):
             tmp.unlink(missing_ok=True)  # a shard half-written when the last run was killed
         return
+    manifest_path = out / MANIFEST
     out.mkdir(parents=True, exist_ok=True)
     manifest = {
-        "hash": digest,
+        "hash": plan.digest(),
         "source": plan.source,
+        "description": plan.description,
         "episode_fn": episode_fn,
         "batch_size": plan.batch_size,
         "n_cells": plan.n_cells,
@@ -934,33 +959,36 @@ def run_sweep(
     if scheduler is not None and backend != "dask":
         raise InputError(f"--scheduler {scheduler}: only with --backend dask")
     resolve_episode_fn(episode_fn)  # fail fast, in this process, with a clear message
-    _prepare_out(out, plan, episode_fn, resume)
-    done = _done_mask(out, plan)
-    skipped = int(done.sum())
-    bar = Progress(plan.n_episodes, skipped, stream=progress)
-    result = SweepReport(out, plan.n_episodes, skipped, 0, 0)
+    if backend not in ("process", "dask"):
+        raise InputError(f"--backend: must be process or dask (got {backend!r})")
+    fresh = _check_out(out, plan, episode_fn, resume)
     t0 = time.monotonic()
     runner: _Serial | _Pool | _Dask
     if backend == "dask":
-        runner = _Dask(workers, scheduler)
-    elif backend == "process":
-        runner = _Serial() if workers == 1 else _Pool(workers)
+        runner = _Dask(workers, scheduler)  # connect before writing anything: a typo leaves no directory
     else:
-        raise InputError(f"--backend: must be process or dask (got {backend!r})")
+        runner = _Serial() if workers == 1 else _Pool(workers)
     axes = plan.axes
     try:
-        for outcome in runner.run(_tasks(plan, episode_fn, done)):
-            if outcome.rows is None:
-                result.lost_tasks.append(f"{outcome.task.name}: {outcome.error}")
-                continue
-            write_shard(out / SHARDS / f"{outcome.task.name}.parquet", outcome.rows, axes)
-            failed = sum(r["error"] is not None for r in outcome.rows)
-            result.ran += len(outcome.rows)
-            result.failed_episodes += failed
-            bar.update(len(outcome.rows), failed)
+        _init_out(out, plan, episode_fn, fresh)
+        done = _done_mask(out, plan)
+        skipped = int(done.sum())
+        bar = Progress(plan.n_episodes, skipped, stream=progress)
+        result = SweepReport(out, plan.n_episodes, skipped, 0, 0)
+        try:
+            for outcome in runner.run(_tasks(plan, episode_fn, done)):
+                if outcome.rows is None:
+                    result.lost_tasks.append(f"{outcome.task.name}: {outcome.error}")
+                    continue
+                write_shard(out / SHARDS / f"{outcome.task.name}.parquet", outcome.rows, axes)
+                failed = sum(r["error"] is not None for r in outcome.rows)
+                result.ran += len(outcome.rows)
+                result.failed_episodes += failed
+                bar.update(len(outcome.rows), failed)
+        finally:
+            bar.close()
     finally:
         runner.close()
-        bar.close()
     result.seconds = time.monotonic() - t0
     if report:
         from jahir_sim.sweep_report import write_report

@@ -143,19 +143,22 @@ def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: 
             fig = Figure(figsize=(6.4, 4.2), dpi=110)
             FigureCanvasAgg(fig)
             ax = fig.add_subplot()
+            empty = []
             for j, lv in enumerate(line_values):
                 sel_line = ok & (line_of == j)
                 stats = [mean_interval(y[sel_line & (xcol == x)]) for x in xs]
                 mean = np.array([s[1] for s in stats])
+                label = ", ".join(f"{v}" for v in lv) if lv else metric
                 if not np.isfinite(mean).any():
+                    empty.append(label)
                     continue
                 lo, hi = np.array([s[2] for s in stats]), np.array([s[3] for s in stats])
-                label = ", ".join(f"{v}" for v in lv) if lv else metric
                 (h,) = ax.plot(xs, mean, marker="o", label=label)
                 ax.fill_between(xs, lo, hi, color=h.get_color(), alpha=0.2, linewidth=0)
             ax.set_xlabel(axis["key"])
             ax.set_ylabel(metric)
             note = f"; pooled over {', '.join(pooled)}" if pooled else ""
+            note += f"\nno values for {', '.join(empty)}" if empty else ""
             ax.set_title(f"{metric} vs {axis['key']}\nmean and 95 % t-interval{note}", fontsize=10)
             ax.grid(alpha=0.3)
             if line_keys:
