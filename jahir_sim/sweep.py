@@ -776,7 +776,11 @@ class _Dask:
         # Dask's nanny gives workers MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's adaptive
         # mmap threshold: every numpy array above 128 kB is then a fresh mmap + page faults, and
         # numpy-heavy episodes ran 1.5-2x slower than in a process pool. Not for our workers.
-        self._config = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
+        # The statistical profiler (a thread sampling stacks every 10 ms) is off too: no use here.
+        # Both apply to the LocalCluster; workers started by `dask worker` take them from their
+        # own config (see README, "On a Dask cluster").
+        self._config = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                                        "distributed.worker.profile.enabled": False})
         try:
             self._connect(workers, scheduler, Client, LocalCluster)
         except BaseException:

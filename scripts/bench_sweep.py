@@ -28,6 +28,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pyarrow.parquet as pq
+
 from jahir_sim.config import load_toml
 from jahir_sim.sweep import SweepPlan, plan_from_data, read_results, run_sweep
 
@@ -47,10 +49,16 @@ def _plan(args: argparse.Namespace) -> SweepPlan:
     return plan_from_data(data, "<bench>")
 
 
-def _run(plan: SweepPlan, out: Path, episode_fn: str, **kw: Any) -> float:
+def _run(plan: SweepPlan, out: Path, episode_fn: str, **kw: Any) -> tuple[float, float]:
+    """(total seconds, steady-state seconds per episode): the latter from the shards' mtimes, between
+    the first and the last shard written, so pool / cluster start-up does not count."""
     t0 = time.perf_counter()
     run_sweep(plan, out, episode_fn=episode_fn, progress=io.StringIO(), report=False, **kw)
-    return time.perf_counter() - t0
+    total = time.perf_counter() - t0
+    shards = sorted((p.stat().st_mtime, pq.read_metadata(p).num_rows) for p in (out / "shards").glob("*.parquet"))
+    span = shards[-1][0] - shards[0][0]
+    rows_after_first = sum(n for _, n in shards[1:])
+    return total, span / rows_after_first if rows_after_first and span > 0 else float("nan")
 
 
 def main() -> int:
@@ -76,20 +84,27 @@ def main() -> int:
             "dask LocalCluster, 2 workers": (root / "d2", {"workers": 2, "backend": "dask"}),
         }
         seconds = {name: float("inf") for name in runs}
+        per_episode = {name: float("inf") for name in runs}
         for rep in range(args.repeat):
             for name, (out, kw) in runs.items():
                 target = out if rep == 0 else root / f"{out.name}-{rep}"
-                seconds[name] = min(seconds[name], _run(plan, target, args.episode_fn, **kw))
+                total, steady = _run(plan, target, args.episode_fn, **kw)
+                seconds[name] = min(seconds[name], total)
+                per_episode[name] = min(per_episode[name], steady)
         for name in runs:
-            print(f"  {name:34s} {seconds[name]:7.2f} s  {plan.n_episodes / seconds[name]:10.1f} episodes/s")
+            print(f"  {name:34s} {seconds[name]:7.2f} s  {plan.n_episodes / seconds[name]:9.1f} episodes/s overall, "
+                  f"{1 / per_episode[name]:9.1f} episodes/s after start-up")
         drop = ["wall_time", "real_time_factor"]
         tables = [read_results(out).drop_columns(drop).to_pylist() for out, _ in runs.values()]
         identical = all(t == tables[0] for t in tables[1:])
     s1, s2, d2 = seconds.values()
+    e1, e2, f2 = per_episode.values()
     figures = {"episodes": plan.n_episodes, "speedup_2_workers": s1 / s2, "dask_over_process": d2 / s2,
-               "identical_rows": identical, "seconds": seconds}
-    print(f"2 workers / 1 worker throughput: {s1 / s2:.2f}x   (target >= 1.8x on a quiet 2-core machine)")
-    print(f"dask / process time (2 workers): {d2 / s2:.2f}    (target <= 1.10)")
+               "speedup_2_workers_steady": e1 / e2, "dask_over_process_steady": f2 / e2,
+               "identical_rows": identical, "seconds": seconds, "load_average": os.getloadavg()[0]}
+    print(f"2 workers / 1 worker throughput: {s1 / s2:.2f}x overall, {e1 / e2:.2f}x after start-up "
+          "(target >= 1.8x on a quiet 2-core machine)")
+    print(f"dask / process time (2 workers): {d2 / s2:.2f} overall, {f2 / e2:.2f} after start-up (target <= 1.10)")
     print(f"identical rows in all runs: {identical}")
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=1) + "\n")
