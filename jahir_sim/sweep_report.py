@@ -16,13 +16,14 @@ import csv
 import math
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["REPORT_METRICS", "cell_summary", "mean_interval", "plot_metrics", "write_report"]
+__all__ = ["REPORT_METRICS", "Curve", "cell_summary", "curves", "mean_interval", "plot_metrics", "write_report"]
 
 REPORT_METRICS: tuple[str, ...] = ("human_wait_mean", "robot_hold_mean", "rms_after_adaptation", "makespan")
 
@@ -115,14 +116,23 @@ def write_tables(out: Path, rows: list[dict[str, Any]], axis_keys: Sequence[str]
     _write_atomic(out / "summary.md", "\n".join(md) + "\n")
 
 
-def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: Sequence[str],
-                 metrics: Sequence[str] = REPORT_METRICS) -> list[Path]:
-    """PNG plots of each metric against each numeric axis, one line per paired-axes value."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+@dataclass(frozen=True)
+class Curve:
+    """One plot: `metric` against `axis`; per line (a paired-axes value), per x: n, mean, low, high."""
 
-    folder = out / "plots"
-    folder.mkdir(exist_ok=True)
+    metric: str
+    axis: str
+    xs: list[float]
+    pooled: list[str]
+    line_keys: list[str]
+    lines: dict[str, FloatArray]  # label -> (len(xs), 4) array of n, mean, ci_low, ci_high
+    empty: list[str]  # lines without any value (e.g. the reactive policy's prediction RMS)
+
+
+def curves(table: Any, axes: Sequence[dict[str, Any]], paired: Sequence[str],
+           metrics: Sequence[str] = REPORT_METRICS) -> list[Curve]:
+    """The data of every plot: each metric against each numeric axis with ≥ 2 values that is not
+    paired; episodes of all other non-paired axes pooled at each x."""
     ok = np.asarray(table.column("error").is_null().to_numpy(zero_copy_only=False), dtype=bool)
     keys = [a["key"] for a in axes]
     line_keys = [k for k in keys if k in paired]
@@ -131,7 +141,7 @@ def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: 
     rows_lines = zip(*(table.column(k).to_pylist() for k in line_keys), strict=True) if line_keys else None
     line_of = (np.array([index[tuple(v)] for v in rows_lines], dtype=np.int64) if rows_lines is not None
                else np.zeros(table.num_rows, dtype=np.int64))
-    written = []
+    out = []
     for axis in axes:
         if axis["kind"] not in ("int", "float") or len(axis["values"]) < 2 or axis["key"] in paired:
             continue
@@ -140,35 +150,50 @@ def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: 
         pooled = [k for k in keys if k != axis["key"] and k not in paired]
         for metric in metrics:
             y = _column(table, metric)
-            fig = Figure(figsize=(6.4, 4.2), dpi=110)
-            FigureCanvasAgg(fig)
-            ax = fig.add_subplot()
+            lines: dict[str, FloatArray] = {}
             empty = []
             for j, lv in enumerate(line_values):
-                sel_line = ok & (line_of == j)
-                stats = [mean_interval(y[sel_line & (xcol == x)]) for x in xs]
-                mean = np.array([s[1] for s in stats])
                 label = ", ".join(f"{v}" for v in lv) if lv else metric
-                if not np.isfinite(mean).any():
+                sel = ok & (line_of == j)
+                stats = np.array([mean_interval(y[sel & (xcol == x)]) for x in xs], dtype=np.float64)
+                if not np.isfinite(stats[:, 1]).any():
                     empty.append(label)
-                    continue
-                lo, hi = np.array([s[2] for s in stats]), np.array([s[3] for s in stats])
-                (h,) = ax.plot(xs, mean, marker="o", label=label)
-                ax.fill_between(xs, lo, hi, color=h.get_color(), alpha=0.2, linewidth=0)
-            ax.set_xlabel(axis["key"])
-            ax.set_ylabel(metric)
-            note = f"; pooled over {', '.join(pooled)}" if pooled else ""
-            note += f"\nno values for {', '.join(empty)}" if empty else ""
-            ax.set_title(f"{metric} vs {axis['key']}\nmean and 95 % t-interval{note}", fontsize=10)
-            ax.grid(alpha=0.3)
-            if line_keys:
-                ax.legend(title=", ".join(line_keys), fontsize=8)
-            fig.tight_layout()
-            path = folder / f"{metric}_vs_{axis['key']}.png"
-            tmp = path.with_name(f".{path.name}.tmp")
-            fig.savefig(tmp, format="png")
-            os.replace(tmp, path)
-            written.append(path)
+                else:
+                    lines[label] = stats
+            out.append(Curve(metric, axis["key"], xs, pooled, line_keys, lines, empty))
+    return out
+
+
+def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: Sequence[str],
+                 metrics: Sequence[str] = REPORT_METRICS) -> list[Path]:
+    """PNG plots of `curves`: plots/<metric>_vs_<axis>.png, mean line and interval band per line."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    folder = out / "plots"
+    folder.mkdir(exist_ok=True)
+    written = []
+    for c in curves(table, axes, paired, metrics):
+        fig = Figure(figsize=(6.4, 4.2), dpi=110)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        for label, stats in c.lines.items():
+            (h,) = ax.plot(c.xs, stats[:, 1], marker="o", label=label)
+            ax.fill_between(c.xs, stats[:, 2], stats[:, 3], color=h.get_color(), alpha=0.2, linewidth=0)
+        ax.set_xlabel(c.axis)
+        ax.set_ylabel(c.metric)
+        note = f"; pooled over {', '.join(c.pooled)}" if c.pooled else ""
+        note += f"\nno values for {', '.join(c.empty)}" if c.empty else ""
+        ax.set_title(f"{c.metric} vs {c.axis}\nmean and 95 % t-interval{note}", fontsize=10)
+        ax.grid(alpha=0.3)
+        if c.line_keys and c.lines:
+            ax.legend(title=", ".join(c.line_keys), fontsize=8)
+        fig.tight_layout()
+        path = folder / f"{c.metric}_vs_{c.axis}.png"
+        tmp = path.with_name(f".{path.name}.tmp")
+        fig.savefig(tmp, format="png")
+        os.replace(tmp, path)
+        written.append(path)
     return written
 
 

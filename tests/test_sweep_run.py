@@ -26,12 +26,13 @@ from jahir_sim.sweep import (
     Task,
     episode_seed,
     load_sweep,
+    read_manifest,
     read_results,
     run_sweep,
     run_task,
     write_shard,
 )
-from jahir_sim.sweep_report import REPORT_METRICS
+from jahir_sim.sweep_report import REPORT_METRICS, curves
 from jahir_sim.testing.sweep_toy import run_one
 
 
@@ -279,3 +280,33 @@ def test_progress_line_counts_rate_and_eta() -> None:
     last = stream.getvalue().splitlines()[-1]
     assert last.startswith("sweep [########################] 1000/1000 episodes 100.0%  25.0 ep/s  ETA 0:00:00")
     assert math.isclose(800 / 32.0, 25.0)
+
+
+def test_plot_curves_pool_other_axes_and_draw_one_line_per_policy(tmp_path: Path) -> None:
+    sweep = write_sweep(tmp_path, seeds=5, batch=5, extra_axes='"disturbance.rate" = [0.0, 0.1]\n',
+                        toy="{work = 20, fail_rate = 0.2}")
+    out = tmp_path / "out"
+    run_sweep(load_sweep(sweep), out, workers=1, episode_fn=TOY, progress=io.StringIO(), report=False)
+    table = read_results(out)
+    definition = read_manifest(out)["definition"]
+    got = {(c.metric, c.axis): c for c in curves(table, definition["axes"], definition["paired"])}
+    assert sorted(got) == sorted((m, a) for m in REPORT_METRICS for a in ("human.noise_sd", "disturbance.rate"))
+    rows = [r for r in table.to_pylist() if r["error"] is None]
+    for (metric, axis), curve in got.items():
+        other = "disturbance.rate" if axis == "human.noise_sd" else "human.noise_sd"
+        assert curve.pooled == [other] and curve.line_keys == ["policy"]
+        expected_empty = ["reactive"] if metric == "rms_after_adaptation" else []
+        assert curve.empty == expected_empty
+        assert sorted(curve.lines) == sorted({"kalman", "reactive", "oracle"} - set(expected_empty))
+        for policy, line in curve.lines.items():
+            for x, (n, mean, lo, hi) in zip(curve.xs, line, strict=True):
+                ys = np.array([r[metric] for r in rows if r["policy"] == policy and r[axis] == x], dtype=float)
+                assert n == ys.size and n > 5  # pooled over both values of the other axis
+                assert mean == pytest.approx(ys.mean(), rel=1e-12)
+                if ys.std() > 0:
+                    assert (lo, hi) == pytest.approx(stats_t_interval(ys), rel=1e-9)
+
+
+def stats_t_interval(x: np.ndarray) -> tuple[float, float]:
+    lo, hi = stats.t.interval(0.95, x.size - 1, loc=x.mean(), scale=stats.sem(x))
+    return float(lo), float(hi)
