@@ -66,11 +66,23 @@ TIMING_STATS = PhysicsStats(
 
 
 def cell_timing(scenario: Scenario) -> CellTiming:
-    """Durations of the robot's motions and the control tick (see the module docstring)."""
-    m = scenario.motion
-    return CellTiming(
-        deliver=m.delivery_time, fetch=m.fetch_time, control_dt=scenario.physics.control_dt, first_ready=m.first_ready
-    )
+    """Durations of the robot's motions, the hand's take time and the control tick: planned once per
+    cell and motion settings by `cell_motions.scenario_cell_plan` (the physics runner's numbers)."""
+    from jahir_sim.cell_motions import scenario_cell_plan
+
+    return scenario_cell_plan(scenario).timing
+
+
+def timing_stats(scenario: Scenario) -> PhysicsStats:
+    """What the timing-only mode reports of the physics: the planned trajectories' worst limit ratios
+    (the physics episode's commanded trajectory is these motions played back); no distance, contacts
+    or MuJoCo."""
+    from jahir_sim.cell_motions import scenario_cell_plan
+
+    if scenario.experiment:
+        return TIMING_STATS
+    v, a, j = scenario_cell_plan(scenario).limit_ratios
+    return PhysicsStats(limit_ratio_velocity=v, limit_ratio_acceleration=a, limit_ratio_jerk=j)
 
 
 def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
@@ -104,6 +116,7 @@ def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeRe
         return []
     draws, events = _batch_events(scenario, seeds)
     summaries = summarize(events)
+    stats = timing_stats(scenario)
     wall = (time.perf_counter() - start) / len(seeds)
     name = scenario.name or "scenario"
     return [
@@ -116,7 +129,7 @@ def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeRe
             bolts=draws.bolts[i],
             true_duration=draws.durations[i],
             steps_per_trial=scenario.task.joins,
-            physics=TIMING_STATS,
+            physics=stats,
             wall_time=wall,
             summaries=summaries,
         )
@@ -133,7 +146,8 @@ def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str,
     _, events = _batch_events(scenario, seeds)
     summaries = summarize(events)
     wall = (time.perf_counter() - start) / len(seeds)
-    return [episode_summary(events, i, TIMING_STATS, wall, summaries) for i in range(len(seeds))]
+    stats = timing_stats(scenario)
+    return [episode_summary(events, i, stats, wall, summaries) for i in range(len(seeds))]
 
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:

@@ -12,7 +12,8 @@ One step k of an episode (times in s from the episode start):
     t_start     delivery of cube k+1 starts: at t_pick + planned − deliver, or at once when the
                 barrier fires first (the override), but never before the robot is ready
     t_arrive    t_start + deliver: cube k+1 is at the hand-over position
-    next t_pick max(t_arrive, t_finish): the human takes the cube when both are there
+    next t_pick max(t_arrive, t_finish + take): the human takes the cube when both are there (`take`:
+                the hand's last bit of motion from breaking the beam to the cube, 0 by default)
     human_wait  max(0, t_arrive − t_finish);   robot_hold  max(0, t_finish − t_arrive)
 Event times are seen at control ticks (the barrier is read once a tick), so the timing-only
 mode rounds them up to the tick grid as the physics loop does.
@@ -43,20 +44,24 @@ class CellTiming:
             (release, hand-over → slide, grasp, slide → ready).
         first_ready: when the robot first waits at its ready pose holding cube 1.
         control_dt: the control tick; events are detected once a tick.
+        take: from the light barrier firing until the hand is at the hand-over position, ready to
+            take a cube that is there (the rest of its reach after breaking the beam); 0 = at once.
     """
 
     deliver: float
     fetch: float
     control_dt: float
     first_ready: float = 0.0
+    take: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("deliver", "fetch", "control_dt"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"CellTiming.{name} must be a finite number > 0 s (got {value})")
-        if self.first_ready < 0:
-            raise ValueError(f"CellTiming.first_ready must be ≥ 0 s (got {self.first_ready})")
+        for name in ("first_ready", "take"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"CellTiming.{name} must be ≥ 0 s (got {getattr(self, name)})")
 
     def to_tick(self, t: ArrayLike) -> FloatArray:
         """Round event times up to the control-tick grid (tolerant of float noise)."""
@@ -133,5 +138,5 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
         out["human_wait"][:, k] = np.maximum(0.0, t_arrive - t_finish)
         out["robot_hold"][:, k] = np.maximum(0.0, t_finish - t_arrive)
         out["late"][:, k] = np.maximum(0.0, t_start - np.minimum(scheduled, t_finish))
-        t_pick = np.maximum(t_arrive, t_finish)
+        t_pick = np.maximum(t_arrive, t_finish + timing.take)
     return StepEvents(**out)

@@ -1,0 +1,295 @@
+"""The robot's motions in the cell, planned ONCE per (cell config, motion settings), and the timing
+both modes share (`CellTiming`).
+
+Every hand-over repeats the same robot motions between the same poses, so they are planned once
+and sampled once on the control grid; the physics runner plays the tables back tick by tick and the
+timing-only mode uses their durations. Poses (TCP = the gripper's grasp centre, world frame):
+
+    pick_at      the front cube on the chute (`slide_pick`), tool along the chute's normal
+                 (pointing into the chute), pads across the chute
+    pick_above   12 cm up the chute's normal from pick_at
+    handover     the hand-over site; tool horizontal along +y (towards the human's left, never
+                 at the human), pads on the cube's ±x faces, so the human's palm-down hand takes
+                 the cube from above with its fingers on the +x face (README "The closed loop")
+    ready        5 cm towards the robot and 12 cm below the hand-over position, same orientation:
+                 the delivery comes from below into the hand
+    retreat      7 cm back along the tool axis (−y) from handover: the pads slide off the cube
+
+Motion tables (each a `RobotSchedule`, sampled at the END of every control tick):
+
+    first    (at t = 0 the arm is at pick_above, gripper open) descend, close, lift, → ready
+    deliver  ready → handover, asking for `delivery_time` (the paper's 1.5 s)
+    fetch    (from the human's pick) open the gripper part-way, retreat, open fully and go to
+             pick_above, descend, close, lift, → ready
+
+The non-delivery motions run as fast as the joint limits allow. Each table's length is rounded up
+to whole control ticks, and those rounded durations are `CellTiming.first_ready`, `.deliver`,
+`.fetch`. `CellTiming.take` (the hand's motion from breaking the light barrier to the cube) comes
+from the human agent's approach geometry, `jahir_sim.human.agent.HandGeometry`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, CellConfig, build_cell
+from jahir_sim.human.agent import HandGeometry
+from jahir_sim.robot.motion import JointLimits, JointTrajectory, MotionKind, limit_ratios, plan_motion
+from jahir_sim.timing.schedule import CellTiming
+
+__all__ = [
+    "GRIPPER_RELEASE",
+    "GRIPPER_TIME",
+    "CellPlan",
+    "MotionSettings",
+    "RobotSchedule",
+    "plan_cell",
+    "scenario_cell_plan",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Gripper ctrl when letting go at the hand-over: 3.5 mm clearance per side, so the opening pads
+#: stay clear of the human's fingers (fully open, 0.04, is used at the chute).
+GRIPPER_RELEASE = 0.026
+#: Time given to the gripper to close on a cube or open (s): the pads travel 17.5 mm.
+GRIPPER_TIME = 0.3
+PICK_LIFT = 0.12
+READY_OFFSET = (0.05, 0.0, -0.12)
+RETREAT_OFFSET = (0.0, -0.07, 0.0)
+
+
+@dataclass(frozen=True)
+class MotionSettings:
+    """How the robot moves: planner, joint limits, the requested delivery time, the control tick."""
+
+    kind: MotionKind = "ruckig"
+    limits: JointLimits = field(default_factory=JointLimits.default)
+    delivery_time: float = 1.5
+    control_dt: float = 0.01
+    gripper_time: float = GRIPPER_TIME
+
+
+@dataclass(frozen=True)
+class RobotSchedule:
+    """A robot motion sampled on the control grid: row j is the command for the tick ending at (j+1)·dt.
+
+    Attributes:
+        q: (n, 6) joint reference (rad).
+        ctrl: (n, 6) arm actuator ctrl: q + kv/kp · qd (position servo with velocity feed-forward).
+        gripper: (n,) gripper ctrl.
+        duration: n · dt (s).
+        lateness: how much longer than requested the planners had to make it (s).
+    """
+
+    q: FloatArray
+    ctrl: FloatArray
+    gripper: FloatArray
+    duration: float
+    lateness: float
+
+    @property
+    def ticks(self) -> int:
+        return int(self.q.shape[0])
+
+
+@dataclass(frozen=True)
+class CellPlan:
+    """Everything fixed about an episode's motions: poses, joint targets, tables, timing, hand geometry."""
+
+    settings: MotionSettings
+    tcp_poses: dict[str, FloatArray]
+    joints: dict[str, FloatArray]
+    first: RobotSchedule
+    deliver: RobotSchedule
+    fetch: RobotSchedule
+    hand: HandGeometry
+    timing: CellTiming
+    limit_ratios: tuple[float, float, float]
+
+
+def _tcp_pose(pos: FloatArray, z_axis: FloatArray, y_axis: FloatArray) -> FloatArray:
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([np.cross(y_axis, z_axis), y_axis, z_axis])
+    pose[:3, 3] = pos
+    return pose
+
+
+class _Builder:
+    """Concatenates motions and gripper holds into one table sampled on the control grid."""
+
+    def __init__(self, q0: FloatArray, gripper: float, dt: float) -> None:
+        self.dt = dt
+        self.segments: list[tuple[float, JointTrajectory | None, FloatArray, float]] = []
+        self.t = 0.0
+        self.q = np.asarray(q0, dtype=np.float64)
+        self.gripper = gripper
+        self.lateness = 0.0
+
+    def move(self, traj: JointTrajectory) -> None:
+        self.segments.append((self.t, traj, self.q, self.gripper))
+        self.t += traj.duration
+        self.q = np.asarray(traj.q1, dtype=np.float64)
+        self.lateness += traj.lateness
+
+    def grip(self, value: float, wait: float) -> None:
+        self.gripper = value
+        self.segments.append((self.t, None, self.q, value))
+        self.t += wait
+
+    def build(self, kv_over_kp: FloatArray) -> RobotSchedule:
+        n = max(1, math.ceil(self.t / self.dt - 1e-9))
+        times = (np.arange(n) + 1) * self.dt
+        q = np.repeat(self.q[None, :], n, axis=0)
+        qd = np.zeros((n, 6))
+        grip = np.full(n, self.gripper)
+        starts = [s[0] for s in self.segments] + [math.inf]
+        for i, (t0, traj, q_hold, g) in enumerate(self.segments):
+            sel = (times > t0 - 1e-12) & (times < starts[i + 1] - 1e-12)
+            grip[sel] = g
+            if traj is None:
+                q[sel] = q_hold
+            else:
+                qs, qds, _ = traj.sample(times[sel] - t0)
+                q[sel], qd[sel] = qs, qds
+        ctrl = q + kv_over_kp[None, :] * qd
+        for a in (q, ctrl, grip):
+            a.setflags(write=False)
+        return RobotSchedule(q, ctrl, grip, n * self.dt, self.lateness)
+
+
+def _ratios(schedules: list[RobotSchedule], q_start: FloatArray, dt: float, limits: JointLimits) -> tuple[float, ...]:
+    """Worst limit ratios of the tables played back to back, starting and ending at rest."""
+    parts = [np.repeat(q_start[None, :], 4, axis=0)]
+    for s in schedules:
+        parts.append(np.asarray(s.q))
+        parts.append(np.repeat(s.q[-1:], 4, axis=0))
+    return limit_ratios(np.concatenate(parts), dt, limits)
+
+
+def plan_cell(config: CellConfig, settings: MotionSettings) -> CellPlan:
+    """Plan the robot's motions and the timing for a cell (cached per config and settings).
+
+    Compiles the cell once (for the site poses; the cubes do not matter) and plans with the
+    closed-form IK and the chosen planner. Cheap after the first call.
+
+    Raises:
+        ValueError: the control tick is not a whole number of physics timesteps.
+        UnreachableError: a pose is outside the arm's reach or limits (change the cell layout).
+    """
+    _check_dt(settings.control_dt, config.timestep)
+    key = config.model_copy(update={"cubes": config.cubes[:1], "tower_cubes": 0})
+    return _plan_cell_cached(key.model_dump_json(), settings)
+
+
+def _check_dt(control_dt: float, timestep: float) -> int:
+    n = control_dt / timestep
+    if round(n) < 1 or abs(n - round(n)) > 1e-6:
+        raise ValueError(
+            f"control_dt {control_dt} s is not an integer multiple of the physics timestep {timestep} s; "
+            f"use e.g. {max(1, round(n)) * timestep:.6g} s"
+        )
+    return round(n)
+
+
+@functools.lru_cache(maxsize=32)
+def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
+    cfg = CellConfig.model_validate_json(config_json)
+    cell = build_cell(cfg)
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    base = h.site_pose(data, "robot_base")
+    tool = h.tcp_offset(data)
+    inv_base = np.linalg.inv(base)
+    pick = h.site_pose(data, "slide_pick")
+    normal, across = pick[:3, 2], pick[:3, 1]
+    ho = data.site_xpos[h.site["handover"]].copy()
+    z_side, y_side = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    poses = {
+        "pick_at": _tcp_pose(pick[:3, 3], -normal, across),
+        "pick_above": _tcp_pose(pick[:3, 3] + PICK_LIFT * normal, -normal, across),
+        "ready": _tcp_pose(ho + np.array(READY_OFFSET), z_side, y_side),
+        "handover": _tcp_pose(ho, z_side, y_side),
+        "retreat": _tcp_pose(ho + np.array(RETREAT_OFFSET), z_side, y_side),
+    }
+    q_home = h.arm_q(data)
+    joints: dict[str, FloatArray] = {}
+    joints["pick_above"] = h.ik_tcp(m, data, poses["pick_above"], q_home)
+    s = settings
+    kinds = s.kind
+
+    def plan(a: str, b: str, q_ref: FloatArray, duration: float | None = None) -> JointTrajectory:
+        traj = plan_motion(kinds, inv_base @ poses[a], inv_base @ poses[b], s.limits, duration, q_ref, tool)
+        joints.setdefault(b, np.asarray(traj.q1))
+        return traj
+
+    dt = s.control_dt
+    kv_over_kp = h.arm_kv / h.arm_kp
+    # first: from pick_above (gripper open) to ready holding cube 1
+    fb = _Builder(joints["pick_above"], GRIPPER_OPEN, dt)
+    descend = plan("pick_above", "pick_at", joints["pick_above"])
+    fb.move(descend)
+    fb.grip(GRIPPER_CLOSED, s.gripper_time)
+    lift = plan("pick_at", "pick_above", fb.q)
+    fb.move(lift)
+    to_ready = plan("pick_above", "ready", fb.q)
+    fb.move(to_ready)
+    first = fb.build(kv_over_kp)
+    # deliver
+    db = _Builder(joints["ready"], GRIPPER_CLOSED, dt)
+    db.move(plan("ready", "handover", joints["ready"], s.delivery_time))
+    deliver = db.build(kv_over_kp)
+    # fetch: release, retreat, back to the chute, pick, ready
+    kb = _Builder(joints["handover"], GRIPPER_CLOSED, dt)
+    kb.grip(GRIPPER_RELEASE, s.gripper_time)
+    kb.move(plan("handover", "retreat", kb.q))
+    kb.gripper = GRIPPER_OPEN
+    kb.move(plan("retreat", "pick_above", kb.q))
+    kb.move(plan("pick_above", "pick_at", kb.q))
+    kb.grip(GRIPPER_CLOSED, s.gripper_time)
+    kb.move(plan("pick_at", "pick_above", kb.q))
+    kb.move(plan("pick_above", "ready", kb.q))
+    fetch = kb.build(kv_over_kp)
+    if not np.allclose(fetch.q[-1], first.q[-1], atol=1e-9):
+        raise ValueError("the fetch motion ends in another IK branch than the first one; report the cell config")
+
+    hand = HandGeometry.from_cell(cell, data, ho)
+    take = math.ceil((hand.approach_time - hand.crossing_time) / dt - 1e-9) * dt
+    timing = CellTiming(
+        deliver=deliver.duration, fetch=fetch.duration, control_dt=dt, first_ready=first.duration, take=take
+    )
+    ratios = _ratios([first, deliver, fetch, deliver, fetch], joints["pick_above"], dt, s.limits)
+    return CellPlan(
+        settings=s,
+        tcp_poses=poses,
+        joints=joints,
+        first=first,
+        deliver=deliver,
+        fetch=fetch,
+        hand=hand,
+        timing=timing,
+        limit_ratios=(float(ratios[0]), float(ratios[1]), float(ratios[2])),
+    )
+
+
+def scenario_settings(scenario: Any) -> MotionSettings:
+    """`MotionSettings` from a scenario's [motion] and [physics] tables."""
+    return MotionSettings(
+        kind=scenario.motion.type,
+        limits=scenario.joint_limits(),
+        delivery_time=scenario.motion.delivery_time,
+        control_dt=scenario.physics.control_dt,
+        gripper_time=GRIPPER_TIME,
+    )
+
+
+def scenario_cell_plan(scenario: Any) -> CellPlan:
+    """The plan for a scenario's cell (default cubes; the cubes do not change any motion)."""
+    cfg = CellConfig(**scenario.cell_options())
+    return plan_cell(cfg, scenario_settings(scenario))

@@ -1,0 +1,505 @@
+"""The physics closed loop: one episode of the JAHIR cell in MuJoCo (README "The closed loop").
+
+The runner owns the clock. Each control tick (control_dt, a whole number of physics steps) it
+
+1. writes the robot's command (a row of the current precomputed motion table, `cell_motions`)
+   and the hand's mocap position (a row of the current step's plan, `human.agent`),
+2. steps MuJoCo n_sub times (`mj_step(m, d, n_sub)`),
+3. reads the light barrier (`sensors.LightBarrier`, debounced over `debounce_ticks` ticks),
+4. advances the robot's state machine — first pick → ready → deliver → hold at the hand-over →
+   (the human takes the cube) → fetch (release, retreat, pick the next cube) → ready … — starting
+   each delivery at `timing.schedule.delivery_start(scheduled, t_barrier, t_ready)`, the rule the
+   timing-only mode applies too,
+5. tells the policy the measured duration (pick → barrier) when the barrier fires, and asks it
+   for the next step's forecast at each pick.
+
+Everything the loop indexes is resolved once; the motions are sampled once per table (robot) or
+once per step (hand); observers get buffered calls only (`on_tick` at the recording rate,
+`on_event`, `on_step`, `on_end`).
+
+Cubes: the model holds every cube of the episode (towers × cubes_per_tower). Each tower has a base
+cube that is never handed over; at the start tower 1's base stands on the tower plate, the first
+`SLIDE_QUEUE` cubes to deliver wait on the chute and the rest are parked on the floor under the
+table (the magazine). Whenever the robot has taken a cube from the chute, the next parked cube is
+put at the top of the chute and slides down. When a tower is finished (its last step's barrier),
+it is moved aside onto the shelf row at the table's left edge, and the next tower's base is put
+on the plate — a helper clearing the workplace, between two steps, away from the hand.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
+from jahir_sim.cell_motions import CellPlan, RobotSchedule
+from jahir_sim.human.agent import HumanAgent, StepPlan
+from jahir_sim.result import EpisodeResult, PhysicsStats
+from jahir_sim.robot.motion import limit_ratios
+from jahir_sim.sensors import LightBarrier
+from jahir_sim.timing.policies import Policy
+from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_start
+
+__all__ = ["SLIDE_QUEUE", "EpisodeObserver", "cell_config_for", "run_cell_episode", "run_physics_episode"]
+
+FloatArray = NDArray[np.float64]
+
+#: Cubes waiting on the chute at the start (the rest are refilled from the magazine one by one).
+SLIDE_QUEUE = 5
+#: Robot–hand distances are evaluated every this many ticks while hand and TCP are within NEAR m.
+DISTANCE_EVERY = 2
+NEAR = 0.35
+SHELF_Y = 0.48
+
+_FIRST, _READY, _DELIVER, _AT_HANDOVER, _FETCH = range(5)
+
+
+class EpisodeObserver(Protocol):
+    """What the runner tells an observer; every method is optional (looked up once, at the start).
+
+    on_start(cell, data)            before the first tick
+    on_tick(t, data, blocked)       at the recording rate (`record_hz`), after stepping
+    on_event(t, kind, text)         kind: pick, delivery_start, arrival, barrier
+    on_step(step, n_steps)          a finished step's record (`result.STEP_FIELDS`)
+    on_end(result)                  the EpisodeResult
+    """
+
+
+def cell_config_for(bolts: Sequence[float] | FloatArray, joins: int, options: dict[str, Any] | None = None) -> CellConfig:
+    """The cell of an episode: towers × (joins + 1) cubes, each tower's holes from its bolts."""
+    opts = dict(options or {})
+    n_steps = len(bolts)
+    if joins < 1 or n_steps % joins:
+        raise ValueError(f"{n_steps} steps do not make whole towers of {joins} joins")
+    cubes: list[CubeConfig] = []
+    for t in range(n_steps // joins):
+        tower = [int(b) for b in bolts[t * joins : (t + 1) * joins]]
+        cubes.extend(CellConfig.from_bolts(tower, **opts).cubes)
+    capacity = CellConfig(**opts).slide_capacity
+    # the builder stacks cubes[:tower_cubes] on the tower and queues the rest on the chute; the runner
+    # puts every cube where it belongs at the start, so any count that passes validation will do
+    return CellConfig(cubes=tuple(cubes), tower_cubes=max(0, len(cubes) - capacity), **opts)
+
+
+@dataclass
+class _Layout:
+    """Where cubes are put by the runner (world positions and orientations)."""
+
+    plate: FloatArray
+    slot0: FloatArray
+    slide_axis: FloatArray
+    slide_quat: FloatArray
+    pitch: float
+    parked: FloatArray
+    shelf: FloatArray
+
+
+def _layout(cell: Any, data: mujoco.MjData, n_cubes: int, n_towers: int) -> _Layout:
+    cfg, h = cell.config, cell.handles
+    s = cfg.cube_size
+    pick = h.site_pose(data, "slide_pick")
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, pick[:3, :3].ravel())
+    tx, ty = cfg.tower_xy
+    plate = np.array([tx, ty, data.site_xpos[h.site["tower_base"]][2] + s / 2 + 1e-4])
+    xs, ys = np.arange(-0.3, 0.55, 0.07), np.arange(-0.45, 0.46, 0.07)
+    grid = np.array([(x, y, s / 2 + 2e-4) for x in xs for y in ys])
+    if len(grid) < n_cubes:
+        raise ValueError(f"{n_cubes} cubes do not fit in the magazine under the table ({len(grid)} places)")
+    shelf = np.array([[-0.48 + 0.07 * t, SHELF_Y, cfg.table_height + s / 2 + 1e-4] for t in range(n_towers)])
+    return _Layout(plate, pick[:3, 3] + pick[:3, 2] * 3e-4, pick[:3, 0].copy(), quat, cfg.slide_pitch, grid, shelf)
+
+
+class _Cubes:
+    """Teleports cubes (qpos/qvel of their free joints); a woken tree is simulated again."""
+
+    def __init__(self, cell: Any, data: mujoco.MjData, layout: _Layout) -> None:
+        self.h, self.data, self.layout = cell.handles, data, layout
+        self.s = cell.config.cube_size
+
+    def put(self, cube: int, pos: FloatArray, quat: FloatArray | Sequence[float] = (1.0, 0.0, 0.0, 0.0)) -> None:
+        a, v = int(self.h.cube_qpos_adr[cube]), int(self.h.cube_dof_adr[cube])
+        self.data.qpos[a : a + 3] = pos
+        self.data.qpos[a + 3 : a + 7] = quat
+        self.data.qvel[v : v + 6] = 0.0
+
+    def on_slide(self, cube: int, slot: int) -> None:
+        L = self.layout
+        self.put(cube, L.slot0 + L.slide_axis * (slot * L.pitch + 5e-4), L.slide_quat)
+
+    def stack(self, cubes: Sequence[int], base: FloatArray) -> None:
+        for level, c in enumerate(cubes):
+            self.put(c, base + np.array([0.0, 0.0, level * (self.s + 2e-4)]))
+
+
+def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ()) -> EpisodeResult:
+    """One physics episode of `scenario` with `seed`: the human from `draw.draw_episode` (the same
+    draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
+    from jahir_sim.cell_motions import scenario_cell_plan
+    from jahir_sim.draw import draw_episode
+    from jahir_sim.errors import InputError
+    from jahir_sim.timing_mode import make_scenario_policy
+
+    if scenario.experiment:
+        raise InputError("the experiment scenario (task.robot = false) runs in the timing mode only; use --mode timing")
+    draw = draw_episode(scenario, seed)
+    plan = scenario_cell_plan(scenario)
+    joins = scenario.task.joins
+    cfg = cell_config_for(draw.bolts, joins, scenario.cell_options())
+    return run_cell_episode(
+        cfg,
+        draw.bolts,
+        draw.durations,
+        joins,
+        make_scenario_policy(scenario, 1),
+        plan,
+        debounce_ticks=scenario.barrier.debounce_ticks,
+        scenario_name=scenario.name or "scenario",
+        seed=seed,
+        observers=observers,
+        record_hz=scenario.physics.record_hz,
+    )
+
+
+def _hooks(observers: Sequence[Any], name: str) -> list[Any]:
+    return [fn for obs in observers if (fn := getattr(obs, name, None)) is not None]
+
+
+def run_cell_episode(
+    config: CellConfig,
+    bolts: Sequence[float] | FloatArray,
+    durations: Sequence[float] | FloatArray,
+    joins: int,
+    policy: Policy,
+    plan: CellPlan,
+    *,
+    debounce_ticks: int = 1,
+    scenario_name: str = "episode",
+    seed: int = 0,
+    observers: Sequence[Any] = (),
+    record_hz: float = 30.0,
+) -> EpisodeResult:
+    """Run one episode on an explicit cell, human and policy (what `run_physics_episode` wraps).
+
+    Args:
+        config: the cell (e.g. `cell_config_for(bolts, joins)`): towers × (joins + 1) cubes.
+        bolts, durations: (K,) the steps' bolt counts and sampled durations (pick → barrier, s).
+        joins: steps per tower.
+        policy: a batch-1 policy (`timing.policies.make_policy(..., batch=1)`).
+        plan: the robot's motions and the timing (`cell_motions.plan_cell`), for the same control
+            tick; its hand geometry must match `config`'s layout.
+        debounce_ticks: control ticks the beam must stay broken before the barrier fires.
+        record_hz: rate of `on_tick` calls to observers.
+
+    Raises:
+        ValueError: the control tick is not a whole number of physics timesteps, or the inputs
+            do not fit together.
+    """
+    wall0 = time.perf_counter()
+    u = np.asarray(bolts, dtype=np.float64)
+    dur = np.asarray(durations, dtype=np.float64)
+    n_steps = len(u)
+    if dur.shape != u.shape or n_steps == 0:
+        raise ValueError(f"bolts and durations must be non-empty and of one length (got {u.shape}, {dur.shape})")
+    if n_steps % joins:
+        raise ValueError(f"{n_steps} steps do not make whole towers of {joins} joins")
+    n_towers = n_steps // joins
+    if len(config.cubes) != n_towers * (joins + 1):
+        raise ValueError(f"the cell has {len(config.cubes)} cubes; {n_towers} towers of {joins + 1} need "
+                         f"{n_towers * (joins + 1)} (use cell_config_for)")
+    timing = plan.timing
+    dt = timing.control_dt
+    ratio = dt / config.timestep
+    n_sub = round(ratio)
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-6:
+        raise ValueError(f"control_dt {dt} s is not an integer multiple of the physics timestep {config.timestep} s")
+    if debounce_ticks < 1:
+        raise ValueError(f"debounce_ticks must be ≥ 1 (got {debounce_ticks})")
+
+    cell = build_cell(config)
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    barrier = LightBarrier(m)
+    agent = HumanAgent(plan.hand, dt)
+    cubes_per_tower = joins + 1
+    base_of = [t * cubes_per_tower for t in range(n_towers)]
+    deliver_order = [t * cubes_per_tower + j + 1 for t in range(n_towers) for j in range(joins)]
+    layout = _layout(cell, data, len(config.cubes), n_towers)
+    cubes = _Cubes(cell, data, layout)
+
+    # --- initial state -------------------------------------------------------------------------
+    parked = iter(range(len(layout.parked)))
+    on_slide = deliver_order[:SLIDE_QUEUE]
+    for c in range(len(config.cubes)):
+        if c == base_of[0]:
+            cubes.put(c, layout.plate)
+        elif c in on_slide:
+            cubes.on_slide(c, on_slide.index(c))
+        else:
+            cubes.put(c, layout.parked[next(parked)])
+    q0 = plan.joints["pick_above"]
+    data.qpos[h.arm_qpos_adr] = q0
+    data.qvel[h.arm_dof_adr] = 0.0
+    data.qpos[h.finger_qpos_adr] = GRIPPER_OPEN
+    h.set_arm(data, q0)
+    h.set_gripper(data, GRIPPER_OPEN)
+    mid = h.hand_mocap_id
+    data.mocap_quat[mid] = [1.0, 0.0, 0.0, 0.0]
+    data.mocap_pos[mid] = agent.rest_mocap()
+    mujoco.mj_forward(m, data)
+
+    # --- ids resolved once ------------------------------------------------------------------------
+    arm_act = h.arm_actuator_ids
+    if not np.array_equal(arm_act, np.arange(arm_act[0], arm_act[0] + 6)):
+        raise ValueError("the arm's actuators must be contiguous in the model")
+    a0, a1 = int(arm_act[0]), int(arm_act[0]) + 6
+    g_act = h.gripper_actuator_id
+    hole_ids = [
+        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_top_hole_{i}") for i in range(cc.top_holes)]
+        for c, cc in enumerate(config.cubes)
+    ]
+    bolt_mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
+    cube_body = h.cube_body_ids
+    grasp_site, tcp_site = h.site["hand/grasp"], h.site["gripper/tcp"]
+    hand_geoms, robot_geoms = _distance_geoms(m, h.hand_body_id)
+    pairs = [(a, b) for a in hand_geoms for b in robot_geoms]
+    near2 = NEAR * NEAR
+
+    ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (timing.deliver + timing.fetch
+                     + timing.take + 2.0) + 10.0) / dt)
+    qref = np.empty((ticks_max + 1, 6))
+    qref[0] = q0
+    tick_hooks = _hooks(observers, "on_tick")
+    event_hooks = _hooks(observers, "on_event")
+    step_hooks = _hooks(observers, "on_step")
+    for fn in _hooks(observers, "on_start"):
+        fn(cell, data)
+    record_every = max(1, round(1.0 / (record_hz * dt)))
+
+    def event(t: float, kind: str, text: str) -> None:
+        for fn in event_hooks:
+            fn(t, kind, text)
+
+    ev = {name: np.full((1, n_steps), np.nan) for name in StepEvents.__dataclass_fields__}
+    ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
+    ev["late"] = np.zeros((1, n_steps))
+
+    # --- state ------------------------------------------------------------------------------------
+    state = _FIRST
+    table: RobotSchedule | None = plan.first
+    row = 0
+    q_cmd = q0
+    k = -1  # the current step (its cube was taken at pick k)
+    cube_next = 0  # index into deliver_order of the cube the robot brings next
+    slide_next = SLIDE_QUEUE  # index into deliver_order of the next cube to refill the chute
+    step_plan: StepPlan | None = None
+    armed, count = True, 0
+    t_fire = math.inf  # barrier of the current step (for k = -1: the hand waiting at t = 0)
+    t_pick = 0.0
+    t_ready = math.inf
+    scheduled = math.inf
+    t_start = math.inf
+    t_arrive = math.inf
+    tower_cubes = 1
+    cube_in_hand = -1
+    min_dist = math.inf
+    contacts = 0
+    tick = 0
+    done = False
+    while not done:
+        if tick >= ticks_max:
+            raise RuntimeError(f"episode did not finish within {ticks_max * dt:.0f} s of simulated time")
+        # 1. commands for the tick ending at (tick + 1)·dt
+        if table is not None:
+            data.ctrl[a0:a1] = table.ctrl[row]
+            data.ctrl[g_act] = table.gripper[row]
+            q_cmd = table.q[row]
+            row += 1
+        qref[tick + 1] = q_cmd
+        if step_plan is not None:
+            i = tick - step_plan.tick0
+            if i < step_plan.mocap.shape[0]:
+                data.mocap_pos[mid] = step_plan.mocap[i]
+        # 2. physics
+        mujoco.mj_step(m, data, n_sub)
+        tick += 1
+        t = tick * dt
+        # 3. the hand's actions and the light barrier
+        if step_plan is not None:
+            if tick == step_plan.release_tick:
+                h.hand_release(data, cube_in_hand)
+            elif tick in step_plan.bolt_ticks:
+                n_bolt = step_plan.bolt_ticks.index(tick)
+                holes = hole_ids[base_of[k // joins] + k % joins]
+                if n_bolt < len(holes):
+                    m.geom_matid[holes[n_bolt]] = bolt_mat
+        blocked = barrier.blocked(data)
+        if not blocked:
+            armed, count = True, 0
+        elif armed and t_fire == math.inf:
+            count += 1
+            if count >= debounce_ticks:
+                t_fire = t
+                if k >= 0:
+                    measured = t - t_pick
+                    policy.observe(u[k : k + 1], np.array([measured]))
+                    ev["t_finish"][0, k] = t
+                    ev["measured_duration"][0, k] = measured
+                    ev["barrier_triggered"][0, k] = t < scheduled
+                    event(t, "barrier", f"step {k + 1}: hand back after {measured:.2f} s")
+                    if k % joins == joins - 1 and k + 1 < n_steps:
+                        tw = k // joins
+                        cubes.stack(range(base_of[tw], base_of[tw] + cubes_per_tower), layout.shelf[tw])
+                        cubes.put(base_of[tw + 1], layout.plate)
+                        tower_cubes = 1
+                if state == _READY:
+                    t_start = float(delivery_start(scheduled, t_fire, t_ready))
+        # 4. the robot
+        if table is not None and row == table.ticks:
+            table, row = None, 0
+            if state in (_FIRST, _FETCH):
+                state = _READY
+                t_ready = t
+                if slide_next < n_steps:
+                    cubes.on_slide(deliver_order[slide_next], SLIDE_QUEUE)
+                    slide_next += 1
+                t_start = float(delivery_start(scheduled, t_fire, t_ready))
+            elif state == _DELIVER:
+                state = _AT_HANDOVER
+                t_arrive = t
+                event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
+                if k >= 0:
+                    ev["t_robot_arrive"][0, k] = t
+        if state == _READY and t >= t_start - 1e-9 and not done:
+            state, table, row = _DELIVER, plan.deliver, 0
+            event(t, "delivery_start", f"cube {cube_next + 1}")
+            if k >= 0:
+                ev["t_robot_start"][0, k] = t
+                ev["late"][0, k] = max(0.0, t - min(scheduled, t_fire))
+        if state == _AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9:
+            # 5. the human takes the cube: step k + 1 starts
+            if k >= 0:
+                ev["human_wait"][0, k] = max(0.0, t_arrive - ev["t_finish"][0, k])
+                ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - t_arrive)
+                _emit_step(step_hooks, ev, k, u, dur, joins, n_steps)
+            k += 1
+            cube_in_hand = deliver_order[cube_next]
+            cube_next += 1
+            h.hand_grasp(m, data, cube_in_hand)
+            t_pick = t
+            fc = policy.forecast(u[k : k + 1], dur[k : k + 1])
+            scheduled = float(timing.to_tick(scheduled_start(t, fc.planned, timing.deliver))[0])
+            ev["t_pick"][0, k] = t
+            ev["predicted"][0, k] = fc.predicted[0]
+            ev["sigma"][0, k] = fc.sigma[0]
+            ev["sigma_total"][0, k] = fc.sigma_total[0]
+            offset = data.xpos[cube_body[cube_in_hand]] - data.site_xpos[grasp_site]
+            step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset)
+            tower_cubes += 1
+            armed, count, t_fire = False, 0, math.inf
+            state, table, row = _FETCH, plan.fetch, 0
+            t_ready, t_start, t_arrive = math.inf, math.inf, math.inf
+            event(t, "pick", f"step {k + 1}: cube {cube_in_hand} taken, {int(u[k])} bolts")
+        # 6. observers and the robot–hand distance
+        if tick % record_every == 0:
+            for fn in tick_hooks:
+                fn(t, data, blocked)
+        if tick % DISTANCE_EVERY == 0:
+            gx, tx = data.site_xpos[grasp_site], data.site_xpos[tcp_site]
+            dx, dy, dz = gx[0] - tx[0], gx[1] - tx[1], gx[2] - tx[2]
+            if dx * dx + dy * dy + dz * dz < near2:
+                for ga, gb in pairs:
+                    dist = mujoco.mj_geomDistance(m, data, ga, gb, 0.1, None)
+                    if dist < min_dist:
+                        min_dist = dist
+                    if dist < 0.0:
+                        contacts += 1
+        if k == n_steps - 1 and t_fire < math.inf and t_ready < math.inf:
+            done = True
+
+    # the last step: its delivery (of a cube that does not exist) is arithmetic on known times
+    last = n_steps - 1
+    if np.isnan(ev["t_robot_start"][0, last]):
+        start = float(delivery_start(scheduled, t_fire, t_ready))
+        ev["t_robot_start"][0, last] = start
+        ev["late"][0, last] = max(0.0, start - min(scheduled, t_fire))
+    if np.isnan(ev["t_robot_arrive"][0, last]):
+        ev["t_robot_arrive"][0, last] = ev["t_robot_start"][0, last] + timing.deliver
+    arrive = ev["t_robot_arrive"][0, last]
+    ev["human_wait"][0, last] = max(0.0, arrive - t_fire)
+    ev["robot_hold"][0, last] = max(0.0, t_fire - arrive)
+    _emit_step(step_hooks, ev, last, u, dur, joins, n_steps)
+
+    vr, ar, jr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
+    warnings = int(sum(w.number for w in data.warning))
+    stats = PhysicsStats(
+        limit_ratio_velocity=vr,
+        limit_ratio_acceleration=ar,
+        limit_ratio_jerk=jr,
+        min_robot_hand_distance=None if min_dist == math.inf else float(min_dist),
+        robot_hand_contacts=contacts,
+        mujoco_warnings=warnings,
+        physics_steps=tick * n_sub,
+    )
+    events = StepEvents(**ev)
+    result = EpisodeResult.from_events(
+        scenario=scenario_name,
+        seed=seed,
+        mode="physics",
+        events=events,
+        index=0,
+        bolts=u,
+        true_duration=dur,
+        steps_per_trial=joins,
+        physics=stats,
+        wall_time=time.perf_counter() - wall0,
+    )
+    result.extra["physics"] = {
+        "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in cube_body],
+        "tower_spots": [[float(x) for x in p] for p in layout.shelf[: n_towers - 1]] + [
+            [float(x) for x in layout.plate]],
+        "tower_cubes": [list(range(b, b + cubes_per_tower)) for b in base_of],
+    }
+    for fn in _hooks(observers, "on_end"):
+        fn(result)
+    return result
+
+
+def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur: FloatArray, joins: int,
+               n_steps: int) -> None:
+    if not hooks:
+        return
+    step = {
+        "step": k + 1, "trial": k // joins + 1, "bolts": float(u[k]), "true_duration": float(dur[k]),
+        **{name: _py(ev[name][0, k]) for name in ("measured_duration", "predicted", "sigma", "sigma_total", "t_pick",
+                                                  "t_finish", "t_robot_start", "t_robot_arrive", "human_wait",
+                                                  "robot_hold")},
+        "barrier_triggered": bool(ev["barrier_triggered"][0, k]),
+    }
+    for fn in hooks:
+        fn(step, n_steps)
+
+
+def _py(v: Any) -> float | None:
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def _distance_geoms(m: mujoco.MjModel, hand_body: int) -> tuple[list[int], list[int]]:
+    """Hand geoms (without the barrier's sensor box) and the robot's geoms (arm links and gripper)."""
+    hand, robot = [], []
+    for g in range(m.ngeom):
+        body = int(m.geom_bodyid[g])
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or ""
+        if body == hand_body and int(m.geom_group[g]) != 5:
+            hand.append(g)
+        elif name.startswith(("robot/", "gripper/")):
+            robot.append(g)
+    return hand, robot

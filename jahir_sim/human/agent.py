@@ -1,0 +1,268 @@
+"""The human's hand in the cell: minimum-jerk reaches timed so that the light barrier fires when the
+step's sampled duration is over.
+
+One step (cube k, `bolts` bolts, sampled duration d; times from the pick t_p):
+
+    hold      the hand holds the cube at the hand-over position while the gripper opens
+    lift      6 cm straight up (the cube leaves the open pads)
+    carry     over to the tower at that height, then lower to 4 cm above the tower top
+    bolts     per bolt: a reach to the tray and back; back at the tower, the bolt shows in the
+              top face of the tower's top cube (its hole geom takes the bolt material)
+    place     down until the cube is 1 mm above the tower top; the weld is switched off, the cube
+              settles on the tower; then 6 cm up
+    dwell     the hand stays above the tower for the rest of the time
+    return    up to the approach height, then over to the approach point 8 cm above the hand-over
+              position (L-shaped transfers keep the hand out of the beam until the final reach)
+    approach  straight down to the hand-over position; it breaks the beam `crossing_time` into
+              this reach, which the plan places at exactly t_p + d
+
+Every reach is a Flash & Hogan quintic in position (the hand's orientation is constant: palm down,
+fingers towards the robot). Reach durations follow T = 0.25 s + 1.0 s/m · distance. If d is shorter
+than the motions need, carry, bolts, place and return are compressed by one common factor (down to
+`MIN_COMPRESSION` of their nominal durations); if even that is too long, the barrier fires late
+(the step's measured duration is longer than d). hold, lift and approach are never compressed, so
+the geometry of the beam crossing (and `CellTiming.take`) stays fixed.
+
+The plan of a step is sampled once, at its start, on the control grid (one array per step); the
+runner copies one row per tick into `data.mocap_pos`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from jahir_sim.robot.motion import quintic
+
+__all__ = ["MIN_COMPRESSION", "HandGeometry", "HumanAgent", "StepPlan", "reach_time"]
+
+FloatArray = NDArray[np.float64]
+
+HOLD_TIME = 0.35
+LIFT = 0.06
+LIFT_TIME = 0.35
+APPROACH_HEIGHT = 0.08
+APPROACH_TIME = 0.5
+PLACE_TIME = 0.3
+HOVER = 0.04
+DROP = 0.001
+#: The grasp site sits this far above the cube centre (the palm clears the gripper's jaws).
+GRASP_ABOVE = 0.01
+TRAY_HEIGHT = 0.10
+MIN_COMPRESSION = 0.25
+
+
+def reach_time(distance: float) -> float:
+    """Nominal duration of a reach over `distance` m (s)."""
+    return max(0.3, 0.25 + 1.0 * distance)
+
+
+@dataclass(frozen=True)
+class HandGeometry:
+    """Where the hand goes, from the compiled cell (world frame, positions of the hand's grasp site).
+
+    Attributes:
+        grasp_offset: the grasp site in the hand body's frame (mocap pos = site − offset; the
+            hand's orientation is the identity).
+        handover: the grasp site at the hand-over position (GRASP_ABOVE over the cube centre).
+        approach: the start of the final reach, APPROACH_HEIGHT above `handover`.
+        approach_time: duration of the final reach (s).
+        crossing_time: when, into the final reach, the hand breaks the light barrier (s).
+        tower_top: height of the tower plate's top face (the base cube stands on it).
+        tower_xy, tray: the tower's x, y; the grasp site's target over the tray.
+        cube_size: edge of a cube.
+    """
+
+    grasp_offset: FloatArray
+    handover: FloatArray
+    approach: FloatArray
+    approach_time: float
+    crossing_time: float
+    tower_top: float
+    tower_xy: FloatArray
+    tray: FloatArray
+    cube_size: float
+
+    @classmethod
+    def from_cell(cls, cell: Any, data: Any, handover_site: FloatArray) -> HandGeometry:
+        """Geometry of `cell` (a `jahir_sim.cell.Cell`; `data` with kinematics), and the beam crossing
+        of the final reach, found by bisection on the hand's path with the real light barrier."""
+        import mujoco
+
+        from jahir_sim.sensors import LightBarrier
+
+        m, h = cell.model, cell.handles
+        cfg = cell.config
+        grasp_site = h.site["hand/grasp"]
+        if int(m.site_bodyid[grasp_site]) != h.hand_body_id:
+            raise ValueError("site hand/grasp must belong to the hand body")
+        offset = np.array(m.site_pos[grasp_site], dtype=np.float64)
+        ho = np.asarray(handover_site, dtype=np.float64) + np.array([0.0, 0.0, GRASP_ABOVE])
+        approach = ho + np.array([0.0, 0.0, APPROACH_HEIGHT])
+        tower_top = float(data.site_xpos[h.site["tower_base"]][2])
+        tray = np.array([cfg.tray_xy[0], cfg.tray_xy[1], cfg.table_height + TRAY_HEIGHT])
+        scratch = mujoco.MjData(m)
+        scratch.qpos[:] = data.qpos
+        barrier = LightBarrier(m)
+        mid = h.hand_mocap_id
+        scratch.mocap_quat[mid] = [1.0, 0.0, 0.0, 0.0]
+
+        def blocked(tau: float) -> bool:
+            s = float(quintic(tau)[0])
+            scratch.mocap_pos[mid] = approach + (ho - approach) * s - offset
+            mujoco.mj_kinematics(m, scratch)
+            return barrier.blocked(scratch)
+
+        if blocked(0.0) or not blocked(1.0):
+            raise ValueError(
+                "the hand's final reach must start outside the light barrier and end in it; check "
+                "barrier_height_offset and the hand-over position of the cell config"
+            )
+        lo, hi = 0.0, 1.0
+        for _ in range(50):
+            mid_tau = 0.5 * (lo + hi)
+            if blocked(mid_tau):
+                hi = mid_tau
+            else:
+                lo = mid_tau
+        return cls(
+            grasp_offset=offset,
+            handover=ho,
+            approach=approach,
+            approach_time=APPROACH_TIME,
+            crossing_time=hi * APPROACH_TIME,
+            tower_top=tower_top,
+            tower_xy=np.array(cfg.tower_xy, dtype=np.float64),
+            tray=tray,
+            cube_size=cfg.cube_size,
+        )
+
+
+@dataclass
+class StepPlan:
+    """One step of the hand, sampled on the control grid from the pick tick on.
+
+    Attributes:
+        mocap: (n, 3) mocap positions; row i is for the tick ending at (tick0 + i + 1)·dt.
+        tick0: the pick tick.
+        release_tick: tick (absolute) at whose end the weld is switched off (cube on the tower).
+        bolt_ticks: ticks (absolute) at which bolt i shows in the tower's top cube.
+        crossing: planned time the hand breaks the beam (s, absolute).
+        compression: factor applied to the compressible reaches (1 = nominal).
+    """
+
+    mocap: FloatArray
+    tick0: int
+    release_tick: int
+    bolt_ticks: list[int]
+    crossing: float
+    compression: float
+
+    @property
+    def end_tick(self) -> int:
+        return self.tick0 + int(self.mocap.shape[0])
+
+
+class HumanAgent:
+    """Plans the hand's path for each step (see the module docstring). Pure numpy, no MuJoCo."""
+
+    def __init__(self, geometry: HandGeometry, control_dt: float) -> None:
+        self.g = geometry
+        self.dt = control_dt
+
+    def rest_mocap(self) -> FloatArray:
+        """The mocap position with the hand at the hand-over position (where the episode starts)."""
+        return np.asarray(self.g.handover - self.g.grasp_offset)
+
+    def plan_step(
+        self, tick0: int, duration: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
+    ) -> StepPlan:
+        """The hand's path for a step picked at tick `tick0` (time tick0·dt).
+
+        Args:
+            tick0: the pick tick.
+            duration: the sampled step duration d (s): pick → light barrier.
+            bolts: bolts of this step.
+            tower_cubes: cubes on the tower now (the new one goes on top).
+            cube_in_hand: cube centre minus grasp site at the grasp (m), to place it exactly.
+        """
+        g, s = self.g, self.g.cube_size
+        t0 = tick0 * self.dt
+        start = g.handover
+        lifted = start + np.array([0.0, 0.0, LIFT])
+        top = g.tower_top + tower_cubes * s
+        # grasp site when the cube's bottom is `clearance` above the tower top
+        def over_tower(clearance: float) -> FloatArray:
+            return np.array([g.tower_xy[0], g.tower_xy[1], top + clearance + s / 2]) - cube_in_hand
+
+        hover, place = over_tower(HOVER), over_tower(DROP)
+        up = place + np.array([0.0, 0.0, LIFT])
+        # transfers are L-shaped (over at the height of the point on the hand-over side, then down or
+        # from there up), so the hand never sweeps through the light barrier's beam on the way
+        across = np.array([hover[0], hover[1], max(lifted[2], hover[2])])
+        rise = np.array([up[0], up[1], max(g.approach[2], up[2])])
+        # (name, from, to, nominal duration, compressible)
+        segs: list[tuple[str, FloatArray, FloatArray, float, bool]] = [
+            ("hold", start, start, HOLD_TIME, False),
+            ("lift", start, lifted, LIFT_TIME, False),
+            ("carry", lifted, across, reach_time(_dist(lifted, across)), True),
+            ("lower", across, hover, reach_time(_dist(across, hover)), True),
+        ]
+        bolt_t = reach_time(_dist(hover, g.tray))
+        for i in range(bolts):
+            segs.append((f"bolt{i}_out", hover, g.tray, bolt_t, True))
+            segs.append((f"bolt{i}_back", g.tray, hover, bolt_t, True))
+        segs += [
+            ("down", hover, place, PLACE_TIME, True),
+            ("up", place, up, PLACE_TIME, True),
+            ("return", up, rise, reach_time(_dist(up, rise)), True),
+            ("over", rise, g.approach, reach_time(_dist(rise, g.approach)), True),
+        ]
+        fixed = sum(d for *_, d, c in segs if not c) + g.crossing_time
+        flexible = sum(d for *_, d, c in segs if c)
+        room = duration - fixed
+        f = 1.0 if flexible <= room else max(MIN_COMPRESSION, room / flexible)
+        dwell = max(0.0, room - f * flexible)
+        # the dwell goes before "return"
+        times: list[tuple[str, FloatArray, FloatArray, float]] = []
+        for name, a, b, d, c in segs:
+            if name == "return":
+                times.append(("dwell", a, a, dwell))
+            times.append((name, a, b, d * f if c else d))
+        times.append(("approach", g.approach, g.handover, g.approach_time))
+        starts = np.cumsum([0.0] + [d for *_, d in times])
+        total = float(starts[-1])
+        n = max(1, math.ceil(total / self.dt - 1e-9))
+        tt = (np.arange(n) + 1) * self.dt
+        pos = np.empty((n, 3))
+        pos[:] = g.handover
+        ends: dict[str, float] = {}
+        for (name, a, b, d), ts in zip(times, starts[:-1], strict=True):
+            ends[name] = t0 + float(ts) + d
+            sel = (tt >= ts) & (tt < ts + d) if d > 0 else np.zeros(n, dtype=bool)
+            if sel.any():
+                sv = quintic((tt[sel] - ts) / d)[0]
+                pos[sel] = a + (b - a) * sv[:, None]
+        pos[tt >= starts[-1]] = g.handover
+        mocap = pos - g.grasp_offset
+        mocap.setflags(write=False)
+
+        def tick_of(t: float) -> int:
+            return math.ceil(t / self.dt - 1e-9)
+
+        return StepPlan(
+            mocap=mocap,
+            tick0=tick0,
+            release_tick=tick_of(ends["down"]),
+            bolt_ticks=[tick_of(ends[f"bolt{i}_back"]) for i in range(bolts)],
+            crossing=t0 + float(starts[-2]) + g.crossing_time,
+            compression=f,
+        )
+
+
+def _dist(a: FloatArray, b: FloatArray) -> float:
+    return float(np.linalg.norm(np.asarray(b) - np.asarray(a)))
