@@ -72,7 +72,9 @@ class EpisodeObserver(Protocol):
     """
 
 
-def cell_config_for(bolts: Sequence[float] | FloatArray, joins: int, options: dict[str, Any] | None = None) -> CellConfig:
+def cell_config_for(
+    bolts: Sequence[float] | FloatArray, joins: int, options: dict[str, Any] | None = None
+) -> CellConfig:
     """The cell of an episode: towers × (joins + 1) cubes, each tower's holes from its bolts."""
     opts = dict(options or {})
     n_steps = len(bolts)

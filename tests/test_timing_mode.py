@@ -63,7 +63,9 @@ def test_every_shipped_scenario_runs_in_timing_mode(path: Path) -> None:
     np.testing.assert_allclose(arrive - _col(r, "t_robot_start"), s.motion.delivery_time, atol=1e-9)
     np.testing.assert_allclose(_col(r, "human_wait"), np.maximum(0, arrive - t_finish), atol=1e-9)
     np.testing.assert_allclose(_col(r, "robot_hold"), np.maximum(0, t_finish - arrive), atol=1e-9)
-    np.testing.assert_allclose(t_pick[1:], np.maximum(arrive, t_finish)[:-1], atol=1e-9)
+    # the human takes the next cube when it is there and the hand has reached it (`take` after the barrier)
+    take = cell_timing(s).take
+    np.testing.assert_allclose(t_pick[1:], np.maximum(arrive, t_finish + take)[:-1], atol=1e-9)
     np.testing.assert_allclose(r.summary["makespan"], t_finish[-1])
 
 

@@ -1,0 +1,211 @@
+"""The physics closed loop: one full nominal episode (shared), short 1-tower episodes for the rest."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from jahir_sim.cell import CellConfig, build_cell
+from jahir_sim.cell_motions import MotionSettings, plan_cell, scenario_cell_plan
+from jahir_sim.episode import cell_config_for, run_cell_episode, run_physics_episode
+from jahir_sim.episodes import run_episode
+from jahir_sim.result import EpisodeResult
+from jahir_sim.robot.kinematics import forward_kinematics
+from jahir_sim.scenario import Scenario, load_scenario
+from jahir_sim.timing.kalman import KalmanParams
+from jahir_sim.timing.policies import make_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+EVENT_TIMES = ("t_pick", "t_finish", "t_robot_start", "t_robot_arrive")
+EVENT_SUMMARY = ("human_wait_mean", "human_wait_total", "robot_hold_mean", "robot_hold_total", "rms_all",
+                 "rms_after_adaptation", "makespan", "barrier_deliveries")
+
+
+def _scenario(name: str, *overrides: str) -> Scenario:
+    return load_scenario(ROOT / "scenarios" / f"{name}.toml", list(overrides))
+
+
+def _col(r: EpisodeResult, key: str) -> np.ndarray:
+    return np.array([np.nan if s[key] is None else s[key] for s in r.steps], dtype=float)
+
+
+class Recorder:
+    """An observer that keeps what it is told."""
+
+    def __init__(self) -> None:
+        self.ticks: list[float] = []
+        self.events: list[tuple[float, str, str]] = []
+        self.steps: list[dict[str, Any]] = []
+        self.started = False
+        self.result: EpisodeResult | None = None
+
+    def on_start(self, cell: Any, data: Any) -> None:
+        self.started = True
+
+    def on_tick(self, t: float, data: Any, blocked: bool) -> None:
+        self.ticks.append(t)
+
+    def on_event(self, t: float, kind: str, text: str) -> None:
+        self.events.append((t, kind, text))
+
+    def on_step(self, step: dict[str, Any], n_steps: int) -> None:
+        self.steps.append(step)
+
+    def on_end(self, result: EpisodeResult) -> None:
+        self.result = result
+
+
+@pytest.fixture(scope="module")
+def nominal() -> tuple[Scenario, EpisodeResult, EpisodeResult, Recorder]:
+    s = _scenario("nominal")
+    rec = Recorder()
+    physics = run_physics_episode(s, s.seed, [rec])
+    timing = run_episode(s, s.seed, "timing")
+    return s, physics, timing, rec
+
+
+def test_physics_and_timing_mode_agree_per_step_and_in_the_summary(nominal: Any) -> None:
+    s, physics, timing, _ = nominal
+    assert len(physics.steps) == s.task.n_steps == 30
+    for key in EVENT_TIMES:
+        np.testing.assert_allclose(_col(physics, key), _col(timing, key), atol=0.05, rtol=0, err_msg=key)
+    for key in ("measured_duration", "predicted", "sigma", "sigma_total", "human_wait", "robot_hold"):
+        np.testing.assert_allclose(_col(physics, key), _col(timing, key), atol=0.05, rtol=0, err_msg=key)
+    assert [st["barrier_triggered"] for st in physics.steps] == [st["barrier_triggered"] for st in timing.steps]
+    for key in EVENT_SUMMARY:
+        assert physics.summary[key] == pytest.approx(timing.summary[key], abs=0.05), key
+    # the timing mode reports the planned trajectories' ratios; physics those of the commanded trajectory
+    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+        assert physics.summary[key] == pytest.approx(timing.summary[key], abs=1e-9), key
+
+
+def test_measured_duration_is_pick_to_barrier_and_the_sampled_duration_plus_debounce(nominal: Any) -> None:
+    s, physics, _, _ = nominal
+    dt = s.physics.control_dt
+    delay = (s.barrier.debounce_ticks - 1) * dt
+    measured = _col(physics, "measured_duration")
+    np.testing.assert_allclose(measured, _col(physics, "t_finish") - _col(physics, "t_pick"), atol=1e-9)
+    extra = measured - _col(physics, "true_duration")
+    assert np.all(extra >= delay - 1e-9) and np.all(extra < delay + dt + 1e-9)
+    np.testing.assert_allclose(_col(physics, "t_robot_arrive") - _col(physics, "t_robot_start"),
+                               s.motion.delivery_time, atol=1e-9)
+
+
+def test_six_towers_of_six_cubes_stand_at_the_end(nominal: Any) -> None:
+    s, physics, _, _ = nominal
+    info = physics.extra["physics"]
+    pos = np.array(info["final_cube_positions"])
+    spots = np.array(info["tower_spots"])
+    size = CellConfig().cube_size
+    assert len(info["tower_cubes"]) == 6
+    for tower, cubes in enumerate(info["tower_cubes"]):
+        assert len(cubes) == 6
+        rel = pos[cubes] - spots[tower]
+        assert np.abs(rel[:, :2]).max() < 3e-3, (tower, rel)
+        np.testing.assert_allclose(rel[:, 2], np.arange(6) * size, atol=2e-3)
+
+
+def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(nominal: Any) -> None:
+    _, physics, _, _ = nominal
+    summary = physics.summary
+    assert summary["robot_hand_contacts"] == 0
+    assert summary["min_robot_hand_distance"] > 0.002
+    assert summary["mujoco_warnings"] == 0
+    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+        assert 0.5 < summary[key] <= 1 + 1e-6, key
+    assert summary["physics_steps"] == round(summary["makespan"] / 0.002)
+
+
+def test_observers_get_ticks_events_and_steps(nominal: Any) -> None:
+    s, physics, _, rec = nominal
+    assert rec.started and rec.result is physics
+    assert rec.steps == physics.steps
+    picks = [t for t, kind, _ in rec.events if kind == "pick"]
+    np.testing.assert_allclose(picks, _col(physics, "t_pick"), atol=1e-9)
+    barriers = [t for t, kind, _ in rec.events if kind == "barrier"]
+    np.testing.assert_allclose(barriers, _col(physics, "t_finish"), atol=1e-9)
+    period = round(1 / (s.physics.record_hz * s.physics.control_dt)) * s.physics.control_dt
+    assert len(rec.ticks) == int(physics.summary["makespan"] / period + 1e-6)
+
+
+def _strip(d: dict[str, Any]) -> dict[str, Any]:
+    out = dict(d)
+    out["summary"] = {k: v for k, v in d["summary"].items() if k not in ("wall_time", "real_time_factor")}
+    return out
+
+
+def test_same_seed_gives_the_same_result() -> None:
+    s = _scenario("nominal", "task.towers=1")
+    a = run_physics_episode(s, 3).to_dict()
+    b = run_physics_episode(s, 3).to_dict()
+    assert _strip(a) == _strip(b)
+
+
+def test_light_barrier_override_starts_the_robot_within_a_tick() -> None:
+    s = _scenario("early_finisher", "task.towers=1")
+    r = run_physics_episode(s, s.seed)
+    timing = scenario_cell_plan(s).timing
+    dt = timing.control_dt
+    triggered = [st for st in r.steps if st["barrier_triggered"]]
+    assert len(triggered) == len(r.steps)  # every step ends before the planned 15 s
+    for st in triggered:
+        ready = st["t_pick"] + timing.fetch
+        assert ready <= st["t_finish"]  # the robot waited at its ready pose
+        assert 0 <= st["t_robot_start"] - st["t_finish"] <= dt + 1e-9
+        assert st["human_wait"] <= timing.deliver + dt + 1e-9
+
+
+def test_oracle_policy_has_near_zero_wait_and_hold_when_the_robot_can_be_on_time() -> None:
+    s = _scenario("nominal", "task.towers=1", "policy=oracle")
+    r = run_physics_episode(s, s.seed)
+    timing = scenario_cell_plan(s).timing
+    dt = timing.control_dt
+    delay = (s.barrier.debounce_ticks - 1) * dt
+    on_time = [st for st in r.steps if st["true_duration"] >= timing.fetch + timing.deliver]
+    assert len(on_time) >= 3
+    for st in on_time:
+        assert st["human_wait"] <= dt + 1e-9
+        assert st["robot_hold"] <= delay + dt + 1e-9
+
+
+def test_minjerk_motions_run_the_loop_within_limits() -> None:
+    s = _scenario("nominal", "task.towers=1", 'motion.type="minjerk"')
+    r = run_physics_episode(s, s.seed)
+    assert r.summary["mujoco_warnings"] == 0 and r.summary["robot_hand_contacts"] == 0
+    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+        assert r.summary[key] <= 1 + 1e-6
+    pos = np.array(r.extra["physics"]["final_cube_positions"])
+    spot = np.array(r.extra["physics"]["tower_spots"][0])
+    np.testing.assert_allclose(pos[:, 2] - spot[2], np.arange(6) * CellConfig().cube_size, atol=2e-3)
+
+
+def test_planned_poses_are_reached_by_their_joint_targets() -> None:
+    cell = build_cell(CellConfig())
+    data = cell.make_data()
+    base = cell.handles.site_pose(data, "robot_base")
+    tool = cell.handles.tcp_offset(data)
+    plan = plan_cell(CellConfig(), MotionSettings())
+    for name, q in plan.joints.items():
+        tcp = base @ forward_kinematics(q) @ tool
+        assert np.linalg.norm(tcp[:3, 3] - plan.tcp_poses[name][:3, 3]) < 1e-3, name
+        assert np.abs(tcp[:3, :3] - plan.tcp_poses[name][:3, :3]).max() < 1e-6, name
+    t = plan.timing
+    assert t.deliver == pytest.approx(1.5)
+    for value in (t.deliver, t.fetch, t.first_ready, t.take):  # whole control ticks
+        assert value / t.control_dt == pytest.approx(round(value / t.control_dt), abs=1e-9)
+
+
+def test_control_dt_must_be_a_multiple_of_the_timestep() -> None:
+    with pytest.raises(ValueError, match=r"control_dt 0\.005 s is not an integer multiple of the physics timestep "
+                                         r"0\.002 s"):
+        plan_cell(CellConfig(), MotionSettings(control_dt=0.005))
+    plan = plan_cell(CellConfig(), MotionSettings())
+    bolts = [1, 2, 1, 2, 1]
+    cfg = cell_config_for(bolts, 5, {"timestep": 0.003})
+    policy = make_policy("reactive", KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0), 1)
+    with pytest.raises(ValueError, match=r"control_dt 0\.01 s is not an integer multiple of the physics timestep "
+                                         r"0\.003 s"):
+        run_cell_episode(cfg, bolts, [5.0] * 5, 5, policy, plan)
