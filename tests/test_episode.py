@@ -95,7 +95,7 @@ def test_measured_duration_is_pick_to_barrier_and_the_sampled_duration_plus_debo
 
 
 def test_six_towers_of_six_cubes_stand_at_the_end(nominal: Any) -> None:
-    s, physics, _, _ = nominal
+    _, physics, _, _ = nominal
     info = physics.extra["physics"]
     pos = np.array(info["final_cube_positions"])
     spots = np.array(info["tower_spots"])
