@@ -53,9 +53,12 @@ FloatArray = NDArray[np.float64]
 
 #: Cubes waiting on the chute at the start (the rest are refilled from the magazine one by one).
 SLIDE_QUEUE = 5
-#: Robot–hand distances are evaluated every this many ticks while hand and TCP are within NEAR m.
-DISTANCE_EVERY = 2
+#: Robot–hand distances are evaluated every this many ticks while hand and TCP are within NEAR m;
+#: geom pairs whose bounding spheres are within EXACT m get `mj_geomDistance`, the others count with
+#: the bounding-sphere gap (a lower bound of their distance).
+DISTANCE_EVERY = 5
 NEAR = 0.35
+EXACT = 0.02
 SHELF_Y = 0.48
 
 _FIRST, _READY, _DELIVER, _AT_HANDOVER, _FETCH = range(5)
@@ -271,8 +274,13 @@ def run_cell_episode(
     cube_body = h.cube_body_ids
     grasp_site, tcp_site = h.site["hand/grasp"], h.site["gripper/tcp"]
     hand_geoms, robot_geoms = _distance_geoms(m, h.hand_body_id)
-    pairs = [(a, b) for a in hand_geoms for b in robot_geoms]
+    hand_ids, robot_ids = np.array(hand_geoms), np.array(robot_geoms)
+    rsum = m.geom_rbound[hand_ids][:, None] + m.geom_rbound[robot_ids][None, :]
+    hand_xyz, robot_xyz = np.empty((len(hand_ids), 3)), np.empty((len(robot_ids), 3))
+    diff = np.empty((len(hand_ids), len(robot_ids), 3))
+    gap = np.empty((len(hand_ids), len(robot_ids)))
     near2 = NEAR * NEAR
+    step_time = 0.0
 
     ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (timing.deliver + timing.fetch
                      + timing.take + 2.0) + 10.0) / dt)
@@ -315,22 +323,27 @@ def run_cell_episode(
     contacts = 0
     tick = 0
     done = False
+    # bound once: the loop below runs ~10⁵ times
+    ctrl, mocap_pos, mj_step, clock, read_barrier = data.ctrl, data.mocap_pos, mujoco.mj_step, time.perf_counter, \
+        barrier.blocked
     while not done:
         if tick >= ticks_max:
             raise RuntimeError(f"episode did not finish within {ticks_max * dt:.0f} s of simulated time")
         # 1. commands for the tick ending at (tick + 1)·dt
         if table is not None:
-            data.ctrl[a0:a1] = table.ctrl[row]
-            data.ctrl[g_act] = table.gripper[row]
+            ctrl[a0:a1] = table.ctrl[row]
+            ctrl[g_act] = table.gripper[row]
             q_cmd = table.q[row]
             row += 1
         qref[tick + 1] = q_cmd
         if step_plan is not None:
             i = tick - step_plan.tick0
             if i < step_plan.mocap.shape[0]:
-                data.mocap_pos[mid] = step_plan.mocap[i]
+                mocap_pos[mid] = step_plan.mocap[i]
         # 2. physics
-        mujoco.mj_step(m, data, n_sub)
+        t_step = clock()
+        mj_step(m, data, n_sub)
+        step_time += clock() - t_step
         tick += 1
         t = tick * dt
         # 3. the hand's actions and the light barrier
@@ -342,7 +355,7 @@ def run_cell_episode(
                 holes = hole_ids[base_of[k // joins] + k % joins]
                 if n_bolt < len(holes):
                     m.geom_matid[holes[n_bolt]] = bolt_mat
-        blocked = barrier.blocked(data)
+        blocked = read_barrier(data)
         if not blocked:
             armed, count = True, 0
         elif armed and t_fire == math.inf:
@@ -417,12 +430,23 @@ def run_cell_episode(
             gx, tx = data.site_xpos[grasp_site], data.site_xpos[tcp_site]
             dx, dy, dz = gx[0] - tx[0], gx[1] - tx[1], gx[2] - tx[2]
             if dx * dx + dy * dy + dz * dz < near2:
-                for ga, gb in pairs:
-                    dist = mujoco.mj_geomDistance(m, data, ga, gb, 0.1, None)
-                    if dist < min_dist:
-                        min_dist = dist
-                    if dist < 0.0:
-                        contacts += 1
+                data.geom_xpos.take(hand_ids, 0, hand_xyz)
+                data.geom_xpos.take(robot_ids, 0, robot_xyz)
+                np.subtract(hand_xyz[:, None, :], robot_xyz[None, :, :], out=diff)
+                np.multiply(diff, diff, out=diff)
+                np.add.reduce(diff, axis=2, out=gap)
+                np.sqrt(gap, out=gap)
+                np.subtract(gap, rsum, out=gap)
+                lower = float(gap.min())
+                if lower < EXACT:
+                    for ia, ib in zip(*np.nonzero(gap < EXACT), strict=True):
+                        dist = mujoco.mj_geomDistance(m, data, int(hand_ids[ia]), int(robot_ids[ib]), EXACT, None)
+                        if dist < min_dist:
+                            min_dist = dist
+                        if dist < 0.0:
+                            contacts += 1
+                elif lower < min_dist:
+                    min_dist = lower
         if k == n_steps - 1 and t_fire < math.inf and t_ready < math.inf:
             done = True
 
@@ -468,6 +492,7 @@ def run_cell_episode(
         "tower_spots": [[float(x) for x in p] for p in layout.shelf[: n_towers - 1]] + [
             [float(x) for x in layout.plate]],
         "tower_cubes": [list(range(b, b + cubes_per_tower)) for b in base_of],
+        "mj_step_time": step_time,
     }
     for fn in _hooks(observers, "on_end"):
         fn(result)
