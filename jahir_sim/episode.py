@@ -71,6 +71,7 @@ class EpisodeObserver(Protocol):
     on_tick(t, data, blocked)       at the recording rate (`record_hz`), after stepping
     on_event(t, kind, text)         kind: pick, delivery_start, arrival, barrier
     on_step(step, n_steps)          a finished step's record (`result.STEP_FIELDS`)
+    on_profile(mj_step_s, wall_s)   seconds spent inside mj_step, and the episode's wall time
     on_end(result)                  the EpisodeResult
     """
 
@@ -492,8 +493,9 @@ def run_cell_episode(
         "tower_spots": [[float(x) for x in p] for p in layout.shelf[: n_towers - 1]] + [
             [float(x) for x in layout.plate]],
         "tower_cubes": [list(range(b, b + cubes_per_tower)) for b in base_of],
-        "mj_step_time": step_time,
     }
+    for fn in _hooks(observers, "on_profile"):
+        fn(step_time, result.summary["wall_time"])
     for fn in _hooks(observers, "on_end"):
         fn(result)
     return result

@@ -74,10 +74,17 @@ def main() -> None:
     n_sub = scenario.physics.substeps
 
     run_physics_episode(scenario, seed)  # warm up: imports, the motion plan (cached per process)
-    runs = [run_physics_episode(scenario, seed) for _ in range(args.repeats)]
-    best = min(runs, key=lambda r: r.summary["wall_time"])
-    result = best
-    wall = best.summary["wall_time"]
+    profiles: list[tuple[float, float]] = []
+
+    class _Profile:
+        def on_profile(self, mj_step_time: float, wall_time: float) -> None:
+            profiles.append((wall_time, mj_step_time))
+
+    result = None
+    for _ in range(args.repeats):
+        result = run_physics_episode(scenario, seed, [_Profile()])
+    assert result is not None
+    wall, in_loop = min(profiles)
     steps = result.summary["physics_steps"]
 
     rec = _Commands()
@@ -94,7 +101,6 @@ def main() -> None:
           f"real-time factor {result.summary['makespan'] / wall:.1f}×)")
     print(f"  bare mj_step replay    {bare:8.3f} s  ({bare / (ctrl.shape[0] * n_sub) * 1e6:.1f} µs per physics step, "
           f"{ctrl.shape[0] * n_sub} steps)")
-    in_loop = best.extra["physics"]["mj_step_time"]
     print(f"  mj_step inside the run {in_loop:8.3f} s  (the same steps on the same states)")
     print(f"  episode / its mj_step  {wall / in_loop:8.3f}×   (target ≤ 1.10×)")
     print(f"  episode / bare replay  {wall / bare:8.3f}×   (replay without welds, teleports: less contact work)")
