@@ -158,8 +158,9 @@ def run_run(args: argparse.Namespace) -> int:
         physics_runner()
     result = run_episode(scenario, seed, mode, observers)
     print(format_summary(result))
-    if "--rerun" in paths and mode == "timing":
-        _write_timing_rrd(paths["--rerun"], scenario, seed, result)
+    if "--rerun" in paths:
+        if mode == "timing":
+            _write_timing_rrd(paths["--rerun"], scenario, seed, result)
         print(f"wrote {paths['--rerun']}")
     if "--json" in paths:
         write_json(paths["--json"], result.to_dict())
@@ -191,10 +192,7 @@ def _write_timing_rrd(path: Any, scenario: Any, seed: int, result: Any) -> None:
 def _rerun_observer(path: Any, scenario: Any) -> Any:
     """The Rerun recorder as an episode observer (wired by the physics runner's owner)."""
     try:
-        from jahir_sim.viz import rerun_recorder
+        from jahir_sim.viz.observer import RerunObserver
     except ModuleNotFoundError:
         raise InputError("--rerun: Rerun recording is not available yet") from None
-    make = getattr(rerun_recorder, "RerunObserver", None)
-    if make is None:
-        raise InputError("--rerun: Rerun recording is not available yet")
-    return make(path, scenario)
+    return RerunObserver(path, scenario)

@@ -1,0 +1,57 @@
+"""The Rerun recording as an observer of the physics runner (`jahir_sim.episode`).
+
+The runner calls `on_start(cell, data)`, then `on_tick(t, data, blocked)` at `physics.record_hz`
+and `on_event(t, kind, text)` at each hand-over event; this observer copies those into a
+`FrameRecorder` (preallocated buffers, nothing sent during the episode) and, at `on_end(result)`,
+writes the `.rrd` in one pass with `rerun_recorder.write_rrd`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from jahir_sim.viz.frames import FrameRecorder
+
+__all__ = ["RerunObserver"]
+
+
+class RerunObserver:
+    """Records a physics episode and writes it to `path` at the end.
+
+    Args:
+        path: the `.rrd` file.
+        scenario: the episode's scenario (recording rate `physics.record_hz`, joint velocity limits).
+    """
+
+    def __init__(self, path: str | Path, scenario: Any) -> None:
+        from jahir_sim.viz.rerun_recorder import require_rerun
+
+        require_rerun()
+        self.path = Path(path)
+        self.rate = float(scenario.physics.record_hz)
+        self.vel_limit = list(scenario.joint_limits().velocity)
+        self.recorder: FrameRecorder | None = None
+        self.model: Any = None
+        self.written: Path | None = None
+
+    def on_start(self, cell: Any, data: Any) -> None:
+        self.model = cell.model
+        joints = [f"robot/j{i}" for i in range(1, 7)]
+        self.recorder = FrameRecorder(cell.model, joint_names=joints, vel_limit=self.vel_limit, rate=self.rate)
+        self.recorder.record(0.0, data, True)
+
+    def on_tick(self, t: float, data: Any, blocked: bool) -> None:
+        if self.recorder is not None:
+            self.recorder.record(t, data, blocked)
+
+    def on_event(self, t: float, kind: str, text: str) -> None:
+        if self.recorder is not None:
+            self.recorder.event(t, kind, text)
+
+    def on_end(self, result: Any) -> None:
+        from jahir_sim.viz.rerun_recorder import write_rrd
+
+        if self.recorder is None:
+            return
+        self.written = write_rrd(self.path, self.model, self.recorder.frames(), result.to_dict())
