@@ -1,19 +1,12 @@
-"""The episode as discrete events, without physics, batched over many seeds (numpy only).
+"""The episode as discrete events, without physics, batched over many seeds (numpy; see cell_timing).
 
 For B seeds: the humans come from `draw.draw_episodes` (the same draw as the physics runner's),
 one policy object drives all B episodes at once, and `timing.schedule.simulate_steps` applies the
-shared hand-over rule on the control-tick grid. The robot's motion times come from `cell_timing`:
-
-    deliver      = motion.delivery_time                         (ready pose → hand-over)
-    fetch        = 2·gripper_time + 2·transfer_time              (release, hand-over → slide, grasp,
-                                                                  slide → ready pose)
-    first_ready  = gripper_time + transfer_time                  (the robot starts over the slide)
-    control_dt   = physics.control_dt
-
-`transfer_time` and `gripper_time` are documented constants of the scenario for now.
-TODO(motion): compute them from the planners (`robot.motion.minimum_duration` between the cell's
-pick, ready and hand-over poses) once the cell and the motion module are both on main; then the
-limit ratios of the planned trajectories go into the summary too (NaN → null until then).
+shared hand-over rule on the control-tick grid. The robot's motion times and the hand's take time
+come from `cell_timing`, i.e. `cell_motions.scenario_cell_plan(scenario).timing`: the motions the
+physics runner plays back, planned once per cell and motion settings (cached; compiling the cell
+once for its site poses is the only MuJoCo use here). The summary's limit ratios are those of the
+planned motions (the physics episode's commanded trajectory is the same motions played back).
 
 Light barrier: it fires `barrier.debounce_ticks − 1` ticks after the tick at which the hand
 arrives (it must see the hand on `debounce_ticks` consecutive ticks), so the timeline uses the
