@@ -47,7 +47,15 @@ from jahir_sim.sensors import LightBarrier
 from jahir_sim.timing.policies import Policy
 from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_start
 
-__all__ = ["SLIDE_QUEUE", "EpisodeObserver", "cell_config_for", "run_cell_episode", "run_physics_episode"]
+__all__ = [
+    "SLIDE_QUEUE",
+    "EpisodeObserver",
+    "cell_config_for",
+    "experiment_table_physics",
+    "run_cell_episode",
+    "run_experiment_episode",
+    "run_physics_episode",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -150,15 +158,18 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
     draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
     from jahir_sim.cell_motions import scenario_cell_plan
     from jahir_sim.draw import draw_episode
-    from jahir_sim.errors import InputError
     from jahir_sim.timing_mode import make_scenario_policy
 
-    if scenario.experiment:
-        raise InputError("the experiment scenario (task.robot = false) runs in the timing mode only; use --mode timing")
     draw = draw_episode(scenario, seed)
     plan = scenario_cell_plan(scenario)
     joins = scenario.task.joins
     cfg = cell_config_for(draw.bolts, joins, scenario.cell_options())
+    if scenario.experiment:
+        return run_experiment_episode(
+            cfg, draw.bolts, draw.durations, joins, make_scenario_policy(scenario, 1), plan,
+            scenario_name=scenario.name or "scenario", seed=seed, observers=observers,
+            record_hz=scenario.physics.record_hz,
+        )
     return run_cell_episode(
         cfg,
         draw.bolts,
@@ -499,6 +510,190 @@ def run_cell_episode(
     for fn in _hooks(observers, "on_end"):
         fn(result)
     return result
+
+
+def run_experiment_episode(
+    config: CellConfig,
+    bolts: Sequence[float] | FloatArray,
+    durations: Sequence[float] | FloatArray,
+    joins: int,
+    policy: Policy,
+    plan: CellPlan,
+    *,
+    scenario_name: str = "experiment",
+    seed: int = 0,
+    observers: Sequence[Any] = (),
+    record_hz: float = 30.0,
+) -> EpisodeResult:
+    """The paper's section-2 experiment in physics: no robot (the arm stays at its home pose); the
+    human takes every cube from the chute, and a step lasts from one grasp at the chute to the next.
+
+    The hand grasps the front cube (weld on) at t = 0, builds it in (`HumanAgent.plan_experiment_step`)
+    and is back on the next front cube at the sampled durations' cumulative sums (so rounding to the
+    tick grid does not add up); the grasp is seen at the first tick at or after that time. Each tower's
+    base stands on the plate as in the robot episode (30 grasps build 6 towers of 6). The chute is
+    refilled from the magazine after each grasp, finished towers are moved to the shelf. The policy
+    forecasts at each grasp and observes the measured duration (as `timing_mode.experiment_events`
+    with the sampled one). Robot fields, wait and hold are null; no robot–hand distance.
+    """
+    wall0 = time.perf_counter()
+    u = np.asarray(bolts, dtype=np.float64)
+    dur = np.asarray(durations, dtype=np.float64)
+    n_steps = len(u)
+    if dur.shape != u.shape or n_steps == 0 or n_steps % joins:
+        raise ValueError(f"bolts and durations must be one length of whole towers of {joins} joins "
+                         f"(got {u.shape}, {dur.shape})")
+    n_towers = n_steps // joins
+    if len(config.cubes) != n_towers * (joins + 1):
+        raise ValueError(f"the cell has {len(config.cubes)} cubes; {n_towers} towers of {joins + 1} need "
+                         f"{n_towers * (joins + 1)} (use cell_config_for)")
+    dt = plan.timing.control_dt
+    ratio = dt / config.timestep
+    n_sub = round(ratio)
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-6:
+        raise ValueError(f"control_dt {dt} s is not an integer multiple of the physics timestep {config.timestep} s")
+    cell = build_cell(config)
+    m, h = cell.model, cell.handles
+    data = cell.make_data()  # the arm stays at its home pose (keyframe ctrl)
+    agent = HumanAgent(plan.hand, dt)
+    cubes_per_tower = joins + 1
+    base_of = [t * cubes_per_tower for t in range(n_towers)]
+    order = [t * cubes_per_tower + j + 1 for t in range(n_towers) for j in range(joins)]
+    layout = _layout(cell, data, len(config.cubes), n_towers)
+    cubes = _Cubes(cell, data, layout)
+    parked = iter(range(len(layout.parked)))
+    queue = order[:SLIDE_QUEUE]
+    for c in range(len(config.cubes)):
+        if c == base_of[0]:
+            cubes.put(c, layout.plate)
+        elif c in queue:
+            cubes.on_slide(c, queue.index(c))
+        else:
+            cubes.put(c, layout.parked[next(parked)])
+    mid = h.hand_mocap_id
+    pos0, quat0 = agent.slide_mocap()
+    data.mocap_pos[mid] = pos0
+    data.mocap_quat[mid] = quat0
+    mujoco.mj_forward(m, data)
+    hole_ids = [
+        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_top_hole_{i}") for i in range(cc.top_holes)]
+        for c, cc in enumerate(config.cubes)
+    ]
+    bolt_mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
+    grasp_site = h.site["hand/grasp"]
+    tick_hooks = _hooks(observers, "on_tick")
+    event_hooks = _hooks(observers, "on_event")
+    step_hooks = _hooks(observers, "on_step")
+    for fn in _hooks(observers, "on_start"):
+        fn(cell, data)
+    record_every = max(1, round(1.0 / (record_hz * dt)))
+    ev = {name: np.full((1, n_steps), np.nan) for name in StepEvents.__dataclass_fields__}
+    ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
+    ev["late"] = np.zeros((1, n_steps))
+    ends = np.cumsum(dur)
+    barrier = LightBarrier(m)
+
+    def grasp(k: int, tick: int) -> StepPlan:
+        cube = order[k]
+        h.hand_grasp(m, data, cube)
+        t = tick * dt
+        r_hand = data.xmat[h.hand_body_id].reshape(3, 3)
+        offset = r_hand.T @ (data.xpos[h.cube_body_ids[cube]] - data.site_xpos[grasp_site])
+        fc = policy.forecast(u[k : k + 1], dur[k : k + 1])
+        ev["t_pick"][0, k] = t
+        ev["predicted"][0, k], ev["sigma"][0, k], ev["sigma_total"][0, k] = fc.predicted[0], fc.sigma[0], \
+            fc.sigma_total[0]
+        for fn in event_hooks:
+            fn(t, "pick", f"step {k + 1}: cube {cube} taken from the chute, {int(u[k])} bolts")
+        return agent.plan_experiment_step(tick, float(ends[k]), int(u[k]), 1 + k % joins, offset)
+
+    k, tick, step_time = 0, 0, 0.0
+    step_plan = grasp(0, 0)
+    slide_next = SLIDE_QUEUE
+    if slide_next < n_steps:
+        cubes.on_slide(order[slide_next], SLIDE_QUEUE)
+        slide_next += 1
+    cube_in_hand = order[0]
+    quat = step_plan.quat
+    while True:
+        i = tick - step_plan.tick0
+        if i < step_plan.mocap.shape[0]:
+            data.mocap_pos[mid] = step_plan.mocap[i]
+            if quat is not None:
+                data.mocap_quat[mid] = quat[i]
+        t_step = time.perf_counter()
+        mujoco.mj_step(m, data, n_sub)
+        step_time += time.perf_counter() - t_step
+        tick += 1
+        t = tick * dt
+        if tick == step_plan.release_tick:
+            h.hand_release(data, cube_in_hand)
+        elif tick in step_plan.bolt_ticks:
+            holes = hole_ids[base_of[k // joins] + k % joins]
+            n_bolt = step_plan.bolt_ticks.index(tick)
+            if n_bolt < len(holes):
+                m.geom_matid[holes[n_bolt]] = bolt_mat
+        if tick % record_every == 0:
+            blocked = barrier.blocked(data)
+            for fn in tick_hooks:
+                fn(t, data, blocked)
+        if tick >= step_plan.end_tick and t >= ends[k] - 1e-9:
+            measured = t - ev["t_pick"][0, k]
+            policy.observe(u[k : k + 1], np.array([measured]))
+            ev["t_finish"][0, k] = t
+            ev["measured_duration"][0, k] = measured
+            for fn in event_hooks:
+                fn(t, "barrier", f"step {k + 1}: back at the chute after {measured:.2f} s")
+            _emit_step(step_hooks, ev, k, u, dur, joins, n_steps)
+            if k % joins == joins - 1 and k + 1 < n_steps:
+                tw = k // joins
+                cubes.stack(range(base_of[tw], base_of[tw] + cubes_per_tower), layout.shelf[tw])
+                cubes.put(base_of[tw + 1], layout.plate)
+            k += 1
+            if k == n_steps:
+                break
+            step_plan = grasp(k, tick)
+            quat = step_plan.quat
+            cube_in_hand = order[k]
+            if slide_next < n_steps:
+                cubes.on_slide(order[slide_next], SLIDE_QUEUE)
+                slide_next += 1
+    stats = PhysicsStats(
+        limit_ratio_velocity=math.nan,
+        limit_ratio_acceleration=math.nan,
+        limit_ratio_jerk=math.nan,
+        min_robot_hand_distance=None,
+        robot_hand_contacts=0,
+        mujoco_warnings=int(sum(w.number for w in data.warning)),
+        physics_steps=tick * n_sub,
+    )
+    result = EpisodeResult.from_events(
+        scenario=scenario_name, seed=seed, mode="physics", events=StepEvents(**ev), index=0, bolts=u,
+        true_duration=dur, steps_per_trial=joins, physics=stats, wall_time=time.perf_counter() - wall0,
+    )
+    result.extra["physics"] = {
+        "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in h.cube_body_ids],
+        "tower_spots": [[float(x) for x in p] for p in layout.shelf[: n_towers - 1]] + [
+            [float(x) for x in layout.plate]],
+        "tower_cubes": [list(range(b, b + cubes_per_tower)) for b in base_of],
+    }
+    for fn in _hooks(observers, "on_profile"):
+        fn(step_time, result.summary["wall_time"])
+    for fn in _hooks(observers, "on_end"):
+        fn(result)
+    return result
+
+
+def experiment_table_physics(scenario: Any, seed: int, result: EpisodeResult) -> tuple[Any, dict[str, FloatArray]]:
+    """The durations CSV of a physics experiment episode: `timing_mode.experiment_table`'s rows and
+    columns (the same format as `jahir-sim cohort`) with the durations measured in physics."""
+    from dataclasses import replace
+
+    from jahir_sim.timing_mode import experiment_table
+
+    table, columns = experiment_table(scenario, [seed])
+    measured = np.array([st["measured_duration"] for st in result.steps], dtype=np.float64)
+    return replace(table, duration=measured), columns
 
 
 def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur: FloatArray, joins: int,

@@ -169,7 +169,12 @@ def run_run(args: argparse.Namespace) -> int:
         from jahir_sim.dataset import write_csv
         from jahir_sim.timing_mode import experiment_table
 
-        table, columns = experiment_table(scenario, [seed])
+        if mode == "physics":
+            from jahir_sim.episode import experiment_table_physics
+
+            table, columns = experiment_table_physics(scenario, seed, result)
+        else:
+            table, columns = experiment_table(scenario, [seed])
         write_csv(paths["--csv"], table, columns)
         print(f"wrote {paths['--csv']}")
     return 0

@@ -54,6 +54,12 @@ DROP = 0.001
 GRASP_ABOVE = 0.01
 TRAY_HEIGHT = 0.10
 MIN_COMPRESSION = 0.25
+#: Experiment mode: the hand's yaw at the chute (about its normal) and while carrying (about z).
+EXPERIMENT_YAW = -math.pi / 4
+
+
+def _yaw_quat(angle: float) -> FloatArray:
+    return np.array([math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)])
 
 
 def reach_time(distance: float) -> float:
@@ -86,6 +92,10 @@ class HandGeometry:
     tower_xy: FloatArray
     tray: FloatArray
     cube_size: float
+    slide_grasp: FloatArray | None = None
+    slide_approach: FloatArray | None = None
+    slide_quat: FloatArray | None = None
+    slide_normal: FloatArray | None = None
 
     @classmethod
     def from_cell(cls, cell: Any, data: Any, handover_site: FloatArray) -> HandGeometry:
@@ -129,7 +139,20 @@ class HandGeometry:
                 hi = mid_tau
             else:
                 lo = mid_tau
+        # experiment mode: the hand takes the front cube from the chute, palm on its top face (pitched
+        # like the chute), fingers turned 45° from up the chute towards −y, the forearm towards the human
+        pick = h.site_pose(data, "slide_pick")
+        site_quat = np.empty(4)
+        mujoco.mju_mat2Quat(site_quat, pick[:3, :3].ravel())
+        yaw = _yaw_quat(EXPERIMENT_YAW)  # about the chute's normal
+        slide_quat = np.empty(4)
+        mujoco.mju_mulQuat(slide_quat, site_quat, yaw)
+        slide_grasp = pick[:3, 3] + GRASP_ABOVE * pick[:3, 2]
         return cls(
+            slide_grasp=slide_grasp,
+            slide_approach=slide_grasp + np.array([0.0, 0.0, APPROACH_HEIGHT]),
+            slide_quat=slide_quat,
+            slide_normal=pick[:3, 2].copy(),
             grasp_offset=offset,
             handover=ho,
             approach=approach,
@@ -161,6 +184,7 @@ class StepPlan:
     bolt_ticks: list[int]
     crossing: float
     compression: float
+    quat: FloatArray | None = None
 
     @property
     def end_tick(self) -> int:
@@ -262,6 +286,140 @@ class HumanAgent:
             crossing=t0 + float(starts[-2]) + g.crossing_time,
             compression=f,
         )
+
+
+    def slide_mocap(self) -> tuple[FloatArray, FloatArray]:
+        """Mocap position and orientation with the hand on the front cube of the chute (experiment mode)."""
+        g = self.g
+        if g.slide_grasp is None or g.slide_quat is None:
+            raise ValueError("this HandGeometry has no chute poses; build it with HandGeometry.from_cell")
+        return g.slide_grasp - _rotate(g.slide_quat, g.grasp_offset), g.slide_quat.copy()
+
+    def plan_experiment_step(
+        self, tick0: int, t_end: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
+    ) -> StepPlan:
+        """The paper's section-2 experiment: the hand took the cube from the chute at tick `tick0`; it
+        builds it in and is back at the chute's front cube (the next grasp) at `t_end` (absolute s).
+
+        `cube_in_hand` is the cube centre minus the grasp site in the HAND's frame. The hand turns
+        from the chute's orientation to level (palm down, yawed as at the chute) while it carries
+        the cube over, and back on the way to the chute; the reaches are those of `plan_step`, the
+        last one (down onto the next cube) ends at `t_end`.
+        """
+        g, s = self.g, self.g.cube_size
+        if g.slide_grasp is None or g.slide_approach is None or g.slide_quat is None or g.slide_normal is None:
+            raise ValueError("this HandGeometry has no chute poses; build it with HandGeometry.from_cell")
+        t0 = tick0 * self.dt
+        # level: palm down, still yawed as at the chute, so the cube (yawed with the hand) is square
+        level = _yaw_quat(EXPERIMENT_YAW)
+        cube_in_hand = _rotate(level, cube_in_hand)  # its world offset once level
+        start = g.slide_grasp
+        lifted = start + LIFT * g.slide_normal  # along the chute's normal: clear of the next cube
+        top = g.tower_top + tower_cubes * s
+        hover = np.array([g.tower_xy[0], g.tower_xy[1], top + HOVER + s / 2]) - cube_in_hand
+        place = np.array([g.tower_xy[0], g.tower_xy[1], top + DROP + s / 2]) - cube_in_hand
+        up = place + np.array([0.0, 0.0, LIFT])
+        high = max(lifted[2], hover[2], g.slide_approach[2])
+        across = np.array([hover[0], hover[1], high])
+        rise = np.array([up[0], up[1], high])
+        over = np.array([g.slide_approach[0], g.slide_approach[1], high])
+        # (name, from, to, nominal duration, compressible, turn: None | "level" | "chute")
+        segs: list[tuple[str, FloatArray, FloatArray, float, bool, str | None]] = [
+            ("hold", start, start, 0.15, False, None),
+            ("lift", start, lifted, LIFT_TIME, False, None),
+            ("carry", lifted, across, reach_time(_dist(lifted, across)), True, "level"),
+            ("lower", across, hover, reach_time(_dist(across, hover)), True, None),
+        ]
+        bolt_t = reach_time(_dist(hover, g.tray))
+        for i in range(bolts):
+            segs.append((f"bolt{i}_out", hover, g.tray, bolt_t, True, None))
+            segs.append((f"bolt{i}_back", g.tray, hover, bolt_t, True, None))
+        segs += [
+            ("down", hover, place, PLACE_TIME, True, None),
+            ("up", place, up, PLACE_TIME, True, None),
+            ("return", up, rise, reach_time(_dist(up, rise)), True, None),
+            ("over", rise, over, reach_time(_dist(rise, over)), True, "chute"),
+            ("approach", over, start, APPROACH_TIME, False, None),
+        ]
+        fixed = sum(d for _, _, _, d, c, _ in segs if not c)
+        flexible = sum(d for _, _, _, d, c, _ in segs if c)
+        room = t_end - t0 - fixed
+        f = 1.0 if flexible <= room else max(MIN_COMPRESSION, room / flexible)
+        dwell = max(0.0, room - f * flexible)
+        times: list[tuple[str, FloatArray, FloatArray, float, str | None]] = []
+        for name, a, b, d, c, turn in segs:
+            if name == "return":
+                times.append(("dwell", a, a, dwell, None))
+            times.append((name, a, b, d * f if c else d, turn))
+        starts = np.cumsum([0.0] + [d for _, _, _, d, _ in times])
+        n = max(1, math.ceil(float(starts[-1]) / self.dt - 1e-9))
+        tt = (np.arange(n) + 1) * self.dt
+        pos = np.empty((n, 3))
+        quat = np.empty((n, 4))
+        pos[:] = start
+        quat[:] = g.slide_quat
+        orient = g.slide_quat
+        ends: dict[str, float] = {}
+        for (name, a, b, d, turn), ts in zip(times, starts[:-1], strict=True):
+            ends[name] = t0 + float(ts) + d
+            sel = (tt >= ts) & (tt < ts + d) if d > 0 else np.zeros(n, dtype=bool)
+            target = level if turn == "level" else (g.slide_quat if turn == "chute" else orient)
+            if sel.any():
+                sv = quintic((tt[sel] - ts) / d)[0]
+                pos[sel] = a + (b - a) * sv[:, None]
+                quat[sel] = _slerp(orient, target, sv)
+            orient = target
+        pos[tt >= starts[-1]] = start
+        quat[tt >= starts[-1]] = g.slide_quat
+        mocap = pos - _rotate_many(quat, g.grasp_offset)
+        for a in (mocap, quat):
+            a.setflags(write=False)
+
+        def tick_of(t: float) -> int:
+            return math.ceil(t / self.dt - 1e-9)
+
+        return StepPlan(
+            mocap=mocap,
+            tick0=tick0,
+            release_tick=tick_of(ends["down"]),
+            bolt_ticks=[tick_of(ends[f"bolt{i}_back"]) for i in range(bolts)],
+            crossing=t0 + float(starts[-1]),
+            compression=f,
+            quat=quat,
+        )
+
+
+def _slerp(q0: FloatArray, q1: FloatArray, s: FloatArray) -> FloatArray:
+    """Spherical interpolation between unit quaternions (w, x, y, z) at fractions s (n,) → (n, 4)."""
+    q0, q1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
+    dot = float(q0 @ q1)
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    s = np.asarray(s, dtype=np.float64)[:, None]
+    if dot > 0.9995:
+        out = q0 + (q1 - q0) * s
+    else:
+        theta = math.acos(dot)
+        out = (np.sin((1.0 - s) * theta) * q0 + np.sin(s * theta) * q1) / math.sin(theta)
+    return np.asarray(out / np.linalg.norm(out, axis=1, keepdims=True), dtype=np.float64)
+
+
+def _quat_matrix(q: FloatArray) -> FloatArray:
+    """Rotation matrices of quaternions (..., 4) (w, x, y, z) → (..., 3, 3)."""
+    w, x, y, z = (q[..., i] for i in range(4))
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def _rotate(q: FloatArray, v: FloatArray) -> FloatArray:
+    return np.asarray(_quat_matrix(np.asarray(q, dtype=np.float64)) @ v, dtype=np.float64)
+
+
+def _rotate_many(q: FloatArray, v: FloatArray) -> FloatArray:
+    return np.asarray(np.einsum("nij,j->ni", _quat_matrix(q), v), dtype=np.float64)
 
 
 def _dist(a: FloatArray, b: FloatArray) -> float:
