@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -209,3 +210,50 @@ def test_control_dt_must_be_a_multiple_of_the_timestep() -> None:
     with pytest.raises(ValueError, match=r"control_dt 0\.01 s is not an integer multiple of the physics timestep "
                                          r"0\.003 s"):
         run_cell_episode(cfg, bolts, [5.0] * 5, 5, policy, plan)
+
+
+def test_experiment_mode_in_physics_measures_grasp_to_grasp_and_writes_the_csv(tmp_path: Path) -> None:
+    from jahir_sim.cli import main
+    from jahir_sim.dataset import read_csv
+
+    path = ROOT / "scenarios" / "experiment.toml"
+    csv, js = tmp_path / "exp.csv", tmp_path / "exp.json"
+    assert main(["run", str(path), "--mode", "physics", "--set", "task.towers=1", "--csv", str(csv), "--json",
+                 str(js), "--quiet"]) == 0
+    s = _scenario("experiment", "task.towers=1")
+    written = json.loads(js.read_text())
+    physics = EpisodeResult(**{k: written[k] for k in ("scenario", "seed", "mode", "steps", "summary")})
+    timing = run_episode(s, s.seed, "timing")
+    dt = s.physics.control_dt
+    # grasps at the chute back to back; each seen at the first tick at or after the cumulative sum
+    ends = np.cumsum(_col(physics, "true_duration"))
+    np.testing.assert_allclose(_col(physics, "t_finish") - ends, dt / 2, atol=dt / 2 + 1e-9)
+    np.testing.assert_allclose(_col(physics, "t_pick")[1:], _col(physics, "t_finish")[:-1], atol=1e-9)
+    for key in ("t_pick", "t_finish", "measured_duration", "predicted"):
+        np.testing.assert_allclose(_col(physics, key), _col(timing, key), atol=0.05, rtol=0, err_msg=key)
+    assert all(st["t_robot_start"] is None and st["human_wait"] is None for st in physics.steps)
+    assert physics.summary["mujoco_warnings"] == 0
+    table = read_csv(csv)
+    np.testing.assert_allclose(table.duration, _col(physics, "measured_duration"), atol=1e-9)
+    assert table.column_order()[:5] == ["subject", "trial", "step", "bolts", "duration"]
+    info = written["physics"]
+    pos = np.array(info["final_cube_positions"])
+    rel = pos - np.array(info["tower_spots"][0])
+    np.testing.assert_allclose(rel[:, 2], np.arange(6) * CellConfig().cube_size, atol=2e-3)
+    assert np.abs(rel[:, :2]).max() < 3e-3
+
+
+def test_rerun_observer_records_the_physics_episode(tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    from jahir_sim.viz.observer import RerunObserver
+
+    s = _scenario("nominal", "task.towers=1")
+    obs = RerunObserver(tmp_path / "ep.rrd", s)
+    r = run_physics_episode(s, s.seed, [obs])
+    assert obs.written is not None and obs.written.stat().st_size > 0
+    assert obs.recorder is not None
+    frames = obs.recorder.frames()
+    period = round(1 / (s.physics.record_hz * s.physics.control_dt)) * s.physics.control_dt
+    assert len(frames) == 1 + int(r.summary["makespan"] / period + 1e-6)
+    picks = [e.time for e in obs.recorder.events if e.kind == "pick"]
+    np.testing.assert_allclose(picks, _col(r, "t_pick"), atol=1e-9)
