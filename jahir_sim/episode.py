@@ -590,7 +590,10 @@ def run_experiment_episode(
     ev = {name: np.full((1, n_steps), np.nan) for name in StepEvents.__dataclass_fields__}
     ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
     ev["late"] = np.zeros((1, n_steps))
-    ends = np.cumsum(dur)
+    # grasp-to-grasp durations, never shorter than the hand can do them (as `timing_mode.hand_durations`)
+    floors = agent.floor_table(int(u.max()), joins, experiment=True)
+    steps_dur = np.maximum(dur, floors[u.astype(np.int64), np.arange(n_steps) % joins])
+    ends = np.cumsum(steps_dur)
     barrier = LightBarrier(m)
 
     def grasp(k: int, tick: int) -> StepPlan:

@@ -39,6 +39,7 @@ __all__ = [
     "cell_timing",
     "experiment_events",
     "experiment_table",
+    "hand_durations",
     "make_scenario_policy",
     "run_timing_batch",
     "timing_summaries",
@@ -95,7 +96,23 @@ def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, S
     timing = cell_timing(scenario)
     delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
     policy = make_scenario_policy(scenario, len(seeds))
-    return draws, simulate_steps(draws.bolts, draws.durations + delay, policy, timing)
+    return draws, simulate_steps(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing)
+
+
+def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
+    """The sampled durations, but never shorter than the simulated hand can do the step (its
+    reaches at their fastest, `human.agent.HumanAgent.minimum_duration`; experiment mode: grasp to
+    grasp): what the physics episode measures, and so what both modes use. Arrays (B, K)."""
+    from jahir_sim.cell_motions import scenario_cell_plan
+    from jahir_sim.human.agent import HumanAgent
+
+    plan = scenario_cell_plan(scenario)
+    joins = scenario.task.joins
+    bolts = draws.bolts.astype(np.int64)
+    table = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(int(bolts.max(initial=0)), joins,
+                                                                       scenario.experiment)
+    level = np.arange(bolts.shape[1]) % joins
+    return np.asarray(np.maximum(draws.durations, table[bolts, level[None, :]]), dtype=np.float64)
 
 
 def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeResult]:
@@ -145,7 +162,7 @@ def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str,
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
     """The section-2 experiment as events: grasps at the slide back to back, no robot."""
-    d = draws.durations
+    d = hand_durations(scenario, draws)
     n_ep, n_steps = d.shape
     t_finish = np.cumsum(d, axis=1)
     t_pick = t_finish - d
@@ -188,7 +205,7 @@ def experiment_table(scenario: Scenario, seeds: Sequence[int]) -> tuple[Duration
         trial=np.tile(k // joins + 1, n_ep).astype(np.int64),
         step=np.tile(k % joins + 1, n_ep).astype(np.int64),
         bolts=draws.bolts.reshape(-1),
-        duration=draws.durations.reshape(-1),
+        duration=hand_durations(scenario, draws).reshape(-1),
     )
     table.extra["strategy_phase"] = [str(int(v)) for v in draws.components["strategy_phase"].reshape(-1)]
     columns = {name: draws.components[name].reshape(-1) for name in ("learning", "noise", "disturbance")}

@@ -257,3 +257,23 @@ def test_rerun_observer_records_the_physics_episode(tmp_path: Path) -> None:
     assert len(frames) == 1 + int(r.summary["makespan"] / period + 1e-6)
     picks = [e.time for e in obs.recorder.events if e.kind == "pick"]
     np.testing.assert_allclose(picks, _col(r, "t_pick"), atol=1e-9)
+
+
+def test_steps_shorter_than_the_hand_can_do_take_its_floor_in_both_modes() -> None:
+    from jahir_sim.human.agent import HumanAgent
+    from jahir_sim.timing.schedule import simulate_steps
+
+    s = _scenario("nominal", "task.towers=1")
+    plan = scenario_cell_plan(s)
+    bolts = np.array([1.0, 4.0, 2.0, 5.0, 1.0])
+    durations = np.array([0.6, 9.0, 1.0, 12.0, 7.0])  # steps 1 and 3 are faster than any hand
+    floors = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(6, 5)[bolts.astype(int), np.arange(5)]
+    assert floors[0] > durations[0] and floors[2] > durations[2] and np.all(floors[[1, 3, 4]] < durations[[1, 3, 4]])
+    params = s.timer_params()
+    r = run_cell_episode(cell_config_for(bolts, 5), bolts, durations, 5, make_policy("kalman", params, 1), plan)
+    expected = simulate_steps(bolts[None], np.maximum(durations, floors)[None], make_policy("kalman", params, 1),
+                              plan.timing)
+    for key in EVENT_TIMES:
+        np.testing.assert_allclose(_col(r, key), getattr(expected, key)[0], atol=0.011, rtol=0, err_msg=key)
+    measured = _col(r, "measured_duration")
+    assert measured[0] >= floors[0] - 1e-9 and measured[2] >= floors[2] - 1e-9

@@ -17,7 +17,7 @@ from jahir_sim.episodes import run_batch, run_episode
 from jahir_sim.result import STEP_FIELDS, SUMMARY_FIELDS
 from jahir_sim.scenario import Scenario, load_scenario, scenario_from_dict
 from jahir_sim.timing.fit import fit_params
-from jahir_sim.timing_mode import cell_timing, run_timing_batch
+from jahir_sim.timing_mode import cell_timing, hand_durations, run_timing_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -49,16 +49,19 @@ def test_every_shipped_scenario_runs_in_timing_mode(path: Path) -> None:
     t_pick, t_finish = _col(r, "t_pick"), _col(r, "t_finish")
     assert np.all(np.diff(t_pick) > 0)
     if s.experiment:
-        np.testing.assert_allclose(t_finish - t_pick, draw.durations, atol=1e-9)
+        np.testing.assert_allclose(t_finish - t_pick, hand_durations(s, draw_episodes(s, [s.seed]))[0], atol=1e-9)
         for k in ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold"):
             assert all(step[k] is None for step in r.steps)
         return
     dt = s.physics.control_dt
     delay = (s.barrier.debounce_ticks - 1) * dt
     measured = _col(r, "measured_duration")
-    # measured = from the pick until the barrier fires: the sampled duration + debounce, up to the next tick
-    assert np.all(measured - draw.durations >= delay - 1e-9)
-    assert np.all(measured - draw.durations < delay + dt + 1e-9)
+    # measured = from the pick until the barrier fires: the sampled duration (or the hand's floor, if
+    # the sample is faster than the simulated hand can move) + debounce, up to the next tick
+    done = hand_durations(s, draw_episodes(s, [s.seed]))[0]
+    assert np.all(done >= draw.durations) and np.all((done == draw.durations) | (done < 3.5))
+    assert np.all(measured - done >= delay - 1e-9)
+    assert np.all(measured - done < delay + dt + 1e-9)
     arrive = _col(r, "t_robot_arrive")
     np.testing.assert_allclose(arrive - _col(r, "t_robot_start"), s.motion.delivery_time, atol=1e-9)
     np.testing.assert_allclose(_col(r, "human_wait"), np.maximum(0, arrive - t_finish), atol=1e-9)

@@ -202,20 +202,11 @@ class HumanAgent:
         """The mocap position with the hand at the hand-over position (where the episode starts)."""
         return np.asarray(self.g.handover - self.g.grasp_offset)
 
-    def plan_step(
-        self, tick0: int, duration: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
-    ) -> StepPlan:
-        """The hand's path for a step picked at tick `tick0` (time tick0·dt).
-
-        Args:
-            tick0: the pick tick.
-            duration: the sampled step duration d (s): pick → light barrier.
-            bolts: bolts of this step.
-            tower_cubes: cubes on the tower now (the new one goes on top).
-            cube_in_hand: cube centre minus grasp site at the grasp (m), to place it exactly.
-        """
+    def _segments(
+        self, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
+    ) -> list[tuple[str, FloatArray, FloatArray, float, bool]]:
+        """The robot-mode step as (name, from, to, nominal duration, compressible) reaches."""
         g, s = self.g, self.g.cube_size
-        t0 = tick0 * self.dt
         start = g.handover
         lifted = start + np.array([0.0, 0.0, LIFT])
         top = g.tower_top + tower_cubes * s
@@ -246,10 +237,42 @@ class HumanAgent:
             ("return", up, rise, reach_time(_dist(up, rise)), True),
             ("over", rise, g.approach, reach_time(_dist(rise, g.approach)), True),
         ]
+        return segs
+
+    def minimum_duration(self, bolts: int, tower_cubes: int) -> float:
+        """The shortest step the hand can do (s, pick → beam): all compressible reaches at
+        MIN_COMPRESSION. Shorter sampled durations take this long in both modes."""
+        segs = self._segments(bolts, tower_cubes, np.array([0.0, 0.0, -GRASP_ABOVE]))
+        fixed = sum(d for *_, d, c in segs if not c) + self.g.crossing_time
+        return float(fixed + MIN_COMPRESSION * sum(d for *_, d, c in segs if c))
+
+    def floor_table(self, max_bolts: int, joins: int, experiment: bool = False) -> FloatArray:
+        """`minimum_duration` (or `experiment_minimum_duration`) for bolts 0..max_bolts (rows) and the
+        joins 1..joins of a tower (columns): index it with (bolts, k % joins) for step k."""
+        fn = self.experiment_minimum_duration if experiment else self.minimum_duration
+        return np.array([[fn(b, 1 + j) for j in range(joins)] for b in range(max_bolts + 1)])
+
+    def plan_step(
+        self, tick0: int, duration: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
+    ) -> StepPlan:
+        """The hand's path for a step picked at tick `tick0` (time tick0·dt).
+
+        Args:
+            tick0: the pick tick.
+            duration: the sampled step duration d (s): pick → light barrier.
+            bolts: bolts of this step.
+            tower_cubes: cubes on the tower now (the new one goes on top).
+            cube_in_hand: cube centre minus grasp site at the grasp (m), to place it exactly.
+        """
+        g = self.g
+        t0 = tick0 * self.dt
+        segs = self._segments(bolts, tower_cubes, cube_in_hand)
         fixed = sum(d for *_, d, c in segs if not c) + g.crossing_time
         flexible = sum(d for *_, d, c in segs if c)
-        room = duration - fixed
-        f = 1.0 if flexible <= room else max(MIN_COMPRESSION, room / flexible)
+        # below the hand's floor the step takes the floor (in both modes; computed for the nominal grasp,
+        # so the factor may differ from MIN_COMPRESSION by the grasp's sub-millimetre offset)
+        room = max(duration, self.minimum_duration(bolts, tower_cubes)) - fixed
+        f = 1.0 if flexible <= room else max(0.05, room / flexible)
         dwell = max(0.0, room - f * flexible)
         # the dwell goes before "return"
         times: list[tuple[str, FloatArray, FloatArray, float]] = []
@@ -295,22 +318,14 @@ class HumanAgent:
             raise ValueError("this HandGeometry has no chute poses; build it with HandGeometry.from_cell")
         return g.slide_grasp - _rotate(g.slide_quat, g.grasp_offset), g.slide_quat.copy()
 
-    def plan_experiment_step(
-        self, tick0: int, t_end: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
-    ) -> StepPlan:
-        """The paper's section-2 experiment: the hand took the cube from the chute at tick `tick0`; it
-        builds it in and is back at the chute's front cube (the next grasp) at `t_end` (absolute s).
-
-        `cube_in_hand` is the cube centre minus the grasp site in the HAND's frame. The hand turns
-        from the chute's orientation to level (palm down, yawed as at the chute) while it carries
-        the cube over, and back on the way to the chute; the reaches are those of `plan_step`, the
-        last one (down onto the next cube) ends at `t_end`.
-        """
+    def _experiment_segments(
+        self, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
+    ) -> list[tuple[str, FloatArray, FloatArray, float, bool, str | None]]:
+        """The experiment step as (name, from, to, nominal duration, compressible, turn) reaches;
+        `cube_in_hand` in the hand's frame."""
         g, s = self.g, self.g.cube_size
         if g.slide_grasp is None or g.slide_approach is None or g.slide_quat is None or g.slide_normal is None:
             raise ValueError("this HandGeometry has no chute poses; build it with HandGeometry.from_cell")
-        t0 = tick0 * self.dt
-        # level: palm down, still yawed as at the chute, so the cube (yawed with the hand) is square
         level = _yaw_quat(EXPERIMENT_YAW)
         cube_in_hand = _rotate(level, cube_in_hand)  # its world offset once level
         start = g.slide_grasp
@@ -341,10 +356,38 @@ class HumanAgent:
             ("over", rise, over, reach_time(_dist(rise, over)), True, "chute"),
             ("approach", over, start, APPROACH_TIME, False, None),
         ]
+        return segs
+
+    def experiment_minimum_duration(self, bolts: int, tower_cubes: int) -> float:
+        """The shortest grasp-to-grasp step of the experiment mode (s); shorter sampled durations
+        take this long in both modes."""
+        segs = self._experiment_segments(bolts, tower_cubes, np.array([0.0, 0.0, -GRASP_ABOVE]))
+        fixed = sum(d for _, _, _, d, c, _ in segs if not c)
+        return float(fixed + MIN_COMPRESSION * sum(d for _, _, _, d, c, _ in segs if c))
+
+    def plan_experiment_step(
+        self, tick0: int, t_end: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
+    ) -> StepPlan:
+        """The paper's section-2 experiment: the hand took the cube from the chute at tick `tick0`; it
+        builds it in and is back at the chute's front cube (the next grasp) at `t_end` (absolute s).
+
+        `cube_in_hand` is the cube centre minus the grasp site in the HAND's frame. The hand turns
+        from the chute's orientation to level (palm down, yawed as at the chute) while it carries
+        the cube over, and back on the way to the chute; the reaches are those of `plan_step`, the
+        last one (down onto the next cube) ends at `t_end`.
+        """
+        g = self.g
+        if g.slide_quat is None:
+            raise ValueError("this HandGeometry has no chute poses; build it with HandGeometry.from_cell")
+        t0 = tick0 * self.dt
+        # level: palm down, still yawed as at the chute, so the cube (yawed with the hand) is square
+        level = _yaw_quat(EXPERIMENT_YAW)
+        segs = self._experiment_segments(bolts, tower_cubes, cube_in_hand)
+        start = segs[0][1]
         fixed = sum(d for _, _, _, d, c, _ in segs if not c)
         flexible = sum(d for _, _, _, d, c, _ in segs if c)
         room = t_end - t0 - fixed
-        f = 1.0 if flexible <= room else max(MIN_COMPRESSION, room / flexible)
+        f = 1.0 if flexible <= room else max(0.05, room / flexible)
         dwell = max(0.0, room - f * flexible)
         times: list[tuple[str, FloatArray, FloatArray, float, str | None]] = []
         for name, a, b, d, c, turn in segs:
