@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
+from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell_motions import CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan
 from jahir_sim.result import EpisodeResult, PhysicsStats
@@ -202,6 +203,7 @@ def run_cell_episode(
     seed: int = 0,
     observers: Sequence[Any] = (),
     record_hz: float = 30.0,
+    raise_on_warnings: bool = False,
 ) -> EpisodeResult:
     """Run one episode on an explicit cell, human and policy (what `run_physics_episode` wraps).
 
@@ -214,8 +216,11 @@ def run_cell_episode(
             tick; its hand geometry must match `config`'s layout.
         debounce_ticks: control ticks the beam must stay broken before the barrier fires.
         record_hz: rate of `on_tick` calls to observers.
+        raise_on_warnings: raise `PhysicsError` at the end if MuJoCo raised any warning (by default
+            they are counted in `summary.mujoco_warnings`).
 
     Raises:
+        PhysicsError: MuJoCo warnings, with raise_on_warnings.
         ValueError: the control tick is not a whole number of physics timesteps, or the inputs
             do not fit together.
     """
@@ -477,6 +482,8 @@ def run_cell_episode(
 
     vr, ar, jr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
     warnings = int(sum(w.number for w in data.warning))
+    if raise_on_warnings:
+        check_warnings(data)
     stats = PhysicsStats(
         limit_ratio_velocity=vr,
         limit_ratio_acceleration=ar,

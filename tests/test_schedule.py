@@ -116,3 +116,21 @@ def test_bad_timing_is_refused_with_the_field_name() -> None:
         CellTiming(deliver=-1.0, fetch=1.0, control_dt=0.01)
     with pytest.raises(ValueError, match="unknown policy 'psychic'; choose one of kalman, pooled"):
         make_policy("psychic", PARAMS, 1)
+
+
+def test_take_delays_the_pick_after_the_barrier_only_when_the_cube_is_already_there() -> None:
+    """next t_pick = max(t_arrive, t_finish + take): an independent loop over one episode."""
+    from jahir_sim.timing.policies import FixedPolicy
+
+    timing = CellTiming(deliver=1.5, fetch=3.0, control_dt=0.01, first_ready=2.0, take=0.2)
+    durations = np.array([[4.0, 9.0, 5.0, 12.0]])
+    bolts = np.ones_like(durations)
+    ev = simulate_steps(bolts, durations, FixedPolicy(6.0, 1), timing)
+    t_pick = 3.5
+    for k in range(4):
+        assert ev.t_pick[0, k] == pytest.approx(t_pick, abs=1e-9)
+        t_finish = math.ceil((t_pick + durations[0, k]) / 0.01 - 1e-9) * 0.01
+        scheduled = math.ceil((t_pick + 6.0 - 1.5) / 0.01 - 1e-9) * 0.01
+        start = max(min(scheduled, t_finish), t_pick + 3.0)
+        assert ev.t_robot_start[0, k] == pytest.approx(start, abs=1e-9)
+        t_pick = max(start + 1.5, t_finish + 0.2)
