@@ -300,7 +300,7 @@ def run_cell_episode(
     step_time = 0.0
 
     ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (timing.deliver + timing.fetch
-                     + timing.take + 2.0) + 10.0) / dt)
+                     + timing.take + 4.0) + 10.0) / dt)  # + 4 s a step: more than the hand's floor adds
     qref = np.empty((ticks_max + 1, 6))
     qref[0] = q0
     tick_hooks = _hooks(observers, "on_tick")
