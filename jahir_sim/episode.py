@@ -51,6 +51,7 @@ from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_star
 __all__ = [
     "SLIDE_QUEUE",
     "EpisodeObserver",
+    "RobotController",
     "cell_config_for",
     "experiment_table_physics",
     "run_cell_episode",
@@ -70,7 +71,6 @@ NEAR = 0.35
 EXACT = 0.02
 SHELF_Y = 0.48
 
-_FIRST, _READY, _DELIVER, _AT_HANDOVER, _FETCH = range(5)
 
 
 class EpisodeObserver(Protocol):
@@ -152,6 +152,141 @@ class _Cubes:
     def stack(self, cubes: Sequence[int], base: FloatArray) -> None:
         for level, c in enumerate(cubes):
             self.put(c, base + np.array([0.0, 0.0, level * (self.s + 2e-4)]))
+
+
+class RobotController:
+    """Plays the robot's planned motion tables (`cell_motions.CellPlan`) tick by tick:
+
+        first → READY (hold) → deliver → AT_HANDOVER (hold) → [the human takes the cube] → fetch → READY …
+
+    The runner tells it the policy's scheduled start (`begin_fetch`) and the barrier (`barrier_fired`);
+    it starts each delivery at `timing.schedule.delivery_start(scheduled, t_barrier, t_ready)`.
+    Holding writes nothing: a table's last row is at rest on its end pose.
+    """
+
+    FIRST, READY, DELIVER, AT_HANDOVER, FETCH = range(5)
+
+    def __init__(self, plan: CellPlan, arm_ctrl: slice, gripper_ctrl: int) -> None:
+        self.plan = plan
+        self.arm, self.grip = arm_ctrl, gripper_ctrl
+        self.state = self.FIRST
+        self.table: RobotSchedule | None = plan.first
+        self.row = 0
+        self.q_cmd: FloatArray = plan.joints["pick_above"]
+        self.scheduled = math.inf  # the policy's start of the coming delivery
+        self.t_barrier = math.inf
+        self.t_ready = math.inf
+        self.t_start = math.inf
+        self.t_arrive = math.inf
+
+    def write(self, ctrl: FloatArray) -> None:
+        """Write the command for the coming tick into `data.ctrl` (`q_cmd` is its joint reference)."""
+        table = self.table
+        if table is not None:
+            row = self.row
+            ctrl[self.arm] = table.ctrl[row]
+            ctrl[self.grip] = table.gripper[row]
+            self.q_cmd = table.q[row]
+            self.row = row + 1
+
+    def advance(self, t: float) -> str | None:
+        """After a tick ending at t: finish a table, start a due delivery. Returns the event
+        (`"ready"`, `"arrival"`, `"delivery_start"`) or None."""
+        table = self.table
+        if table is not None and self.row == table.ticks:
+            self.table, self.row = None, 0
+            if self.state == self.DELIVER:
+                self.state, self.t_arrive = self.AT_HANDOVER, t
+                return "arrival"
+            self.state, self.t_ready = self.READY, t
+            self._reschedule()
+            return "ready"
+        if self.state == self.READY and t >= self.t_start - 1e-9:
+            self.state, self.table, self.row = self.DELIVER, self.plan.deliver, 0
+            return "delivery_start"
+        return None
+
+    def barrier_fired(self, t: float) -> None:
+        self.t_barrier = t
+        self._reschedule()
+
+    def _reschedule(self) -> None:
+        if self.state == self.READY:
+            self.t_start = float(delivery_start(self.scheduled, self.t_barrier, self.t_ready))
+
+    def begin_fetch(self, scheduled: float) -> None:
+        """The human has taken the cube: release it and fetch the next; `scheduled` is the policy's start."""
+        self.state, self.table, self.row = self.FETCH, self.plan.fetch, 0
+        self.scheduled = scheduled
+        self.t_barrier = self.t_ready = self.t_start = self.t_arrive = math.inf
+
+
+class _Debounce:
+    """The light barrier fires once per step: after the beam has been clear since the pick and is then
+    broken on `ticks` consecutive ticks."""
+
+    def __init__(self, ticks: int) -> None:
+        self.ticks = ticks
+        self.armed, self.count = True, 0  # at t = 0 the hand waits in the beam: step 0's "barrier"
+        self.fired = False
+
+    def update(self, blocked: bool) -> bool:
+        """True at the tick the barrier fires."""
+        if not blocked:
+            self.armed, self.count = True, 0
+        elif self.armed and not self.fired:
+            self.count += 1
+            if self.count >= self.ticks:
+                self.fired = True
+                return True
+        return False
+
+    def rearm(self) -> None:
+        self.armed, self.count, self.fired = False, 0, False
+
+
+class _Distance:
+    """Minimum robot–hand distance and overlap count, sampled while the hand is near the TCP.
+
+    Geom pairs (hand geoms without the barrier's sensor × arm and gripper geoms) are screened by
+    bounding spheres (preallocated arrays); pairs within EXACT get `mj_geomDistance`, the others count
+    with their bounding-sphere gap, a lower bound of their distance.
+    """
+
+    def __init__(self, m: mujoco.MjModel, hand_body: int, grasp_site: int, tcp_site: int) -> None:
+        hand, robot = _distance_geoms(m, hand_body)
+        self.m = m
+        self.hand_ids, self.robot_ids = np.array(hand), np.array(robot)
+        self.rsum = m.geom_rbound[self.hand_ids][:, None] + m.geom_rbound[self.robot_ids][None, :]
+        self.hand_xyz, self.robot_xyz = np.empty((len(hand), 3)), np.empty((len(robot), 3))
+        self.diff = np.empty((len(hand), len(robot), 3))
+        self.gap = np.empty((len(hand), len(robot)))
+        self.sites = grasp_site, tcp_site
+        self.minimum = math.inf
+        self.contacts = 0
+
+    def update(self, data: mujoco.MjData) -> None:
+        gx, tx = data.site_xpos[self.sites[0]], data.site_xpos[self.sites[1]]
+        dx, dy, dz = gx[0] - tx[0], gx[1] - tx[1], gx[2] - tx[2]
+        if dx * dx + dy * dy + dz * dz >= NEAR * NEAR:
+            return
+        diff, gap = self.diff, self.gap
+        data.geom_xpos.take(self.hand_ids, 0, self.hand_xyz)
+        data.geom_xpos.take(self.robot_ids, 0, self.robot_xyz)
+        np.subtract(self.hand_xyz[:, None, :], self.robot_xyz[None, :, :], out=diff)
+        np.multiply(diff, diff, out=diff)
+        np.add.reduce(diff, axis=2, out=gap)
+        np.sqrt(gap, out=gap)
+        np.subtract(gap, self.rsum, out=gap)
+        lower = float(gap.min())
+        if lower >= EXACT:
+            self.minimum = min(self.minimum, lower)
+            return
+        for ia, ib in zip(*np.nonzero(gap < EXACT), strict=True):
+            dist = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), int(self.robot_ids[ib]), EXACT, None)
+            self.minimum = min(self.minimum, dist)
+            if dist < 0.0:
+                self.contacts += 1
 
 
 def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ()) -> EpisodeResult:
@@ -290,13 +425,7 @@ def run_cell_episode(
     bolt_mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
     cube_body = h.cube_body_ids
     grasp_site, tcp_site = h.site["hand/grasp"], h.site["gripper/tcp"]
-    hand_geoms, robot_geoms = _distance_geoms(m, h.hand_body_id)
-    hand_ids, robot_ids = np.array(hand_geoms), np.array(robot_geoms)
-    rsum = m.geom_rbound[hand_ids][:, None] + m.geom_rbound[robot_ids][None, :]
-    hand_xyz, robot_xyz = np.empty((len(hand_ids), 3)), np.empty((len(robot_ids), 3))
-    diff = np.empty((len(hand_ids), len(robot_ids), 3))
-    gap = np.empty((len(hand_ids), len(robot_ids)))
-    near2 = NEAR * NEAR
+    distance = _Distance(m, h.hand_body_id, grasp_site, tcp_site)
     step_time = 0.0
 
     ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (timing.deliver + timing.fetch
@@ -319,40 +448,26 @@ def run_cell_episode(
     ev["late"] = np.zeros((1, n_steps))
 
     # --- state ------------------------------------------------------------------------------------
-    state = _FIRST
-    table: RobotSchedule | None = plan.first
-    row = 0
-    q_cmd = q0
+    robot = RobotController(plan, slice(a0, a1), g_act)
+    gate = _Debounce(debounce_ticks)
     k = -1  # the current step (its cube was taken at pick k)
     cube_next = 0  # index into deliver_order of the cube the robot brings next
     slide_next = SLIDE_QUEUE  # index into deliver_order of the next cube to refill the chute
     step_plan: StepPlan | None = None
-    armed, count = True, 0
     t_fire = math.inf  # barrier of the current step (for k = -1: the hand waiting at t = 0)
     t_pick = 0.0
-    t_ready = math.inf
-    scheduled = math.inf
-    t_start = math.inf
-    t_arrive = math.inf
     tower_cubes = 1
     cube_in_hand = -1
-    min_dist = math.inf
-    contacts = 0
     tick = 0
-    done = False
     # bound once: the loop below runs ~10⁵ times
     ctrl, mocap_pos, mj_step, clock, read_barrier = data.ctrl, data.mocap_pos, mujoco.mj_step, time.perf_counter, \
         barrier.blocked
-    while not done:
+    while True:
         if tick >= ticks_max:
             raise RuntimeError(f"episode did not finish within {ticks_max * dt:.0f} s of simulated time")
         # 1. commands for the tick ending at (tick + 1)·dt
-        if table is not None:
-            ctrl[a0:a1] = table.ctrl[row]
-            ctrl[g_act] = table.gripper[row]
-            q_cmd = table.q[row]
-            row += 1
-        qref[tick + 1] = q_cmd
+        robot.write(ctrl)
+        qref[tick + 1] = robot.q_cmd
         if step_plan is not None:
             i = tick - step_plan.tick0
             if i < step_plan.mocap.shape[0]:
@@ -373,53 +488,42 @@ def run_cell_episode(
                 if n_bolt < len(holes):
                     m.geom_matid[holes[n_bolt]] = bolt_mat
         blocked = read_barrier(data)
-        if not blocked:
-            armed, count = True, 0
-        elif armed and t_fire == math.inf:
-            count += 1
-            if count >= debounce_ticks:
-                t_fire = t
-                if k >= 0:
-                    measured = t - t_pick
-                    policy.observe(u[k : k + 1], np.array([measured]))
-                    ev["t_finish"][0, k] = t
-                    ev["measured_duration"][0, k] = measured
-                    ev["barrier_triggered"][0, k] = t < scheduled
-                    event(t, "barrier", f"step {k + 1}: hand back after {measured:.2f} s")
-                    if k % joins == joins - 1 and k + 1 < n_steps:
-                        tw = k // joins
-                        cubes.stack(range(base_of[tw], base_of[tw] + cubes_per_tower), layout.shelf[tw])
-                        cubes.put(base_of[tw + 1], layout.plate)
-                        tower_cubes = 1
-                if state == _READY:
-                    t_start = float(delivery_start(scheduled, t_fire, t_ready))
+        if gate.update(blocked):
+            t_fire = t
+            if k >= 0:
+                measured = t - t_pick
+                policy.observe(u[k : k + 1], np.array([measured]))
+                ev["t_finish"][0, k] = t
+                ev["measured_duration"][0, k] = measured
+                ev["barrier_triggered"][0, k] = t < robot.scheduled
+                event(t, "barrier", f"step {k + 1}: hand back after {measured:.2f} s")
+                if k % joins == joins - 1 and k + 1 < n_steps:
+                    tw = k // joins
+                    cubes.stack(range(base_of[tw], base_of[tw] + cubes_per_tower), layout.shelf[tw])
+                    cubes.put(base_of[tw + 1], layout.plate)
+                    tower_cubes = 1
+            robot.barrier_fired(t)
         # 4. the robot
-        if table is not None and row == table.ticks:
-            table, row = None, 0
-            if state in (_FIRST, _FETCH):
-                state = _READY
-                t_ready = t
-                if slide_next < n_steps:
-                    cubes.on_slide(deliver_order[slide_next], SLIDE_QUEUE)
-                    slide_next += 1
-                t_start = float(delivery_start(scheduled, t_fire, t_ready))
-            elif state == _DELIVER:
-                state = _AT_HANDOVER
-                t_arrive = t
-                event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
-                if k >= 0:
-                    ev["t_robot_arrive"][0, k] = t
-        if state == _READY and t >= t_start - 1e-9 and not done:
-            state, table, row = _DELIVER, plan.deliver, 0
+        what = robot.advance(t)
+        if what == "ready":
+            if slide_next < n_steps:
+                cubes.on_slide(deliver_order[slide_next], SLIDE_QUEUE)
+                slide_next += 1
+            what = robot.advance(t)  # a delivery due at once starts at this tick
+        if what == "arrival":
+            event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
+            if k >= 0:
+                ev["t_robot_arrive"][0, k] = t
+        elif what == "delivery_start":
             event(t, "delivery_start", f"cube {cube_next + 1}")
             if k >= 0:
                 ev["t_robot_start"][0, k] = t
-                ev["late"][0, k] = max(0.0, t - min(scheduled, t_fire))
-        if state == _AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9:
+                ev["late"][0, k] = max(0.0, t - min(robot.scheduled, t_fire))
+        if robot.state == robot.AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9:
             # 5. the human takes the cube: step k + 1 starts
             if k >= 0:
-                ev["human_wait"][0, k] = max(0.0, t_arrive - ev["t_finish"][0, k])
-                ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - t_arrive)
+                ev["human_wait"][0, k] = max(0.0, robot.t_arrive - ev["t_finish"][0, k])
+                ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - robot.t_arrive)
                 _emit_step(step_hooks, ev, k, u, dur, joins, n_steps)
             k += 1
             cube_in_hand = deliver_order[cube_next]
@@ -427,7 +531,7 @@ def run_cell_episode(
             h.hand_grasp(m, data, cube_in_hand)
             t_pick = t
             fc = policy.forecast(u[k : k + 1], dur[k : k + 1])
-            scheduled = float(timing.to_tick(scheduled_start(t, fc.planned, timing.deliver))[0])
+            robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.deliver))[0]))
             ev["t_pick"][0, k] = t
             ev["predicted"][0, k] = fc.predicted[0]
             ev["sigma"][0, k] = fc.sigma[0]
@@ -435,44 +539,24 @@ def run_cell_episode(
             offset = data.xpos[cube_body[cube_in_hand]] - data.site_xpos[grasp_site]
             step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset)
             tower_cubes += 1
-            armed, count, t_fire = False, 0, math.inf
-            state, table, row = _FETCH, plan.fetch, 0
-            t_ready, t_start, t_arrive = math.inf, math.inf, math.inf
+            gate.rearm()
+            t_fire = math.inf
             event(t, "pick", f"step {k + 1}: cube {cube_in_hand} taken, {int(u[k])} bolts")
         # 6. observers and the robot–hand distance
         if tick % record_every == 0:
             for fn in tick_hooks:
                 fn(t, data, blocked)
         if tick % DISTANCE_EVERY == 0:
-            gx, tx = data.site_xpos[grasp_site], data.site_xpos[tcp_site]
-            dx, dy, dz = gx[0] - tx[0], gx[1] - tx[1], gx[2] - tx[2]
-            if dx * dx + dy * dy + dz * dz < near2:
-                data.geom_xpos.take(hand_ids, 0, hand_xyz)
-                data.geom_xpos.take(robot_ids, 0, robot_xyz)
-                np.subtract(hand_xyz[:, None, :], robot_xyz[None, :, :], out=diff)
-                np.multiply(diff, diff, out=diff)
-                np.add.reduce(diff, axis=2, out=gap)
-                np.sqrt(gap, out=gap)
-                np.subtract(gap, rsum, out=gap)
-                lower = float(gap.min())
-                if lower < EXACT:
-                    for ia, ib in zip(*np.nonzero(gap < EXACT), strict=True):
-                        dist = mujoco.mj_geomDistance(m, data, int(hand_ids[ia]), int(robot_ids[ib]), EXACT, None)
-                        if dist < min_dist:
-                            min_dist = dist
-                        if dist < 0.0:
-                            contacts += 1
-                elif lower < min_dist:
-                    min_dist = lower
-        if k == n_steps - 1 and t_fire < math.inf and t_ready < math.inf:
-            done = True
+            distance.update(data)
+        if k == n_steps - 1 and t_fire < math.inf and robot.t_ready < math.inf:
+            break
 
     # the last step: its delivery (of a cube that does not exist) is arithmetic on known times
     last = n_steps - 1
     if np.isnan(ev["t_robot_start"][0, last]):
-        start = float(delivery_start(scheduled, t_fire, t_ready))
+        start = float(delivery_start(robot.scheduled, t_fire, robot.t_ready))
         ev["t_robot_start"][0, last] = start
-        ev["late"][0, last] = max(0.0, start - min(scheduled, t_fire))
+        ev["late"][0, last] = max(0.0, start - min(robot.scheduled, t_fire))
     if np.isnan(ev["t_robot_arrive"][0, last]):
         ev["t_robot_arrive"][0, last] = ev["t_robot_start"][0, last] + timing.deliver
     arrive = ev["t_robot_arrive"][0, last]
@@ -488,8 +572,8 @@ def run_cell_episode(
         limit_ratio_velocity=vr,
         limit_ratio_acceleration=ar,
         limit_ratio_jerk=jr,
-        min_robot_hand_distance=None if min_dist == math.inf else float(min_dist),
-        robot_hand_contacts=contacts,
+        min_robot_hand_distance=None if distance.minimum == math.inf else float(distance.minimum),
+        robot_hand_contacts=distance.contacts,
         mujoco_warnings=warnings,
         physics_steps=tick * n_sub,
     )
