@@ -447,6 +447,11 @@ def run_cell_episode(
     ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
     ev["late"] = np.zeros((1, n_steps))
 
+    # what an oracle policy knows: the step as the barrier will measure it (the hand's floor and the
+    # debounce included), as the timing-only mode hands it to the policy
+    floors = agent.floor_table(int(u.max()), joins)[u.astype(np.int64), np.arange(n_steps) % joins]
+    known = np.maximum(dur, floors) + (debounce_ticks - 1) * dt
+
     # --- state ------------------------------------------------------------------------------------
     robot = RobotController(plan, slice(a0, a1), g_act)
     gate = _Debounce(debounce_ticks)
@@ -530,7 +535,7 @@ def run_cell_episode(
             cube_next += 1
             h.hand_grasp(m, data, cube_in_hand)
             t_pick = t
-            fc = policy.forecast(u[k : k + 1], dur[k : k + 1])
+            fc = policy.forecast(u[k : k + 1], known[k : k + 1])
             robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.deliver))[0]))
             ev["t_pick"][0, k] = t
             ev["predicted"][0, k] = fc.predicted[0]
