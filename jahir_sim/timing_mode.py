@@ -1,19 +1,12 @@
-"""The episode as discrete events, without physics, batched over many seeds (numpy only).
+"""The episode as discrete events, without physics, batched over many seeds (numpy; see cell_timing).
 
 For B seeds: the humans come from `draw.draw_episodes` (the same draw as the physics runner's),
 one policy object drives all B episodes at once, and `timing.schedule.simulate_steps` applies the
-shared hand-over rule on the control-tick grid. The robot's motion times come from `cell_timing`:
-
-    deliver      = motion.delivery_time                         (ready pose → hand-over)
-    fetch        = 2·gripper_time + 2·transfer_time              (release, hand-over → slide, grasp,
-                                                                  slide → ready pose)
-    first_ready  = gripper_time + transfer_time                  (the robot starts over the slide)
-    control_dt   = physics.control_dt
-
-`transfer_time` and `gripper_time` are documented constants of the scenario for now.
-TODO(motion): compute them from the planners (`robot.motion.minimum_duration` between the cell's
-pick, ready and hand-over poses) once the cell and the motion module are both on main; then the
-limit ratios of the planned trajectories go into the summary too (NaN → null until then).
+shared hand-over rule on the control-tick grid. The robot's motion times and the hand's take time
+come from `cell_timing`, i.e. `cell_motions.scenario_cell_plan(scenario).timing`: the motions the
+physics runner plays back, planned once per cell and motion settings (cached; compiling the cell
+once for its site poses is the only MuJoCo use here). The summary's limit ratios are those of the
+planned motions (the physics episode's commanded trajectory is the same motions played back).
 
 Light barrier: it fires `barrier.debounce_ticks − 1` ticks after the tick at which the hand
 arrives (it must see the hand on `debounce_ticks` consecutive ticks), so the timeline uses the
@@ -46,6 +39,7 @@ __all__ = [
     "cell_timing",
     "experiment_events",
     "experiment_table",
+    "hand_durations",
     "make_scenario_policy",
     "run_timing_batch",
     "timing_summaries",
@@ -66,11 +60,23 @@ TIMING_STATS = PhysicsStats(
 
 
 def cell_timing(scenario: Scenario) -> CellTiming:
-    """Durations of the robot's motions and the control tick (see the module docstring)."""
-    m = scenario.motion
-    return CellTiming(
-        deliver=m.delivery_time, fetch=m.fetch_time, control_dt=scenario.physics.control_dt, first_ready=m.first_ready
-    )
+    """Durations of the robot's motions, the hand's take time and the control tick: planned once per
+    cell and motion settings by `cell_motions.scenario_cell_plan` (the physics runner's numbers)."""
+    from jahir_sim.cell_motions import scenario_cell_plan
+
+    return scenario_cell_plan(scenario).timing
+
+
+def timing_stats(scenario: Scenario) -> PhysicsStats:
+    """What the timing-only mode reports of the physics: the planned trajectories' worst limit ratios
+    (the physics episode's commanded trajectory is these motions played back); no distance, contacts
+    or MuJoCo."""
+    from jahir_sim.cell_motions import scenario_cell_plan
+
+    if scenario.experiment:
+        return TIMING_STATS
+    v, a, j = scenario_cell_plan(scenario).limit_ratios
+    return PhysicsStats(limit_ratio_velocity=v, limit_ratio_acceleration=a, limit_ratio_jerk=j)
 
 
 def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
@@ -90,7 +96,23 @@ def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, S
     timing = cell_timing(scenario)
     delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
     policy = make_scenario_policy(scenario, len(seeds))
-    return draws, simulate_steps(draws.bolts, draws.durations + delay, policy, timing)
+    return draws, simulate_steps(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing)
+
+
+def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
+    """The sampled durations, but never shorter than the simulated hand can do the step (its
+    reaches at their fastest, `human.agent.HumanAgent.minimum_duration`; experiment mode: grasp to
+    grasp): what the physics episode measures, and so what both modes use. Arrays (B, K)."""
+    from jahir_sim.cell_motions import scenario_cell_plan
+    from jahir_sim.human.agent import HumanAgent
+
+    plan = scenario_cell_plan(scenario)
+    joins = scenario.task.joins
+    bolts = draws.bolts.astype(np.int64)
+    table = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(int(bolts.max(initial=0)), joins,
+                                                                       scenario.experiment)
+    level = np.arange(bolts.shape[1]) % joins
+    return np.asarray(np.maximum(draws.durations, table[bolts, level[None, :]]), dtype=np.float64)
 
 
 def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeResult]:
@@ -104,6 +126,7 @@ def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeRe
         return []
     draws, events = _batch_events(scenario, seeds)
     summaries = summarize(events)
+    stats = timing_stats(scenario)
     wall = (time.perf_counter() - start) / len(seeds)
     name = scenario.name or "scenario"
     return [
@@ -116,7 +139,7 @@ def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeRe
             bolts=draws.bolts[i],
             true_duration=draws.durations[i],
             steps_per_trial=scenario.task.joins,
-            physics=TIMING_STATS,
+            physics=stats,
             wall_time=wall,
             summaries=summaries,
         )
@@ -133,12 +156,13 @@ def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str,
     _, events = _batch_events(scenario, seeds)
     summaries = summarize(events)
     wall = (time.perf_counter() - start) / len(seeds)
-    return [episode_summary(events, i, TIMING_STATS, wall, summaries) for i in range(len(seeds))]
+    stats = timing_stats(scenario)
+    return [episode_summary(events, i, stats, wall, summaries) for i in range(len(seeds))]
 
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
     """The section-2 experiment as events: grasps at the slide back to back, no robot."""
-    d = draws.durations
+    d = hand_durations(scenario, draws)
     n_ep, n_steps = d.shape
     t_finish = np.cumsum(d, axis=1)
     t_pick = t_finish - d
@@ -181,7 +205,7 @@ def experiment_table(scenario: Scenario, seeds: Sequence[int]) -> tuple[Duration
         trial=np.tile(k // joins + 1, n_ep).astype(np.int64),
         step=np.tile(k % joins + 1, n_ep).astype(np.int64),
         bolts=draws.bolts.reshape(-1),
-        duration=draws.durations.reshape(-1),
+        duration=hand_durations(scenario, draws).reshape(-1),
     )
     table.extra["strategy_phase"] = [str(int(v)) for v in draws.components["strategy_phase"].reshape(-1)]
     columns = {name: draws.components[name].reshape(-1) for name in ("learning", "noise", "disturbance")}

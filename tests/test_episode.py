@@ -1,0 +1,279 @@
+"""The physics closed loop: one full nominal episode (shared), short 1-tower episodes for the rest."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from jahir_sim.cell import CellConfig, build_cell
+from jahir_sim.cell_motions import MotionSettings, plan_cell, scenario_cell_plan
+from jahir_sim.episode import cell_config_for, run_cell_episode, run_physics_episode
+from jahir_sim.episodes import run_episode
+from jahir_sim.result import EpisodeResult
+from jahir_sim.robot.kinematics import forward_kinematics
+from jahir_sim.scenario import Scenario, load_scenario
+from jahir_sim.timing.kalman import KalmanParams
+from jahir_sim.timing.policies import make_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+EVENT_TIMES = ("t_pick", "t_finish", "t_robot_start", "t_robot_arrive")
+EVENT_SUMMARY = ("human_wait_mean", "human_wait_total", "robot_hold_mean", "robot_hold_total", "rms_all",
+                 "rms_after_adaptation", "makespan", "barrier_deliveries")
+
+
+def _scenario(name: str, *overrides: str) -> Scenario:
+    return load_scenario(ROOT / "scenarios" / f"{name}.toml", list(overrides))
+
+
+def _col(r: EpisodeResult, key: str) -> np.ndarray:
+    return np.array([np.nan if s[key] is None else s[key] for s in r.steps], dtype=float)
+
+
+class Recorder:
+    """An observer that keeps what it is told."""
+
+    def __init__(self) -> None:
+        self.ticks: list[float] = []
+        self.events: list[tuple[float, str, str]] = []
+        self.steps: list[dict[str, Any]] = []
+        self.started = False
+        self.result: EpisodeResult | None = None
+
+    def on_start(self, cell: Any, data: Any) -> None:
+        self.started = True
+
+    def on_tick(self, t: float, data: Any, blocked: bool) -> None:
+        self.ticks.append(t)
+
+    def on_event(self, t: float, kind: str, text: str) -> None:
+        self.events.append((t, kind, text))
+
+    def on_step(self, step: dict[str, Any], n_steps: int) -> None:
+        self.steps.append(step)
+
+    def on_end(self, result: EpisodeResult) -> None:
+        self.result = result
+
+
+@pytest.fixture(scope="module")
+def nominal() -> tuple[Scenario, EpisodeResult, EpisodeResult, Recorder]:
+    s = _scenario("nominal")
+    rec = Recorder()
+    physics = run_physics_episode(s, s.seed, [rec])
+    timing = run_episode(s, s.seed, "timing")
+    return s, physics, timing, rec
+
+
+def test_physics_and_timing_mode_agree_per_step_and_in_the_summary(nominal: Any) -> None:
+    s, physics, timing, _ = nominal
+    assert len(physics.steps) == s.task.n_steps == 30
+    for key in EVENT_TIMES:
+        np.testing.assert_allclose(_col(physics, key), _col(timing, key), atol=0.05, rtol=0, err_msg=key)
+    for key in ("measured_duration", "predicted", "sigma", "sigma_total", "human_wait", "robot_hold"):
+        np.testing.assert_allclose(_col(physics, key), _col(timing, key), atol=0.05, rtol=0, err_msg=key)
+    assert [st["barrier_triggered"] for st in physics.steps] == [st["barrier_triggered"] for st in timing.steps]
+    for key in EVENT_SUMMARY:
+        assert physics.summary[key] == pytest.approx(timing.summary[key], abs=0.05), key
+    # the timing mode reports the planned trajectories' ratios; physics those of the commanded trajectory
+    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+        assert physics.summary[key] == pytest.approx(timing.summary[key], abs=1e-9), key
+
+
+def test_measured_duration_is_pick_to_barrier_and_the_sampled_duration_plus_debounce(nominal: Any) -> None:
+    s, physics, _, _ = nominal
+    dt = s.physics.control_dt
+    delay = (s.barrier.debounce_ticks - 1) * dt
+    measured = _col(physics, "measured_duration")
+    np.testing.assert_allclose(measured, _col(physics, "t_finish") - _col(physics, "t_pick"), atol=1e-9)
+    extra = measured - _col(physics, "true_duration")
+    assert np.all(extra >= delay - 1e-9) and np.all(extra < delay + dt + 1e-9)
+    np.testing.assert_allclose(_col(physics, "t_robot_arrive") - _col(physics, "t_robot_start"),
+                               s.motion.delivery_time, atol=1e-9)
+
+
+def test_six_towers_of_six_cubes_stand_at_the_end(nominal: Any) -> None:
+    _, physics, _, _ = nominal
+    info = physics.extra["physics"]
+    pos = np.array(info["final_cube_positions"])
+    spots = np.array(info["tower_spots"])
+    size = CellConfig().cube_size
+    assert len(info["tower_cubes"]) == 6
+    for tower, cubes in enumerate(info["tower_cubes"]):
+        assert len(cubes) == 6
+        rel = pos[cubes] - spots[tower]
+        assert np.abs(rel[:, :2]).max() < 3e-3, (tower, rel)
+        np.testing.assert_allclose(rel[:, 2], np.arange(6) * size, atol=2e-3)
+
+
+def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(nominal: Any) -> None:
+    _, physics, _, _ = nominal
+    summary = physics.summary
+    assert summary["robot_hand_contacts"] == 0
+    assert summary["min_robot_hand_distance"] > 0.002
+    assert summary["mujoco_warnings"] == 0
+    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+        assert 0.5 < summary[key] <= 1 + 1e-6, key
+    assert summary["physics_steps"] == round(summary["makespan"] / 0.002)
+
+
+def test_observers_get_ticks_events_and_steps(nominal: Any) -> None:
+    s, physics, _, rec = nominal
+    assert rec.started and rec.result is physics
+    assert rec.steps == physics.steps
+    picks = [t for t, kind, _ in rec.events if kind == "pick"]
+    np.testing.assert_allclose(picks, _col(physics, "t_pick"), atol=1e-9)
+    barriers = [t for t, kind, _ in rec.events if kind == "barrier"]
+    np.testing.assert_allclose(barriers, _col(physics, "t_finish"), atol=1e-9)
+    period = round(1 / (s.physics.record_hz * s.physics.control_dt)) * s.physics.control_dt
+    assert len(rec.ticks) == int(physics.summary["makespan"] / period + 1e-6)
+
+
+def _strip(d: dict[str, Any]) -> dict[str, Any]:
+    out = dict(d)
+    out["summary"] = {k: v for k, v in d["summary"].items() if k not in ("wall_time", "real_time_factor")}
+    return out
+
+
+def test_same_seed_gives_the_same_result() -> None:
+    s = _scenario("nominal", "task.towers=1")
+    a = run_physics_episode(s, 3).to_dict()
+    b = run_physics_episode(s, 3).to_dict()
+    assert _strip(a) == _strip(b)
+
+
+def test_light_barrier_override_starts_the_robot_within_a_tick() -> None:
+    s = _scenario("early_finisher", "task.towers=1")
+    r = run_physics_episode(s, s.seed)
+    timing = scenario_cell_plan(s).timing
+    dt = timing.control_dt
+    triggered = [st for st in r.steps if st["barrier_triggered"]]
+    assert len(triggered) == len(r.steps)  # every step ends before the planned 15 s
+    for st in triggered:
+        ready = st["t_pick"] + timing.fetch
+        assert ready <= st["t_finish"]  # the robot waited at its ready pose
+        assert 0 <= st["t_robot_start"] - st["t_finish"] <= dt + 1e-9
+        assert st["human_wait"] <= timing.deliver + dt + 1e-9
+
+
+def test_oracle_policy_has_near_zero_wait_and_hold_when_the_robot_can_be_on_time() -> None:
+    s = _scenario("nominal", "task.towers=1", "policy=oracle")
+    r = run_physics_episode(s, s.seed)
+    timing = scenario_cell_plan(s).timing
+    dt = timing.control_dt
+    delay = (s.barrier.debounce_ticks - 1) * dt
+    on_time = [st for st in r.steps if st["true_duration"] >= timing.fetch + timing.deliver]
+    assert len(on_time) >= 3
+    for st in on_time:
+        assert st["human_wait"] <= dt + 1e-9
+        assert st["robot_hold"] <= delay + dt + 1e-9
+
+
+def test_minjerk_motions_run_the_loop_within_limits() -> None:
+    s = _scenario("nominal", "task.towers=1", 'motion.type="minjerk"')
+    r = run_physics_episode(s, s.seed)
+    assert r.summary["mujoco_warnings"] == 0 and r.summary["robot_hand_contacts"] == 0
+    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+        assert r.summary[key] <= 1 + 1e-6
+    pos = np.array(r.extra["physics"]["final_cube_positions"])
+    spot = np.array(r.extra["physics"]["tower_spots"][0])
+    np.testing.assert_allclose(pos[:, 2] - spot[2], np.arange(6) * CellConfig().cube_size, atol=2e-3)
+
+
+def test_planned_poses_are_reached_by_their_joint_targets() -> None:
+    cell = build_cell(CellConfig())
+    data = cell.make_data()
+    base = cell.handles.site_pose(data, "robot_base")
+    tool = cell.handles.tcp_offset(data)
+    plan = plan_cell(CellConfig(), MotionSettings())
+    for name, q in plan.joints.items():
+        tcp = base @ forward_kinematics(q) @ tool
+        assert np.linalg.norm(tcp[:3, 3] - plan.tcp_poses[name][:3, 3]) < 1e-3, name
+        assert np.abs(tcp[:3, :3] - plan.tcp_poses[name][:3, :3]).max() < 1e-6, name
+    t = plan.timing
+    assert t.deliver == pytest.approx(1.5)
+    for value in (t.deliver, t.fetch, t.first_ready, t.take):  # whole control ticks
+        assert value / t.control_dt == pytest.approx(round(value / t.control_dt), abs=1e-9)
+
+
+def test_control_dt_must_be_a_multiple_of_the_timestep() -> None:
+    with pytest.raises(ValueError, match=r"control_dt 0\.005 s is not an integer multiple of the physics timestep "
+                                         r"0\.002 s"):
+        plan_cell(CellConfig(), MotionSettings(control_dt=0.005))
+    plan = plan_cell(CellConfig(), MotionSettings())
+    bolts = [1, 2, 1, 2, 1]
+    cfg = cell_config_for(bolts, 5, {"timestep": 0.003})
+    policy = make_policy("reactive", KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0), 1)
+    with pytest.raises(ValueError, match=r"control_dt 0\.01 s is not an integer multiple of the physics timestep "
+                                         r"0\.003 s"):
+        run_cell_episode(cfg, bolts, [5.0] * 5, 5, policy, plan)
+
+
+def test_experiment_mode_in_physics_measures_grasp_to_grasp_and_writes_the_csv(tmp_path: Path) -> None:
+    from jahir_sim.cli import main
+    from jahir_sim.dataset import read_csv
+
+    path = ROOT / "scenarios" / "experiment.toml"
+    csv, js = tmp_path / "exp.csv", tmp_path / "exp.json"
+    assert main(["run", str(path), "--mode", "physics", "--set", "task.towers=1", "--csv", str(csv), "--json",
+                 str(js), "--quiet"]) == 0
+    s = _scenario("experiment", "task.towers=1")
+    written = json.loads(js.read_text())
+    physics = EpisodeResult(**{k: written[k] for k in ("scenario", "seed", "mode", "steps", "summary")})
+    timing = run_episode(s, s.seed, "timing")
+    dt = s.physics.control_dt
+    # grasps at the chute back to back; each seen at the first tick at or after the cumulative sum
+    ends = np.cumsum(_col(physics, "true_duration"))
+    np.testing.assert_allclose(_col(physics, "t_finish") - ends, dt / 2, atol=dt / 2 + 1e-9)
+    np.testing.assert_allclose(_col(physics, "t_pick")[1:], _col(physics, "t_finish")[:-1], atol=1e-9)
+    for key in ("t_pick", "t_finish", "measured_duration", "predicted"):
+        np.testing.assert_allclose(_col(physics, key), _col(timing, key), atol=0.05, rtol=0, err_msg=key)
+    assert all(st["t_robot_start"] is None and st["human_wait"] is None for st in physics.steps)
+    assert physics.summary["mujoco_warnings"] == 0
+    table = read_csv(csv)
+    np.testing.assert_allclose(table.duration, _col(physics, "measured_duration"), atol=1e-9)
+    assert table.column_order()[:5] == ["subject", "trial", "step", "bolts", "duration"]
+    info = written["physics"]
+    pos = np.array(info["final_cube_positions"])
+    rel = pos - np.array(info["tower_spots"][0])
+    np.testing.assert_allclose(rel[:, 2], np.arange(6) * CellConfig().cube_size, atol=2e-3)
+    assert np.abs(rel[:, :2]).max() < 3e-3
+
+
+def test_rerun_observer_records_the_physics_episode(tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    from jahir_sim.viz.observer import RerunObserver
+
+    s = _scenario("nominal", "task.towers=1")
+    obs = RerunObserver(tmp_path / "ep.rrd", s)
+    r = run_physics_episode(s, s.seed, [obs])
+    assert obs.written is not None and obs.written.stat().st_size > 0
+    assert obs.recorder is not None
+    frames = obs.recorder.frames()
+    period = round(1 / (s.physics.record_hz * s.physics.control_dt)) * s.physics.control_dt
+    assert len(frames) == 1 + int(r.summary["makespan"] / period + 1e-6)
+    picks = [e.time for e in obs.recorder.events if e.kind == "pick"]
+    np.testing.assert_allclose(picks, _col(r, "t_pick"), atol=1e-9)
+
+
+def test_steps_shorter_than_the_hand_can_do_take_its_floor_in_both_modes() -> None:
+    from jahir_sim.human.agent import HumanAgent
+    from jahir_sim.timing.schedule import simulate_steps
+
+    s = _scenario("nominal", "task.towers=1")
+    plan = scenario_cell_plan(s)
+    bolts = np.array([1.0, 4.0, 2.0, 5.0, 1.0])
+    durations = np.array([0.6, 9.0, 1.0, 12.0, 7.0])  # steps 1 and 3 are faster than any hand
+    floors = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(6, 5)[bolts.astype(int), np.arange(5)]
+    assert floors[0] > durations[0] and floors[2] > durations[2] and np.all(floors[[1, 3, 4]] < durations[[1, 3, 4]])
+    params = s.timer_params()
+    r = run_cell_episode(cell_config_for(bolts, 5), bolts, durations, 5, make_policy("kalman", params, 1), plan)
+    expected = simulate_steps(bolts[None], np.maximum(durations, floors)[None], make_policy("kalman", params, 1),
+                              plan.timing)
+    for key in EVENT_TIMES:
+        np.testing.assert_allclose(_col(r, key), getattr(expected, key)[0], atol=0.011, rtol=0, err_msg=key)
+    measured = _col(r, "measured_duration")
+    assert measured[0] >= floors[0] - 1e-9 and measured[2] >= floors[2] - 1e-9
