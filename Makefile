@@ -15,7 +15,7 @@ $(BIN)/.installed: pyproject.toml
 
 .PHONY: run test lint
 run: $(BIN)/.installed
-	$(BIN)/jahir-sim replicate --cohorts 100 --seed 1 --json out/table.json --figures out/figs
+	$(BIN)/jahir-sim run scenarios/nominal.toml --json out/nominal.json --rerun out/nominal.rrd
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -q
