@@ -325,6 +325,75 @@ def _hooks(observers: Sequence[Any], name: str) -> list[Any]:
     return [fn for obs in observers if (fn := getattr(obs, name, None)) is not None]
 
 
+@dataclass
+class _SetUp:
+    """What both runners start from: checked inputs, the built cell, the hand, the cubes in place."""
+
+    u: FloatArray
+    dur: FloatArray
+    n_steps: int
+    n_towers: int
+    n_sub: int
+    cell: Any
+    m: mujoco.MjModel
+    h: Any
+    data: mujoco.MjData
+    agent: HumanAgent
+    base_of: list[int]
+    order: list[int]
+    layout: _Layout
+    cubes: _Cubes
+    hole_ids: list[list[int]]
+    bolt_mat: int
+
+
+def _set_up(config: CellConfig, bolts: Any, durations: Any, joins: int, plan: CellPlan) -> _SetUp:
+    """Check the inputs, build the cell and put every cube where an episode starts: each tower's
+    base on the plate (the first) or parked, the first cubes to hand over queued on the chute."""
+    u = np.asarray(bolts, dtype=np.float64)
+    dur = np.asarray(durations, dtype=np.float64)
+    n_steps = len(u)
+    if dur.shape != u.shape or n_steps == 0:
+        raise ValueError(f"bolts and durations must be non-empty and of one length (got {u.shape}, {dur.shape})")
+    if n_steps % joins:
+        raise ValueError(f"{n_steps} steps do not make whole towers of {joins} joins")
+    n_towers = n_steps // joins
+    if len(config.cubes) != n_towers * (joins + 1):
+        raise ValueError(f"the cell has {len(config.cubes)} cubes; {n_towers} towers of {joins + 1} need "
+                         f"{n_towers * (joins + 1)} (use cell_config_for)")
+    dt = plan.timing.control_dt
+    ratio = dt / config.timestep
+    n_sub = round(ratio)
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-6:
+        raise ValueError(f"control_dt {dt} s is not an integer multiple of the physics timestep {config.timestep} s")
+
+    cell = build_cell(config)
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    agent = HumanAgent(plan.hand, dt)
+    cubes_per_tower = joins + 1
+    base_of = [t * cubes_per_tower for t in range(n_towers)]
+    order = [t * cubes_per_tower + j + 1 for t in range(n_towers) for j in range(joins)]
+    layout = _layout(cell, data, len(config.cubes), n_towers)
+    cubes = _Cubes(cell, data, layout)
+    parked = iter(range(len(layout.parked)))
+    on_slide = order[:SLIDE_QUEUE]
+    for c in range(len(config.cubes)):
+        if c == base_of[0]:
+            cubes.put(c, layout.plate)
+        elif c in on_slide:
+            cubes.on_slide(c, on_slide.index(c))
+        else:
+            cubes.put(c, layout.parked[next(parked)])
+    hole_ids = [
+        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_top_hole_{i}") for i in range(cc.top_holes)]
+        for c, cc in enumerate(config.cubes)
+    ]
+    bolt_mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
+    return _SetUp(u, dur, n_steps, n_towers, n_sub, cell, m, h, data, agent, base_of, order, layout, cubes,
+                  hole_ids, bolt_mat)
+
+
 def run_cell_episode(
     config: CellConfig,
     bolts: Sequence[float] | FloatArray,
@@ -360,47 +429,17 @@ def run_cell_episode(
             do not fit together.
     """
     wall0 = time.perf_counter()
-    u = np.asarray(bolts, dtype=np.float64)
-    dur = np.asarray(durations, dtype=np.float64)
-    n_steps = len(u)
-    if dur.shape != u.shape or n_steps == 0:
-        raise ValueError(f"bolts and durations must be non-empty and of one length (got {u.shape}, {dur.shape})")
-    if n_steps % joins:
-        raise ValueError(f"{n_steps} steps do not make whole towers of {joins} joins")
-    n_towers = n_steps // joins
-    if len(config.cubes) != n_towers * (joins + 1):
-        raise ValueError(f"the cell has {len(config.cubes)} cubes; {n_towers} towers of {joins + 1} need "
-                         f"{n_towers * (joins + 1)} (use cell_config_for)")
-    timing = plan.timing
-    dt = timing.control_dt
-    ratio = dt / config.timestep
-    n_sub = round(ratio)
-    if n_sub < 1 or abs(ratio - n_sub) > 1e-6:
-        raise ValueError(f"control_dt {dt} s is not an integer multiple of the physics timestep {config.timestep} s")
     if debounce_ticks < 1:
         raise ValueError(f"debounce_ticks must be ≥ 1 (got {debounce_ticks})")
-
-    cell = build_cell(config)
-    m, h = cell.model, cell.handles
-    data = cell.make_data()
-    barrier = LightBarrier(m)
-    agent = HumanAgent(plan.hand, dt)
+    su = _set_up(config, bolts, durations, joins, plan)
+    u, dur, n_steps, n_towers, n_sub = su.u, su.dur, su.n_steps, su.n_towers, su.n_sub
+    cell, m, h, data, agent = su.cell, su.m, su.h, su.data, su.agent
+    base_of, deliver_order, layout, cubes = su.base_of, su.order, su.layout, su.cubes
+    hole_ids, bolt_mat = su.hole_ids, su.bolt_mat
     cubes_per_tower = joins + 1
-    base_of = [t * cubes_per_tower for t in range(n_towers)]
-    deliver_order = [t * cubes_per_tower + j + 1 for t in range(n_towers) for j in range(joins)]
-    layout = _layout(cell, data, len(config.cubes), n_towers)
-    cubes = _Cubes(cell, data, layout)
-
-    # --- initial state -------------------------------------------------------------------------
-    parked = iter(range(len(layout.parked)))
-    on_slide = deliver_order[:SLIDE_QUEUE]
-    for c in range(len(config.cubes)):
-        if c == base_of[0]:
-            cubes.put(c, layout.plate)
-        elif c in on_slide:
-            cubes.on_slide(c, on_slide.index(c))
-        else:
-            cubes.put(c, layout.parked[next(parked)])
+    barrier = LightBarrier(m)
+    timing = plan.timing
+    dt = timing.control_dt
     q0 = plan.joints["pick_above"]
     data.qpos[h.arm_qpos_adr] = q0
     data.qvel[h.arm_dof_adr] = 0.0
@@ -418,11 +457,6 @@ def run_cell_episode(
         raise ValueError("the arm's actuators must be contiguous in the model")
     a0, a1 = int(arm_act[0]), int(arm_act[0]) + 6
     g_act = h.gripper_actuator_id
-    hole_ids = [
-        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_top_hole_{i}") for i in range(cc.top_holes)]
-        for c, cc in enumerate(config.cubes)
-    ]
-    bolt_mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
     cube_body = h.cube_body_ids
     grasp_site, tcp_site = h.site["hand/grasp"], h.site["gripper/tcp"]
     distance = _Distance(m, h.hand_body_id, grasp_site, tcp_site)
@@ -633,49 +667,18 @@ def run_experiment_episode(
     with the sampled one). Robot fields, wait and hold are null; no robot–hand distance.
     """
     wall0 = time.perf_counter()
-    u = np.asarray(bolts, dtype=np.float64)
-    dur = np.asarray(durations, dtype=np.float64)
-    n_steps = len(u)
-    if dur.shape != u.shape or n_steps == 0 or n_steps % joins:
-        raise ValueError(f"bolts and durations must be one length of whole towers of {joins} joins "
-                         f"(got {u.shape}, {dur.shape})")
-    n_towers = n_steps // joins
-    if len(config.cubes) != n_towers * (joins + 1):
-        raise ValueError(f"the cell has {len(config.cubes)} cubes; {n_towers} towers of {joins + 1} need "
-                         f"{n_towers * (joins + 1)} (use cell_config_for)")
-    dt = plan.timing.control_dt
-    ratio = dt / config.timestep
-    n_sub = round(ratio)
-    if n_sub < 1 or abs(ratio - n_sub) > 1e-6:
-        raise ValueError(f"control_dt {dt} s is not an integer multiple of the physics timestep {config.timestep} s")
-    cell = build_cell(config)
-    m, h = cell.model, cell.handles
-    data = cell.make_data()  # the arm stays at its home pose (keyframe ctrl)
-    agent = HumanAgent(plan.hand, dt)
+    su = _set_up(config, bolts, durations, joins, plan)  # the arm stays at its home pose (keyframe ctrl)
+    u, dur, n_steps, n_towers, n_sub = su.u, su.dur, su.n_steps, su.n_towers, su.n_sub
+    cell, m, h, data, agent = su.cell, su.m, su.h, su.data, su.agent
+    base_of, order, layout, cubes = su.base_of, su.order, su.layout, su.cubes
+    hole_ids, bolt_mat = su.hole_ids, su.bolt_mat
     cubes_per_tower = joins + 1
-    base_of = [t * cubes_per_tower for t in range(n_towers)]
-    order = [t * cubes_per_tower + j + 1 for t in range(n_towers) for j in range(joins)]
-    layout = _layout(cell, data, len(config.cubes), n_towers)
-    cubes = _Cubes(cell, data, layout)
-    parked = iter(range(len(layout.parked)))
-    queue = order[:SLIDE_QUEUE]
-    for c in range(len(config.cubes)):
-        if c == base_of[0]:
-            cubes.put(c, layout.plate)
-        elif c in queue:
-            cubes.on_slide(c, queue.index(c))
-        else:
-            cubes.put(c, layout.parked[next(parked)])
+    dt = plan.timing.control_dt
     mid = h.hand_mocap_id
     pos0, quat0 = agent.slide_mocap()
     data.mocap_pos[mid] = pos0
     data.mocap_quat[mid] = quat0
     mujoco.mj_forward(m, data)
-    hole_ids = [
-        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_top_hole_{i}") for i in range(cc.top_holes)]
-        for c, cc in enumerate(config.cubes)
-    ]
-    bolt_mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
     grasp_site = h.site["hand/grasp"]
     tick_hooks = _hooks(observers, "on_tick")
     event_hooks = _hooks(observers, "on_event")
