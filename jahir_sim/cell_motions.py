@@ -285,7 +285,7 @@ def scenario_settings(scenario: Any) -> MotionSettings:
         limits=scenario.joint_limits(),
         delivery_time=scenario.motion.delivery_time,
         control_dt=scenario.physics.control_dt,
-        gripper_time=GRIPPER_TIME,
+        gripper_time=scenario.motion.gripper_time,
     )
 
 

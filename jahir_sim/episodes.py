@@ -21,7 +21,15 @@ from jahir_sim.errors import InputError
 from jahir_sim.result import EpisodeResult
 from jahir_sim.scenario import Scenario, scenario_from_dict
 
-__all__ = ["MODES", "EpisodeObserver", "physics_runner", "run_batch", "run_episode", "run_episodes"]
+__all__ = [
+    "MODES",
+    "EpisodeObserver",
+    "check_cell",
+    "physics_runner",
+    "run_batch",
+    "run_episode",
+    "run_episodes",
+]
 
 MODES: tuple[str, ...] = ("physics", "timing")
 
@@ -37,6 +45,52 @@ class EpisodeObserver(Protocol):
 def _check_mode(mode: str) -> None:
     if mode not in MODES:
         raise InputError(f"mode: must be one of {', '.join(MODES)} (got {mode!r})")
+
+
+def check_cell(scenario: Scenario, mode: str = "timing") -> None:
+    """Check that the scenario's cell works: it builds, the arm reaches every pose of its motions and
+    the hand's final reach crosses the light barrier (`cell_motions.scenario_cell_plan`, which both
+    modes use; cached, so the run that follows reuses it). Compiles the cell once (MuJoCo). In
+    physics mode also: a tower's cubes fit on the chute (the runner queues them there).
+
+    Raises:
+        InputError: the layout keys ([cell], `barrier.height_offset`, `physics.timestep`) do not work
+            together, with the planner's or the cell builder's reason.
+    """
+    from pydantic import ValidationError
+
+    from jahir_sim.cell_motions import scenario_cell_plan
+
+    try:
+        scenario_cell_plan(scenario)
+    except ValidationError as err:  # the cell builder's own cross-field checks
+        reason = str(err.errors()[0]["msg"]).removeprefix("Value error, ")
+    except ValueError as err:  # an unreachable pose (UnreachableError), a reach that misses the beam
+        reason = str(err)
+    else:
+        if mode == "physics":
+            _check_chute(scenario)
+        return
+    given = [f"cell.{k}" for k in scenario.cell.options()]
+    if scenario.barrier.height_offset != 0.0:
+        given.append("barrier.height_offset")
+    raise InputError(
+        f"cell: this cell layout does not work: {reason}; change the layout keys "
+        f"(given: {', '.join(given) or 'none, the defaults'})"
+    )
+
+
+def _check_chute(scenario: Scenario) -> None:
+    from jahir_sim.cell import CellConfig
+
+    cfg = CellConfig(**scenario.cell_options())
+    n = scenario.task.cubes_per_tower
+    if n > cfg.slide_capacity:
+        raise InputError(
+            f"task.cubes_per_tower: physics mode needs a tower's cubes to fit on the chute: at most "
+            f"{cfg.slide_capacity} with cell.slide_length {cfg.slide_length} m and cell.cube_size {cfg.cube_size} m "
+            f"(got {n}); use fewer, a longer cell.slide_length, or --mode timing"
+        )
 
 
 def physics_runner() -> Any:
@@ -58,6 +112,7 @@ def run_episodes(
 ) -> list[EpisodeResult]:
     """Episodes for each seed: batched in the timing mode, one after another in physics."""
     _check_mode(mode)
+    check_cell(scenario, mode)
     if mode == "timing":
         from jahir_sim.timing_mode import run_timing_batch
 
@@ -81,6 +136,7 @@ def run_batch(scenario_data: dict[str, Any], seeds: Sequence[int], mode: str) ->
     """The sweep's episode function: validate the data, run every seed, one summary dict per seed."""
     scenario = scenario_from_dict(scenario_data, source="scenario")
     _check_mode(mode)
+    check_cell(scenario, mode)
     if mode == "timing":
         from jahir_sim.timing_mode import timing_summaries
 

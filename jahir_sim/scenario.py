@@ -75,6 +75,16 @@ _SECTION_ALIASES: dict[str, tuple[str, str]] = {
     "strategy_slope_sd": ("strategy", "slope_sd"),
 }
 
+# Population fields an explicit `human.subject` replaces: its means by the subject's own value (when
+# given; offset and slope always are), its spreads by none at all (one subject has no spread).
+_SUBJECT_REPLACES: dict[str, str] = {
+    "offset_mean": "offset",
+    "slope_mean": "slope",
+    "noise_sd": "noise_sd",
+    "learning_amplitude": "learning_amplitude",
+}
+_SUBJECT_NO_SPREAD: tuple[str, ...] = ("offset_sd", "slope_sd", "correlation", "noise_sd_spread", "learning_spread")
+
 
 # --------------------------------------------------------------------------------------------------
 # Sections
@@ -336,12 +346,11 @@ class MotionSection(StrictModel):
     )
     acceleration: list[float] | None = Field(default=None, description="per-joint acceleration limits j1..j6 (rad/s²)")
     jerk: list[float] | None = Field(default=None, description="per-joint jerk limits j1..j6 (rad/s³)")
-    gripper_time: float = Field(default=0.4, ge=0, le=5, description="closing or opening the gripper (s)")
-    transfer_time: float = Field(
-        default=1.5,
-        gt=0,
-        le=20,
-        description="hand-over → slide and slide → ready pose, each (s) (until computed by the planners)",
+    gripper_time: float = Field(
+        default=0.3,
+        ge=0.05,
+        le=2,
+        description="time given to the gripper to close on a cube or open, at the chute and the hand-over (s)",
     )
 
     @field_validator("velocity", "acceleration", "jerk")
@@ -371,44 +380,37 @@ class MotionSection(StrictModel):
             raise ValueError(f"above the RV-6SL's published joint speed (rad/s): {', '.join(over)}")
         return v
 
-    @property
-    def fetch_time(self) -> float:
-        """From the human's pick until the robot waits at its ready pose with the next cube:
-        release + return to the slide + grasp + approach to the ready pose."""
-        return 2.0 * self.gripper_time + 2.0 * self.transfer_time
-
-    @property
-    def first_ready(self) -> float:
-        """The robot starts over the slide with the gripper open: grasp cube 1, go to the ready pose."""
-        return self.gripper_time + self.transfer_time
-
 
 class BarrierSection(StrictModel):
-    """The light barrier at the hand-over position."""
+    """The light barrier at the hand-over position: where its beam is, and how it is read.
 
-    offset: tuple[float, float, float] = Field(
-        default=(0.0, 0.0, 0.0),
-        description="beam centre relative to the hand-over site [x, y, z] (m), each within ±0.3",
+    The beam runs across the hand-over position (its length is `cell.barrier_span`); the hand's
+    final reach comes down from above, so the beam's height decides when into that reach the
+    barrier fires, and with it the hand's take time after the barrier (both modes).
+    """
+
+    height_offset: float = Field(
+        default=0.0,
+        ge=-0.02,
+        le=0.05,
+        description="beam height above the hand-over position (m); the hand's final reach must cross it",
     )
     debounce_ticks: int = Field(
         default=2, ge=1, le=100, description="control ticks the beam must stay broken before it fires (≥ 1)"
     )
 
-    @field_validator("offset")
-    @classmethod
-    def _near(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
-        if any(not math.isfinite(x) or abs(x) > 0.3 for x in v):
-            raise ValueError(f"each component must be within ±0.3 m of the hand-over site (got {list(v)})")
-        return v
-
 
 class CellSection(StrictModel):
     """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default."""
 
-    cube_size: float | None = Field(default=None, ge=0.03, le=0.06, description="cube edge (m)")
+    cube_size: float | None = Field(
+        default=None, ge=0.03, le=0.05, description="cube edge (m); the gripper lets go of at most 5 cm"
+    )
     cube_mass: float | None = Field(default=None, gt=0, le=1.0, description="cube mass (kg)")
     table_height: float | None = Field(default=None, ge=0.5, le=1.1, description="table top above the floor (m)")
-    slide_angle_deg: float | None = Field(default=None, ge=5, le=45, description="slide inclination (deg)")
+    slide_angle_deg: float | None = Field(
+        default=None, ge=20, le=45, description="slide inclination (deg); steep enough for the cubes to slide"
+    )
     slide_length: float | None = Field(default=None, ge=0.1, le=0.8, description="slide length (m)")
     slide_pick_xy: tuple[float, float] | None = Field(
         default=None, description="where the robot picks from the slide [x, y] (m)"
@@ -431,7 +433,7 @@ class CellSection(StrictModel):
 class PhysicsSection(StrictModel):
     """MuJoCo timing and recording."""
 
-    timestep: float = Field(default=0.002, gt=0, le=0.01, description="MuJoCo timestep (s)")
+    timestep: float = Field(default=0.002, gt=0, le=0.005, description="MuJoCo timestep (s)")
     control_dt: float = Field(
         default=0.01,
         gt=0,
@@ -579,10 +581,15 @@ class Scenario(StrictModel):
         )
 
     def cell_options(self) -> dict[str, Any]:
-        """Keyword arguments for the cell builder's `CellConfig`: the `[cell]` keys that are set, and the
-        MuJoCo timestep from `[physics]` (one place for it). The cubes and their holes follow from the
-        bolts of the episode (`draw.draw_episode`), e.g. `CellConfig.from_bolts(bolts, **options)`."""
-        return {**self.cell.options(), "timestep": self.physics.timestep}
+        """Keyword arguments for the cell builder's `CellConfig`: the `[cell]` keys that are set, the beam
+        height from `[barrier]` and the MuJoCo timestep from `[physics]` (one place for each). The cubes
+        and their holes follow from the bolts of the episode (`draw.draw_episode`), e.g.
+        `CellConfig.from_bolts(bolts, **options)`."""
+        return {
+            **self.cell.options(),
+            "barrier_height_offset": self.barrier.height_offset,
+            "timestep": self.physics.timestep,
+        }
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as plain JSON-able data (paths absolute), stored with results; loads back
@@ -616,6 +623,7 @@ class Scenario(StrictModel):
             out.append(f"strategy.step: must be within 1..{n}, the episode's steps (got {self.strategy.step})")
         if self.task.bolts != "random":
             out.extend(_bolt_problems(self.task))
+        out.extend(_subject_problems(self.human))
         out.extend(self.timer.problems())
         for section, key in PATH_KEYS:
             value = getattr(getattr(self, section), key)
@@ -649,6 +657,30 @@ class Scenario(StrictModel):
             except InputError as err:
                 out.append(f"timer.params: {err}")
         return out
+
+
+def _subject_problems(human: HumanSection) -> list[str]:
+    """Population keys that would silently not reach an explicit subject (they would only change the
+    population the default timer is fitted on): refused, so a sweep over them cannot mislead."""
+    subject = human.subject
+    if subject is None:
+        return []
+    out = []
+    for key, own in _SUBJECT_REPLACES.items():
+        value = getattr(human, key)
+        if value is not None and getattr(subject, own) is not None:
+            out.append(
+                f"human.{key}: has no effect on the subject because human.subject.{own} is given (got {value}); "
+                f"set human.subject.{own}, or drop human.subject to draw from the population"
+            )
+    for key in _SUBJECT_NO_SPREAD:
+        value = getattr(human, key)
+        if value is not None:
+            out.append(
+                f"human.{key}: has no effect on the subject because human.subject is given, one subject has no "
+                f"spread (got {value}); drop human.subject to draw subjects from the population"
+            )
+    return out
 
 
 def _first_pydantic(err: ValueError) -> str:
