@@ -670,7 +670,7 @@ def _subject_problems(human: HumanSection) -> list[str]:
         value = getattr(human, key)
         if value is not None and getattr(subject, own) is not None:
             out.append(
-                f"human.{key}: has no effect on the subject because human.subject.{own} is given (got {value}); "
+                f"human.{key}: has no effect on the subject because human.subject.{own} is given (got {value:g}); "
                 f"set human.subject.{own}, or drop human.subject to draw from the population"
             )
     for key in _SUBJECT_NO_SPREAD:
@@ -678,7 +678,7 @@ def _subject_problems(human: HumanSection) -> list[str]:
         if value is not None:
             out.append(
                 f"human.{key}: has no effect on the subject because human.subject is given, one subject has no "
-                f"spread (got {value}); drop human.subject to draw subjects from the population"
+                f"spread (got {value:g}); drop human.subject to draw subjects from the population"
             )
     return out
 

@@ -260,11 +260,52 @@ def test_cell_options_are_cell_config_fields() -> None:
         }
     )
     opts = s.cell_options()
-    assert opts == {"table_height": 0.8, "handover": (-0.2, 0.0, 0.3), "timestep": 0.001}
+    assert opts == {
+        "table_height": 0.8,
+        "handover": (-0.2, 0.0, 0.3),
+        "barrier_height_offset": 0.0,
+        "timestep": 0.001,
+    }
     from jahir_sim.scenario import CellSection
 
     assert set(CellSection.model_fields) <= set(cell.CellConfig.model_fields)
     cell.CellConfig.from_dict(opts)
+    # the beam height comes from [barrier], the one place for it
+    assert scenario_from_dict({"barrier": {"height_offset": 0.03}}).cell_options()["barrier_height_offset"] == 0.03
+
+
+def test_explicit_subject_takes_the_population_keys_it_does_not_give() -> None:
+    """Only the keys an explicit subject replaces are refused; the ones it leaves to the population reach it."""
+    s = scenario_from_dict(
+        {
+            "human": {
+                "noise_sd": 2.5,
+                "learning_amplitude": 6.0,
+                "learning_decay": 4.0,
+                "min_duration": 1.5,
+                "subject": {"offset": 3.0, "slope": 1.5},
+            },
+            "disturbance": {"rate": 0.3},
+        }
+    )
+    pop = s.subject_population()
+    assert (pop.offset_mean, pop.slope_mean, pop.offset_sd, pop.slope_sd) == (3.0, 1.5, 0.0, 0.0)
+    assert (pop.noise_sd, pop.noise_sd_spread, pop.learning_amplitude, pop.learning_spread) == (2.5, 0.0, 6.0, 0.0)
+    assert (pop.learning_decay, pop.min_duration, pop.disturbance_rate) == (4.0, 1.5, 0.3)
+    subj = pop.sample_subject(np.random.default_rng(0))
+    assert (subj.offset, subj.slope, subj.noise_sd, subj.learning_amplitude) == (3.0, 1.5, 2.5, 6.0)
+
+
+def test_sweeping_the_noise_of_an_explicit_subject_goes_through_the_subject() -> None:
+    nominal = ROOT / "scenarios" / "nominal.toml"
+    with pytest.raises(InputError) as err:
+        load_scenario(nominal, ["human.noise_sd=3"])
+    assert str(err.value).splitlines()[1].strip() == (
+        "human.noise_sd: has no effect on the subject because human.subject.noise_sd is given (got 3); "
+        "set human.subject.noise_sd, or drop human.subject to draw from the population"
+    )
+    s = load_scenario(nominal, ["human.subject.noise_sd=3"])  # what the message says: it reaches the subject
+    assert s.subject_population().sample_subject(np.random.default_rng(0)).noise_sd == 3.0
 
 
 def test_load_scenario_data_resolves_paths_for_later_validation(

@@ -260,10 +260,6 @@ def test_cli_run_set_and_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     path = str(ROOT / "scenarios" / "nominal.toml")
     assert main(["run", path, "--mode", "timing", "--quiet", "--set", "policy=reactive"]) == 0
     assert "barrier deliveries  30 of 30" in capsys.readouterr().out
-    assert main(["run", path, "--mode", "physics"]) == 2 or _physics_exists()
-    err = capsys.readouterr().err
-    if not _physics_exists():
-        assert "physics mode is not available yet" in err
     assert main(["run", path, "--mode", "timing", "--csv", str(tmp_path / "x.csv")]) == 2
     assert "--csv: only experiment scenarios" in capsys.readouterr().err
     assert main(["run", path, "--mode", "timing", "--set", "human.noise_sd=-1"]) == 2
@@ -271,12 +267,99 @@ def test_cli_run_set_and_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert "human.noise_sd: must be ≥ 0 (got -1)" in err and "Traceback" not in err
 
 
-def _physics_exists() -> bool:
+def _exit_and_stderr(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
     try:
-        import jahir_sim.episode as ep
-    except ModuleNotFoundError:
-        return False
-    return hasattr(ep, "run_physics_episode")
+        status = main(argv)
+    except SystemExit as stop:  # argparse's own errors exit from inside parse_args
+        status = int(stop.code or 0)
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    return status, captured.err
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--seed", "-1"], "jahir-sim run: error: --seed: must be a whole number ≥ 0 (got -1)"),
+        (
+            ["--seed", "abc"],
+            "jahir-sim run: error: argument --seed: invalid int value: 'abc'; see jahir-sim run --help",
+        ),
+        (
+            ["--mode", "foo"],
+            "jahir-sim run: error: argument --mode: invalid choice: 'foo' (choose from 'physics', 'timing'); "
+            "see jahir-sim run --help",
+        ),
+        (
+            ["--set", "nonsense"],
+            "jahir-sim run: error: --set 'nonsense': expected key.path=value, e.g. --set human.noise_sd=2",
+        ),
+        (["--set", "policy.x=1"], "jahir-sim run: error: --set 'policy.x=1': policy is a value, not a table"),
+    ],
+    ids=["negative-seed", "seed-not-int", "mode", "set-without-value", "set-into-value"],
+)
+def test_cli_bad_flags_get_one_line_and_exit_2(
+    flags: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    status, err = _exit_and_stderr(["run", str(ROOT / "scenarios" / "nominal.toml"), *flags], capsys)
+    assert status == 2
+    assert err == message + "\n"  # one line, no usage block, no traceback
+
+
+def test_cli_validate_without_a_file_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    status, err = _exit_and_stderr(["validate"], capsys)
+    assert (status, err) == (
+        2,
+        "jahir-sim validate: error: the following arguments are required: SCENARIO; see jahir-sim validate --help\n",
+    )
+
+
+@pytest.mark.parametrize(
+    ("overrides", "start", "reason"),
+    [
+        (["cell.handover=[1.0, 1.0, 0.3]"], "jahir-sim run: error: cell: this cell layout does not work: flange at",
+         "is out of reach"),
+        (["cell.barrier_span=0.1"], "jahir-sim run: error: cell: this cell layout does not work: the hand's final "
+         "reach must start outside the light barrier and end in it", "(given: cell.barrier_span)"),
+        (["cell.slide_length=0.2"], "jahir-sim run: error: cell: this cell layout does not work: 6 cubes do not fit "
+         "on a 0.2 m slide (room for 4); increase slide_length", "(given: cell.slide_length)"),
+    ],
+    ids=["unreachable", "beam-missed", "chute-too-short"],
+)
+def test_a_cell_layout_that_does_not_work_is_an_input_error_in_run_and_validate(
+    overrides: list[str], start: str, reason: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sets = [x for o in overrides for x in ("--set", o)]
+    path = str(ROOT / "scenarios" / "nominal.toml")
+    status, err = _exit_and_stderr(["run", path, "--mode", "timing", *sets], capsys)
+    assert status == 2 and err.startswith(start) and reason in err and err.count("\n") == 1, err
+    status, err = _exit_and_stderr(["validate", path, *sets], capsys)
+    assert status == 2 and err.startswith(start.replace("jahir-sim run", "jahir-sim validate")), err
+
+
+def test_physics_mode_refuses_towers_longer_than_the_chute(capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(ROOT / "scenarios" / "nominal.toml")
+    status, err = _exit_and_stderr(["run", path, "--mode", "physics", "--set", "task.cubes_per_tower=9"], capsys)
+    assert (status, err) == (
+        2,
+        "jahir-sim run: error: task.cubes_per_tower: physics mode needs a tower's cubes to fit on the chute: at "
+        "most 8 with cell.slide_length 0.42 m and cell.cube_size 0.045 m (got 9); use fewer, a longer "
+        "cell.slide_length, or --mode timing\n",
+    )
+    assert main(["run", path, "--mode", "timing", "--quiet", "--set", "task.cubes_per_tower=9"]) == 0  # no chute
+
+
+def test_gripper_time_and_beam_height_reach_the_planned_motions() -> None:
+    base = cell_timing(Scenario())
+    slow = cell_timing(scenario_from_dict({"motion": {"gripper_time": 0.5}}))
+    dt = base.control_dt
+    # the first pick grips once, the fetch twice (release at the hand-over, grasp at the chute)
+    assert slow.first_ready - base.first_ready == pytest.approx(0.2, abs=dt + 1e-9)
+    assert slow.fetch - base.fetch == pytest.approx(0.4, abs=dt + 1e-9)
+    assert (slow.deliver, slow.take) == (base.deliver, base.take)
+    # a higher beam is crossed earlier in the hand's final reach: longer from the barrier to the cube
+    high = cell_timing(scenario_from_dict({"barrier": {"height_offset": 0.04}}))
+    assert high.take > base.take and (high.deliver, high.fetch) == (base.deliver, base.fetch)
 
 
 def test_cli_validate(capsys: pytest.CaptureFixture[str]) -> None:
