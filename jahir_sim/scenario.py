@@ -623,6 +623,13 @@ class Scenario(StrictModel):
             out.append(f"strategy.step: must be within 1..{n}, the episode's steps (got {self.strategy.step})")
         if self.task.bolts != "random":
             out.extend(_bolt_problems(self.task))
+            for key in ("bolt_min", "bolt_max"):
+                value = getattr(self.human, key)
+                if value is not None:
+                    out.append(
+                        f"human.{key}: has no effect because task.bolts gives the counts (got {value}); "
+                        'drop it, or set task.bolts = "random" to draw them'
+                    )
         out.extend(_subject_problems(self.human))
         out.extend(self.timer.problems())
         for section, key in PATH_KEYS:
