@@ -9,7 +9,11 @@ file, applies `--set key.path=value` overrides, and validates in two passes, bot
    between the fields of one table, e.g. `physics.control_dt` a multiple of `physics.timestep`);
 2. checks between tables (bolt list against the task size, forced steps inside the episode, the
    human population built from its preset and overrides, the timer's parameters, files that must
-   exist). These run only when pass 1 found nothing.
+   exist, and keys that would change nothing: a population key that an explicit `human.subject`
+   replaces, a bolt range next to explicit `task.bolts`). These run only when pass 1 found nothing.
+
+Whether the cell's layout works (the arm reaches every pose, the hand crosses the beam) is found by
+planning its motions, which needs MuJoCo: `episodes.check_cell`, run by `jahir-sim run`/`validate`.
 
 Relative paths in a file (`timer.params`, `human.preset` given as a .json path) are resolved
 against the file's folder; paths given with `--set` against the current directory.
@@ -323,7 +327,8 @@ class TimerSection(StrictModel):
 
 
 class MotionSection(StrictModel):
-    """The robot's motions: planner, delivery time and joint limits."""
+    """The robot's motions: planner, delivery time, joint limits and the gripper's pauses (the planned
+    motions, `cell_motions.scenario_cell_plan`, that both modes use)."""
 
     type: Literal["ruckig", "minjerk"] = Field(
         default="ruckig",
