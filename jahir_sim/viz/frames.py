@@ -33,6 +33,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int32]
 
 DEFAULT_RATE = 30.0
 """Frames per second of simulated time: smooth playback, ~1/17 of a 2 ms physics step's rate."""
@@ -77,6 +78,10 @@ class EpisodeFrames:
         barrier_blocked: (T,) whether the light barrier's beam is interrupted in each frame.
         events: the episode's events in the order they were recorded.
         rate: the recording rate in frames per second of simulated time (metadata).
+        material_geoms: geoms whose material changes during the episode (e.g. a cube's hole that
+            shows a bolt once the human has put one in); empty if none is watched.
+        geom_matid: (T, len(material_geoms)) each watched geom's material id per frame (MuJoCo
+            `model.geom_matid`; -1 = none), or None when no geom is watched.
     """
 
     time: FloatArray
@@ -92,6 +97,8 @@ class EpisodeFrames:
     barrier_blocked: BoolArray
     events: list[Event] = field(default_factory=list)
     rate: float = DEFAULT_RATE
+    material_geoms: list[str] = field(default_factory=list)
+    geom_matid: IntArray | None = None
 
     def __post_init__(self) -> None:
         t = self.time.shape[0] if self.time.ndim == 1 else -1
@@ -100,6 +107,8 @@ class EpisodeFrames:
             "time": (t,), "xpos": (t, nb, 3), "xquat": (t, nb, 4), "qpos": (t, nj), "qvel": (t, nj),
             "joint_lower": (nj,), "joint_upper": (nj,), "joint_vel_limit": (nj,), "barrier_blocked": (t,),
         }
+        if self.material_geoms or self.geom_matid is not None:
+            expected["geom_matid"] = (t, len(self.material_geoms))
         for name, shape in expected.items():
             got = getattr(self, name).shape
             if got != shape:
@@ -131,6 +140,9 @@ class FrameRecorder:
         vel_limit: velocity limit per joint in `joint_names` order (MuJoCo models have none; the
             runner passes the arm's, e.g. `jahir_sim.robot.kinematics.MAX_SPEED`). Default: inf.
         rate: recording rate, frames per second of simulated time.
+        material_geoms: geoms whose material the runner changes (e.g. hole geoms that take the
+            bolt material); their `model.geom_matid` is copied with every frame, so a playback shows
+            the change when it happened. Default: none.
         capacity: initial number of frames the buffers hold; they double when full.
 
     Raises:
@@ -146,6 +158,7 @@ class FrameRecorder:
         *,
         vel_limit: Sequence[float] | NDArray[np.float64] | None = None,
         rate: float = DEFAULT_RATE,
+        material_geoms: Sequence[str] = (),
         capacity: int = 1024,
     ) -> None:
         if not (math.isfinite(rate) and rate > 0):
@@ -164,6 +177,11 @@ class FrameRecorder:
             joint_names = [all_joints[i] for i in np.flatnonzero((jtype == _MJ_JNT_HINGE) | (jtype == _MJ_JNT_SLIDE))]
         self.body_names = list(body_names)
         self.joint_names = list(joint_names)
+        self.material_geoms = list(material_geoms)
+        all_geoms = _names(model, "geom", int(model.ngeom)) if self.material_geoms else []
+        self._geom_ids = np.asarray([self._lookup(all_geoms, n, "geom") for n in self.material_geoms], dtype=np.intp)
+        # The model's own array (a view): the runner writes materials into it during the episode.
+        self._matid_src = np.asarray(model.geom_matid) if self.material_geoms else None
         body_ids = [self._lookup(all_bodies, n, "body") for n in self.body_names]
         joint_ids = [self._lookup(all_joints, n, "joint") for n in self.joint_names]
         for n, j in zip(self.joint_names, joint_ids, strict=True):
@@ -196,6 +214,7 @@ class FrameRecorder:
         self._qpos = np.empty((capacity, nj))
         self._qvel = np.empty((capacity, nj))
         self._blocked = np.empty(capacity, dtype=bool)
+        self._matid = np.empty((capacity, len(self._geom_ids)), dtype=np.int32)
         self.events: list[Event] = []
 
     @staticmethod
@@ -224,7 +243,7 @@ class FrameRecorder:
 
     def _grow(self) -> None:
         cap = 2 * self.capacity
-        for name in ("_time", "_xpos", "_xquat", "_qpos", "_qvel", "_blocked"):
+        for name in ("_time", "_xpos", "_xquat", "_qpos", "_qvel", "_blocked", "_matid"):
             old = getattr(self, name)
             new = np.empty((cap, *old.shape[1:]), dtype=old.dtype)
             new[: self._n] = old[: self._n]
@@ -245,6 +264,8 @@ class FrameRecorder:
         data.qpos.take(self._qpos_adr, None, self._qpos[i])
         data.qvel.take(self._dof_adr, None, self._qvel[i])
         self._blocked[i] = barrier_blocked
+        if self._matid_src is not None:
+            self._matid_src.take(self._geom_ids, None, self._matid[i])
         self._n = i + 1
 
     def event(self, time: float, kind: str, text: str = "") -> None:
@@ -269,6 +290,8 @@ class FrameRecorder:
             barrier_blocked=self._blocked[:n].copy(),
             events=list(self.events),
             rate=self.rate,
+            material_geoms=list(self.material_geoms),
+            geom_matid=self._matid[:n].copy() if self.material_geoms else None,
         )
 
 

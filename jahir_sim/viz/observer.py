@@ -4,16 +4,23 @@ The runner calls `on_start(cell, data)`, then `on_tick(t, data, blocked)` at `ph
 and `on_event(t, kind, text)` at each hand-over event; this observer copies those into a
 `FrameRecorder` (preallocated buffers, nothing sent during the episode) and, at `on_end(result)`,
 writes the `.rrd` in one pass with `rerun_recorder.write_rrd`.
+
+The cubes' top holes (`cube_<c>_top_hole_<i>`) are watched for material changes: the runner gives a
+hole the bolt material when the human puts a bolt in, and the recording shows it from then on.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
 from jahir_sim.viz.frames import FrameRecorder
 
-__all__ = ["RerunObserver"]
+__all__ = ["BOLT_HOLE", "RerunObserver"]
+
+BOLT_HOLE = re.compile(r"cube_\d+_top_hole_\d+")
+"""Names of the geoms that show a bolt once it is in (their material changes at run time)."""
 
 
 class RerunObserver:
@@ -38,7 +45,10 @@ class RerunObserver:
     def on_start(self, cell: Any, data: Any) -> None:
         self.model = cell.model
         joints = [f"robot/j{i}" for i in range(1, 7)]
-        self.recorder = FrameRecorder(cell.model, joint_names=joints, vel_limit=self.vel_limit, rate=self.rate)
+        m = cell.model
+        holes = [name for g in range(m.ngeom) if BOLT_HOLE.fullmatch(name := m.geom(g).name)]
+        self.recorder = FrameRecorder(m, joint_names=joints, vel_limit=self.vel_limit, rate=self.rate,
+                                      material_geoms=holes)
         self.recorder.record(0.0, data, True)
 
     def on_tick(self, t: float, data: Any, blocked: bool) -> None:

@@ -65,6 +65,9 @@ DEFAULT_GEOM_GROUPS: tuple[int, ...] = (0, 1, 2)
 """Geom groups drawn: MuJoCo's viewer shows 0–2 by default; collision-only geoms go in group 3."""
 
 EMITTER_SITE, RECEIVER_SITE, HANDOVER_SITE = "barrier_emitter", "barrier_receiver", "handover"
+BEAM_GEOM = "barrier_beam"
+"""The cell's own (always red) beam geom: not drawn; world/barrier/beam shows the beam with its state."""
+BEAM_RADIUS = 0.008
 
 # mjtGeom values (stable across MuJoCo 2.x–4.x).
 _PLANE, _HFIELD, _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX, _MESH = 0, 1, 2, 3, 4, 5, 6, 7
@@ -130,11 +133,12 @@ def _part(rr: Any, name: str) -> str:
     return str(rr.escape_entity_path_part(name))
 
 
-def _geom_rgba(model: Any, g: int) -> tuple[int, int, int, int]:
+def _geom_rgba(model: Any, g: int, mat: int | None = None) -> tuple[int, int, int, int]:
     """The geom's colour as MuJoCo draws it: its material's unless the geom's own rgba was set; a
-    textured material (e.g. a checker floor) is tinted by the texture's mean colour."""
+    textured material (e.g. a checker floor) is tinted by the texture's mean colour. `mat`: the
+    material id to draw it with (default: the model's current `geom_matid`)."""
     rgba = np.asarray(model.geom_rgba[g], dtype=np.float64)
-    mat = int(model.geom_matid[g])
+    mat = int(model.geom_matid[g]) if mat is None else int(mat)
     if mat >= 0 and np.allclose(rgba, _MUJOCO_DEFAULT_RGBA):
         rgba = np.asarray(model.mat_rgba[mat], dtype=np.float64).copy()
         texids = np.asarray(model.mat_texid[mat]).reshape(-1)
@@ -198,54 +202,86 @@ class _Scene:
 
 # ------------------------------------------------------------------------------------------ geoms
 def _log_geoms(rr: Any, rec: Any, scene: _Scene, geom_groups: Sequence[int]) -> list[str]:
-    """Log every visual geom once, static, under its body's entity; return the entity paths."""
+    """Log every visual geom once, static, under its body's entity; return the entity paths.
+
+    A geom whose material changes during the episode (`frames.material_geoms`) gets its shape
+    static and its colour as a column over sim_time: one row at the first frame and one per change
+    (a static colour would shadow any temporal one).
+    """
     model = scene.model
+    frames = scene.frames
+    watched: dict[int, int] = {}  # geom id → column in frames.geom_matid
+    if frames is not None and frames.geom_matid is not None and len(frames) > 0:
+        names = [model.geom(g).name for g in range(model.ngeom)]
+        for col, name in enumerate(frames.material_geoms):
+            if name in names:
+                watched[names.index(name)] = col
     paths: list[str] = []
-    solid = rr.components.FillMode.Solid
     for g in range(model.ngeom):
-        if int(model.geom_group[g]) not in geom_groups:
+        if int(model.geom_group[g]) not in geom_groups or model.geom(g).name == BEAM_GEOM:
             continue
-        rgba = _geom_rgba(model, g)
-        if rgba[3] == 0:
-            continue
+        col = watched.get(g)
+        if col is None:
+            rgba: tuple[int, int, int, int] | None = _geom_rgba(model, g)
+            if rgba[3] == 0:
+                continue
+        else:
+            rgba = None
         b = int(model.geom_bodyid[g])
         parent = "world/static" if b == 0 else scene.body_entity(rr, b)
         path = f"{parent}/{_part(rr, model.geom(g).name or f'geom{g}')}"
-        kind = int(model.geom_type[g])
-        size = np.asarray(model.geom_size[g], dtype=np.float64)
-        pos = np.asarray(model.geom_pos[g], dtype=np.float64)
-        quat = np.asarray(model.geom_quat[g], dtype=np.float64)
-        rot = _quat_to_mat(quat)
-        q = [_xyzw(quat)]
-        if kind == _BOX:
-            arch = rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=q, colors=[rgba], fill_mode=solid)
-        elif kind == _PLANE:
-            half = [size[0] or _PLANE_HALF_EXTENT, size[1] or _PLANE_HALF_EXTENT, _PLANE_THICKNESS / 2]
-            center = pos - rot[:, 2] * _PLANE_THICKNESS / 2  # the top face is the plane
-            arch = rr.Boxes3D(half_sizes=[half], centers=[center], quaternions=q, colors=[rgba], fill_mode=solid)
-        elif kind == _SPHERE:
-            arch = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], centers=[pos], quaternions=q, colors=[rgba],
-                                   fill_mode=solid)
-        elif kind == _ELLIPSOID:
-            arch = rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=q, colors=[rgba], fill_mode=solid)
-        elif kind == _CAPSULE:
-            # MuJoCo: centred on pos, half-length size[1] along local z. Rerun: from the origin to +z·length.
-            start = pos - rot[:, 2] * size[1]
-            arch = rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[start], quaternions=q,
-                                 colors=[rgba], fill_mode=solid)
-        elif kind == _CYLINDER:
-            arch = rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=q,
-                                  colors=[rgba], fill_mode=solid)
-        elif kind == _MESH:
-            arch = _mesh(rr, model, g, pos, rot, rgba)
-        else:  # height fields and SDFs are not drawn
+        made = _geom_archetype(rr, model, g, rgba)
+        if made is None:  # height fields and SDFs are not drawn
             continue
+        arch, colour_field = made
         rec.log(path, arch, static=True)
+        if col is not None and frames is not None and frames.geom_matid is not None:
+            mats = frames.geom_matid[:, col]
+            change = np.flatnonzero(np.r_[True, mats[1:] != mats[:-1]])
+            colours = np.asarray([_geom_rgba(model, g, int(mats[i])) for i in change], dtype=np.uint8)
+            rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=frames.time[change])],
+                             columns=type(arch).columns(**{colour_field: colours}))
         paths.append(path)
     return paths
 
 
-def _mesh(rr: Any, model: Any, g: int, pos: FloatArray, rot: FloatArray, rgba: tuple[int, int, int, int]) -> Any:
+def _geom_archetype(rr: Any, model: Any, g: int, rgba: tuple[int, int, int, int] | None) -> tuple[Any, str] | None:
+    """The geom as a Rerun archetype in its body's frame (coloured `rgba`, or uncoloured if None),
+    and the name of its colour field; None for geom types that are not drawn."""
+    solid = rr.components.FillMode.Solid
+    kind = int(model.geom_type[g])
+    size = np.asarray(model.geom_size[g], dtype=np.float64)
+    pos = np.asarray(model.geom_pos[g], dtype=np.float64)
+    quat = np.asarray(model.geom_quat[g], dtype=np.float64)
+    rot = _quat_to_mat(quat)
+    q = [_xyzw(quat)]
+    colors = {} if rgba is None else {"colors": [rgba]}
+    if kind == _BOX:
+        return rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=q, fill_mode=solid, **colors), "colors"
+    if kind == _PLANE:
+        half = [size[0] or _PLANE_HALF_EXTENT, size[1] or _PLANE_HALF_EXTENT, _PLANE_THICKNESS / 2]
+        center = pos - rot[:, 2] * _PLANE_THICKNESS / 2  # the top face is the plane
+        return rr.Boxes3D(half_sizes=[half], centers=[center], quaternions=q, fill_mode=solid, **colors), "colors"
+    if kind == _SPHERE:
+        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], centers=[pos], quaternions=q, fill_mode=solid,
+                               **colors), "colors"
+    if kind == _ELLIPSOID:
+        return rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=q, fill_mode=solid, **colors), "colors"
+    if kind == _CAPSULE:
+        # MuJoCo: centred on pos, half-length size[1] along local z. Rerun: from the origin to +z·length.
+        start = pos - rot[:, 2] * size[1]
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[start], quaternions=q,
+                             fill_mode=solid, **colors), "colors"
+    if kind == _CYLINDER:
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=q,
+                              fill_mode=solid, **colors), "colors"
+    if kind == _MESH:
+        return _mesh(rr, model, g, pos, rot, rgba), "albedo_factor"
+    return None
+
+
+def _mesh(rr: Any, model: Any, g: int, pos: FloatArray, rot: FloatArray,
+          rgba: tuple[int, int, int, int] | None) -> Any:
     """A mesh geom's triangles in its body's frame, with area-weighted vertex normals."""
     m = int(model.geom_dataid[g])
     v0, nv = int(model.mesh_vertadr[m]), int(model.mesh_vertnum[m])
@@ -258,8 +294,9 @@ def _mesh(rr: Any, model: Any, g: int, pos: FloatArray, rot: FloatArray, rgba: t
     for k in range(3):
         np.add.at(normals, faces[:, k], fn)
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    colour = {} if rgba is None else {"albedo_factor": rgba}
     return rr.Mesh3D(vertex_positions=verts, triangle_indices=faces.astype(np.uint32), vertex_normals=normals,
-                     albedo_factor=rgba)
+                     **colour)
 
 
 # ------------------------------------------------------------------------------------------ poses
@@ -288,13 +325,13 @@ def _log_barrier(rr: Any, rec: Any, scene: _Scene) -> None:
         path = "world/barrier/beam"
         (pe, e_static), (pr, r_static) = emitter, receiver
         if frames is None or len(frames) == 0:
-            rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[0.006], colors=[CLEAR_RGBA]), static=True)
+            rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[BEAM_RADIUS], colors=[CLEAR_RGBA]), static=True)
         else:
             blocked = frames.barrier_blocked
             colors = np.where(blocked[:, None], np.asarray(BLOCKED_RGBA), np.asarray(CLEAR_RGBA)).astype(np.uint8)
             t = frames.time
             if e_static and r_static:
-                rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[0.006]), static=True)
+                rec.log(path, rr.LineStrips3D([np.stack([pe, pr])], radii=[BEAM_RADIUS]), static=True)
                 # Only the frames where the state changes: the colour holds until the next change.
                 change = np.flatnonzero(np.r_[True, blocked[1:] != blocked[:-1]])
                 rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t[change])],
@@ -391,6 +428,34 @@ def _log_joints(rr: Any, rec: Any, frames: EpisodeFrames) -> None:
             rec.send_columns(f"{base}/{key}", indexes=ends, columns=rr.Scalars.columns(scalars=[value, value]))
 
 
+def _log_joint_ratios(rr: Any, rec: Any, frames: EpisodeFrames) -> None:
+    """All joints in one plot each: the position within its range (−1 = lower limit, +1 = upper)
+    and the velocity as a fraction of its limit, with the limits ±1 as red lines."""
+    t = frames.time
+    idx = [rr.TimeColumn(TIMELINE, duration=t)]
+    ends = [rr.TimeColumn(TIMELINE, duration=np.array([t[0], t[-1]]))]
+    lo, hi, vmax = frames.joint_lower, frames.joint_upper, frames.joint_vel_limit
+    ranged, speed_limited = np.isfinite(lo) & np.isfinite(hi), np.isfinite(vmax)
+    for base, have in (("plots/joint_range", ranged), ("plots/joint_speed", speed_limited)):
+        if not have.any():
+            continue
+        for j, name in enumerate(frames.joint_names):
+            if not have[j]:
+                continue
+            short = name.split("/")[-1]
+            if base == "plots/joint_range":
+                values = 2.0 * (frames.qpos[:, j] - lo[j]) / (hi[j] - lo[j]) - 1.0
+            else:
+                values = frames.qvel[:, j] / vmax[j]
+            path = f"{base}/{_part(rr, short)}"
+            rec.log(path, rr.SeriesLines(colors=[JOINT_RGBA[j % len(JOINT_RGBA)]], names=[short], widths=[1.5]),
+                    static=True)
+            rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=values))
+        for key, value in (("limit_upper", 1.0), ("limit_lower", -1.0)):
+            rec.log(f"{base}/{key}", rr.SeriesLines(colors=[LIMIT_RGBA], names=["limit"], widths=[1.0]), static=True)
+            rec.send_columns(f"{base}/{key}", indexes=ends, columns=rr.Scalars.columns(scalars=[value, value]))
+
+
 def _log_events(rr: Any, rec: Any, events: Sequence[Event]) -> None:
     if not events:
         return
@@ -416,20 +481,38 @@ def _summary_markdown(result: Mapping[str, Any]) -> str:
 
 
 # -------------------------------------------------------------------------------------- blueprint
+EYE_DIRECTION = np.array([0.30, 0.80, 0.62])
+"""Where the default camera looks from, relative to its target: from the bolt tray's side (+y), a
+little from the robot's side (+x) and from above, so the human (−x), the tower and the arm are in
+view and the gripper, which reaches the hand-over position from −y, does not hide the beam."""
+
+
 def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | FloatArray | None = None,
               scene_extent: float = 1.5, t_end: float | None = None) -> Any:
-    """The default layout: the 3-D cell large on the left above the event log, plots on the right."""
+    """The default layout: the 3-D cell large on the left above the event log, plots on the right.
+
+    Args:
+        frames: the recorded frames (None: no joint plots).
+        scene_center: the camera's target (world, m); None leaves the viewer's default camera.
+        scene_extent: the camera's distance from the target, m.
+        t_end: the episode's last sim time: the per-step plots show 0…t_end.
+    """
     rr = require_rerun()
     rrb = rr.blueprint
     eye = None
     if scene_center is not None:
         c = np.asarray(scene_center, dtype=np.float64)
-        eye = rrb.EyeControls3D(position=c + scene_extent * np.array([0.40, -0.52, 0.30]), look_target=c,
-                                eye_up=[0.0, 0.0, 1.0])
-    cell = rrb.Spatial3DView(origin="world", name="Cell", eye_controls=eye,
-                             line_grid=rrb.LineGrid3D(visible=False))
+        direction = EYE_DIRECTION / np.linalg.norm(EYE_DIRECTION)
+        eye = rrb.EyeControls3D(position=c + scene_extent * direction, look_target=c, eye_up=[0.0, 0.0, 1.0])
+    cell = rrb.Spatial3DView(origin="world", name="Cell (drag to orbit, scroll to zoom, double-click to reset)",
+                             eye_controls=eye, line_grid=rrb.LineGrid3D(visible=False))
+    kinds = rrb.encodings.TextLogColumnKind
     log_tabs = rrb.Tabs(
-        rrb.TextLogView(origin="events", name="Events"),
+        rrb.TextLogView(origin="events", name="Events",
+                        columns=rrb.TextLogColumns(text_log_columns=[
+                            rrb.encodings.TextLogColumn(kinds.EntityPath, visible=False),
+                            rrb.encodings.TextLogColumn(kinds.LogLevel, visible=True),
+                            rrb.encodings.TextLogColumn(kinds.Body, visible=True)])),
         rrb.TextDocumentView(origin="summary", name="Summary"),
     )
     boundary = rrb.TimeRangeBoundary
@@ -439,22 +522,32 @@ def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | Floa
                                                    boundary.cursor_relative(seconds=10.0)))
     legend = rrb.PlotLegend(rrb.Corner2D.LeftTop)
     durations = rrb.TimeSeriesView(
-        origin="plots/duration", name="Duration [s]: measured ●, ẑ ± σ, ± σ_total",
+        origin="plots/duration",
+        name="Duration [s]: ● measured, ẑ ± σ, ± σ_total",
         axis_x=whole, plot_legend=rrb.PlotLegend(visible=False))
-    handover = rrb.TimeSeriesView(origin="plots/handover", name="Per step: human wait / robot hold [s]",
+    handover = rrb.TimeSeriesView(origin="plots/handover", name="Per step: human wait (red) / robot hold (blue) [s]",
                                   axis_x=whole, plot_legend=legend)
     right: list[Any] = [durations, handover]
     shares = [3.0, 2.0]
     if frames is not None and frames.joint_names:
+        unit_axis = rrb.ScalarAxis(range=[-1.15, 1.15], zoom_lock=False)
+
         def per_joint(keys: Sequence[str], title: str) -> Any:
             views = [rrb.TimeSeriesView(origin=f"plots/joints/{_part(rr, n)}", name=f"{n.split('/')[-1]} {title}",
                                         contents=[f"$origin/{k}" for k in keys], axis_x=window,
                                         plot_legend=rrb.PlotLegend(visible=False))
                      for n in frames.joint_names]
-            return rrb.Grid(*views, name=f"Joint {title} (±10 s)")
-        right.append(rrb.Tabs(per_joint(("q", "q_lower", "q_upper"), "q [rad]"),
-                              per_joint(("qd", "qd_max", "qd_min"), "q̇ [rad/s]"),
-                              rrb.TimeSeriesView(origin="plots/barrier", name="Light barrier (±10 s)", axis_x=window)))
+            return rrb.Grid(*views, name=f"{title} per joint")
+        right.append(rrb.Tabs(
+            rrb.TimeSeriesView(origin="plots/joint_range", name="Joint q in its range (±1 = limit, ±10 s)",
+                               axis_x=window, axis_y=unit_axis, plot_legend=legend),
+            rrb.TimeSeriesView(origin="plots/joint_speed", name="Joint q̇ / limit (±10 s)",
+                               axis_x=window, axis_y=unit_axis, plot_legend=legend),
+            per_joint(("q", "q_lower", "q_upper"), "q [rad]"),
+            per_joint(("qd", "qd_max", "qd_min"), "q̇ [rad/s]"),
+            rrb.TimeSeriesView(origin="plots/barrier", name="Light barrier (±10 s)", axis_x=window,
+                               axis_y=rrb.ScalarAxis(range=[-0.1, 1.1])),
+        ))
         shares.append(3.0)
     layout = rrb.Horizontal(
         rrb.Vertical(cell, log_tabs, row_shares=[3.0, 1.0]),
@@ -468,6 +561,15 @@ def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | Floa
         rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
         collapse_panels=False,
     )
+
+
+def _camera(scene: _Scene, geom_groups: Sequence[int]) -> tuple[FloatArray, float]:
+    """The default camera's target and distance: the hand-over position (a little lower, where
+    the action is) from 1.4 m if the model has that site, else the drawn geoms' centre from their size."""
+    handover = scene.site_world(HANDOVER_SITE)
+    if handover is not None and handover[1]:
+        return handover[0] + np.array([0.15, 0.0, -0.15]), 1.4
+    return _bounds(scene, geom_groups)
 
 
 def _bounds(scene: _Scene, geom_groups: Sequence[int]) -> tuple[FloatArray, float]:
@@ -517,7 +619,7 @@ def write_rrd(
     path.parent.mkdir(parents=True, exist_ok=True)
     steps = list(result.get("steps") or [])
     scene = _Scene(model, frames)
-    center, extent = _bounds(scene, geom_groups)
+    center, extent = _camera(scene, geom_groups)
     t_end = max([float(frames.time[-1])] if frames is not None and len(frames) else [0.0]
                 + [t for t in (_finite(st.get("t_finish")) for st in steps) if t is not None])
     bp = blueprint(frames, scene_center=center, scene_extent=extent, t_end=t_end)
@@ -538,6 +640,7 @@ def write_rrd(
         _log_steps(rr, rec, steps)
         if frames is not None and len(frames) > 0:
             _log_joints(rr, rec, frames)
+            _log_joint_ratios(rr, rec, frames)
         events = frames.events if frames is not None and frames.events else events_from_steps(steps)
         _log_events(rr, rec, [e for e in events if e.kind in EVENT_KINDS])
         rec.log("summary", rr.TextDocument(_summary_markdown(result), media_type="text/markdown"), static=True)
