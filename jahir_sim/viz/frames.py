@@ -268,6 +268,19 @@ class FrameRecorder:
             self._matid_src.take(self._geom_ids, None, self._matid[i])
         self._n = i + 1
 
+    def frames_end(self) -> float:
+        """Sim time of the last frame recorded (-inf before the first)."""
+        return float(self._time[self._n - 1]) if self._n else -math.inf
+
+    def frames_with(self, time: float, data: Any, barrier_blocked: bool = False) -> EpisodeFrames:
+        """The frames so far plus one more of the current state of `data` at `time` (e.g. the
+        episode's last moment, between two frames), without keeping that frame in the buffers."""
+        self.record(time, data, barrier_blocked)
+        try:
+            return self.frames()
+        finally:
+            self._n -= 1
+
     def event(self, time: float, kind: str, text: str = "") -> None:
         """Note an event (kind one of EVENT_KINDS) at `time` seconds of simulated time."""
         _check_kind(kind)

@@ -40,10 +40,12 @@ class RerunObserver:
         self.vel_limit = list(scenario.joint_limits().velocity)
         self.recorder: FrameRecorder | None = None
         self.model: Any = None
+        self.data: Any = None
         self.written: Path | None = None
 
     def on_start(self, cell: Any, data: Any) -> None:
         self.model = cell.model
+        self.data = data
         joints = [f"robot/j{i}" for i in range(1, 7)]
         m = cell.model
         holes = [name for g in range(m.ngeom) if BOLT_HOLE.fullmatch(name := m.geom(g).name)]
@@ -64,4 +66,10 @@ class RerunObserver:
 
         if self.recorder is None:
             return
-        self.written = write_rrd(self.path, self.model, self.recorder.frames(), result.to_dict())
+        record = result.to_dict()
+        # The runner stops just after the last step's barrier fired, usually between two frames:
+        # the file gets that moment too, so it ends with the hand back and the beam interrupted.
+        t_end = float(self.data.time)
+        rec = self.recorder
+        frames = rec.frames_with(t_end, self.data, True) if t_end > rec.frames_end() + 1e-9 else rec.frames()
+        self.written = write_rrd(self.path, self.model, frames, record)

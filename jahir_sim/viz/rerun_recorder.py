@@ -9,7 +9,10 @@ What the file holds (entity paths):
     world/static/<geom>             geoms of the world body (floor, table, slide, …), static
     world/bodies/<body>             the body's world pose on the `sim_time` timeline (Transform3D),
                                     or one static pose for a body that is not animated
-    world/bodies/<body>/<geom>      the body's visual geoms in its frame, static
+    world/bodies/<body>/<geom>      the body's visual geoms in its frame, static; a geom whose
+                                    material changes (a cube's hole when a bolt goes in) has its
+                                    colour on sim_time instead. The cell's own beam geom is left
+                                    out (world/barrier/beam replaces it)
     world/barrier/beam              the light barrier: a line from site barrier_emitter to
                                     barrier_receiver, green while clear, red while blocked
     world/sites/handover            a marker at site handover
@@ -23,6 +26,8 @@ What the file holds (entity paths):
     plots/barrier/blocked           0/1 per recorded frame
     plots/joints/<joint>/{q, q_lower, q_upper, qd, qd_max, qd_min}
                                     joint positions (rad) and velocities (rad/s) and their limits
+    plots/joint_range/<joint>       position within its range: −1 at the lower limit, +1 at the upper
+    plots/joint_speed/<joint>       velocity / its limit; both with limit_upper / limit_lower at ±1
     events                          TextLog; level = the event kind (pick, delivery_start, arrival,
                                     barrier, disturbance), so the log view can filter by kind
     summary                         TextDocument: the episode's summary metrics
@@ -646,6 +651,9 @@ def write_rrd(
         rec.log("summary", rr.TextDocument(_summary_markdown(result), media_type="text/markdown"), static=True)
         rec.flush()
         rec.disconnect()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; a recording is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         rec.disconnect()
