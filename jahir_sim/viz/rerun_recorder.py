@@ -218,9 +218,9 @@ def _log_geoms(rr: Any, rec: Any, scene: _Scene, geom_groups: Sequence[int]) -> 
     watched: dict[int, int] = {}  # geom id → column in frames.geom_matid
     if frames is not None and frames.geom_matid is not None and len(frames) > 0:
         names = [model.geom(g).name for g in range(model.ngeom)]
-        for col, name in enumerate(frames.material_geoms):
+        for i, name in enumerate(frames.material_geoms):
             if name in names:
-                watched[names.index(name)] = col
+                watched[names.index(name)] = i
     paths: list[str] = []
     for g in range(model.ngeom):
         if int(model.geom_group[g]) not in geom_groups or model.geom(g).name == BEAM_GEOM:
