@@ -226,12 +226,11 @@ def _log_geoms(rr: Any, rec: Any, scene: _Scene, geom_groups: Sequence[int]) -> 
         if int(model.geom_group[g]) not in geom_groups or model.geom(g).name == BEAM_GEOM:
             continue
         col = watched.get(g)
+        rgba: tuple[int, int, int, int] | None = None
         if col is None:
-            rgba: tuple[int, int, int, int] | None = _geom_rgba(model, g)
-            if rgba[3] == 0:
+            rgba = own = _geom_rgba(model, g)
+            if own[3] == 0:
                 continue
-        else:
-            rgba = None
         b = int(model.geom_bodyid[g])
         parent = "world/static" if b == 0 else scene.body_entity(rr, b)
         path = f"{parent}/{_part(rr, model.geom(g).name or f'geom{g}')}"
