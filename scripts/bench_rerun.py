@@ -1,14 +1,23 @@
-"""What recording an episode for Rerun costs, against stepping the same model for the same sim time.
+"""What recording an episode for Rerun costs.
 
-Steps the model for the sim time with a precomputed motion (arm actuators on sinusoids, a mocap
+Default: the real thing. Runs the nominal physics episode (`--scenario`) with and without the
+Rerun observer (what `jahir-sim run … --rerun OUT.rrd` adds: the FrameRecorder in the loop and
+write_rrd at the end), interleaved, best of --repeat wall times each, after one warm-up run (imports,
+the cached motion plan), and prints the ratio (the issue's target: ≤ 1.10).
+
+    PYTHONPATH=$PWD /work/venv/bin/python scripts/bench_rerun.py [--scenario scenarios/nominal.toml]
+        [--repeat 2] [--rrd out/episode.rrd]
+
+`--synthetic`: the older isolated measurement, against stepping the same model for the same sim
+time. Steps the model for the sim time with a precomputed motion (arm actuators on sinusoids, a mocap
 hand; applying it costs ~nothing), without and with a FrameRecorder.record every `decimation`
 steps (30 Hz of sim time), measures the time spent inside record(), and times write_rrd of the
 frames plus a synthetic 30-step episode JSON. Prints (stepping + record + write_rrd) / stepping;
 the issue's target is ≤ 1.10. CPU time of this process (all threads), best of --repeat interleaved
 runs: the machine may be shared.
 
-    PYTHONPATH=$PWD /work/venv/bin/python scripts/bench_rerun.py [--xml CELL.xml] [--seconds 150]
-        [--rate 30] [--rrd out/bench.rrd]
+    PYTHONPATH=$PWD /work/venv/bin/python scripts/bench_rerun.py --synthetic [--xml CELL.xml]
+        [--seconds 150] [--rate 30] [--rrd out/bench.rrd]
 
 The model: --xml if given, else the JAHIR cell (jahir_sim.cell.builder.build_cell) if this checkout
 has it, else a small built-in arm. `--rrd` keeps the written recording (for a look or a screenshot).
@@ -164,15 +173,66 @@ def rollout(model: mujoco.MjModel, motion: Motion, n_steps: int, control_every: 
     return clock() - start, in_record
 
 
+def episode_overhead(scenario_path: str, repeat: int, rrd: str | None) -> int:
+    """Wall time of the physics episode without and with the Rerun observer; prints the ratio."""
+    from jahir_sim.episode import run_physics_episode
+    from jahir_sim.scenario import load_scenario
+    from jahir_sim.viz.observer import RerunObserver
+
+    scenario = load_scenario(scenario_path)
+    seed = scenario.seed
+    run_physics_episode(scenario, seed)  # warm-up: imports, the motion plan (cached per process)
+    import rerun  # noqa: F401  (imported once per process by --rerun; not part of the episode)
+
+    bare, recorded, writing = np.inf, np.inf, np.inf
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(rrd) if rrd else Path(tmp) / "episode.rrd"
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            result = run_physics_episode(scenario, seed)
+            bare = min(bare, time.perf_counter() - t0)
+            obs = RerunObserver(out, scenario)
+            original = obs.on_end
+            spent: list[float] = []
+
+            def on_end(result: Any, original: Any = original, spent: list[float] = spent) -> None:
+                t1 = time.perf_counter()
+                original(result)
+                spent.append(time.perf_counter() - t1)
+
+            obs.on_end = on_end  # type: ignore[method-assign]
+            t0 = time.perf_counter()
+            run_physics_episode(scenario, seed, [obs])
+            recorded = min(recorded, time.perf_counter() - t0)
+            writing = min(writing, spent[0])
+        size = out.stat().st_size
+        n_frames = len(obs.recorder) if obs.recorder is not None else 0
+    print(f"physics episode {scenario_path}: {len(result.steps)} steps, {result.summary['makespan']:.1f} s simulated; "
+          f"wall time, best of {repeat} interleaved runs")
+    print(f"  without --rerun     {bare:8.3f} s")
+    print(f"  with --rerun        {recorded:8.3f} s   ({n_frames} frames at {scenario.physics.record_hz:g} Hz; "
+          f"write_rrd {writing:.3f} s of it, {size / 1e6:.1f} MB)")
+    print(f"ratio with / without = {recorded / bare:.3f}   (target ≤ 1.10)")
+    if rrd:
+        print(f"recording kept: {rrd}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--xml", help="an MJCF file to step instead of the cell")
+    ap.add_argument("--scenario", default="scenarios/nominal.toml", help="the physics episode to measure")
+    ap.add_argument("--synthetic", action="store_true", help="the isolated measurement on a driven model instead")
+    ap.add_argument("--xml", help="--synthetic: an MJCF file to step instead of the cell")
     ap.add_argument("--seconds", type=float, default=150.0, help="simulated seconds (an episode is ~150 s)")
     ap.add_argument("--rate", type=float, default=30.0, help="recording rate, frames per second of sim time")
     ap.add_argument("--control-dt", type=float, default=0.01, help="control tick of the driver, s")
     ap.add_argument("--rrd", help="keep the written recording here")
-    ap.add_argument("--repeat", type=int, default=3, help="interleaved repeats; the best time of each counts")
+    ap.add_argument("--repeat", type=int, default=None,
+                    help="interleaved repeats; the best time of each counts (default 2, --synthetic 3)")
     args = ap.parse_args(argv)
+    if not args.synthetic:
+        return episode_overhead(args.scenario, args.repeat or 2, args.rrd)
+    args.repeat = args.repeat or 3
 
     model, label = load_model(args.xml)
     episode = synthetic_episode()
