@@ -375,3 +375,37 @@ def test_rrd_sites_on_a_moving_body_follow_it(tmp_path: Path) -> None:
     np.testing.assert_allclose([s[0] for s in strips], sites["barrier_emitter"], atol=1e-6)
     np.testing.assert_allclose([s[1] for s in strips], sites["barrier_receiver"], atol=1e-6)
     assert np.ptp(np.asarray(sites["handover"])[:, 2]) > 0.01  # the link really swung
+
+
+def test_a_material_change_is_recorded_and_shown_when_it_happens(tmp_path: Path) -> None:
+    """A geom whose material the runner changes (as a hole takes the bolt material): the recorder
+    copies model.geom_matid per frame; the file has its shape static and its colour per change."""
+    pytest.importorskip("rerun", reason="rerun-sdk is an optional extra")
+    from jahir_sim.viz.rerun_recorder import write_rrd
+
+    model = mujoco.MjModel.from_xml_string(TINY)
+    data = mujoco.MjData(model)
+    rec = FrameRecorder(model, rate=50.0, material_geoms=["pad"])
+    pad = model.geom("pad").id
+    for i in range(101):
+        if i == 60:
+            model.geom_matid[pad] = model.material("floor").id  # at t = 0.12 s
+        if i % rec.decimation(model.opt.timestep) == 0:
+            rec.record(data.time, data)
+        mujoco.mj_step(model, data)
+    frames = rec.frames_with(data.time, data)
+    assert len(rec) == 11 and len(frames) == 12  # frames_with does not keep its frame
+    assert frames.geom_matid is not None
+    np.testing.assert_array_equal(frames.geom_matid[:, 0], [-1] * 6 + [0] * 6)  # frames at 0, 0.02, … 0.1, 0.12
+    chunks = _read(write_rrd(tmp_path / "mat.rrd", model, frames, _result(2)))
+    pad_batches = chunks["/world/bodies/link2/pad"]
+    static = [b for b in pad_batches if "sim_time" not in b.schema.names]
+    assert _column(static, "Ellipsoids3D:half_sizes") == [[pytest.approx([0.02, 0.03, 0.01])]]
+    assert _column(static, "Ellipsoids3D:colors") == []  # a static colour would hide the temporal one
+    colours = [row[0] for row in _column(pad_batches, "Ellipsoids3D:colors")]
+    t = _seconds([b for b in pad_batches if "Ellipsoids3D:colors" in b.schema.names])
+    np.testing.assert_allclose(t, [0.0, 0.12], atol=1e-9)
+    grey, purple = 0x808080FF, 0x800080FF  # MuJoCo's default rgba; the checker's mean colour
+    assert colours == [grey, purple]
+    with pytest.raises(ValueError, match="geom 'nope' does not exist in the model"):
+        FrameRecorder(model, material_geoms=["nope"])
