@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell_motions import CellPlan, RobotSchedule
-from jahir_sim.human.agent import HumanAgent, StepPlan
+from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
 from jahir_sim.sensors import LightBarrier
@@ -499,8 +499,8 @@ def run_cell_episode(
     cube_in_hand = -1
     tick = 0
     # bound once: the loop below runs ~10⁵ times
-    ctrl, mocap_pos, mj_step, clock, read_barrier = data.ctrl, data.mocap_pos, mujoco.mj_step, time.perf_counter, \
-        barrier.blocked
+    ctrl, mocap_pos, mocap_quat, mj_step, clock, read_barrier = data.ctrl, data.mocap_pos, data.mocap_quat, \
+        mujoco.mj_step, time.perf_counter, barrier.blocked
     while True:
         if tick >= ticks_max:
             raise RuntimeError(f"episode did not finish within {ticks_max * dt:.0f} s of simulated time")
@@ -511,6 +511,8 @@ def run_cell_episode(
             i = tick - step_plan.tick0
             if i < step_plan.mocap.shape[0]:
                 mocap_pos[mid] = step_plan.mocap[i]
+                if step_plan.quat is not None:
+                    mocap_quat[mid] = step_plan.quat[i]
         # 2. physics
         t_step = clock()
         mj_step(m, data, n_sub)
@@ -576,7 +578,8 @@ def run_cell_episode(
             ev["sigma"][0, k] = fc.sigma[0]
             ev["sigma_total"][0, k] = fc.sigma_total[0]
             offset = data.xpos[cube_body[cube_in_hand]] - data.site_xpos[grasp_site]
-            step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset)
+            turn = upright_turn(data.xquat[cube_body[cube_in_hand]])
+            step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset, turn)
             tower_cubes += 1
             gate.rearm()
             t_fire = math.inf
@@ -631,6 +634,7 @@ def run_cell_episode(
     )
     result.extra["physics"] = {
         "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in cube_body],
+        "final_cube_quats": [[float(x) for x in data.xquat[b]] for b in cube_body],
         "tower_spots": [[float(x) for x in p] for p in layout.shelf[: n_towers - 1]] + [
             [float(x) for x in layout.plate]],
         "tower_cubes": [list(range(b, b + cubes_per_tower)) for b in base_of],
@@ -775,6 +779,7 @@ def run_experiment_episode(
     )
     result.extra["physics"] = {
         "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in h.cube_body_ids],
+        "final_cube_quats": [[float(x) for x in data.xquat[b]] for b in h.cube_body_ids],
         "tower_spots": [[float(x) for x in p] for p in layout.shelf[: n_towers - 1]] + [
             [float(x) for x in layout.plate]],
         "tower_cubes": [list(range(b, b + cubes_per_tower)) for b in base_of],

@@ -107,6 +107,10 @@ def test_six_towers_of_six_cubes_stand_at_the_end(nominal: Any) -> None:
         rel = pos[cubes] - spots[tower]
         assert np.abs(rel[:, :2]).max() < 3e-3, (tower, rel)
         np.testing.assert_allclose(rel[:, 2], np.arange(6) * size, atol=2e-3)
+    # every cube stands with its hole faces up (the hand turns a delivered cube upright while carrying it)
+    quats = np.array(info["final_cube_quats"])
+    z_axes = np.array([[2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)] for w, x, y, z in quats])
+    assert np.degrees(np.arccos(np.clip(z_axes[:, 2], -1, 1))).max() < 3.0
 
 
 def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(nominal: Any) -> None:

@@ -253,7 +253,8 @@ class HumanAgent:
         return np.array([[fn(b, 1 + j) for j in range(joins)] for b in range(max_bolts + 1)])
 
     def plan_step(
-        self, tick0: int, duration: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray
+        self, tick0: int, duration: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray,
+        turn: FloatArray | None = None,
     ) -> StepPlan:
         """The hand's path for a step picked at tick `tick0` (time tick0·dt).
 
@@ -263,10 +264,15 @@ class HumanAgent:
             bolts: bolts of this step.
             tower_cubes: cubes on the tower now (the new one goes on top).
             cube_in_hand: cube centre minus grasp site at the grasp (m), to place it exactly.
+            turn: the wrist's turn (unit quaternion w, x, y, z, world frame) that brings the cube's
+                hole faces upright: the hand turns it during the carry, holds it through the bolts and
+                the placing, and turns back on the way up (so the return reach is the usual one).
+                None: no turn (the cube is upright in the gripper already).
         """
         g = self.g
         t0 = tick0 * self.dt
-        segs = self._segments(bolts, tower_cubes, cube_in_hand)
+        q_turn = _IDENTITY if turn is None else np.asarray(turn, dtype=np.float64)
+        segs = self._segments(bolts, tower_cubes, _rotate(q_turn, np.asarray(cube_in_hand, dtype=np.float64)))
         fixed = sum(d for *_, d, c in segs if not c) + g.crossing_time
         flexible = sum(d for *_, d, c in segs if c)
         # below the hand's floor the step takes the floor (in both modes; computed for the nominal grasp,
@@ -287,6 +293,9 @@ class HumanAgent:
         tt = (np.arange(n) + 1) * self.dt
         pos = np.empty((n, 3))
         pos[:] = g.handover
+        quat = np.empty((n, 4))
+        quat[:] = _IDENTITY
+        turned = False  # between the end of the carry and the start of "up": the cube is held upright
         ends: dict[str, float] = {}
         for (name, a, b, d), ts in zip(times, starts[:-1], strict=True):
             ends[name] = t0 + float(ts) + d
@@ -294,9 +303,17 @@ class HumanAgent:
             if sel.any():
                 sv = quintic((tt[sel] - ts) / d)[0]
                 pos[sel] = a + (b - a) * sv[:, None]
+                if name == "carry":
+                    quat[sel] = _slerp(_IDENTITY, q_turn, sv)
+                elif name == "up":
+                    quat[sel] = _slerp(q_turn, _IDENTITY, sv)
+                elif turned:
+                    quat[sel] = q_turn
+            turned = (turned or name == "carry") and name != "up"
         pos[tt >= starts[-1]] = g.handover
-        mocap = pos - g.grasp_offset
-        mocap.setflags(write=False)
+        mocap = pos - _rotate_many(quat, g.grasp_offset)
+        for arr in (mocap, quat):
+            arr.setflags(write=False)
 
         def tick_of(t: float) -> int:
             return math.ceil(t / self.dt - 1e-9)
@@ -308,6 +325,7 @@ class HumanAgent:
             bolt_ticks=[tick_of(ends[f"bolt{i}_back"]) for i in range(bolts)],
             crossing=t0 + float(starts[-2]) + g.crossing_time,
             compression=f,
+            quat=None if turn is None else quat,
         )
 
 
@@ -430,6 +448,23 @@ class HumanAgent:
             compression=f,
             quat=quat,
         )
+
+
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def upright_turn(cube_quat: FloatArray) -> FloatArray | None:
+    """The smallest rotation (unit quaternion w, x, y, z, world frame) that turns a cube with world
+    orientation `cube_quat` so that its hole axis (body z) points up; None if it already does (< 0.5°)."""
+    z = _rotate(np.asarray(cube_quat, dtype=np.float64), np.array([0.0, 0.0, 1.0]))
+    cos = float(np.clip(z[2], -1.0, 1.0))
+    if cos > math.cos(math.radians(0.5)):
+        return None
+    axis = np.cross(z, [0.0, 0.0, 1.0])
+    norm = float(np.linalg.norm(axis))
+    axis = np.array([1.0, 0.0, 0.0]) if norm < 1e-9 else axis / norm  # upside down: half a turn about x
+    half = 0.5 * math.acos(cos)
+    return np.concatenate([[math.cos(half)], math.sin(half) * axis])
 
 
 def _slerp(q0: FloatArray, q1: FloatArray, s: FloatArray) -> FloatArray:
