@@ -178,8 +178,16 @@ def test_the_cube_rides_in_the_gripper_then_in_the_hand(episode: tuple) -> None:
     cube, grip, hand = col[f"cube_{n}"], col["gripper/gripper_base"], col["hand"]
 
     def relative(a: int, b: int, t0: float, t1: float) -> tuple[np.ndarray, float]:
+        """How far body a strays from where it sat in body b's frame at t0 (b may turn: the hand
+        turns the cube upright while carrying it)."""
         sel = (frames.time > t0) & (frames.time < t1)
-        d = frames.xpos[sel, a] - frames.xpos[sel, b]
+        w, x, y, z = frames.xquat[sel, b].T
+        rot = np.stack([  # body b's rotation matrices from its (w, x, y, z) quaternions
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ], -2)
+        d = np.einsum("nji,nj->ni", rot, frames.xpos[sel, a] - frames.xpos[sel, b])
         moved = float(np.ptp(frames.xpos[sel, a], axis=0).max())
         return np.linalg.norm(d - d[0], axis=1), moved
 
