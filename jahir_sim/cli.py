@@ -10,6 +10,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from jahir_sim import __version__
 from jahir_sim.commands import COMMAND_MODULES
@@ -18,8 +19,17 @@ from jahir_sim.errors import EXIT_INPUT, InputError
 __all__ = ["build_parser", "main"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad flags (`--mode foo`, `--seed abc`, an unknown flag) get one line and exit 2, like every
+    other input error, instead of argparse's usage block; `--help` still shows the usage. The verbs'
+    parsers are of this class too (`add_subparsers` makes them with the parent's class)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}; see {self.prog} --help\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="jahir-sim",
         description="Simulate the JAHIR hand-over cell and the paper's Kalman timer.",
     )

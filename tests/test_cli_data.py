@@ -259,3 +259,20 @@ def test_p0_diagonal_form(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     out = tmp_path / "p.json"
     assert _run(["fit", str(data), "--out", str(out), "--p0", "3,0.25"], capsys)[0] == 0
     assert json.loads(out.read_text())["P0"] == [[3.0, 0.0], [0.0, 0.25]]
+
+
+def test_bad_flags_anywhere_are_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    from jahir_sim.cli import main as cli_main
+
+    for argv, line in [
+        (["fit"], "jahir-sim fit: error: the following arguments are required: DATA.csv, --out; "
+                  "see jahir-sim fit --help"),
+        (["predict", "x.csv", "--params", "p.json", "--out", "o.csv", "--bogus"],
+         "jahir-sim: error: unrecognized arguments: --bogus; see jahir-sim --help"),
+        (["no-such-verb"], "jahir-sim: error: argument COMMAND: invalid choice: 'no-such-verb'"),
+    ]:
+        with pytest.raises(SystemExit) as info:
+            cli_main(argv)
+        assert info.value.code == 2
+        err = capsys.readouterr().err
+        assert err.startswith(line) and err.count("\n") == 1, err

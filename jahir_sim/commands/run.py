@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any, NoReturn, TextIO
+from typing import Any, TextIO
 
 from jahir_sim.errors import InputError
 
@@ -38,7 +38,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     _add_set(run)
     run.add_argument("--quiet", action="store_true", help="no per-step progress lines")
     run.set_defaults(func=run_run)
-    _one_line_errors(run)
 
     val = subparsers.add_parser(
         "validate",
@@ -48,17 +47,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     val.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file")
     _add_set(val)
     val.set_defaults(func=run_validate)
-    _one_line_errors(val)
-
-
-def _one_line_errors(parser: argparse.ArgumentParser) -> None:
-    """Bad flags (`--mode foo`, `--seed abc`) get one line and exit 2, as every other input error,
-    instead of argparse's usage block; `--help` still shows the usage."""
-
-    def error(message: str) -> NoReturn:
-        parser.exit(2, f"{parser.prog}: error: {message}; see {parser.prog} --help\n")
-
-    setattr(parser, "error", error)  # noqa: B010 (an instance override; mypy refuses assigning a method)
 
 
 def _add_set(parser: argparse.ArgumentParser) -> None:
