@@ -394,6 +394,23 @@ def _set_up(config: CellConfig, bolts: Any, durations: Any, joins: int, plan: Ce
                   hole_ids, bolt_mat)
 
 
+def _finish(result: EpisodeResult, su: _SetUp, step_time: float, observers: Sequence[Any]) -> EpisodeResult:
+    """Record where the cubes ended (the towers), tell the observers, return the result."""
+    data, layout, per_tower = su.data, su.layout, su.n_steps // su.n_towers + 1
+    result.extra["physics"] = {
+        "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in su.h.cube_body_ids],
+        "final_cube_quats": [[float(x) for x in data.xquat[b]] for b in su.h.cube_body_ids],
+        "tower_spots": [[float(x) for x in p] for p in layout.shelf[: su.n_towers - 1]] + [
+            [float(x) for x in layout.plate]],
+        "tower_cubes": [list(range(b, b + per_tower)) for b in su.base_of],
+    }
+    for fn in _hooks(observers, "on_profile"):
+        fn(step_time, result.summary["wall_time"])
+    for fn in _hooks(observers, "on_end"):
+        fn(result)
+    return result
+
+
 def run_cell_episode(
     config: CellConfig,
     bolts: Sequence[float] | FloatArray,
@@ -432,7 +449,7 @@ def run_cell_episode(
     if debounce_ticks < 1:
         raise ValueError(f"debounce_ticks must be ≥ 1 (got {debounce_ticks})")
     su = _set_up(config, bolts, durations, joins, plan)
-    u, dur, n_steps, n_towers, n_sub = su.u, su.dur, su.n_steps, su.n_towers, su.n_sub
+    u, dur, n_steps, n_sub = su.u, su.dur, su.n_steps, su.n_sub
     cell, m, h, data, agent = su.cell, su.m, su.h, su.data, su.agent
     base_of, deliver_order, layout, cubes = su.base_of, su.order, su.layout, su.cubes
     hole_ids, bolt_mat = su.hole_ids, su.bolt_mat
@@ -632,18 +649,7 @@ def run_cell_episode(
         physics=stats,
         wall_time=time.perf_counter() - wall0,
     )
-    result.extra["physics"] = {
-        "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in cube_body],
-        "final_cube_quats": [[float(x) for x in data.xquat[b]] for b in cube_body],
-        "tower_spots": [[float(x) for x in p] for p in layout.shelf[: n_towers - 1]] + [
-            [float(x) for x in layout.plate]],
-        "tower_cubes": [list(range(b, b + cubes_per_tower)) for b in base_of],
-    }
-    for fn in _hooks(observers, "on_profile"):
-        fn(step_time, result.summary["wall_time"])
-    for fn in _hooks(observers, "on_end"):
-        fn(result)
-    return result
+    return _finish(result, su, step_time, observers)
 
 
 def run_experiment_episode(
@@ -672,7 +678,7 @@ def run_experiment_episode(
     """
     wall0 = time.perf_counter()
     su = _set_up(config, bolts, durations, joins, plan)  # the arm stays at its home pose (keyframe ctrl)
-    u, dur, n_steps, n_towers, n_sub = su.u, su.dur, su.n_steps, su.n_towers, su.n_sub
+    u, dur, n_steps, n_sub = su.u, su.dur, su.n_steps, su.n_sub
     cell, m, h, data, agent = su.cell, su.m, su.h, su.data, su.agent
     base_of, order, layout, cubes = su.base_of, su.order, su.layout, su.cubes
     hole_ids, bolt_mat = su.hole_ids, su.bolt_mat
@@ -777,18 +783,7 @@ def run_experiment_episode(
         scenario=scenario_name, seed=seed, mode="physics", events=StepEvents(**ev), index=0, bolts=u,
         true_duration=dur, steps_per_trial=joins, physics=stats, wall_time=time.perf_counter() - wall0,
     )
-    result.extra["physics"] = {
-        "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in h.cube_body_ids],
-        "final_cube_quats": [[float(x) for x in data.xquat[b]] for b in h.cube_body_ids],
-        "tower_spots": [[float(x) for x in p] for p in layout.shelf[: n_towers - 1]] + [
-            [float(x) for x in layout.plate]],
-        "tower_cubes": [list(range(b, b + cubes_per_tower)) for b in base_of],
-    }
-    for fn in _hooks(observers, "on_profile"):
-        fn(step_time, result.summary["wall_time"])
-    for fn in _hooks(observers, "on_end"):
-        fn(result)
-    return result
+    return _finish(result, su, step_time, observers)
 
 
 def experiment_table_physics(scenario: Any, seed: int, result: EpisodeResult) -> tuple[Any, dict[str, FloatArray]]:
