@@ -13,7 +13,6 @@ seed)`, so both modes see the same subject, bolts and durations.
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -94,17 +93,10 @@ def _check_chute(scenario: Scenario) -> None:
 
 
 def physics_runner() -> Any:
-    """`jahir_sim.episode.run_physics_episode`, or an InputError (exit 2) while it does not exist."""
-    try:
-        module = importlib.import_module("jahir_sim.episode")
-    except ModuleNotFoundError as err:
-        if err.name != "jahir_sim.episode":
-            raise
-        module = None
-    fn = getattr(module, "run_physics_episode", None)
-    if fn is None:
-        raise InputError("physics mode is not available yet; use --mode timing")
-    return fn
+    """`jahir_sim.episode.run_physics_episode`, imported on first use (it brings in MuJoCo)."""
+    from jahir_sim.episode import run_physics_episode
+
+    return run_physics_episode
 
 
 def run_episodes(

@@ -10,10 +10,11 @@ each counts, because a shared machine's load changes from second to second. Prin
 (issue 6 targets: 2 workers ≥ 1.8 × 1 worker on a quiet 2-core machine; Dask within 10 % of
 process). It also checks that all runs produced the same rows.
 
-Until the episode runner exists the default episode function is the toy
-(`jahir_sim.testing.sweep_toy:run_batch`), whose cost per episode is set by --work (numbers drawn
-per episode); pass --episode-fn jahir_sim.episodes:run_batch --scenario scenarios/nominal.toml for
-the real thing.
+The default episode function is the toy (`jahir_sim.testing.sweep_toy:run_batch`), whose cost per
+episode is set by --work (numbers drawn per episode): it measures the sweep machinery alone. For the
+real thing (the figures in the README):
+    --episode-fn jahir_sim.episodes:run_batch --scenario scenarios/policy_kalman.toml \
+    --episodes 160000 --batch-size 10000
 """
 
 from __future__ import annotations

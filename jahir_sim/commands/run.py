@@ -134,7 +134,7 @@ def format_summary(result: Any) -> str:
 
 def run_run(args: argparse.Namespace) -> int:
     """`jahir-sim run`: one episode; progress, summary, and the requested output files."""
-    from jahir_sim.episodes import EpisodeObserver, physics_runner, run_episode
+    from jahir_sim.episodes import run_episode
     from jahir_sim.fileio import check_output_path
     from jahir_sim.result import write_json
     from jahir_sim.scenario import load_scenario
@@ -148,16 +148,15 @@ def run_run(args: argparse.Namespace) -> int:
     mode = args.mode or scenario.mode
     if "--csv" in paths and not scenario.experiment:
         raise InputError("--csv: only experiment scenarios (task.robot = false) write a durations CSV; use --json")
-    observers: list[EpisodeObserver] = [] if args.quiet else [ProgressPrinter()]
+    observers: list[Any] = [] if args.quiet else [ProgressPrinter()]  # hooks are optional (episode._hooks)
     if "--rerun" in paths:
         from jahir_sim.viz.rerun_recorder import require_rerun
 
         require_rerun()  # a missing optional extra is reported before the episode runs
         if mode == "physics":
-            physics_runner()  # exits 2 with its message before anything else when physics is missing
-            observers.append(_rerun_observer(paths["--rerun"], scenario))
-    if mode == "physics":
-        physics_runner()
+            from jahir_sim.viz.observer import RerunObserver
+
+            observers.append(RerunObserver(paths["--rerun"], scenario))
     result = run_episode(scenario, seed, mode, observers)
     print(format_summary(result))
     if "--rerun" in paths:
@@ -194,12 +193,3 @@ def _write_timing_rrd(path: Any, scenario: Any, seed: int, result: Any) -> None:
     bolts = draw_episode(scenario, seed).bolts[: scenario.task.joins]
     config = CellConfig.from_bolts([int(b) for b in bolts], **scenario.cell_options())
     write_rrd(path, build_cell(config).model, None, result.to_dict())
-
-
-def _rerun_observer(path: Any, scenario: Any) -> Any:
-    """The Rerun recorder as an episode observer (wired by the physics runner's owner)."""
-    try:
-        from jahir_sim.viz.observer import RerunObserver
-    except ModuleNotFoundError:
-        raise InputError("--rerun: Rerun recording is not available yet") from None
-    return RerunObserver(path, scenario)
