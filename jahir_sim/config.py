@@ -20,7 +20,16 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from jahir_sim.errors import InputError
 from jahir_sim.fileio import read_text
 
-__all__ = ["StrictModel", "apply_overrides", "format_validation_error", "load_toml", "validate"]
+__all__ = [
+    "NotATableError",
+    "StrictModel",
+    "apply_overrides",
+    "deep_copy",
+    "format_validation_error",
+    "load_toml",
+    "set_dotted",
+    "validate",
+]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -52,25 +61,42 @@ def _parse_value(text: str) -> Any:
 
 def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
     """Apply `key.path=value` overrides to a nested dict (a copy); the result is validated later."""
-    out: dict[str, Any] = _deep_copy(data)
+    out: dict[str, Any] = deep_copy(data)
     for item in overrides:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key:
             raise InputError(f"--set {item!r}: expected key.path=value, e.g. --set human.noise_sd=2")
-        node = out
-        parts = key.split(".")
-        for i, part in enumerate(parts[:-1]):
-            child = node.setdefault(part, {})
-            if not isinstance(child, dict):
-                raise InputError(f"--set {item!r}: {'.'.join(parts[: i + 1])} is a value, not a table")
-            node = child
-        node[parts[-1]] = _parse_value(value.strip())
+        try:
+            set_dotted(out, key, _parse_value(value.strip()))
+        except NotATableError as err:
+            raise InputError(f"--set {item!r}: {err.path} is a value, not a table") from None
     return out
 
 
-def _deep_copy(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in d.items()}
+def deep_copy(d: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a nested config dict whose tables and lists can be changed without touching `d`."""
+    return {k: deep_copy(v) if isinstance(v, dict) else (list(v) if isinstance(v, list) else v) for k, v in d.items()}
+
+
+class NotATableError(InputError):
+    """A dotted key goes through a value: `path` is the part that is a value, `value` what it holds."""
+
+    def __init__(self, path: str, value: Any) -> None:
+        super().__init__(f"{path} is a value ({value!r}), not a table")
+        self.path, self.value = path, value
+
+
+def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set `data["a"]["b"]["c"] = value` for key "a.b.c", making missing tables on the way."""
+    node = data
+    parts = key.split(".")
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise NotATableError(".".join(parts[: i + 1]), child)
+        node = child
+    node[parts[-1]] = value
 
 
 def _fields_at(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str] | None:

@@ -67,7 +67,7 @@ from typing import Any, Literal, TextIO
 import numpy as np
 from pydantic import Field, ValidationError
 
-from jahir_sim.config import StrictModel, format_validation_error, load_toml
+from jahir_sim.config import NotATableError, StrictModel, deep_copy, format_validation_error, load_toml, set_dotted
 from jahir_sim.errors import InputError
 from jahir_sim.result import SUMMARY_FIELDS
 
@@ -199,7 +199,7 @@ class SweepPlan:
 
     def scenario(self, cell: int) -> dict[str, Any]:
         """The base scenario with the cell's axis values set at their dotted keys (a copy)."""
-        data = _deep_copy(self.base)
+        data = deep_copy(self.base)
         for key, value in self.cell_values(cell).items():
             _set_dotted(data, key, value)
         return data
@@ -234,19 +234,11 @@ def _hash_words(text: str) -> tuple[int, ...]:
     return tuple(int.from_bytes(digest[i : i + 4], "big") for i in range(0, 16, 4))
 
 
-def _deep_copy(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: _deep_copy(v) if isinstance(v, dict) else (list(v) if isinstance(v, list) else v) for k, v in d.items()}
-
-
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
-    node = data
-    parts = key.split(".")
-    for i, part in enumerate(parts[:-1]):
-        child = node.setdefault(part, {})
-        if not isinstance(child, dict):
-            raise InputError(f"{'.'.join(parts[: i + 1])} is a value ({child!r}) in the base scenario, not a table")
-        node = child
-    node[parts[-1]] = value
+    try:
+        set_dotted(data, key, value)
+    except NotATableError as err:
+        raise InputError(f"{err.path} is a value ({err.value!r}) in the base scenario, not a table") from None
 
 
 def _qkey(key: str) -> str:
@@ -379,7 +371,7 @@ def plan_from_data(data: dict[str, Any], source: str = "<sweep>", base_dir: Path
                     problems.append(f"  paired: {name!r} is not an axis (axes: {', '.join(raw_axes) or 'none'})")
         for axis in axes:
             try:
-                _set_dotted(_deep_copy(base), axis.key, axis.values[0])
+                _set_dotted(deep_copy(base), axis.key, axis.values[0])
             except InputError as err:
                 problems.append(f"  axes.{_qkey(axis.key)}: cannot set it: {err}")
     if problems:
@@ -499,7 +491,7 @@ def run_task(task: Task) -> list[dict[str, Any]]:
 
     rows: list[dict[str, Any]] = []
     try:
-        out = fn(_deep_copy(task.scenario), list(seeds), task.mode)
+        out = fn(deep_copy(task.scenario), list(seeds), task.mode)
         if not isinstance(out, list | tuple) or len(out) != len(seeds):
             raise ValueError(f"episode function returned {len(out) if isinstance(out, list | tuple) else out!r} "
                              f"summaries for {len(seeds)} seeds")
@@ -508,7 +500,7 @@ def run_task(task: Task) -> list[dict[str, Any]]:
         rows = []
         for i, s in zip(task.seed_indices, seeds, strict=True):
             try:
-                one = fn(_deep_copy(task.scenario), [s], task.mode)
+                one = fn(deep_copy(task.scenario), [s], task.mode)
                 if not isinstance(one, list | tuple) or len(one) != 1:
                     raise ValueError("episode function did not return exactly one summary for one seed")
                 rows.append(row(i, s, _summary_row(one[0]), None))
