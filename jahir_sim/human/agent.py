@@ -198,6 +198,27 @@ class HumanAgent:
         self.g = geometry
         self.dt = control_dt
 
+    def _step_plan(self, tick0: int, pos: FloatArray, quat: FloatArray, ends: dict[str, float], bolts: int,
+                   crossing: float, compression: float, keep_quat: bool) -> StepPlan:
+        """A StepPlan from the sampled grasp-point path and hand orientation (read-only arrays);
+        `ends` holds each reach's end time, from which the release and bolt ticks follow."""
+        mocap = pos - _rotate_many(quat, self.g.grasp_offset)
+        for arr in (mocap, quat):
+            arr.setflags(write=False)
+
+        def tick_of(t: float) -> int:
+            return math.ceil(t / self.dt - 1e-9)
+
+        return StepPlan(
+            mocap=mocap,
+            tick0=tick0,
+            release_tick=tick_of(ends["down"]),
+            bolt_ticks=[tick_of(ends[f"bolt{i}_back"]) for i in range(bolts)],
+            crossing=crossing,
+            compression=compression,
+            quat=quat if keep_quat else None,
+        )
+
     def rest_mocap(self) -> FloatArray:
         """The mocap position with the hand at the hand-over position (where the episode starts)."""
         return np.asarray(self.g.handover - self.g.grasp_offset)
@@ -311,22 +332,8 @@ class HumanAgent:
                     quat[sel] = q_turn
             turned = (turned or name == "carry") and name != "up"
         pos[tt >= starts[-1]] = g.handover
-        mocap = pos - _rotate_many(quat, g.grasp_offset)
-        for arr in (mocap, quat):
-            arr.setflags(write=False)
-
-        def tick_of(t: float) -> int:
-            return math.ceil(t / self.dt - 1e-9)
-
-        return StepPlan(
-            mocap=mocap,
-            tick0=tick0,
-            release_tick=tick_of(ends["down"]),
-            bolt_ticks=[tick_of(ends[f"bolt{i}_back"]) for i in range(bolts)],
-            crossing=t0 + float(starts[-2]) + g.crossing_time,
-            compression=f,
-            quat=None if turn is None else quat,
-        )
+        return self._step_plan(tick0, pos, quat, ends, bolts, t0 + float(starts[-2]) + g.crossing_time, f,
+                               keep_quat=turn is not None)
 
 
     def slide_mocap(self) -> tuple[FloatArray, FloatArray]:
@@ -432,22 +439,7 @@ class HumanAgent:
             orient = target
         pos[tt >= starts[-1]] = start
         quat[tt >= starts[-1]] = g.slide_quat
-        mocap = pos - _rotate_many(quat, g.grasp_offset)
-        for a in (mocap, quat):
-            a.setflags(write=False)
-
-        def tick_of(t: float) -> int:
-            return math.ceil(t / self.dt - 1e-9)
-
-        return StepPlan(
-            mocap=mocap,
-            tick0=tick0,
-            release_tick=tick_of(ends["down"]),
-            bolt_ticks=[tick_of(ends[f"bolt{i}_back"]) for i in range(bolts)],
-            crossing=t0 + float(starts[-1]),
-            compression=f,
-            quat=quat,
-        )
+        return self._step_plan(tick0, pos, quat, ends, bolts, t0 + float(starts[-1]), f, keep_quat=True)
 
 
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
