@@ -1,10 +1,12 @@
 """Run episodes by scenario, seed and mode: the entry points the CLI and the sweep call.
 
 - `run_episode(scenario, seed, mode, observers=())` → `EpisodeResult` (one episode).
-- `run_batch(scenario_data, seeds, mode)` → one summary dict per seed (`result.SUMMARY_FIELDS`);
-  the sweep calls it by name, `"jahir_sim.episodes:run_batch"`, with plain data. The timing mode
-  runs the whole batch in one array pass; each episode's numbers depend only on (scenario, its
-  seed, mode), never on the other seeds of the batch (except `wall_time`, `real_time_factor`).
+- `run_batch(scenario_data, seeds, mode)` → the summaries (`result.SUMMARY_FIELDS`) of every seed
+  as columns, each a float64 array with one value per seed, NaN where a value does not exist (the
+  sweep's columnar `EpisodeFn` form); the sweep calls it by name, `"jahir_sim.episodes:run_batch"`,
+  with plain data. The timing mode runs the whole batch in one array pass; each episode's numbers
+  depend only on (scenario, its seed, mode), never on the other seeds of the batch (except
+  `wall_time`, `real_time_factor`).
 
 Physics mode calls `jahir_sim.episode.run_physics_episode(scenario, seed, observers)`, imported
 lazily (MuJoCo is loaded only then). It must draw its human with `draw.draw_episode(scenario,
@@ -16,8 +18,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any, Protocol
 
+import numpy as np
+from numpy.typing import NDArray
+
 from jahir_sim.errors import InputError
-from jahir_sim.result import EpisodeResult
+from jahir_sim.result import SUMMARY_FIELDS, EpisodeResult
 from jahir_sim.scenario import Scenario, scenario_from_dict
 
 __all__ = [
@@ -31,6 +36,7 @@ __all__ = [
 ]
 
 MODES: tuple[str, ...] = ("physics", "timing")
+FloatArray = NDArray[np.float64]
 
 
 class EpisodeObserver(Protocol):
@@ -124,13 +130,15 @@ def run_episode(scenario: Scenario, seed: int, mode: str, observers: Sequence[Ep
     return run_episodes(scenario, [seed], mode, observers)[0]
 
 
-def run_batch(scenario_data: dict[str, Any], seeds: Sequence[int], mode: str) -> list[dict[str, Any]]:
-    """The sweep's episode function: validate the data, run every seed, one summary dict per seed."""
+def run_batch(scenario_data: dict[str, Any], seeds: Sequence[int], mode: str) -> dict[str, FloatArray]:
+    """The sweep's episode function: validate the data, run every seed, the summaries column-wise."""
     scenario = scenario_from_dict(scenario_data, source="scenario")
     _check_mode(mode)
     check_cell(scenario, mode)
     if mode == "timing":
-        from jahir_sim.timing_mode import timing_summaries
+        from jahir_sim.timing_mode import timing_summary_columns
 
-        return timing_summaries(scenario, seeds)
-    return [r.summary for r in run_episodes(scenario, seeds, mode)]
+        return timing_summary_columns(scenario, seeds)
+    summaries = [r.summary for r in run_episodes(scenario, seeds, mode)]
+    return {k: np.array([np.nan if s[k] is None else s[k] for s in summaries], dtype=np.float64)
+            for k in SUMMARY_FIELDS}

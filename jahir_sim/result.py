@@ -37,6 +37,7 @@ __all__ = [
     "PhysicsStats",
     "episode_summary",
     "summarize",
+    "summary_columns",
     "write_json",
 ]
 
@@ -110,6 +111,25 @@ def episode_summary(
     summary["wall_time"] = wall_time
     summary["real_time_factor"] = makespan / wall_time if wall_time > 0 else None
     return {k: summary[k] for k in SUMMARY_FIELDS}
+
+
+def summary_columns(
+    events: StepEvents,
+    physics: PhysicsStats,
+    wall_time: float,
+    summaries: dict[str, FloatArray] | None = None,
+) -> dict[str, FloatArray]:
+    """The summaries of a whole batch column-wise: each SUMMARY_FIELDS name → a float64 array (B,),
+    NaN where `episode_summary` has None; otherwise the same numbers (`wall_time` is per episode)."""
+    values = summarize(events) if summaries is None else summaries
+    n = events.t_finish.shape[0]
+    columns = {name: np.asarray(v, dtype=np.float64) for name, v in values.items()}
+    for name, v in physics.__dict__.items():
+        columns[name] = np.full(n, np.nan if v is None else float(v))
+    columns["wall_time"] = np.full(n, float(wall_time))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        columns["real_time_factor"] = events.t_finish[:, -1] / wall_time if wall_time > 0 else np.full(n, np.nan)
+    return {k: columns[k] for k in SUMMARY_FIELDS}
 
 
 def _clean(v: Any) -> Any:

@@ -35,11 +35,19 @@ the axis key, and stored in `sweep.json`.
 
 The episode function (`EpisodeFn`) is resolved by name, `"module:function"`, at call time (also
 inside worker processes), default `jahir_sim.episodes:run_batch`. It receives the base scenario
-with the cell's axis values applied, the seeds of a batch, and the mode, and returns one summary
-dict per seed (`jahir_sim.result.SUMMARY_FIELDS`). Each episode's summary must depend only on
-(scenario, its seed, mode) — not on the other seeds of the batch — except `wall_time` and
-`real_time_factor`. If a batch call raises, its episodes are retried one by one; an episode that
-still raises becomes a row with the message in `error`.
+with the cell's axis values applied, the seeds of a batch, and the mode, and returns the summaries
+(`jahir_sim.result.SUMMARY_FIELDS`) of its seeds in either form:
+- rows: a list with one dict per seed, each value a number or None (missing);
+- columns: a dict of one numeric 1-D array (or list of numbers) per field, one value per seed,
+  NaN or ±inf where a value is missing (what `run_batch` returns: no Python object per episode).
+Either way non-finite numbers are stored as null, and the integer fields (`INT_SUMMARY_FIELDS`)
+must hold whole numbers. Each episode's summary must depend only on (scenario, its seed, mode) —
+not on the other seeds of the batch — except `wall_time` and `real_time_factor`. If a batch call
+raises or breaks this contract, its episodes are retried one by one; an episode that still does
+becomes a row with the message in `error`.
+
+A task's result (`run_task`) is a pyarrow Table of its rows, built column-wise in the worker;
+the sweep process writes it as the task's shard.
 
 Output directory: `sweep.json` (the resolved sweep and its hash), `shards/*.parquet` (one per task,
 written to a temp name and renamed atomically), and after the run `summary.csv`, `summary.md`
@@ -65,13 +73,16 @@ from pathlib import Path
 from typing import Any, Literal, TextIO
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import Field, ValidationError
 
 from jahir_sim.config import NotATableError, StrictModel, deep_copy, format_validation_error, load_toml, set_dotted
 from jahir_sim.errors import InputError
 from jahir_sim.result import SUMMARY_FIELDS
+from jahir_sim.seeds import child_seed, child_seeds
 
 __all__ = [
+    "DASK_CONFIG",
     "DEFAULT_EPISODE_FN",
     "INT_SUMMARY_FIELDS",
     "KEY_COLUMNS",
@@ -81,6 +92,7 @@ __all__ = [
     "SweepPlan",
     "Task",
     "episode_seed",
+    "episode_seeds",
     "load_sweep",
     "plan_from_data",
     "read_manifest",
@@ -91,8 +103,10 @@ __all__ = [
     "write_shard",
 ]
 
-EpisodeFn = Callable[[dict[str, Any], Sequence[int], str], list[dict[str, Any]]]
-"""(scenario_data, seeds, mode) -> one summary dict per seed; may raise for a bad episode."""
+SummaryRows = list[dict[str, Any]]
+SummaryColumns = dict[str, Any]  # field -> numeric array-like with one value per seed
+EpisodeFn = Callable[[dict[str, Any], Sequence[int], str], SummaryRows | SummaryColumns]
+"""(scenario_data, seeds, mode) -> the seeds' summaries as rows or columns; may raise for a bad episode."""
 
 DEFAULT_EPISODE_FN = "jahir_sim.episodes:run_batch"
 MANIFEST = "sweep.json"
@@ -247,8 +261,12 @@ def _qkey(key: str) -> str:
 
 def episode_seed(root: int, group: Sequence[int], index: int) -> int:
     """The seed of episode `index` of the seed set `group` (see the module docstring)."""
-    child = np.random.SeedSequence(root, spawn_key=(*group, index))
-    return int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
+    return child_seed(root, group, index)
+
+
+def episode_seeds(root: int, group: Sequence[int], indices: Sequence[int]) -> NDArray[np.int64]:
+    """`episode_seed` for many indices at once (`jahir_sim.seeds.child_seeds`: the same numbers)."""
+    return child_seeds(root, group, indices)
 
 
 def _kind(values: Sequence[Any]) -> AxisType | None:
@@ -446,67 +464,115 @@ class Task:
         return f"c{self.cell:07d}-s{first:07d}-{last:07d}-n{len(self.seed_indices)}"
 
 
-def _summary_row(summary: Any) -> dict[str, Any]:
-    """The SUMMARY_FIELDS of one episode as float/int/None; ValueError naming a bad field."""
+def _summary_row(summary: Any) -> dict[str, float]:
+    """One episode's summary dict as floats (NaN = missing); ValueError naming a bad field."""
     if not isinstance(summary, dict):
         raise ValueError(f"episode function returned {type(summary).__name__}, expected a dict of summary values")
     missing = [k for k in SUMMARY_FIELDS if k not in summary]
     if missing:
         raise ValueError(f"episode summary lacks {', '.join(missing)}")
-    row: dict[str, Any] = {}
+    row: dict[str, float] = {}
     for k in SUMMARY_FIELDS:
         v = summary[k]
         if isinstance(v, np.generic):
             v = v.item()
         if v is None:
-            row[k] = None
+            row[k] = math.nan
         elif isinstance(v, bool) or not isinstance(v, int | float):
             raise ValueError(f"episode summary {k}: expected a number or None (got {v!r})")
-        elif k in INT_SUMMARY_FIELDS:
-            if not (math.isfinite(v) and float(v).is_integer()):
-                raise ValueError(f"episode summary {k}: expected a whole number (got {v!r})")
-            row[k] = int(v)
         else:
-            row[k] = float(v) if math.isfinite(v) else None
+            row[k] = float(v)
     return row
+
+
+def _summary_columns(out: Any, n: int) -> dict[str, NDArray[np.float64]]:
+    """An EpisodeFn's result for n seeds, rows or columns, as float64 columns (NaN = missing).
+
+    Raises:
+        ValueError: the result breaks the EpisodeFn contract, naming the field and what is wrong.
+    """
+    columns: dict[str, NDArray[np.float64]] = {}
+    if isinstance(out, dict):
+        missing = [k for k in SUMMARY_FIELDS if k not in out]
+        if missing:
+            raise ValueError(f"episode summary lacks {', '.join(missing)}")
+        for k in SUMMARY_FIELDS:
+            arr = np.asarray(out[k])
+            if arr.dtype.kind not in "iuf":
+                raise ValueError(f"episode summary column {k}: expected numbers (got {arr.dtype} values)")
+            if arr.shape != (n,):
+                raise ValueError(f"episode summary column {k}: expected {n} values, one per seed "
+                                 f"(got shape {arr.shape})")
+            columns[k] = arr.astype(np.float64)
+    elif isinstance(out, list | tuple):
+        if len(out) != n:
+            raise ValueError(f"episode function returned {len(out)} summaries for {n} seeds")
+        rows = [_summary_row(o) for o in out]
+        columns = {k: np.array([r[k] for r in rows], dtype=np.float64).reshape(n) for k in SUMMARY_FIELDS}
+    else:
+        raise ValueError(f"episode function returned {type(out).__name__}, expected a list of summary dicts "
+                         "or a dict of summary columns")
+    for k in INT_SUMMARY_FIELDS:
+        col = columns[k]
+        bad = np.isfinite(col) & ((col != np.round(col)) | (np.abs(col) > 2.0**53))
+        if bad.any():
+            raise ValueError(f"episode summary {k}: expected a whole number (got {float(col[bad][0])!r})")
+    for col in columns.values():
+        col[~np.isfinite(col)] = np.nan
+    return columns
 
 
 def _error_text(err: BaseException) -> str:
     return f"{type(err).__name__}: {err}"
 
 
-def run_task(task: Task) -> list[dict[str, Any]]:
-    """Run one task: one row per episode, failures as rows with `error`; sorted by seed index.
+def run_task(task: Task) -> Any:
+    """Run one task: a pyarrow Table with one row per episode (in seed-index order), the shard's
+    columns; failed episodes are rows with `error` and null summaries.
 
-    The batch is first run in one call; if that raises (or returns the wrong number of
-    summaries), each episode is run alone so that only the bad ones fail.
+    The batch is first run in one call; if that raises (or breaks the EpisodeFn contract), each
+    episode is run alone so that only the bad ones fail.
     """
     fn = resolve_episode_fn(task.episode_fn)
-    seeds = [episode_seed(task.root, task.group, i) for i in task.seed_indices]
-    base = {**task.axis_values, "cell": task.cell, "mode": task.mode}
-
-    def row(i: int, seed: int, summary: dict[str, Any] | None, error: str | None) -> dict[str, Any]:
-        empty = dict.fromkeys(SUMMARY_FIELDS)
-        return {**base, "seed_index": i, "seed": seed, **(summary or empty), "error": error}
-
-    rows: list[dict[str, Any]] = []
+    indices = np.asarray(task.seed_indices, dtype=np.int64)
+    seeds = episode_seeds(task.root, task.group, indices)
+    n = len(seeds)
+    errors: list[str | None] = [None] * n
     try:
-        out = fn(deep_copy(task.scenario), list(seeds), task.mode)
-        if not isinstance(out, list | tuple) or len(out) != len(seeds):
-            raise ValueError(f"episode function returned {len(out) if isinstance(out, list | tuple) else out!r} "
-                             f"summaries for {len(seeds)} seeds")
-        rows = [row(i, s, _summary_row(o), None) for i, s, o in zip(task.seed_indices, seeds, out, strict=True)]
+        columns = _summary_columns(fn(deep_copy(task.scenario), seeds.tolist(), task.mode), n)
     except Exception:
-        rows = []
-        for i, s in zip(task.seed_indices, seeds, strict=True):
+        columns = {k: np.full(n, np.nan) for k in SUMMARY_FIELDS}
+        for j, seed in enumerate(seeds.tolist()):
             try:
-                one = fn(deep_copy(task.scenario), [s], task.mode)
-                if not isinstance(one, list | tuple) or len(one) != 1:
-                    raise ValueError("episode function did not return exactly one summary for one seed")
-                rows.append(row(i, s, _summary_row(one[0]), None))
+                one = _summary_columns(fn(deep_copy(task.scenario), [seed], task.mode), 1)
             except Exception as err:
-                rows.append(row(i, s, None, _error_text(err)))
-    return rows
+                errors[j] = _error_text(err)
+            else:
+                for k in SUMMARY_FIELDS:
+                    columns[k][j] = one[k][0]
+    return _task_table(task, indices, seeds, columns, errors)
+
+
+def _task_table(task: Task, indices: NDArray[np.int64], seeds: NDArray[np.int64],
+                columns: dict[str, NDArray[np.float64]], errors: list[str | None]) -> Any:
+    """The shard columns of a task (axis values, keys, summaries, error) as a pyarrow Table."""
+    import pyarrow as pa
+
+    n = len(indices)
+    data: dict[str, Any] = {key: pa.array([value] * n) for key, value in task.axis_values.items()}
+    data["cell"] = pa.array(np.full(n, task.cell, dtype=np.int64))
+    data["seed_index"] = pa.array(indices)
+    data["seed"] = pa.array(seeds)
+    data["mode"] = pa.array([task.mode] * n, type=pa.string())
+    for k in SUMMARY_FIELDS:
+        col = columns[k]
+        missing = np.isnan(col)
+        if k in INT_SUMMARY_FIELDS:
+            data[k] = pa.array(np.where(missing, 0.0, col).astype(np.int64), mask=missing)
+        else:
+            data[k] = pa.array(col, mask=missing)
+    data["error"] = pa.array(errors, type=pa.string())
+    return pa.table(data)
 
 
 # --------------------------------------------------------------------------------------------
@@ -526,13 +592,17 @@ def _arrow_schema(axes: Sequence[Axis]) -> Any:
     return pa.schema(fields)
 
 
-def write_shard(path: Path, rows: Sequence[dict[str, Any]], axes: Sequence[Axis]) -> None:
-    """Write rows as one Parquet file atomically: a temp name in the same folder, fsync, os.replace."""
+def write_shard(path: Path, rows: Any, axes: Sequence[Axis]) -> None:
+    """Write rows (a `run_task` Table, or a sequence of row dicts) as one Parquet file atomically:
+    a temp name in the same folder, fsync, os.replace."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     schema = _arrow_schema(axes)
-    table = pa.Table.from_pylist(list(rows), schema=schema)
+    if isinstance(rows, pa.Table):
+        table = rows.select(schema.names).cast(schema)
+    else:
+        table = pa.Table.from_pylist(list(rows), schema=schema)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with open(tmp, "wb") as fh:
@@ -686,7 +756,7 @@ class SweepInterrupted(RuntimeError):
 @dataclass
 class _Outcome:
     task: Task
-    rows: list[dict[str, Any]] | None
+    rows: Any  # the run_task Table; None if the executor lost the task
     error: str | None = None
 
 
@@ -721,7 +791,7 @@ class _Pool:
         from concurrent.futures import FIRST_COMPLETED, Future, wait
         from concurrent.futures.process import BrokenProcessPool
 
-        pending: dict[Future[list[dict[str, Any]]], Task] = {}
+        pending: dict[Future[Any], Task] = {}
         exhausted = False
         try:
             while True:
@@ -754,6 +824,27 @@ class _Pool:
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
+DASK_CONFIG: dict[str, Any] = {
+    # The nanny gives workers MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's adaptive mmap
+    # threshold: every numpy array above 128 kB is then a fresh mmap + page faults, and numpy-heavy
+    # episodes ran 1.5-2x slower than in a process pool.
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # The statistical profiler samples every worker's stacks every 10 ms: no use for a sweep.
+    "distributed.worker.profile.enabled": False,
+    # The sweep keeps only ~2 tasks per worker in flight, so stealing has nothing to balance.
+    "distributed.scheduler.work-stealing": False,
+    "distributed.scheduler.active-memory-manager.start": False,
+    # Periodic housekeeping wakes every process's event loop (and takes the GIL from the task)
+    # every 20-500 ms by default; a sweep does not need it that often.
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings for sweep throughput. The LocalCluster gets them; give workers started with `dask
+worker` the same in a Dask config file (README, "On a Dask cluster"). Together worth ~10-15 % on a
+loaded 2-core machine (`scripts/bench_sweep.py`)."""
+
+
 class _Dask:
     """The same tasks on dask.distributed: `Client(address)` or a loopback LocalCluster."""
 
@@ -765,14 +856,7 @@ class _Dask:
         import dask
 
         self.cluster = None
-        # Dask's nanny gives workers MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's adaptive
-        # mmap threshold: every numpy array above 128 kB is then a fresh mmap + page faults, and
-        # numpy-heavy episodes ran 1.5-2x slower than in a process pool. Not for our workers.
-        # The statistical profiler (a thread sampling stacks every 10 ms) is off too: no use here.
-        # Both apply to the LocalCluster; workers started by `dask worker` take them from their
-        # own config (see README, "On a Dask cluster").
-        self._config = dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-                                        "distributed.worker.profile.enabled": False})
+        self._config = dask.config.set(DASK_CONFIG)
         try:
             self._connect(workers, scheduler, Client, LocalCluster)
         except BaseException:
@@ -977,10 +1061,11 @@ def run_sweep(
                     result.lost_tasks.append(f"{outcome.task.name}: {outcome.error}")
                     continue
                 write_shard(out / SHARDS / f"{outcome.task.name}.parquet", outcome.rows, axes)
-                failed = sum(r["error"] is not None for r in outcome.rows)
-                result.ran += len(outcome.rows)
+                n = outcome.rows.num_rows
+                failed = n - outcome.rows.column("error").null_count
+                result.ran += n
                 result.failed_episodes += failed
-                bar.update(len(outcome.rows), failed)
+                bar.update(n, failed)
         finally:
             bar.close()
     finally:

@@ -28,7 +28,14 @@ from numpy.typing import NDArray
 
 from jahir_sim.dataset import DurationTable
 from jahir_sim.draw import EpisodeDraws, draw_episodes
-from jahir_sim.result import EpisodeResult, PhysicsStats, episode_summary, summarize
+from jahir_sim.result import (
+    SUMMARY_FIELDS,
+    EpisodeResult,
+    PhysicsStats,
+    episode_summary,
+    summarize,
+    summary_columns,
+)
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.kalman import KalmanParams
 from jahir_sim.timing.policies import Policy, make_policy
@@ -43,6 +50,7 @@ __all__ = [
     "make_scenario_policy",
     "run_timing_batch",
     "timing_summaries",
+    "timing_summary_columns",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -158,6 +166,18 @@ def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str,
     wall = (time.perf_counter() - start) / len(seeds)
     stats = timing_stats(scenario)
     return [episode_summary(events, i, stats, wall, summaries) for i in range(len(seeds))]
+
+
+def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str, FloatArray]:
+    """`timing_summaries` column-wise (`result.summary_columns`): what a sweep stores, without a
+    Python dict per episode."""
+    start = time.perf_counter()
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        return {k: np.zeros(0) for k in SUMMARY_FIELDS}
+    _, events = _batch_events(scenario, seeds)
+    wall = (time.perf_counter() - start) / len(seeds)
+    return summary_columns(events, timing_stats(scenario), wall)
 
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:

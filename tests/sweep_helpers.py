@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from jahir_sim.result import SUMMARY_FIELDS
 
 TOY = "jahir_sim.testing.sweep_toy:run_batch"
@@ -40,3 +42,23 @@ def bad_summaries(scenario: dict[str, Any], seeds: list[int], mode: str) -> list
         return [{**full, "human_wait_mean": "slow"}]
     del full["makespan"]
     return [full]
+
+
+def toy_columns(scenario: dict[str, Any], seeds: list[int], mode: str) -> dict[str, Any]:
+    """The toy's summaries in the columnar EpisodeFn form (NaN for None); rows must come out equal."""
+    from jahir_sim.testing.sweep_toy import run_batch
+
+    rows = run_batch(scenario, seeds, mode)
+    return {k: np.array([np.nan if r[k] is None else r[k] for r in rows]) for k in SUMMARY_FIELDS}
+
+
+def bad_columns(scenario: dict[str, Any], seeds: list[int], mode: str) -> dict[str, Any]:
+    """A columnar EpisodeFn breaking the contract: a batch gets one value too few; alone, odd seeds
+    give a text column and even seeds a fractional `physics_steps`."""
+    n = len(seeds) - 1 if len(seeds) > 1 else 1
+    out: dict[str, Any] = {k: np.zeros(n) for k in SUMMARY_FIELDS}
+    if len(seeds) == 1 and seeds[0] % 2:
+        out["rms_all"] = np.array(["slow"])
+    elif len(seeds) == 1:
+        out["physics_steps"] = np.array([2.5])
+    return out

@@ -167,5 +167,5 @@ def test_local_cluster_binds_loopback_only_and_matches_run_task(tmp_path: Path) 
     assert sorted(got) == sorted(expected)
     drop = ("wall_time", "real_time_factor")
     for name, rows in expected.items():
-        assert [{k: v for k, v in r.items() if k not in drop} for r in got[name] or []] == [
-            {k: v for k, v in r.items() if k not in drop} for r in rows]
+        assert got[name] is not None
+        assert got[name].drop_columns(list(drop)).to_pylist() == rows.drop_columns(list(drop)).to_pylist()

@@ -44,7 +44,7 @@ def _task(fn: str = TOY, toy: dict[str, object] | None = None, n: int = 10) -> T
 
 def test_a_failing_episode_fails_alone_and_the_rest_of_its_batch_runs() -> None:
     task = _task(toy={"fail_rate": 0.3})
-    rows = run_task(task)
+    rows = run_task(task).to_pylist()
     seeds = [episode_seed(5, (1, 2, 3, 4), i) for i in task.seed_indices]
     # which episodes the toy fails: its first uniform draw, computed here independently
     bad = {s for s in seeds if np.random.default_rng(s).random() < 0.3}
@@ -61,17 +61,30 @@ def test_a_failing_episode_fails_alone_and_the_rest_of_its_batch_runs() -> None:
             alone = run_one(task.scenario, r["seed"], "timing")
             assert {k: r[k] for k in SUMMARY_FIELDS if k not in ("wall_time", "real_time_factor")} == {
                 k: v for k, v in alone.items() if k not in ("wall_time", "real_time_factor")}
-    exploded = run_task(_task(toy={"explode": True}, n=3))
+    exploded = run_task(_task(toy={"explode": True}, n=3)).to_pylist()
     assert [r["error"] for r in exploded] == ["RuntimeError: toy: scenario marked toy.explode = true"] * 3
 
 
 def test_contract_breaches_of_the_episode_function_become_error_rows() -> None:
-    rows = run_task(_task(fn="sweep_helpers:bad_summaries", n=4))
+    rows = run_task(_task(fn="sweep_helpers:bad_summaries", n=4)).to_pylist()
     for r in rows:
         if r["seed"] % 2:
             assert r["error"] == "ValueError: episode summary human_wait_mean: expected a number or None (got 'slow')"
         else:
             assert r["error"] == "ValueError: episode summary lacks makespan"
+
+
+def test_columnar_episode_functions_give_the_same_rows_and_their_breaches_become_error_rows() -> None:
+    drop = ["wall_time", "real_time_factor"]
+    rows = run_task(_task(n=6)).drop_columns(drop).to_pylist()
+    assert run_task(_task(fn="sweep_helpers:toy_columns", n=6)).drop_columns(drop).to_pylist() == rows
+    bad = run_task(_task(fn="sweep_helpers:bad_columns", n=4)).to_pylist()
+    for r in bad:
+        if r["seed"] % 2:
+            assert r["error"] == "ValueError: episode summary column rms_all: expected numbers (got <U4 values)"
+        else:
+            assert r["error"] == "ValueError: episode summary physics_steps: expected a whole number (got 2.5)"
+        assert all(r[k] is None for k in SUMMARY_FIELDS)
 
 
 def test_missing_episode_function_is_a_clear_input_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -183,7 +196,7 @@ def test_shards_are_written_atomically(tmp_path: Path, monkeypatch: pytest.Monke
     write_shard(target, rows, plan.axes)
     assert [p.name for p in folder.iterdir()] == ["c0.parquet"]
     back = pq.read_table(target).to_pylist()
-    assert back == rows
+    assert back == rows.to_pylist()
 
 
 def _episode_pids(pgid: int) -> list[int]:

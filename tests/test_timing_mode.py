@@ -96,10 +96,15 @@ def test_a_batch_equals_single_runs() -> None:
     batch = run_timing_batch(s, seeds)
     for seed, r in zip(seeds, batch, strict=True):
         assert _without_wall(r.to_dict()) == _without_wall(run_episode(s, seed, "timing").to_dict())
-    summaries = run_batch(s.to_dict(), seeds, "timing")
-    for r, summ in zip(batch, summaries, strict=True):
-        assert {k: v for k, v in summ.items() if k not in WALL} == {k: v for k, v in r.summary.items() if k not in WALL}
-    assert run_batch({}, [], "timing") == []
+    columns = run_batch(s.to_dict(), seeds, "timing")  # the sweep's columnar summaries
+    assert set(columns) == set(SUMMARY_FIELDS)
+    for i, r in enumerate(batch):
+        for k in SUMMARY_FIELDS:
+            if k not in WALL:
+                expected = r.summary[k]
+                got = columns[k][i]
+                assert (np.isnan(got) if expected is None else got == expected), (k, got, expected)
+    assert all(len(v) == 0 for v in run_batch({}, [], "timing").values())
 
 
 @pytest.mark.parametrize(
