@@ -116,14 +116,14 @@ def child_seeds(root: int, prefix: Sequence[int], indices: ArrayLike) -> NDArray
                  for dst in range(_POOL_SIZE)]
         # generate_state(1, uint64): two uint32 words from pool[0], pool[1], little-endian
         const = _INIT_B
-        state = []
+        state: list[NDArray[np.uint32]] = []
         for word in pools[:2]:
-            value = word ^ np.uint32(const)
+            mixed = word ^ np.uint32(const)
             const = (const * _MULT_B) & _MASK
-            value = value * np.uint32(const)
-            state.append(value ^ (value >> np.uint32(_XSHIFT)))
-    seeds = (state[0].astype(np.uint64) | (state[1].astype(np.uint64) << np.uint64(32))) >> np.uint64(1)
-    out = seeds.astype(np.int64)
+            mixed = mixed * np.uint32(const)
+            state.append(mixed ^ (mixed >> np.uint32(_XSHIFT)))
+    low, high = state[0].astype(np.uint64), state[1].astype(np.uint64)
+    out: NDArray[np.int64] = ((low | (high << np.uint64(32))) >> np.uint64(1)).astype(np.int64)
     reference = child_seed(root, prefix, int(idx[0]))
     if int(out[0]) != reference:
         raise ValueError(f"numpy {np.__version__}'s SeedSequence no longer matches jahir_sim.seeds "

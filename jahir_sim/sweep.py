@@ -73,7 +73,7 @@ from pathlib import Path
 from typing import Any, Literal, TextIO
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError
 
 from jahir_sim.config import NotATableError, StrictModel, deep_copy, format_validation_error, load_toml, set_dotted
@@ -264,7 +264,7 @@ def episode_seed(root: int, group: Sequence[int], index: int) -> int:
     return child_seed(root, group, index)
 
 
-def episode_seeds(root: int, group: Sequence[int], indices: Sequence[int]) -> NDArray[np.int64]:
+def episode_seeds(root: int, group: Sequence[int], indices: ArrayLike) -> NDArray[np.int64]:
     """`episode_seed` for many indices at once (`jahir_sim.seeds.child_seeds`: the same numbers)."""
     return child_seeds(root, group, indices)
 
