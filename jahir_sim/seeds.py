@@ -117,11 +117,11 @@ def child_seeds(root: int, prefix: Sequence[int], indices: ArrayLike) -> NDArray
         # generate_state(1, uint64): two uint32 words from pool[0], pool[1], little-endian
         const = _INIT_B
         state: list[NDArray[np.uint32]] = []
-        for word in pools[:2]:
-            mixed = word ^ np.uint32(const)
+        for pooled in pools[:2]:
+            mixed = pooled ^ np.uint32(const)
             const = (const * _MULT_B) & _MASK
             mixed = mixed * np.uint32(const)
-            state.append(mixed ^ (mixed >> np.uint32(_XSHIFT)))
+            state.append(np.asarray(mixed ^ (mixed >> np.uint32(_XSHIFT)), dtype=np.uint32))
     low, high = state[0].astype(np.uint64), state[1].astype(np.uint64)
     out: NDArray[np.int64] = ((low | (high << np.uint64(32))) >> np.uint64(1)).astype(np.int64)
     reference = child_seed(root, prefix, int(idx[0]))
