@@ -606,7 +606,9 @@ def write_shard(path: Path, rows: Any, axes: Sequence[Axis]) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with open(tmp, "wb") as fh:
-            pq.write_table(table, fh)
+            # dictionary-encode only the columns with few distinct values: trying it on every float
+            # column tripled the encoding time, which the sweep process pays for every shard
+            pq.write_table(table, fh, use_dictionary=[*(a.key for a in axes), "cell", "mode", "error"])
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
