@@ -1,5 +1,7 @@
 # Two entry points (see README): `make run` runs the default scenario, `make test` runs the tests.
 # Both build .venv from this repository on first use (uv if it can be had, pip otherwise).
+# --compile-bytecode: what pip does by default; without it a machine with PYTHONDONTWRITEBYTECODE
+# set compiles numpy, dask, ... from source in every new process (each sweep worker: ~1 s more).
 VENV ?= .venv
 PYTHON ?= python3
 BIN := $(VENV)/bin
@@ -7,7 +9,7 @@ BIN := $(VENV)/bin
 $(BIN)/.installed: pyproject.toml
 	@if $(PYTHON) -m uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install -q uv; then \
 	  $(PYTHON) -m uv venv -q --allow-existing -p $(PYTHON) $(VENV) && \
-	  $(PYTHON) -m uv pip install -q -p $(BIN)/python -e ".[all,test]"; \
+	  $(PYTHON) -m uv pip install -q --compile-bytecode -p $(BIN)/python -e ".[all,test]"; \
 	else \
 	  $(PYTHON) -m venv $(VENV) && $(BIN)/pip install -q -e ".[all,test]"; \
 	fi
