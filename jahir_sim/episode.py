@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
+from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell_motions import CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
@@ -124,8 +125,7 @@ def _layout(cell: Any, data: mujoco.MjData, n_cubes: int, n_towers: int) -> _Lay
     mujoco.mju_mat2Quat(quat, pick[:3, :3].ravel())
     tx, ty = cfg.tower_xy
     plate = np.array([tx, ty, data.site_xpos[h.site["tower_base"]][2] + s / 2 + 1e-4])
-    xs, ys = np.arange(-0.3, 0.55, 0.07), np.arange(-0.45, 0.46, 0.07)
-    grid = np.array([(x, y, s / 2 + 2e-4) for x in xs for y in ys])
+    grid = np.array([(x, y, s / 2 + 2e-4) for x in MAGAZINE_X for y in MAGAZINE_Y])
     if len(grid) < n_cubes:
         raise ValueError(f"{n_cubes} cubes do not fit in the magazine under the table ({len(grid)} places)")
     shelf = np.array([[-0.48 + 0.07 * t, SHELF_Y, cfg.table_height + s / 2 + 1e-4] for t in range(n_towers)])

@@ -96,6 +96,13 @@ def _check_chute(scenario: Scenario) -> None:
             f"{cfg.slide_capacity} with cell.slide_length {cfg.slide_length} m and cell.cube_size {cfg.cube_size} m "
             f"(got {n}); use fewer, a longer cell.slide_length, or --mode timing"
         )
+    towers, places = scenario.task.towers, cfg.magazine_capacity
+    if towers * n > places:
+        raise InputError(
+            f"task.towers: physics mode parks every cube in the magazine under the table, which has "
+            f"{places} places (got {towers} towers × {n} cubes = {towers * n}); use at most "
+            f"{places // n} towers, or --mode timing"
+        )
 
 
 def physics_runner() -> Any:

@@ -7,7 +7,7 @@ scenario = "nominal.toml"          # relative to this file; or an inline [base] 
 seeds_per_cell = 50
 seed = 1                           # the root of every episode seed
 mode = "timing"                    # or "physics"
-batch_size = 500                   # episodes per task (default 500 timing, 1 physics)
+batch_size = 5000                  # episodes per task (default 5000 timing, 1 physics)
 paired = ["policy"]                # axes that share seeds (common random numbers); the default
 
 [axes]
@@ -46,8 +46,8 @@ not on the other seeds of the batch — except `wall_time` and `real_time_factor
 raises or breaks this contract, its episodes are retried one by one; an episode that still does
 becomes a row with the message in `error`.
 
-A task's result (`run_task`) is a pyarrow Table of its rows, built column-wise in the worker;
-the sweep process writes it as the task's shard.
+A task's rows (`run_task`) are a pyarrow Table built column-wise in the worker, which also encodes
+it as the task's Parquet shard (`run_task_encoded`); the sweep process only writes the bytes.
 
 Output directory: `sweep.json` (the resolved sweep and its hash), `shards/*.parquet` (one per task,
 written to a temp name and renamed atomically), and after the run `summary.csv`, `summary.md`
@@ -86,11 +86,13 @@ __all__ = [
     "DEFAULT_EPISODE_FN",
     "INT_SUMMARY_FIELDS",
     "KEY_COLUMNS",
+    "EncodedShard",
     "EpisodeFn",
     "Progress",
     "SweepInterrupted",
     "SweepPlan",
     "Task",
+    "encode_shard",
     "episode_seed",
     "episode_seeds",
     "load_sweep",
@@ -100,7 +102,9 @@ __all__ = [
     "resolve_episode_fn",
     "run_sweep",
     "run_task",
+    "run_task_encoded",
     "write_shard",
+    "write_shard_bytes",
 ]
 
 SummaryRows = list[dict[str, Any]]
@@ -117,7 +121,7 @@ INT_SUMMARY_FIELDS: frozenset[str] = frozenset(
     {"barrier_deliveries", "robot_hand_contacts", "mujoco_warnings", "physics_steps"}
 )
 RESERVED = frozenset({*KEY_COLUMNS, *SUMMARY_FIELDS, "error"})
-DEFAULT_BATCH = {"timing": 500, "physics": 1}
+DEFAULT_BATCH = {"timing": 5000, "physics": 1}
 SCHEDULER_TIMEOUT = 30.0  # seconds to wait for a --scheduler to answer
 
 Scalar = bool | int | float | str
@@ -457,6 +461,13 @@ class Task:
     group: tuple[int, ...]
     seed_indices: tuple[int, ...]
     mode: str
+    axis_kinds: tuple[AxisType, ...] = ()  # the axes' column types, in axis_values order; () = from the values
+
+    @property
+    def axes(self) -> tuple[Axis, ...]:
+        """The task's axes (its own values only): what the shard's schema needs."""
+        kinds = self.axis_kinds or tuple(_kind([v]) or "str" for v in self.axis_values.values())
+        return tuple(Axis(k, (v,), kind) for (k, v), kind in zip(self.axis_values.items(), kinds, strict=True))
 
     @property
     def name(self) -> str:
@@ -592,9 +603,20 @@ def _arrow_schema(axes: Sequence[Axis]) -> Any:
     return pa.schema(fields)
 
 
-def write_shard(path: Path, rows: Any, axes: Sequence[Axis]) -> None:
-    """Write rows (a `run_task` Table, or a sequence of row dicts) as one Parquet file atomically:
-    a temp name in the same folder, fsync, os.replace."""
+@dataclass(frozen=True)
+class EncodedShard:
+    """A task's rows as the bytes of its Parquet shard, encoded in the worker, with their counts:
+    the sweep process only writes the bytes (and a cluster sends ~3x less than the raw columns)."""
+
+    parquet: bytes
+    rows: int
+    failed: int
+    seconds: float = 0.0  # the worker's time for the task (for sizing bundles)
+
+
+def encode_shard(rows: Any, axes: Sequence[Axis]) -> bytes:
+    """Rows (a `run_task` Table, or a sequence of row dicts) as the bytes of a Parquet file with the
+    shard schema of `axes`."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -603,12 +625,54 @@ def write_shard(path: Path, rows: Any, axes: Sequence[Axis]) -> None:
         table = rows.select(schema.names).cast(schema)
     else:
         table = pa.Table.from_pylist(list(rows), schema=schema)
+    sink = pa.BufferOutputStream()
+    # dictionary-encode only the columns with few distinct values: trying it on every float column
+    # tripled the encoding time
+    pq.write_table(table, sink, compression="zstd", use_dictionary=[*(a.key for a in axes), "cell", "mode", "error"])
+    return bytes(sink.getvalue())
+
+
+def run_task_encoded(task: Task) -> EncodedShard:
+    """`run_task`, encoded as its shard (what the backends run in the workers)."""
+    start = time.perf_counter()
+    table = run_task(task)
+    return EncodedShard(encode_shard(table, task.axes), table.num_rows,
+                        table.num_rows - table.column("error").null_count, time.perf_counter() - start)
+
+
+Bundle = tuple[Task, ...]
+
+
+def run_bundle(bundle: Bundle) -> list[EncodedShard | str]:
+    """Several tasks in one call (the unit a backend sends to a worker): each task's shard, or the
+    error text of a task that raised outside its episodes (an InputError stops the sweep)."""
+    out: list[EncodedShard | str] = []
+    for task in bundle:
+        try:
+            out.append(run_task_encoded(task))
+        except InputError:
+            raise
+        except Exception as err:
+            out.append(_error_text(err))
+    return out
+
+
+def _outcomes(bundle: Bundle, results: list[EncodedShard | str]) -> Iterator[_Outcome]:
+    for task, res in zip(bundle, results, strict=True):
+        yield _Outcome(task, None, res) if isinstance(res, str) else _Outcome(task, res)
+
+
+def write_shard(path: Path, rows: Any, axes: Sequence[Axis]) -> None:
+    """Write rows (see `encode_shard`) as one Parquet file atomically (`write_shard_bytes`)."""
+    write_shard_bytes(path, encode_shard(rows, axes))
+
+
+def write_shard_bytes(path: Path, data: bytes) -> None:
+    """Write a shard's bytes atomically: a temp name in the same folder, fsync, os.replace."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with open(tmp, "wb") as fh:
-            # dictionary-encode only the columns with few distinct values: trying it on every float
-            # column tripled the encoding time, which the sweep process pays for every shard
-            pq.write_table(table, fh, use_dictionary=[*(a.key for a in axes), "cell", "mode", "error"])
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -758,21 +822,16 @@ class SweepInterrupted(RuntimeError):
 @dataclass
 class _Outcome:
     task: Task
-    rows: Any  # the run_task Table; None if the executor lost the task
+    shard: EncodedShard | None  # None if the executor lost the task
     error: str | None = None
 
 
 class _Serial:
-    """workers = 1: run tasks in this process, one after the other."""
+    """workers = 1: run the bundles in this process, one after the other."""
 
-    def run(self, tasks: Iterator[Task]) -> Iterator[_Outcome]:
-        for task in tasks:
-            try:
-                yield _Outcome(task, run_task(task))
-            except InputError:
-                raise
-            except Exception as err:
-                yield _Outcome(task, None, _error_text(err))
+    def run(self, next_bundle: Callable[[], Bundle | None]) -> Iterator[_Outcome]:
+        while (bundle := next_bundle()) is not None:
+            yield from _outcomes(bundle, run_bundle(bundle))
 
     def close(self) -> None:
         return None
@@ -789,33 +848,32 @@ class _Pool:
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                         initializer=_worker_init, initargs=(os.getpid(),))
 
-    def run(self, tasks: Iterator[Task]) -> Iterator[_Outcome]:
+    def run(self, next_bundle: Callable[[], Bundle | None]) -> Iterator[_Outcome]:
         from concurrent.futures import FIRST_COMPLETED, Future, wait
         from concurrent.futures.process import BrokenProcessPool
 
-        pending: dict[Future[Any], Task] = {}
+        pending: dict[Future[list[EncodedShard | str]], Bundle] = {}
         exhausted = False
         try:
             while True:
                 while not exhausted and len(pending) < self.window:
-                    task = next(tasks, None)
-                    if task is None:
+                    bundle = next_bundle()
+                    if bundle is None:
                         exhausted = True
                         break
-                    pending[self.pool.submit(run_task, task)] = task
+                    pending[self.pool.submit(run_bundle, bundle)] = bundle
                 if not pending:
                     return
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in sorted(done, key=lambda f: pending[f].name):
-                    task = pending.pop(fut)
+                for fut in sorted(done, key=lambda f: pending[f][0].name):
+                    bundle = pending.pop(fut)
                     try:
-                        rows = fut.result()
+                        results = fut.result()
                     except (InputError, BrokenProcessPool):
                         raise
                     except Exception as err:
-                        yield _Outcome(task, None, _error_text(err))
-                    else:
-                        yield _Outcome(task, rows)
+                        results = [_error_text(err)] * len(bundle)
+                    yield from _outcomes(bundle, results)
         except BrokenProcessPool as err:
             raise SweepInterrupted(
                 f"a worker process died ({err}); the rows written so far are kept: run again with --resume "
@@ -871,7 +929,8 @@ class _Dask:
         if scheduler is None:
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                         dashboard_address=None, worker_dashboard_address=None)
-            self.client = Client(self.cluster)
+            # results straight from the workers, not relayed through the scheduler (all on loopback)
+            self.client = Client(self.cluster, direct_to_workers=True)
         else:
             try:
                 self.client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
@@ -879,31 +938,32 @@ class _Dask:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({err}); is `dask scheduler` running "
                                  "there and reachable? (expected e.g. tcp://10.0.0.5:8786)") from None
 
-    def run(self, tasks: Iterator[Task]) -> Iterator[_Outcome]:
+    def run(self, next_bundle: Callable[[], Bundle | None]) -> Iterator[_Outcome]:
         from distributed import as_completed
 
-        pending: dict[str, Task] = {}
+        pending: dict[str, Bundle] = {}
 
         def submit() -> Any:
-            task = next(tasks, None)
-            if task is None:
+            bundle = next_bundle()
+            if bundle is None:
                 return None
-            key = f"jahir-sweep-{self.token}-{task.name}"
-            pending[key] = task
-            return self.client.submit(run_task, task, key=key, pure=False, retries=0)
+            key = f"jahir-sweep-{self.token}-{bundle[0].name}"
+            pending[key] = bundle
+            return self.client.submit(run_bundle, bundle, key=key, pure=False, retries=0)
 
         first = [f for f in (submit() for _ in range(self.window)) if f is not None]
         if not first:
             return
         queue = as_completed(first)
         for fut in queue:
-            task = pending.pop(fut.key)
+            bundle = pending.pop(fut.key)
             try:
-                yield _Outcome(task, fut.result())
+                results = fut.result()
             except InputError:
                 raise
             except Exception as err:
-                yield _Outcome(task, None, _error_text(err))
+                results = [_error_text(err)] * len(bundle)
+            yield from _outcomes(bundle, results)
             fut.release()
             nxt = submit()
             if nxt is not None:
@@ -1007,7 +1067,45 @@ def _tasks(plan: SweepPlan, episode_fn: str, done: Any) -> Iterator[Task]:
         group = plan.seed_group(cell)
         for start in range(0, todo.size, plan.batch_size):
             chunk = tuple(int(i) for i in todo[start : start + plan.batch_size])
-            yield Task(episode_fn, cell, values, scenario, plan.seed, group, chunk, plan.mode)
+            yield Task(episode_fn, cell, values, scenario, plan.seed, group, chunk, plan.mode,
+                       tuple(a.kind for a in plan.axes))
+
+
+class _Bundler:
+    """Hands out the tasks in bundles of about `target` seconds of work each, sized from the
+    measured cost of the tasks finished so far (one task at a time until there is a measurement).
+
+    A bundle is what a backend sends to a worker: a Dask task costs ~10 ms of CPU in the scheduler,
+    client and worker, which would dominate a sweep of many small timing-mode tasks (~25 µs per
+    episode). Bundles never take more than 1/(2·workers) of the episodes left, so every worker has
+    work until the end. Shards stay one per task.
+    """
+
+    def __init__(self, tasks: Iterator[Task], remaining: int, workers: int, target: float = 0.5) -> None:
+        self.tasks, self.remaining, self.workers, self.target = tasks, remaining, workers, target
+        self.seconds = 0.0
+        self.episodes = 0
+        self._next: Task | None = next(tasks, None)
+
+    def observe(self, shard: EncodedShard | None) -> None:
+        if shard is not None and shard.rows:
+            self.seconds += shard.seconds
+            self.episodes += shard.rows
+
+    def __call__(self) -> Bundle | None:
+        if self._next is None:
+            return None
+        want = 1.0
+        if self.episodes and self.seconds > 0:
+            want = min(self.target * self.episodes / self.seconds, self.remaining / (2 * self.workers))
+        bundle: list[Task] = []
+        n = 0
+        while self._next is not None and (not bundle or n + len(self._next.seed_indices) <= want):
+            bundle.append(self._next)
+            n += len(self._next.seed_indices)
+            self._next = next(self.tasks, None)
+        self.remaining -= n
+        return tuple(bundle)
 
 
 def run_sweep(
@@ -1050,7 +1148,6 @@ def run_sweep(
         runner = _Dask(workers, scheduler)  # connect before writing anything: a typo leaves no directory
     else:
         runner = _Serial() if workers == 1 else _Pool(workers)
-    axes = plan.axes
     try:
         _init_out(out, plan, episode_fn, fresh)
         done = _done_mask(out, plan)
@@ -1058,16 +1155,17 @@ def run_sweep(
         bar = Progress(plan.n_episodes, skipped, stream=progress)
         result = SweepReport(out, plan.n_episodes, skipped, 0, 0)
         try:
-            for outcome in runner.run(_tasks(plan, episode_fn, done)):
-                if outcome.rows is None:
+            bundler = _Bundler(_tasks(plan, episode_fn, done), plan.n_episodes - skipped, workers)
+            for outcome in runner.run(bundler):
+                bundler.observe(outcome.shard)
+                shard = outcome.shard
+                if shard is None:
                     result.lost_tasks.append(f"{outcome.task.name}: {outcome.error}")
                     continue
-                write_shard(out / SHARDS / f"{outcome.task.name}.parquet", outcome.rows, axes)
-                n = outcome.rows.num_rows
-                failed = n - outcome.rows.column("error").null_count
-                result.ran += n
-                result.failed_episodes += failed
-                bar.update(n, failed)
+                write_shard_bytes(out / SHARDS / f"{outcome.task.name}.parquet", shard.parquet)
+                result.ran += shard.rows
+                result.failed_episodes += shard.failed
+                bar.update(shard.rows, shard.failed)
         finally:
             bar.close()
     finally:

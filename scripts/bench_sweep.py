@@ -96,8 +96,8 @@ def main() -> int:
             print(f"  {name:34s} {seconds[name]:7.2f} s  {plan.n_episodes / seconds[name]:9.1f} episodes/s overall, "
                   f"{1 / per_episode[name]:9.1f} episodes/s after start-up")
         drop = ["wall_time", "real_time_factor"]
-        tables = [read_results(out).drop_columns(drop).to_pylist() for out, _ in runs.values()]
-        identical = all(t == tables[0] for t in tables[1:])
+        tables = [read_results(out).drop_columns(drop) for out, _ in runs.values()]  # Arrow: no Python rows
+        identical = all(t.equals(tables[0]) for t in tables[1:])
     s1, s2, d2 = seconds.values()
     e1, e2, f2 = per_episode.values()
     figures = {"episodes": plan.n_episodes, "speedup_2_workers": s1 / s2, "dask_over_process": d2 / s2,

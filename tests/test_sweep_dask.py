@@ -16,6 +16,8 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from sweep_helpers import REPO, TOY, comparable, write_sweep
 
@@ -160,15 +162,20 @@ def test_local_cluster_binds_loopback_only_and_matches_run_task(tmp_path: Path) 
         assert len(workers) == 1 and all(w.startswith("tcp://127.0.0.1:") for w in workers)
         listening = _listening(_descendants(os.getpid()))
         assert listening and all(_is_loopback(a) for a in listening), listening
-        got = {o.task.name: o.rows for o in backend.run(_tasks(plan, TOY, done))}
+        # tasks of two cells travel together (one bundle) and come back one by one
+        tasks = list(_tasks(plan, TOY, done))
+        bundles = iter([tuple(tasks[:3]), tuple(tasks[3:])])
+        got = {o.task.name: o.shard for o in backend.run(lambda: next(bundles, None))}
     finally:
         backend.close()
     expected = {t.name: run_task(t) for t in _tasks(plan, TOY, done)}
     assert sorted(got) == sorted(expected)
     drop = ("wall_time", "real_time_factor")
     for name, rows in expected.items():
-        assert got[name] is not None
-        assert got[name].drop_columns(list(drop)).to_pylist() == rows.drop_columns(list(drop)).to_pylist()
+        shard = got[name]
+        assert shard is not None and shard.rows == rows.num_rows and shard.failed == 0
+        table = pq.read_table(pa.BufferReader(shard.parquet))
+        assert table.drop_columns(list(drop)).to_pylist() == rows.drop_columns(list(drop)).to_pylist()
 
 
 def test_readme_dask_config_for_cluster_nodes_is_the_local_clusters() -> None:

@@ -120,7 +120,7 @@ def test_scenario_file_is_relative_to_the_sweep_file(tmp_path: Path) -> None:
         'scenario = "base.toml"\nseeds_per_cell = 1\n[axes]\npolicy = ["oracle"]\n')
     plan = load_sweep(tmp_path / "sc" / "sweep.toml")
     assert plan.scenario(0) == {"policy": "oracle", "human": {"noise_sd": 2.0}}
-    assert plan.batch_size == 500 and plan.mode == "timing"
+    assert plan.batch_size == 5000 and plan.mode == "timing"
     assert plan_from_data({"base": {}, "seeds_per_cell": 1, "mode": "physics"}).batch_size == 1
 
 

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from scipy import stats
@@ -30,6 +31,7 @@ from jahir_sim.sweep import (
     read_results,
     run_sweep,
     run_task,
+    run_task_encoded,
     write_shard,
 )
 from jahir_sim.sweep_report import REPORT_METRICS, curves
@@ -61,6 +63,11 @@ def test_a_failing_episode_fails_alone_and_the_rest_of_its_batch_runs() -> None:
             alone = run_one(task.scenario, r["seed"], "timing")
             assert {k: r[k] for k in SUMMARY_FIELDS if k not in ("wall_time", "real_time_factor")} == {
                 k: v for k, v in alone.items() if k not in ("wall_time", "real_time_factor")}
+    encoded = run_task_encoded(task)  # what the workers send: the shard's bytes and its counts
+    assert (encoded.rows, encoded.failed) == (len(seeds), len(bad))
+    decoded = pq.read_table(pa.BufferReader(encoded.parquet)).to_pylist()
+    assert [{k: r[k] for k in r if k not in ("wall_time", "real_time_factor")} for r in decoded] == [
+        {k: r[k] for k in r if k not in ("wall_time", "real_time_factor")} for r in rows]
     exploded = run_task(_task(toy={"explode": True}, n=3)).to_pylist()
     assert [r["error"] for r in exploded] == ["RuntimeError: toy: scenario marked toy.explode = true"] * 3
 
@@ -323,3 +330,27 @@ def test_plot_curves_pool_other_axes_and_draw_one_line_per_policy(tmp_path: Path
 def stats_t_interval(x: np.ndarray) -> tuple[float, float]:
     lo, hi = stats.t.interval(0.95, x.size - 1, loc=x.mean(), scale=stats.sem(x))
     return float(lo), float(hi)
+
+
+def test_tasks_travel_in_bundles_and_a_task_that_raises_fails_alone() -> None:
+    from jahir_sim.sweep import EncodedShard, _Bundler, _Serial
+
+    tasks = [_task(n=n) for n in (3, 4, 2, 5, 1, 1, 30, 30)]
+    bundler = _Bundler(iter(tasks), remaining=76, workers=2, target=0.5)
+    first = bundler()
+    assert first is not None and len(first) == 1  # nothing measured yet: one task
+    bundler.observe(EncodedShard(b"", rows=3, failed=0, seconds=0.1))  # 30 episodes/s: 15 per 0.5 s
+    sizes = []
+    while (b := bundler()) is not None:
+        sizes.append([len(t.seed_indices) for t in b])
+    # up to 15 episodes a bundle (and ≤ what is left / (2 workers)); a bigger task goes alone
+    assert sizes == [[4, 2, 5, 1, 1], [30], [30]]
+    broken = Task(TOY, 5, {"human.noise_sd": 1.0, "policy": "kalman"}, tasks[0].scenario, 5, (1, 2, 3, 4),
+                  (2**32,), "timing")  # a seed index beyond SeedSequence's one-word spawn key
+    bundles = iter([(tasks[0], broken, tasks[2])])
+    outcomes = list(_Serial().run(lambda: next(bundles, None)))
+    assert [o.task.cell for o in outcomes] == [4, 5, 4]
+    assert outcomes[1].shard is None
+    assert outcomes[1].error == "ValueError: seed indices must be in 0..4294967295 (got 4294967296..4294967296)"
+    assert outcomes[0].shard is not None and outcomes[0].shard.rows == 3 and outcomes[0].shard.seconds > 0
+    assert outcomes[2].shard is not None and outcomes[2].shard.rows == 2

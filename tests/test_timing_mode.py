@@ -352,6 +352,13 @@ def test_physics_mode_refuses_towers_longer_than_the_chute(capsys: pytest.Captur
         "cell.slide_length, or --mode timing\n",
     )
     assert main(["run", path, "--mode", "timing", "--quiet", "--set", "task.cubes_per_tower=9"]) == 0  # no chute
+    capsys.readouterr()
+    status, err = _exit_and_stderr(["run", path, "--mode", "physics", "--set", "task.towers=29"], capsys)
+    assert (status, err) == (
+        2,
+        "jahir-sim run: error: task.towers: physics mode parks every cube in the magazine under the table, which "
+        "has 169 places (got 29 towers × 6 cubes = 174); use at most 28 towers, or --mode timing\n",
+    )
 
 
 def test_gripper_time_and_beam_height_reach_the_planned_motions() -> None:

@@ -15,7 +15,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from jahir_sim.errors import InputError
 
-__all__ = ["DEFAULT_BOLTS", "MAX_HOLES", "CellConfig", "CubeConfig"]
+__all__ = ["DEFAULT_BOLTS", "MAGAZINE_X", "MAGAZINE_Y", "MAX_HOLES", "CellConfig", "CubeConfig"]
+
+# The magazine under the table: the grid of floor places (x, y in m) where a physics episode parks
+# the cubes that are not on the chute, the tower or the shelf yet.
+MAGAZINE_X: tuple[float, ...] = tuple(-0.3 + 0.07 * i for i in range(13))
+MAGAZINE_Y: tuple[float, ...] = tuple(-0.45 + 0.07 * i for i in range(13))
 
 #: Bolts per join of the default 6-cube tower (5 joins); any sequence of 0…MAX_HOLES works.
 DEFAULT_BOLTS: tuple[int, ...] = (2, 4, 1, 5, 3)
@@ -119,6 +124,11 @@ class CellConfig(BaseModel):
     def slide_pitch(self) -> float:
         """Centre-to-centre spacing of cubes queued on the slide (1 mm gap so they settle)."""
         return self.cube_size + 0.001
+
+    @property
+    def magazine_capacity(self) -> int:
+        """How many cubes the magazine under the table holds (a physics episode parks all there)."""
+        return len(MAGAZINE_X) * len(MAGAZINE_Y)
 
     @property
     def slide_capacity(self) -> int:
