@@ -6,15 +6,16 @@
 Each configuration runs the same sweep (16 cells: 4 policies × 4 noise levels) into a fresh
 directory, timed from the call to the last shard written (pool / cluster start-up included, the
 report excluded); the configurations are run --repeat times, interleaved, and the fastest run of
-each counts, because a shared machine's load changes from second to second. Prints episodes per second and the ratios
-(issue 6 targets: 2 workers ≥ 1.8 × 1 worker on a quiet 2-core machine; Dask within 10 % of
+each counts, because a shared machine's load changes from second to second; the median of each
+repetition's own ratios (its 2-worker runs back to back, in alternating order) is printed too.
+Prints episodes per second and the ratios (issue 6 targets: 2 workers ≥ 1.8 × 1 worker on a quiet 2-core machine; Dask within 10 % of
 process). It also checks that all runs produced the same rows.
 
 The default episode function is the toy (`jahir_sim.testing.sweep_toy:run_batch`), whose cost per
 episode is set by --work (numbers drawn per episode): it measures the sweep machinery alone. For the
 real thing (the figures in the README):
     --episode-fn jahir_sim.episodes:run_batch --scenario scenarios/policy_kalman.toml \
-    --episodes 160000 --batch-size 10000
+    --episodes 1600000 --batch-size 5000 --repeat 5
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import argparse
 import io
 import json
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -84,28 +86,49 @@ def main() -> int:
             "process, 2 workers": (root / "p2", {"workers": 2}),
             "dask LocalCluster, 2 workers": (root / "d2", {"workers": 2, "backend": "dask"}),
         }
-        seconds = {name: float("inf") for name in runs}
-        per_episode = {name: float("inf") for name in runs}
+        names = list(runs)
+        totals: dict[str, list[float]] = {name: [] for name in runs}
+        steadies: dict[str, list[float]] = {name: [] for name in runs}
         for rep in range(args.repeat):
-            for name, (out, kw) in runs.items():
+            # the two 2-worker runs back to back, in alternating order: their ratio sees the same machine
+            order = names if rep % 2 == 0 else [names[0], names[2], names[1]]
+            for name in order:
+                out, kw = runs[name]
                 target = out if rep == 0 else root / f"{out.name}-{rep}"
                 total, steady = _run(plan, target, args.episode_fn, **kw)
-                seconds[name] = min(seconds[name], total)
-                per_episode[name] = min(per_episode[name], steady)
+                totals[name].append(total)
+                steadies[name].append(steady)
+            t1, t2, td = (totals[n][-1] for n in names)
+            print(f"  run {rep + 1}: {', '.join(f'{n} {totals[n][-1]:.2f} s' for n in names)}; "
+                  f"2 workers/1 {t1 / t2:.2f}x, dask/process {td / t2:.2f}", flush=True)
+        seconds = {name: min(v) for name, v in totals.items()}
+        per_episode = {name: min(v) for name, v in steadies.items()}
         for name in runs:
             print(f"  {name:34s} {seconds[name]:7.2f} s  {plan.n_episodes / seconds[name]:9.1f} episodes/s overall, "
-                  f"{1 / per_episode[name]:9.1f} episodes/s after start-up")
+                  f"{1 / per_episode[name]:9.1f} episodes/s after start-up (fastest run)")
         drop = ["wall_time", "real_time_factor"]
         tables = [read_results(out).drop_columns(drop) for out, _ in runs.values()]  # Arrow: no Python rows
         identical = all(t.equals(tables[0]) for t in tables[1:])
-    s1, s2, d2 = seconds.values()
-    e1, e2, f2 = per_episode.values()
-    figures = {"episodes": plan.n_episodes, "speedup_2_workers": s1 / s2, "dask_over_process": d2 / s2,
-               "speedup_2_workers_steady": e1 / e2, "dask_over_process_steady": f2 / e2,
-               "identical_rows": identical, "seconds": seconds, "load_average": os.getloadavg()[0]}
-    print(f"2 workers / 1 worker throughput: {s1 / s2:.2f}x overall, {e1 / e2:.2f}x after start-up "
+    p1, p2, d2 = names
+
+    def paired(num: str, den: str, values: dict[str, list[float]]) -> float:
+        return float(statistics.median(a / b for a, b in zip(values[num], values[den], strict=True)))
+
+    s1, s2, sd = seconds.values()
+    e1, e2, ed = per_episode.values()
+    figures = {"episodes": plan.n_episodes, "batch_size": plan.batch_size, "repeat": args.repeat,
+               "speedup_2_workers": s1 / s2, "dask_over_process": sd / s2,
+               "speedup_2_workers_steady": e1 / e2, "dask_over_process_steady": ed / e2,
+               "speedup_2_workers_paired_median": paired(p1, p2, totals),
+               "dask_over_process_paired_median": paired(d2, p2, totals),
+               "dask_over_process_steady_paired_median": paired(d2, p2, steadies),
+               "identical_rows": identical, "seconds": totals, "load_average": os.getloadavg()[0]}
+    print(f"2 workers / 1 worker throughput: {s1 / s2:.2f}x overall, {e1 / e2:.2f}x after start-up (fastest runs); "
+          f"median of the runs' ratios {figures['speedup_2_workers_paired_median']:.2f}x "
           "(target >= 1.8x on a quiet 2-core machine)")
-    print(f"dask / process time (2 workers): {d2 / s2:.2f} overall, {f2 / e2:.2f} after start-up (target <= 1.10)")
+    print(f"dask / process time (2 workers): {sd / s2:.2f} overall, {ed / e2:.2f} after start-up (fastest runs); "
+          f"median of the runs' ratios {figures['dask_over_process_paired_median']:.2f} overall, "
+          f"{figures['dask_over_process_steady_paired_median']:.2f} after start-up (target <= 1.10)")
     print(f"identical rows in all runs: {identical}")
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=1) + "\n")
