@@ -8,8 +8,8 @@ directory, timed from the call to the last shard written (pool / cluster start-u
 report excluded); the configurations are run --repeat times, interleaved, and the fastest run of
 each counts, because a shared machine's load changes from second to second; the median of each
 repetition's own ratios (its 2-worker runs back to back, in alternating order) is printed too.
-Prints episodes per second and the ratios (issue 6 targets: 2 workers ≥ 1.8 × 1 worker on a quiet 2-core machine; Dask within 10 % of
-process). It also checks that all runs produced the same rows.
+Prints episodes per second and the ratios (issue 6 targets: 2 workers ≥ 1.8 × 1 worker on a quiet
+2-core machine; Dask within 10 % of process). It also checks that all runs produced the same rows.
 
 The default episode function is the toy (`jahir_sim.testing.sweep_toy:run_batch`), whose cost per
 episode is set by --work (numbers drawn per episode): it measures the sweep machinery alone. For the
