@@ -50,7 +50,8 @@ def test_oracle_waits_and_holds_least(timing_summary: dict[tuple[str, ...], dict
         for policy in ("kalman", "pooled", "reactive"):
             other = timing_summary[(noise, policy)]
             assert oracle["human_wait_mean_mean"] < other["human_wait_mean_mean"], (noise, policy)
-            assert oracle["robot_hold_mean_mean"] <= other["robot_hold_mean_mean"] + 1e-9, (noise, policy)
+            assert oracle["robot_hold_mean_mean"] <= other["robot_hold_mean_mean"], (noise, policy)
+        assert oracle["robot_hold_mean_mean"] == 0.0, noise  # it knows the duration: never early
 
 
 def test_reactive_wait_is_the_delivery_time(timing_summary: dict[tuple[str, ...], dict[str, float]]) -> None:
@@ -60,7 +61,7 @@ def test_reactive_wait_is_the_delivery_time(timing_summary: dict[tuple[str, ...]
         hold = timing_summary[(noise, "reactive")]["robot_hold_mean_mean"]
         # Never less than one delivery motion; more only when a very short step finishes before the
         # robot is back at its ready pose with the next cube (more often the noisier the human).
-        assert wait >= deliver - 1e-9 and hold == 0.0, noise
+        assert wait >= deliver and hold == 0.0, noise
         if noise in ("0.5", "1.0"):
             assert wait == pytest.approx(deliver, abs=0.02), noise
 

@@ -123,7 +123,9 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
         t_ready = timing.to_tick(t_pick + timing.fetch)
         scheduled = timing.to_tick(scheduled_start(t_pick, fc.planned, timing.deliver))
         t_start = delivery_start(scheduled, t_finish, t_ready)
-        t_arrive = t_start + timing.deliver
+        # on the tick grid like every event (the motion ends at a tick): t_start + deliver as a float
+        # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none
+        t_arrive = timing.to_tick(t_start + timing.deliver)
         measured = t_finish - t_pick
         policy.observe(u[:, k], measured)
         out["t_pick"][:, k] = t_pick
