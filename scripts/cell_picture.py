@@ -13,7 +13,7 @@ import argparse
 import mujoco
 import numpy as np
 
-from jahir_sim.cell import GRIPPER_CLOSED, CellConfig, build_cell
+from jahir_sim.cell import CellConfig, build_cell
 from jahir_sim.cell.render import render_image, save_png
 
 
@@ -27,18 +27,7 @@ def main() -> None:
     cell = build_cell(CellConfig(tower_cubes=3))
     m, h = cell.model, cell.handles
     data = cell.make_data()
-    ho = data.site_xpos[h.site["handover"]].copy()
-    target = np.eye(4)
-    target[:3, :3] = np.column_stack([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])  # tool towards the human
-    target[:3, 3] = ho
-    q = h.ik_tcp(m, data, target, h.arm_q(data))
-    data.qpos[h.arm_qpos_adr] = q
-    h.set_arm(data, q)
-    data.qpos[h.finger_qpos_adr] = cell.config.cube_size / 2
-    h.set_gripper(data, GRIPPER_CLOSED)
-    adr = h.cube_qpos_adr[3]
-    data.qpos[adr : adr + 3] = ho
-    data.qpos[adr + 3 : adr + 7] = [1, 0, 0, 0]
+    ho = h.hold_at_handover(m, data, 3, cell.config.cube_size)
     # the hand approaches from the human's side, palm down, 9 cm short of the cube
     data.mocap_pos[h.hand_mocap_id] = ho + np.array([-0.16, -0.02, 0.06])
     data.mocap_quat[h.hand_mocap_id] = [np.cos(-0.15), 0, np.sin(-0.15), 0]

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from jahir_sim.cell import GRIPPER_CLOSED, Cell, CellConfig, build_cell
+from jahir_sim.cell import Cell, CellConfig, build_cell
 from jahir_sim.sensors import LightBarrier
 
 
@@ -46,18 +46,7 @@ def test_gripper_with_cube_at_handover_stays_clear(cell: Cell) -> None:
     """Put the TCP, with a cube clamped in it, exactly on the hand-over site (tool towards the human)."""
     m, h = cell.model, cell.handles
     data = cell.make_data()
-    ho = data.site_xpos[h.site["handover"]].copy()
-    target = np.eye(4)
-    target[:3, :3] = np.column_stack([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])
-    target[:3, 3] = ho
-    q = h.ik_tcp(m, data, target, h.arm_q(data))
-    data.qpos[h.arm_qpos_adr] = q
-    h.set_arm(data, q)
-    data.qpos[h.finger_qpos_adr] = cell.config.cube_size / 2
-    h.set_gripper(data, GRIPPER_CLOSED)
-    adr = h.cube_qpos_adr[0]
-    data.qpos[adr : adr + 3] = ho
-    data.qpos[adr + 3 : adr + 7] = [1, 0, 0, 0]
+    h.hold_at_handover(m, data, 0, cell.config.cube_size)
     mujoco.mj_forward(m, data)
     barrier = LightBarrier(m)
     for _ in range(100):
