@@ -7,6 +7,7 @@ on stderr and exit status 2 (no traceback).
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 from collections.abc import Sequence
@@ -14,7 +15,7 @@ from typing import NoReturn
 
 from jahir_sim import __version__
 from jahir_sim.commands import COMMAND_MODULES
-from jahir_sim.errors import EXIT_INPUT, InputError
+from jahir_sim.errors import EXIT_INPUT, InputError, shorten_line
 
 __all__ = ["build_parser", "main"]
 
@@ -49,7 +50,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except InputError as err:
-        print(f"jahir-sim {args.command}: error: {err}", file=sys.stderr)
+        # Every line kept readable: a value echoed back is never megabytes long.
+        message = "\n".join(shorten_line(line) for line in str(err).splitlines())
+        print(f"jahir-sim {args.command}: error: {message}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as err:
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        # A write that did not go through fileio's atomic writer (which says which flag): still one line.
+        print(f"jahir-sim {args.command}: error: disk full ({err.strerror}: {err.filename or 'an output file'}); "
+              "free some space and run again", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print(f"jahir-sim {args.command}: interrupted", file=sys.stderr)

@@ -17,10 +17,11 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from jahir_sim.errors import InputError
+from jahir_sim.errors import MAX_ECHO, InputError, short_repr, shorten_line
 from jahir_sim.fileio import read_text
 
 __all__ = [
+    "MAX_ECHO",
     "NotATableError",
     "StrictModel",
     "apply_overrides",
@@ -28,6 +29,8 @@ __all__ = [
     "format_validation_error",
     "load_toml",
     "set_dotted",
+    "short_repr",
+    "shorten_line",
     "validate",
 ]
 
@@ -35,9 +38,14 @@ M = TypeVar("M", bound=BaseModel)
 
 
 class StrictModel(BaseModel):
-    """Base of every config section: unknown keys are errors, values are checked on assignment."""
+    """Base of every config section: unknown keys are errors, values are checked on assignment.
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+    Types are strict and numbers finite: `true` is not a number, `"3"` not a whole number, `3.0` not
+    a whole number either, and NaN/inf are refused, so a value is used exactly as written or not at
+    all. (Whole numbers are accepted where a number is expected.)
+    """
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, strict=True, allow_inf_nan=False)
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -127,13 +135,16 @@ def _describe(err: dict[str, Any], model: type[BaseModel]) -> str:
     kind = err["type"]
     ctx = err.get("ctx") or {}
     got = err.get("input")
+    got_r = short_repr(got)
     loc = tuple(err["loc"])
     if kind in _OPS:
         sym, key = _OPS[kind]
         bound = ctx.get(key)
         if isinstance(bound, float) and bound.is_integer():
             bound = int(bound)  # a float field's `ge=0` reads "≥ 0", not "≥ 0.0"
-        return f"must be {sym} {bound} (got {got!r})"
+        return f"must be {sym} {bound} (got {got_r})"
+    if kind == "finite_number":
+        return f"must be a finite number, not NaN or infinite (got {got_r})"
     if kind == "extra_forbidden":
         allowed = _fields_at(model, loc[:-1])
         hint = f" (allowed: {', '.join(allowed)})" if allowed else ""
@@ -141,17 +152,20 @@ def _describe(err: dict[str, Any], model: type[BaseModel]) -> str:
     if kind == "missing":
         return "required, but not given"
     if kind in ("literal_error", "enum"):
-        return f"must be one of {ctx.get('expected')} (got {got!r})"
+        return f"must be one of {ctx.get('expected')} (got {got_r})"
     if kind in ("float_parsing", "float_type", "int_parsing", "int_type", "int_from_float"):
         what = "a whole number" if kind.startswith("int") else "a number"
-        return f"must be {what} (got {got!r})"
+        return f"must be {what} (got {got_r})"
+    if kind in ("string_type",):
+        return f"must be text (got {got_r})"
+    if kind in ("list_type", "tuple_type"):
+        return f"must be a list (got {got_r})"
     if kind in ("bool_parsing", "bool_type"):
-        return f"must be true or false (got {got!r})"
+        return f"must be true or false (got {got_r})"
     if kind in ("too_short", "too_long"):
-        return f"{err['msg'].lower()} (got {got!r})"
-    msg = str(err["msg"])
-    msg = msg.removeprefix("Value error, ")
-    return f"{msg} (got {got!r})" if got is not None and not isinstance(got, dict) else msg
+        return f"{err['msg'].lower()} (got {got_r})"
+    msg = shorten_line(str(err["msg"]).removeprefix("Value error, "), 300)
+    return f"{msg} (got {got_r})" if got is not None and not isinstance(got, dict) else msg
 
 
 def format_validation_error(err: ValidationError, model: type[BaseModel], source: str) -> str:
@@ -159,7 +173,7 @@ def format_validation_error(err: ValidationError, model: type[BaseModel], source
     lines = []
     for e in err.errors():
         path = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        lines.append(f"  {path}: {_describe(dict(e), model)}")
+        lines.append(shorten_line(f"  {path}: {_describe(dict(e), model)}"))
     n = len(lines)
     return f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(lines)
 

@@ -235,6 +235,7 @@ def write_csv(
     path: str | Path,
     table: DurationTable,
     columns: dict[str, NDArray[np.float64]] | None = None,
+    flag: str = "--out",
 ) -> None:
     """Write `table` and the numeric `columns` to `path`, atomically (temp file + rename).
 
@@ -247,6 +248,7 @@ def write_csv(
             the whole file has been written.
         table: the rows.
         columns: more columns, one value per row (NaN is written as `nan`).
+        flag: the CLI flag the path came from, named in a write error's message.
 
     Raises:
         ValueError: a column has the wrong length or would replace a required column.
@@ -268,7 +270,7 @@ def write_csv(
         **table.extra,
         **{name: [repr(float(v)) for v in values] for name, values in columns.items()},
     }
-    with atomic_open(path) as fh:
+    with atomic_open(path, flag=flag) as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(header)
         for i in range(len(table)):

@@ -21,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from jahir_sim.errors import InputError
+from jahir_sim.errors import InputError, short_repr
 from jahir_sim.result import SUMMARY_FIELDS, EpisodeResult
 from jahir_sim.scenario import Scenario, scenario_from_dict
 
@@ -65,9 +65,18 @@ def check_cell(scenario: Scenario, mode: str = "timing") -> None:
     from pydantic import ValidationError
 
     from jahir_sim.cell_motions import scenario_cell_plan
+    from jahir_sim.robot.motion import PlanningError
 
     try:
         scenario_cell_plan(scenario)
+    except PlanningError as err:  # limits the planner cannot work with: name the [motion] keys given
+        defaults = type(scenario.motion)().model_dump()
+        given_motion = [f"motion.{k} = {short_repr(v)}" for k, v in scenario.motion.model_dump().items()
+                        if v != defaults[k]]
+        raise InputError(
+            f"motion: the robot's motions cannot be planned: {err}; use limits nearer the defaults "
+            f"(given: {', '.join(given_motion) or 'none, the defaults'})"
+        ) from None
     except ValidationError as err:  # the cell builder's own cross-field checks
         reason = str(err.errors()[0]["msg"]).removeprefix("Value error, ")
     except ValueError as err:  # an unreachable pose (UnreachableError), a reach that misses the beam

@@ -7,7 +7,9 @@ message and exit status 2, without a traceback.
 
 from __future__ import annotations
 
-__all__ = ["EXIT_INPUT", "InputError", "PhysicsError"]
+from typing import Any
+
+__all__ = ["EXIT_INPUT", "MAX_ECHO", "InputError", "PhysicsError", "short_repr", "shorten_line"]
 
 EXIT_INPUT = 2
 
@@ -18,3 +20,23 @@ class InputError(ValueError):
 
 class PhysicsError(RuntimeError):
     """MuJoCo reported a warning (divergence, contact buffer full, ...) during a rollout."""
+
+
+#: Longest echo of a value given in a message (a 200,000-entry list is not repeated back in full).
+MAX_ECHO = 120
+
+
+def short_repr(value: Any, limit: int = MAX_ECHO) -> str:
+    """`repr(value)`, shortened in the middle to about `limit` characters (saying how long it was)."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    size = f", {len(value)} items" if isinstance(value, list | tuple | dict) else ""
+    return f"{text[: limit // 2]} … {text[-limit // 4:]} ({len(text)} characters{size})"
+
+
+def shorten_line(line: str, limit: int = 1000) -> str:
+    """A message line cut in the middle to at most about `limit` characters."""
+    if len(line) <= limit:
+        return line
+    return f"{line[: limit // 2]} … [{len(line) - limit} characters left out] … {line[-limit // 4:]}"

@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from jahir_sim.errors import InputError
 from jahir_sim.human.durations import sample_tower
 from jahir_sim.replicate import ADAPTATION_STEPS, ReplicationResult, ols_lines
 from jahir_sim.timing.kalman import run_filter
@@ -158,8 +159,13 @@ def fig7(result: ReplicationResult) -> Figure:
 
 def write_figures(result: ReplicationResult, folder: str | Path) -> list[Path]:
     """Write the four PNGs into `folder` (created if needed); returns their paths."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    from jahir_sim.fileio import atomic_path, check_output_dir
+
+    folder = check_output_dir(folder, "--figures")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"--figures {folder}: cannot create the folder ({err.strerror})") from None
     paths = []
     for name, make in (
         ("fig3_duration_vs_bolts.png", fig3),
@@ -169,7 +175,10 @@ def write_figures(result: ReplicationResult, folder: str | Path) -> list[Path]:
     ):
         fig = make(result)
         path = folder / name
-        fig.savefig(path)
-        plt.close(fig)
+        try:
+            with atomic_path(path, "--figures") as tmp:
+                fig.savefig(tmp, format="png")
+        finally:
+            plt.close(fig)
         paths.append(path)
     return paths

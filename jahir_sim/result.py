@@ -198,8 +198,9 @@ class EpisodeResult:
                 "steps": self.steps, "summary": self.summary, **self.extra}
 
 
-def write_json(path: str | Path, data: dict[str, Any]) -> None:
-    """Write JSON atomically (temp file + rename), so a crash never leaves half a file."""
-    with atomic_open(path) as fh:
+def write_json(path: str | Path, data: dict[str, Any], flag: str = "--json") -> None:
+    """Write JSON atomically (temp file + rename), so a crash never leaves half a file; `flag` is
+    named in a write error's message."""
+    with atomic_open(path, flag=flag) as fh:
         json.dump(data, fh, indent=1, allow_nan=False)
         fh.write("\n")

@@ -430,6 +430,11 @@ class CellSection(StrictModel):
         default=None, ge=0.1, le=0.8, description="light barrier emitter–receiver distance (m)"
     )
 
+    @field_validator("slide_pick_xy", "tower_xy", "tray_xy", "handover", "robot_base_xy", mode="before")
+    @classmethod
+    def _list_as_tuple(cls, v: Any) -> Any:
+        return tuple(v) if isinstance(v, list) else v  # TOML gives lists; the strict tuple takes tuples
+
     def options(self) -> dict[str, Any]:
         """The options that are set, as CellConfig keyword arguments."""
         return {k: v for k, v in self.model_dump().items() if v is not None}

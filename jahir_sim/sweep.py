@@ -57,6 +57,7 @@ deduplicated and sorted by episode key, whatever the workers, backend or interru
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import itertools
@@ -77,7 +78,8 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError
 
 from jahir_sim.config import NotATableError, StrictModel, deep_copy, format_validation_error, load_toml, set_dotted
-from jahir_sim.errors import InputError
+from jahir_sim.errors import InputError, short_repr
+from jahir_sim.fileio import atomic_open, check_output_dir, read_json
 from jahir_sim.result import SUMMARY_FIELDS
 from jahir_sim.seeds import child_seed, child_seeds
 
@@ -92,6 +94,7 @@ __all__ = [
     "SweepInterrupted",
     "SweepPlan",
     "Task",
+    "check_cells",
     "encode_shard",
     "episode_seed",
     "episode_seeds",
@@ -123,6 +126,11 @@ INT_SUMMARY_FIELDS: frozenset[str] = frozenset(
 RESERVED = frozenset({*KEY_COLUMNS, *SUMMARY_FIELDS, "error"})
 DEFAULT_BATCH = {"timing": 5000, "physics": 1}
 SCHEDULER_TIMEOUT = 30.0  # seconds to wait for a --scheduler to answer
+#: Largest sweep accepted: episodes (the run keeps one bool per episode in memory) and cells (each
+#: cell's scenario is validated before anything runs). Refused before anything is created.
+MAX_EPISODES = 10**9
+MAX_CELLS = 100_000
+LOCK = ".sweep.lock"
 
 Scalar = bool | int | float | str
 AxisType = Literal["bool", "int", "float", "str"]
@@ -396,6 +404,17 @@ def plan_from_data(data: dict[str, Any], source: str = "<sweep>", base_dir: Path
                 _set_dotted(deep_copy(base), axis.key, axis.values[0])
             except InputError as err:
                 problems.append(f"  axes.{_qkey(axis.key)}: cannot set it: {err}")
+    if top is not None and not problems:
+        n_cells = math.prod(len(a.values) for a in axes)
+        if n_cells > MAX_CELLS:
+            problems.append(f"  axes: {n_cells} cells (the product of the axes' lengths); at most {MAX_CELLS} "
+                            "are accepted, split the sweep into several files")
+        elif n_cells * top.seeds_per_cell > MAX_EPISODES:
+            problems.append(
+                f"  seeds_per_cell: {n_cells} cells × {top.seeds_per_cell} seeds = "
+                f"{n_cells * top.seeds_per_cell:.3g} episodes; at most {MAX_EPISODES:.0e} are accepted "
+                f"(got {top.seeds_per_cell})"
+            )
     if problems:
         n = len(problems)
         raise InputError(f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(problems))
@@ -411,6 +430,38 @@ def plan_from_data(data: dict[str, Any], source: str = "<sweep>", base_dir: Path
         source=source,
         description=top.description,
     )
+
+
+def check_cells(plan: SweepPlan, max_lines: int = 10) -> None:
+    """Validate every cell's scenario (the base with the cell's axis values) as the default episode
+    function will (`scenario.scenario_from_dict`: types, ranges, unknown keys, checks between tables),
+    before anything runs: a misspelt axis key or a value invalid in one cell is one InputError
+    listing the cells and their problems, not a sweep of failed rows.
+    """
+    from jahir_sim.scenario import scenario_from_dict
+
+    problems: list[str] = []
+    bad_cells = 0
+    seen: set[str] = set()
+    for cell, values in plan.cells():
+        try:
+            scenario_from_dict(plan.scenario(cell), source="scenario")
+        except InputError as err:
+            bad_cells += 1
+            lines = [ln.strip() for ln in str(err).splitlines()[1:]] or [str(err)]
+            where = ", ".join(f"{k} = {short_repr(v, 40)}" for k, v in values.items()) or "the base scenario"
+            for line in lines:
+                if line not in seen:  # the same problem in many cells is listed once, with its first cell
+                    seen.add(line)
+                    problems.append(f"  cell {cell} ({where}): {line}")
+    if problems:
+        shown = problems[:max_lines]
+        if len(problems) > max_lines:
+            shown.append(f"  … and {len(problems) - max_lines} more")
+        raise InputError(
+            f"{plan.source}: {bad_cells} of {plan.n_cells} cell(s) are not valid scenarios; nothing was run\n"
+            + "\n".join(shown)
+        )
 
 
 def load_sweep(path: str | Path) -> SweepPlan:
@@ -668,17 +719,12 @@ def write_shard(path: Path, rows: Any, axes: Sequence[Axis]) -> None:
 
 
 def write_shard_bytes(path: Path, data: bytes) -> None:
-    """Write a shard's bytes atomically: a temp name in the same folder, fsync, os.replace."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    """Write a shard's bytes atomically: a unique temp name in the same folder, fsync, os.replace
+    (`fileio.atomic_open`; a full disk is one "disk full" line)."""
+    with atomic_open(path, "wb", flag="--out") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def _shard_files(out: Path) -> list[Path]:
@@ -690,31 +736,75 @@ def _shard_files(out: Path) -> list[Path]:
 
 
 def read_manifest(out: str | Path) -> dict[str, Any]:
+    """`sweep.json` of a sweep directory, checked for the keys the run and the report use.
+
+    Raises:
+        InputError: missing, unreadable, not JSON, or not a sweep manifest (one line naming the file).
+    """
     path = Path(out) / MANIFEST
+    damaged = "the sweep directory is damaged; use a new --out"
     try:
-        data: dict[str, Any] = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file; {out} is not a sweep output directory") from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON ({err}); the directory is damaged, use a new --out") from None
-    return data
+        data = read_json(path, "a sweep manifest (sweep.json)", f"; {out} is not a sweep output directory")
+    except InputError as err:
+        raise InputError(f"{err}; {damaged}" if path.exists() else str(err)) from None
+    problem = _manifest_problem(data)
+    if problem:
+        raise InputError(f"{path}: {problem}; {damaged}")
+    return dict(data)
+
+
+def _manifest_problem(data: Any) -> str | None:
+    """What is wrong with a parsed sweep.json (None if it has what a sweep directory needs)."""
+    if not isinstance(data, dict):
+        return f"not a sweep manifest (a JSON {type(data).__name__}, expected an object)"
+    definition = data.get("definition")
+    if not isinstance(data.get("hash"), str) or not isinstance(definition, dict):
+        return "not a sweep manifest (no hash or definition)"
+    axes = definition.get("axes")
+    if not isinstance(axes, list) or not all(
+        isinstance(a, dict) and isinstance(a.get("key"), str) and isinstance(a.get("values"), list)
+        and a.get("values") and a.get("kind") in ("bool", "int", "float", "str") for a in axes
+    ):
+        return "definition.axes: not a list of {key, values, kind} tables"
+    spc = definition.get("seeds_per_cell")
+    if isinstance(spc, bool) or not isinstance(spc, int) or not 0 < spc <= MAX_EPISODES:
+        return f"definition.seeds_per_cell: not a whole number 1..{MAX_EPISODES} (got {short_repr(spc)})"
+    if not isinstance(definition.get("paired", []), list):
+        return "definition.paired: not a list"
+    return None
 
 
 def _axes_from_manifest(manifest: dict[str, Any]) -> list[Axis]:
-    return [Axis(a["key"], tuple(a["values"]), a["kind"], a["drawn"]) for a in manifest["definition"]["axes"]]
+    return [Axis(a["key"], tuple(a["values"]), a["kind"], bool(a.get("drawn", False)))
+            for a in manifest["definition"]["axes"]]
 
 
-def _read_shards(out: Path, schema: Any, columns: list[str] | None = None) -> Any:
+def _read_shards(out: Path, schema: Any, columns: list[str] | None = None,
+                 shape: tuple[int, int] | None = None) -> Any:
+    """All shards' rows (cast to `schema`); with `shape` = (n_cells, seeds_per_cell), a shard with
+    rows outside the sweep (cell 99 of 4) is refused, naming it."""
     import pyarrow as pa
+    import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
     want = schema if columns is None else pa.schema([schema.field(c) for c in columns])
     tables = []
     for path in _shard_files(out):
         try:
-            tables.append(pq.read_table(path, columns=columns).select(want.names).cast(want))
-        except (OSError, KeyError, pa.ArrowInvalid) as err:
-            raise InputError(f"{path}: unreadable shard ({err}); delete it and run again with --resume") from None
+            table = pq.read_table(path, columns=columns).select(want.names).cast(want)
+        except (OSError, KeyError, pa.ArrowInvalid, pa.ArrowNotImplementedError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise InputError(f"{path}: unreadable shard ({first}); delete it and run again with --resume") from None
+        if shape is not None and table.num_rows:
+            for name, n in zip(("cell", "seed_index"), shape, strict=True):
+                col = table.column(name)
+                lo, hi = pc.min(col).as_py(), pc.max(col).as_py()
+                if col.null_count or lo < 0 or hi >= n:
+                    raise InputError(
+                        f"{path}: rows for {name} {hi if hi >= n else lo}, but the sweep has {name} 0..{n - 1}; "
+                        "this shard is not from this sweep: delete it and run again with --resume"
+                    )
+        tables.append(table)
     if not tables:
         return want.empty_table()
     return pa.concat_tables(tables)
@@ -737,8 +827,9 @@ def read_results(out: str | Path) -> Any:
     """All rows of a sweep directory as a pyarrow Table: one per episode key, sorted by it."""
     out = Path(out)
     manifest = read_manifest(out)
-    schema = _arrow_schema(_axes_from_manifest(manifest))
-    return _dedupe_sorted(_read_shards(out, schema))
+    axes = _axes_from_manifest(manifest)
+    shape = (math.prod(len(a.values) for a in axes), int(manifest["definition"]["seeds_per_cell"]))
+    return _dedupe_sorted(_read_shards(out, _arrow_schema(axes), shape=shape))
 
 
 # --------------------------------------------------------------------------------------------
@@ -1000,8 +1091,9 @@ def _check_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> boo
     digest = plan.digest()
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory; choose a new --out")
-    # a manifest temp file alone is what a run killed while starting leaves: treat as empty
-    nonempty = out.is_dir() and any(p.name != f".{MANIFEST}.tmp" for p in out.iterdir())
+    check_output_dir(out, "--out")  # below a file, read-only, not writable: before anything is made
+    # the lock and a manifest temp file alone are what a run killed while starting leaves: treat as empty
+    nonempty = out.is_dir() and any(not _startup_litter(p.name) for p in out.iterdir())
     if nonempty and not resume:
         raise InputError(f"--out {out}: directory is not empty; add --resume to continue the sweep in it, "
                          "or choose a new --out directory")
@@ -1020,6 +1112,33 @@ def _check_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> boo
                              "resume with the same --episode-fn, or choose a new --out")
         return False
     return True
+
+
+def _startup_litter(name: str) -> bool:
+    return name == LOCK or (name.startswith(f".{MANIFEST}.") and name.endswith(".tmp"))
+
+
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the output folder (`out/.sweep.lock`, flock) for the whole run, so
+    that a second sweep on the same --out is refused instead of mixing its files into this one."""
+    import fcntl
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as err:
+        raise InputError(f"--out {out}: cannot create the folder or its lock ({err.strerror}); "
+                         "choose a writable --out") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(f"--out {out}: another sweep is running in this folder; wait for it to finish "
+                             "(then --resume), or choose another --out") from None
+        yield
+    finally:
+        os.close(fd)
 
 
 def _init_out(out: Path, plan: SweepPlan, episode_fn: str, fresh: bool) -> None:
@@ -1043,16 +1162,16 @@ def _init_out(out: Path, plan: SweepPlan, episode_fn: str, fresh: bool) -> None:
                    "-> generate_state(1, uint64)[0] >> 1",
         "definition": plan.definition(),
     }
-    tmp = manifest_path.with_name(f".{MANIFEST}.tmp")
-    tmp.write_text(json.dumps(manifest, indent=1, default=str) + "\n")
-    os.replace(tmp, manifest_path)  # first the manifest, then shards/: a killed start is resumable
-    (out / SHARDS).mkdir(exist_ok=True)
+    with atomic_open(manifest_path, flag="--out") as fh:  # a unique temp name, renamed into place
+        fh.write(json.dumps(manifest, indent=1, default=str) + "\n")
+    (out / SHARDS).mkdir(exist_ok=True)  # first the manifest, then shards/: a killed start is resumable
 
 
 def _done_mask(out: Path, plan: SweepPlan) -> Any:
     """Boolean (n_cells, seeds_per_cell): which episodes already have a row."""
     done = np.zeros((plan.n_cells, plan.seeds_per_cell), dtype=bool)
-    table = _read_shards(out, _arrow_schema(plan.axes), ["cell", "seed_index"])
+    table = _read_shards(out, _arrow_schema(plan.axes), ["cell", "seed_index"],
+                         shape=(plan.n_cells, plan.seeds_per_cell))
     if table.num_rows:
         done[table.column("cell").to_numpy(), table.column("seed_index").to_numpy()] = True
     return done
@@ -1141,38 +1260,55 @@ def run_sweep(
     resolve_episode_fn(episode_fn)  # fail fast, in this process, with a clear message
     if backend not in ("process", "dask"):
         raise InputError(f"--backend: must be process or dask (got {backend!r})")
-    fresh = _check_out(out, plan, episode_fn, resume)
-    t0 = time.monotonic()
+    if episode_fn == DEFAULT_EPISODE_FN:
+        check_cells(plan)  # every cell a valid scenario, before anything runs or is created
+    _check_out(out, plan, episode_fn, resume)
     runner: _Serial | _Pool | _Dask
     if backend == "dask":
         runner = _Dask(workers, scheduler)  # connect before writing anything: a typo leaves no directory
     else:
         runner = _Serial() if workers == 1 else _Pool(workers)
+    closed = False
     try:
-        _init_out(out, plan, episode_fn, fresh)
-        done = _done_mask(out, plan)
-        skipped = int(done.sum())
-        bar = Progress(plan.n_episodes, skipped, stream=progress)
-        result = SweepReport(out, plan.n_episodes, skipped, 0, 0)
-        try:
-            bundler = _Bundler(_tasks(plan, episode_fn, done), plan.n_episodes - skipped, workers)
-            for outcome in runner.run(bundler):
-                bundler.observe(outcome.shard)
-                shard = outcome.shard
-                if shard is None:
-                    result.lost_tasks.append(f"{outcome.task.name}: {outcome.error}")
-                    continue
-                write_shard_bytes(out / SHARDS / f"{outcome.task.name}.parquet", shard.parquet)
-                result.ran += shard.rows
-                result.failed_episodes += shard.failed
-                bar.update(shard.rows, shard.failed)
-        finally:
-            bar.close()
-    finally:
-        runner.close()
-    result.seconds = time.monotonic() - t0
-    if report:
-        from jahir_sim.sweep_report import write_report
+        with _locked(out):
+            fresh = _check_out(out, plan, episode_fn, resume)  # again, under the lock
+            try:
+                result = _run_locked(plan, out, runner, workers, episode_fn, fresh, progress)
+            finally:
+                closed = True
+                runner.close()
+            if report:
+                from jahir_sim.sweep_report import write_report
 
-        write_report(out)
+                write_report(out)
+    finally:
+        if not closed:
+            runner.close()
+    return result
+
+
+def _run_locked(plan: SweepPlan, out: Path, runner: _Serial | _Pool | _Dask, workers: int, episode_fn: str,
+                fresh: bool, progress: TextIO | None) -> SweepReport:
+    """The run proper, with `out` locked: the manifest, then the tasks not yet done, shard by shard."""
+    t0 = time.monotonic()
+    _init_out(out, plan, episode_fn, fresh)
+    done = _done_mask(out, plan)
+    skipped = int(done.sum())
+    bar = Progress(plan.n_episodes, skipped, stream=progress)
+    result = SweepReport(out, plan.n_episodes, skipped, 0, 0)
+    try:
+        bundler = _Bundler(_tasks(plan, episode_fn, done), plan.n_episodes - skipped, workers)
+        for outcome in runner.run(bundler):
+            bundler.observe(outcome.shard)
+            shard = outcome.shard
+            if shard is None:
+                result.lost_tasks.append(f"{outcome.task.name}: {outcome.error}")
+                continue
+            write_shard_bytes(out / SHARDS / f"{outcome.task.name}.parquet", shard.parquet)
+            result.ran += shard.rows
+            result.failed_episodes += shard.failed
+            bar.update(shard.rows, shard.failed)
+    finally:
+        bar.close()
+    result.seconds = time.monotonic() - t0
     return result

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from jahir_sim.fileio import atomic_open, atomic_path
 
 __all__ = ["REPORT_METRICS", "Curve", "cell_summary", "curves", "mean_interval", "plot_metrics", "write_report"]
 
@@ -82,9 +83,8 @@ def _short(v: float) -> str:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    with atomic_open(path, flag="--out") as fh:  # a unique temp name, renamed into place
+        fh.write(text)
 
 
 def write_tables(out: Path, rows: list[dict[str, Any]], axis_keys: Sequence[str],
@@ -190,9 +190,8 @@ def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: 
             ax.legend(title=", ".join(c.line_keys), fontsize=8)
         fig.tight_layout()
         path = folder / f"{c.metric}_vs_{c.axis}.png"
-        tmp = path.with_name(f".{path.name}.tmp")
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, path)
+        with atomic_path(path, "--out") as tmp:
+            fig.savefig(tmp, format="png")
         written.append(path)
     return written
 

@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from jahir_sim.errors import InputError
+from jahir_sim.errors import InputError, short_repr
 
 __all__ = ["DEFAULT_BOLTS", "MAGAZINE_X", "MAGAZINE_Y", "MAX_HOLES", "CellConfig", "CubeConfig"]
 
@@ -33,7 +33,7 @@ SLIDE_FRICTION = 0.3
 class CubeConfig(BaseModel):
     """One cube: number of bolt holes on its bottom (−z) and top (+z) face."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     bottom_holes: int = Field(default=0, ge=0, le=MAX_HOLES)
     top_holes: int = Field(default=0, ge=0, le=MAX_HOLES)
@@ -80,7 +80,7 @@ class CellConfig(BaseModel):
         sleep: let cubes that have come to rest sleep (cheaper contacts; woken by a touch or weld).
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     cubes: tuple[CubeConfig, ...] = Field(default_factory=lambda: _cubes_from_bolts(DEFAULT_BOLTS), min_length=1)
     tower_cubes: int = Field(default=0, ge=0)
@@ -152,5 +152,5 @@ class CellConfig(BaseModel):
         except ValidationError as err:
             first = err.errors()[0]
             where = ".".join(str(p) for p in (source, *first["loc"]))
-            got = first.get("input")
-            raise InputError(f"{where}: {first['msg']} (got {got!r}); see jahir_sim.cell.CellConfig") from None
+            got = short_repr(first.get("input"))
+            raise InputError(f"{where}: {first['msg']} (got {got}); see jahir_sim.cell.CellConfig") from None

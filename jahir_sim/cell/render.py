@@ -27,4 +27,4 @@ def save_png(image: NDArray[np.uint8], path: str | Path) -> None:
     """Write an RGB image as PNG (matplotlib's writer; no extra dependency)."""
     import matplotlib.image
 
-    matplotlib.image.imsave(str(path), image)
+    matplotlib.image.imsave(str(path), image, format="png")

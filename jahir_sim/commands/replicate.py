@@ -50,9 +50,11 @@ def run_cohort(args: argparse.Namespace) -> int:
     import numpy as np
 
     from jahir_sim.dataset import write_csv
+    from jahir_sim.fileio import check_output_path
     from jahir_sim.human.durations import load_preset, sample_cohort
 
     _whole("--seed", args.seed, 0)
+    check_output_path(args.out, "--out")
     preset = load_preset(args.preset)
     n_subjects = preset.n_subjects if args.subjects is None else _whole("--subjects", args.subjects, 1)
     cohort = sample_cohort(preset.population, n_subjects, preset.n_trials, preset.n_steps,
@@ -67,19 +69,24 @@ def run_cohort(args: argparse.Namespace) -> int:
 
 
 def run_replicate(args: argparse.Namespace) -> int:
+    from jahir_sim.fileio import atomic_open, check_output_dir, check_output_path
     from jahir_sim.human.durations import load_preset
     from jahir_sim.replicate import replicate
 
     _whole("--cohorts", args.cohorts, 1)
     _whole("--seed", args.seed, 0)
+    if args.json is not None:  # checked before the long work, not after it
+        check_output_path(args.json, "--json")
+    if args.figures is not None:
+        check_output_dir(args.figures, "--figures")
     preset = load_preset(args.preset)
     if preset.n_subjects < 2 and not args.no_loso:
         raise InputError(f"--preset: {preset.name} has 1 subject; leave-one-subject-out needs 2 (or pass --no-loso)")
     result = replicate(preset, args.cohorts, args.seed, loso=not args.no_loso)
     print(result.table())
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+        with atomic_open(args.json, flag="--json") as fh:
+            fh.write(json.dumps(result.to_dict(), indent=2) + "\n")
         print(f"wrote {args.json}")
     if args.figures is not None:
         from jahir_sim.figures import write_figures

@@ -164,7 +164,7 @@ def run_run(args: argparse.Namespace) -> int:
             _write_timing_rrd(paths["--rerun"], scenario, seed, result)
         print(f"wrote {paths['--rerun']}")
     if "--json" in paths:
-        write_json(paths["--json"], result.to_dict())
+        write_json(paths["--json"], result.to_dict(), flag="--json")
         print(f"wrote {paths['--json']}")
     if "--csv" in paths:
         from jahir_sim.dataset import write_csv
@@ -176,7 +176,7 @@ def run_run(args: argparse.Namespace) -> int:
             table, columns = experiment_table_physics(scenario, seed, result)
         else:
             table, columns = experiment_table(scenario, [seed])
-        write_csv(paths["--csv"], table, columns)
+        write_csv(paths["--csv"], table, columns, flag="--csv")
         print(f"wrote {paths['--csv']}")
     return 0
 

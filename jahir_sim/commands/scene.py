@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from jahir_sim.errors import InputError
+from jahir_sim.fileio import atomic_open, atomic_path, check_output_path, read_json
 
 __all__ = ["register"]
 
@@ -48,12 +48,7 @@ def _load_config(args: argparse.Namespace) -> Any:
     source = "cell"
     if args.config is not None:
         source = str(args.config)
-        try:
-            data = json.loads(args.config.read_text())
-        except FileNotFoundError:
-            raise InputError(f"{args.config}: file not found; pass an existing JSON file to --config") from None
-        except json.JSONDecodeError as err:
-            raise InputError(f"{args.config}:{err.lineno}:{err.colno}: invalid JSON ({err.msg})") from None
+        data = read_json(args.config, "a JSON file of CellConfig fields", "; pass an existing JSON file to --config")
         if not isinstance(data, dict):
             raise InputError(f"{args.config}: expected a JSON object of CellConfig fields (got {type(data).__name__})")
     if args.bolts is not None:
@@ -63,21 +58,29 @@ def _load_config(args: argparse.Namespace) -> Any:
 
 
 def _run(args: argparse.Namespace) -> int:
+    # Before anything imports MuJoCo (jahir_sim.cell does): MuJoCo picks its GL backend on import.
+    if args.png is not None and "mujoco" not in sys.modules and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless: render offscreen with EGL
     try:
         width, height = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
         raise InputError(f"--size: expected WIDTHxHEIGHT like 1200x900 (got {args.size!r})") from None
+    if not (1 <= width <= 8192 and 1 <= height <= 8192):
+        raise InputError(f"--size: width and height must be 1..8192 pixels (got {args.size!r})")
+    check_output_path(args.out, "--out", inputs=() if args.config is None else (args.config,))
+    if args.png is not None:
+        check_output_path(args.png, "--png", inputs=(args.out,) if args.out.exists() else ())
     config = _load_config(args)
-    if args.png is not None and "mujoco" not in sys.modules and not os.environ.get("DISPLAY"):
-        os.environ.setdefault("MUJOCO_GL", "egl")  # headless: render offscreen with EGL
 
     import mujoco
 
     from jahir_sim.cell import build_cell
 
     cell = build_cell(config)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(cell.to_xml())
+    with atomic_open(args.out, flag="--out") as fh:
+        fh.write(cell.to_xml())
     print(f"wrote {args.out} ({cell.model.nbody} bodies, {cell.model.ngeom} geoms, {len(config.cubes)} cubes)")
     if args.png is not None:
         from jahir_sim.cell.render import render_image, save_png
@@ -85,7 +88,16 @@ def _run(args: argparse.Namespace) -> int:
         if mujoco.mj_name2id(cell.model, mujoco.mjtObj.mjOBJ_CAMERA, args.camera) < 0:
             raise InputError(f"--camera: no camera {args.camera!r} in the cell; use overview or human_view")
         data = cell.make_data()
-        args.png.parent.mkdir(parents=True, exist_ok=True)
-        save_png(render_image(cell.model, data, args.camera, width, height), args.png)
+        try:
+            image = render_image(cell.model, data, args.camera, width, height)
+        except Exception as err:  # no GL context: mujoco.FatalError, an EGL/OSMesa library missing, ...
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise InputError(
+                f"--png {args.png}: cannot render offscreen (MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}: "
+                f"{first}); on a machine without a display set MUJOCO_GL=egl or osmesa before starting "
+                f"(the MJCF {args.out} was written)"
+            ) from None
+        with atomic_path(args.png, "--png") as tmp:
+            save_png(image, tmp)
         print(f"wrote {args.png}")
     return 0

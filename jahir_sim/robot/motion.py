@@ -38,7 +38,7 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
 from jahir_sim.errors import InputError
 from jahir_sim.robot.kinematics import (
@@ -60,6 +60,7 @@ __all__ = [
     "MinJerkPath",
     "MinJerkTrajectory",
     "MotionKind",
+    "PlanningError",
     "RuckigTrajectory",
     "limit_ratios",
     "limits_for_duration",
@@ -98,6 +99,14 @@ def _positive_tuple(name: str, values: ArrayLike) -> tuple[float, ...]:
         if not np.isfinite(v) or v <= 0.0:
             raise InputError(f"limits.{name}[{i}]: must be a finite number > 0 (got {v})")
     return tuple(float(v) for v in arr)
+
+
+class PlanningError(ValueError):
+    """The planner cannot plan with these limits (e.g. limits so small that Ruckig's numbers break down)."""
+
+
+def _fmt_limits(values: tuple[float, ...]) -> str:
+    return "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
 
 
 @dataclass(frozen=True)
@@ -340,7 +349,15 @@ def _plan_ruckig_cached(
     qa, qb = np.array(q0), np.array(q1)
     inp = _ruckig_input(qa, qb, limits, duration)
     traj = Trajectory(N_JOINTS)
-    result = Ruckig(N_JOINTS).calculate(inp, traj)
+    try:
+        result = Ruckig(N_JOINTS).calculate(inp, traj)
+    except (RuckigError, ValueError) as err:  # tiny limits: Ruckig raises, or returns a code Result lacks
+        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise PlanningError(
+            f"Ruckig cannot plan a motion with joint limits velocity {_fmt_limits(limits.velocity)} rad/s, "
+            f"acceleration {_fmt_limits(limits.acceleration)} rad/s², jerk {_fmt_limits(limits.jerk)} rad/s³ "
+            f"({reason})"
+        ) from None
     if result not in (Result.Working, Result.Finished):
         raise RuntimeError(f"Ruckig could not plan {q0} → {q1} with {limits} (result {result}); "
                            "check that both joint vectors are within the limits")

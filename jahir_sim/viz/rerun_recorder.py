@@ -39,8 +39,6 @@ written with the recording, so `rerun episode.rrd` opens in a useful layout.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -50,6 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.errors import InputError
+from jahir_sim.fileio import atomic_path
 from jahir_sim.viz.frames import EVENT_KINDS, EpisodeFrames, Event, events_from_steps
 
 __all__ = [
@@ -599,6 +598,7 @@ def write_rrd(
     *,
     geom_groups: Sequence[int] = DEFAULT_GEOM_GROUPS,
     application_id: str = "jahir_sim",
+    flag: str = "--rerun",
 ) -> Path:
     """Write one episode as a Rerun recording with its default blueprint.
 
@@ -611,6 +611,7 @@ def write_rrd(
         result: the episode JSON (`jahir_sim.result.EpisodeResult.to_dict()`).
         geom_groups: which geom groups are drawn.
         application_id: Rerun's application id (the blueprint is stored per application).
+        flag: the CLI flag named in a write error's message.
 
     Events: `frames.events` if the runner noted any, else those implied by the steps
     (`events_from_steps`).
@@ -620,7 +621,6 @@ def write_rrd(
     """
     rr = require_rerun()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     steps = list(result.get("steps") or [])
     scene = _Scene(model, frames)
     center, extent = _camera(scene, geom_groups)
@@ -628,34 +628,26 @@ def write_rrd(
                 + [t for t in (_finite(st.get("t_finish")) for st in steps) if t is not None])
     bp = blueprint(frames, scene_center=center, scene_extent=extent, t_end=t_end)
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
     rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
-    try:
-        rec.save(tmp)
-        # Active, not only default: a viewer that kept a layout for this application id from an
-        # earlier file would otherwise show that one until "reset blueprint".
-        rec.send_blueprint(bp, make_active=True, make_default=True)
-        rec.send_recording_name(f"{result.get('scenario', 'episode')} seed {result.get('seed')}")
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        _log_geoms(rr, rec, scene, geom_groups)
-        _log_bodies(rr, rec, scene)
-        _log_barrier(rr, rec, scene)
-        _log_steps(rr, rec, steps)
-        if frames is not None and len(frames) > 0:
-            _log_joints(rr, rec, frames)
-            _log_joint_ratios(rr, rec, frames)
-        events = frames.events if frames is not None and frames.events else events_from_steps(steps)
-        _log_events(rr, rec, [e for e in events if e.kind in EVENT_KINDS])
-        rec.log("summary", rr.TextDocument(_summary_markdown(result), media_type="text/markdown"), static=True)
-        rec.flush()
-        rec.disconnect()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; a recording is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        rec.disconnect()
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path, flag) as tmp:  # unique temp file, renamed into place (fileio)
+        try:
+            rec.save(str(tmp))
+            # Active, not only default: a viewer that kept a layout for this application id from an
+            # earlier file would otherwise show that one until "reset blueprint".
+            rec.send_blueprint(bp, make_active=True, make_default=True)
+            rec.send_recording_name(f"{result.get('scenario', 'episode')} seed {result.get('seed')}")
+            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            _log_geoms(rr, rec, scene, geom_groups)
+            _log_bodies(rr, rec, scene)
+            _log_barrier(rr, rec, scene)
+            _log_steps(rr, rec, steps)
+            if frames is not None and len(frames) > 0:
+                _log_joints(rr, rec, frames)
+                _log_joint_ratios(rr, rec, frames)
+            events = frames.events if frames is not None and frames.events else events_from_steps(steps)
+            _log_events(rr, rec, [e for e in events if e.kind in EVENT_KINDS])
+            rec.log("summary", rr.TextDocument(_summary_markdown(result), media_type="text/markdown"), static=True)
+            rec.flush()
+        finally:
+            rec.disconnect()
     return path
