@@ -16,16 +16,18 @@ from __future__ import annotations
 
 import csv
 import io
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from jahir_sim.errors import InputError
+from jahir_sim.errors import InputError, short_repr
 from jahir_sim.fileio import atomic_open, read_text
 
-__all__ = ["REQUIRED_COLUMNS", "DurationTable", "read_csv", "write_csv"]
+__all__ = ["REQUIRED_COLUMNS", "DurationTable", "group_rows", "read_csv", "write_csv"]
 
 REQUIRED_COLUMNS: tuple[str, ...] = ("subject", "trial", "step", "bolts", "duration")
 _HEADER = ",".join(REQUIRED_COLUMNS)
@@ -57,6 +59,12 @@ class DurationTable:
         _, idx = np.unique(self.subject, return_index=True)
         return [str(self.subject[i]) for i in sorted(idx)]
 
+    def sequence_orders(self) -> tuple[list[str], list[NDArray[np.intp]]]:
+        """All subjects (in order of first appearance) and each one's row indices ordered by
+        (trial, step): one sort of all rows, O(n log n) whatever the number of subjects."""
+        ids, rows = group_rows(self.subject, (self.step, self.trial))
+        return [str(s) for s in ids], rows
+
     def sequence_order(self, subject: str) -> NDArray[np.intp]:
         """Row indices of one subject's sequence, ordered by (trial, step)."""
         rows = np.flatnonzero(self.subject == subject)
@@ -65,6 +73,25 @@ class DurationTable:
     def column_order(self) -> list[str]:
         """All column names in the order they are written: the header's order if known."""
         return list(self.columns) if self.columns else [*REQUIRED_COLUMNS, *self.extra]
+
+
+def group_rows(keys: NDArray[Any], within: tuple[NDArray[Any], ...] = ()) -> tuple[list[Any], list[NDArray[np.intp]]]:
+    """Group row indices by `keys`: the distinct keys in order of first appearance, and for each its
+    rows, ordered by `within` (np.lexsort keys: last one primary), else in row order.
+
+    One lexsort of all rows and a split, so it is O(n log n) however many groups there are (a scan
+    of all rows per group would be O(n · groups)).
+    """
+    keys = np.asarray(keys)
+    if len(keys) == 0:
+        return [], []
+    uniq, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    rank = np.empty(len(uniq), dtype=np.intp)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(uniq))  # group number by first appearance
+    group = rank[inverse.reshape(-1)]
+    order = np.lexsort((np.arange(len(keys)), *within, group))
+    bounds = np.flatnonzero(np.diff(group[order])) + 1
+    return [keys[i] for i in np.sort(first)], np.split(order, bounds)
 
 
 def read_csv(path: str | Path) -> DurationTable:
@@ -134,6 +161,12 @@ def read_csv(path: str | Path) -> DurationTable:
         subject = cells[col["subject"]]
         if not subject:
             raise InputError(f"{where('subject')}: empty subject id; give every row a subject")
+        control = next((c for c in subject if unicodedata.category(c) == "Cc"), None)
+        if control is not None:  # "A\0" would silently become "A" in a numpy string array
+            raise InputError(
+                f"{where('subject')}: subject id {short_repr(subject, 60)} contains the control character "
+                f"U+{ord(control):04X}; use printable text"
+            )
         trial = _whole(cells[col["trial"]], where("trial"))
         step = _whole(cells[col["step"]], where("step"))
         u = _nonnegative(cells[col["bolts"]], where("bolts"))
@@ -165,8 +198,8 @@ def read_csv(path: str | Path) -> DurationTable:
         extra=extra,
         columns=header,
     )
-    for s in table.subjects():
-        rows = np.flatnonzero(table.subject == s)
+    subject_ids, subject_rows = group_rows(table.subject)
+    for s, rows in zip(subject_ids, subject_rows, strict=True):
         distinct = np.unique(table.bolts[rows])
         if len(distinct) < 2:
             raise InputError(
@@ -212,22 +245,30 @@ def _number(value: str, where: str) -> float:
             raise ValueError(value)
         return float(value)
     except ValueError:
-        raise InputError(f"{where}: not a number (got {value!r})") from None
+        raise InputError(f"{where}: not a number (got {short_repr(value, 60)})") from None
+
+
+#: Largest trial or step number: every whole number up to it is exact in a float and fits int64.
+MAX_INDEX = 2**53
 
 
 def _whole(value: str, where: str) -> int:
     f = _number(value, where)
     if not np.isfinite(f) or f != int(f):
-        raise InputError(f"{where}: must be a whole number (got {value!r})")
+        raise InputError(f"{where}: must be a whole number (got {short_repr(value, 60)})")
+    if abs(f) > MAX_INDEX:
+        raise InputError(
+            f"{where}: must be a whole number of magnitude ≤ 2^53 = {MAX_INDEX} (got {short_repr(value, 60)})"
+        )
     return int(f)
 
 
 def _nonnegative(value: str, where: str) -> float:
     f = _number(value, where)
     if not np.isfinite(f):
-        raise InputError(f"{where}: must be a finite number (got {value!r})")
+        raise InputError(f"{where}: must be a finite number (got {short_repr(value, 60)})")
     if f < 0:
-        raise InputError(f"{where}: must be ≥ 0 (got {value!r})")
+        raise InputError(f"{where}: must be ≥ 0 (got {short_repr(value, 60)})")
     return f
 
 

@@ -124,7 +124,7 @@ def run_predict(args: argparse.Namespace) -> int:
     out = check_output_path(args.out, "--out", inputs=(args.data, args.params))
     params = KalmanParams.load(args.params)
     table = read_csv(args.data)
-    orders = [table.sequence_order(s) for s in table.subjects()]
+    _, orders = table.sequence_orders()  # one sort of all rows, not one scan per subject
     n_steps = max(len(o) for o in orders)
     bolts = np.full((len(orders), n_steps), np.nan)
     durations = np.full((len(orders), n_steps), np.nan)

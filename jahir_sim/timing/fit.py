@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from jahir_sim.dataset import group_rows
 from jahir_sim.errors import InputError
 from jahir_sim.timing.kalman import KalmanParams
 
@@ -123,8 +124,8 @@ def fit_params(
     var_resid: list[float] = []
     in_q: list[str] = []
     in_r: list[str] = []
-    for s in _unique_in_order(subj):
-        rows = subj == s
+    subject_ids, subject_rows = group_rows(subj)  # one sort of all rows: linear in the subjects
+    for s, rows in zip(subject_ids, subject_rows, strict=True):
         us, zs, ts = u[rows], z[rows], tri[rows]
         if len(np.unique(us)) >= 2 and len(us) >= 3:
             coef = ols(us, zs)
@@ -139,8 +140,7 @@ def fit_params(
             )
             skipped_subjects.append({"subject": str(s), "left_out_of": "r", "reason": reason})
         per_trial: list[FloatArray] = []
-        for t in _unique_in_order(ts):
-            in_trial = ts == t
+        for t, in_trial in zip(*group_rows(ts), strict=True):
             distinct = np.unique(us[in_trial])
             if len(distinct) < 2:
                 skipped_trials.append(
@@ -148,7 +148,7 @@ def fit_params(
                         "subject": str(s),
                         "trial": _py(t),
                         "reason": f"only 1 distinct bolt count ({_fmt(distinct[0])}) in its "
-                        f"{int(in_trial.sum())} row(s); a per-trial line needs 2",
+                        f"{len(in_trial)} row(s); a per-trial line needs 2",
                     }
                 )
                 continue
@@ -184,11 +184,6 @@ def fit_params(
     q = np.diag([float(np.median(var_offset)), float(np.median(var_slope))])
     params = KalmanParams(x0=x0, Q=q, r=r, P0=None if P0 is None else np.asarray(P0, dtype=np.float64))
     return FitResult(params, skipped_trials, skipped_subjects, len(u), in_q, in_r)
-
-
-def _unique_in_order(a: NDArray[Any]) -> list[Any]:
-    _, idx = np.unique(a, return_index=True)
-    return [a[i] for i in sorted(idx)]
 
 
 def _py(v: Any) -> Any:
