@@ -57,6 +57,9 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as err:
         # Python 3.11's message ends in "(at line L, column C)"; keep it, name the file.
         raise InputError(f"{path}: TOML syntax error: {err}") from None
+    except RecursionError:
+        raise InputError(f"{path}: nested too deeply to read (arrays/tables inside each other); "
+                         "is it the right file?") from None
 
 
 def _parse_value(text: str) -> Any:
@@ -65,6 +68,8 @@ def _parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise InputError(f"--set: value nested too deeply to read ({short_repr(text, 40)})") from None
 
 
 def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:

@@ -646,9 +646,12 @@ class Scenario(StrictModel):
             value = getattr(getattr(self, section), key)
             if value is None or (section == "human" and not _is_path(value)):
                 continue
-            if not Path(value).is_file():
+            p = Path(value)
+            if not p.is_file():
                 hint = " (write one with `jahir-sim fit DATA.csv --out FILE`)" if section == "timer" else ""
-                out.append(f"{section}.{key}: no such file {value!r}{hint}")
+                what = ("is a directory, not a file" if p.is_dir() else
+                        "is a broken or looping symlink" if p.is_symlink() else "no such file")
+                out.append(f"{section}.{key}: {what} {value!r}{hint if what == 'no such file' else ''}")
         if out:
             return out
         try:

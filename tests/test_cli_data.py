@@ -91,17 +91,34 @@ def test_bad_csv_exit_2_with_exact_one_line_message(
         ('{"x0": [1, 2], "Q": [[1, 0], [0, 1]], "r": -1}', "{p}: r: must be a finite number > 0 (got -1.0)"),
         ('{"x0": [1, 2], "Q": [[1, 2], [0, 1]], "r": 1}',
          "{p}: Q: must be a finite symmetric matrix (got [[1.0, 2.0], [0.0, 1.0]])"),
-        ('{"x0": ["a", 2], "Q": [[1, 0], [0, 1]], "r": 1}',
-         "{p}: x0, Q, r, P0 must be numbers (could not convert string to float: 'a')"),
+        ('{"x0": ["a", 2], "Q": [[1, 0], [0, 1]], "r": 1}', "{p}: x0: must be numbers, not str (got ['a', 2])"),
         ('{"x0": [1, NaN], "Q": [[1, 0], [0, 1]], "r": 1}', "{p}: x0: must be finite numbers (got [1.0, nan])"),
+        # strict numbers: a bool or a string is not a number (it was read as 1.0 / 2.0)
+        ('{"x0": [1, 2], "Q": [[1, 0], [0, 1]], "r": true}', "{p}: r: must be numbers, not bool (got True)"),
+        ('{"x0": [1, 2], "Q": [[1, 0], [0, 1]], "r": "2"}', "{p}: r: must be numbers, not str (got '2')"),
+        ('{"x0": [1, 2], "Q": [[1, 0], [0, false]], "r": 1}',
+         "{p}: Q: must be numbers, not bool (got [[1, 0], [0, False]])"),
+        # a Q of 1e308 gave NaN predictions with numpy overflow warnings
+        ('{"x0": [1, 2], "Q": [[1e308, 0], [0, 1]], "r": 1}',
+         "{p}: Q: entries must be ≤ 1e+100 in magnitude, larger ones overflow the filter's arithmetic "
+         "(got [[1e+308, 0.0], [0.0, 1.0]])"),
+        ('{"x0": [1, 2], "Q": [[1, 0], [0, 1]], "r": 1e300}', "{p}: r: must be ≤ 1e+100 (got 1e+300)"),
+        ("[" * 100000 + "]" * 100000, "{p}: nested too deeply to read (arrays/objects inside each other); "
+         "is it the right file?"),
+        (b"\xff{}", "{p}:1: not UTF-8 text (invalid start byte at byte 0); save it as UTF-8"),
+        ("dir", "{p}: is a directory, not a params JSON file"),
     ],
 )  # fmt: skip
 def test_bad_params_json(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: str | None, expected: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: str | bytes | None, expected: str
 ) -> None:
     data = _write(tmp_path / "d.csv", GOOD)
     params = tmp_path / "params.json"
-    if content is not None:
+    if content == "dir":
+        params.mkdir()
+    elif isinstance(content, bytes):
+        params.write_bytes(content)
+    elif content is not None:
         params.write_text(content)
     status, stdout, stderr = _run(["predict", str(data), "--params", str(params), "--out", str(tmp_path / "o")], capsys)
     assert (status, stdout) == (2, "")

@@ -131,7 +131,14 @@ def run_predict(args: argparse.Namespace) -> int:
     for b, rows in enumerate(orders):
         bolts[b, : len(rows)] = table.bolts[rows]
         durations[b, : len(rows)] = table.duration[rows]
-    filtered = run_filter(params, bolts, durations)
+    with np.errstate(over="ignore", invalid="ignore"):  # checked just below, in one message
+        filtered = run_filter(params, bolts, durations)
+    finite = np.isfinite(filtered.predicted) & np.isfinite(filtered.sigma_total)
+    if not np.all(finite | np.isnan(bolts)):
+        raise InputError(
+            f"{args.data}: the filter's numbers overflow with these data and {args.params} (largest bolts "
+            f"{np.nanmax(bolts):.3g}, largest duration {np.nanmax(durations):.3g} s); are the units right?"
+        )
     columns = {name: np.empty(len(table)) for name in ("predicted", "sigma", "sigma_total")}
     for b, rows in enumerate(orders):
         columns["predicted"][rows] = filtered.predicted[b, : len(rows)]

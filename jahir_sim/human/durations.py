@@ -47,7 +47,6 @@ Use, one step at a time (what the human agent of the physics simulation does):
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -59,7 +58,8 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from jahir_sim.dataset import DurationTable
-from jahir_sim.errors import InputError
+from jahir_sim.errors import InputError, short_repr
+from jahir_sim.fileio import parse_json, read_text
 
 __all__ = [
     "UNIFORMS_PER_STEP",
@@ -94,7 +94,7 @@ def _box_muller(u1: ArrayLike, u2: ArrayLike) -> tuple[FloatArray, FloatArray]:
 class Population(BaseModel):
     """The distribution subjects are drawn from. Times in seconds, slopes in seconds per bolt."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     offset_mean: float = Field(5.5, description="mean offset a (s)")
     slope_mean: float = Field(2.0, description="mean slope b (s/bolt)")
@@ -133,7 +133,7 @@ class Population(BaseModel):
             first = err.errors()[0]
             loc = ".".join(str(p) for p in first["loc"])
             where = f"{source}.{loc}" if loc else source
-            raise InputError(f"{where}: {first['msg']} (got {first.get('input')!r})") from None
+            raise InputError(f"{where}: {first['msg']} (got {short_repr(first.get('input'))})") from None
 
     def sample_subject(
         self,
@@ -405,7 +405,7 @@ def sample_cohort(
 class Preset(BaseModel):
     """A named population with the cohort shape it is used with (and how it was calibrated)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     name: str
     description: str = ""
@@ -426,10 +426,9 @@ def load_preset(name: str) -> Preset:
     """A shipped preset by name, or a preset JSON file by path."""
     if name.endswith(".json") or "/" in name:
         path = Path(name)
-        try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise InputError(f"--preset: no such file {path}") from None
+        if not path.exists() and not path.is_symlink():
+            raise InputError(f"--preset: no such file {path}")
+        text = read_text(path, "a preset .json file")  # a directory, a symlink loop, not UTF-8: one line
         source = str(path)
     else:
         names = available_presets()
@@ -437,13 +436,10 @@ def load_preset(name: str) -> Preset:
             raise InputError(f"--preset: unknown preset {name!r} (available: {', '.join(names)}; or a .json path)")
         text = (resources.files("jahir_sim") / "presets" / f"{name}.json").read_text()
         source = f"preset {name}"
+    data = parse_json(text, source)
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise InputError(f"{source}:{err.lineno}:{err.colno}: not valid JSON ({err.msg})") from None
-    try:
-        return Preset.model_validate(data)
+        return Preset.model_validate(data, strict=True)  # strict: `true` or "2" is not a number
     except ValidationError as err:
         first = err.errors()[0]
         loc = ".".join(str(p) for p in first["loc"])
-        raise InputError(f"{source}: {loc}: {first['msg']} (got {first.get('input')!r})") from None
+        raise InputError(f"{source}: {loc}: {first['msg']} (got {short_repr(first.get('input'))})") from None

@@ -17,7 +17,6 @@ sequence is the batch of one. `KalmanTimer` is the step-by-step form the closed 
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -25,12 +24,30 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from jahir_sim.errors import InputError
-from jahir_sim.fileio import read_text
+from jahir_sim.errors import InputError, short_repr
+from jahir_sim.fileio import parse_json, read_text
 
 __all__ = ["FilterOutput", "KalmanParams", "KalmanTimer", "run_filter"]
 
 FloatArray = NDArray[np.float64]
+
+
+#: Largest magnitude of an entry of x0, Q, P0 or r (s, s², ...). Durations are seconds; beyond this
+#: the filter's products (P H, H P Hᵀ with bolt counts) would overflow float64 (a Q of 1e308 gave NaN).
+MAX_PARAM = 1e100
+
+
+def _not_number(value: Any) -> Any:
+    """The first item of a (nested) list that is not an int or float (bools count as not), else None."""
+    if isinstance(value, list):
+        for item in value:
+            bad = _not_number(item)
+            if bad is not None:
+                return bad
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return value
+    return None
 
 
 @dataclass(frozen=True)
@@ -50,15 +67,22 @@ class KalmanParams:
             raise InputError(f"x0: must be 2 numbers [offset, slope] (got shape {x0.shape})")
         if not np.all(np.isfinite(x0)):
             raise InputError(f"x0: must be finite numbers (got {x0.tolist()})")
+        if np.max(np.abs(x0)) > MAX_PARAM:
+            raise InputError(f"x0: must be ≤ {MAX_PARAM:g} in magnitude (got {x0.tolist()})")
         for name, m in (("Q", q), ("P0", p0)):
             if m.shape != (2, 2):
                 raise InputError(f"{name}: must be a 2×2 matrix (got shape {m.shape})")
             if not np.all(np.isfinite(m)) or not np.allclose(m, m.T):
                 raise InputError(f"{name}: must be a finite symmetric matrix (got {m.tolist()})")
+            if np.max(np.abs(m)) > MAX_PARAM:
+                raise InputError(f"{name}: entries must be ≤ {MAX_PARAM:g} in magnitude, larger ones overflow the "
+                                 f"filter's arithmetic (got {m.tolist()})")
             if np.min(np.linalg.eigvalsh(m)) < -1e-12:
                 raise InputError(f"{name}: must be positive semi-definite (got {m.tolist()})")
         if not np.isfinite(self.r) or self.r <= 0:
             raise InputError(f"r: must be a finite number > 0 (got {self.r})")
+        if self.r > MAX_PARAM:
+            raise InputError(f"r: must be ≤ {MAX_PARAM:g} (got {self.r})")
         object.__setattr__(self, "x0", x0)
         object.__setattr__(self, "Q", q)
         object.__setattr__(self, "P0", p0)
@@ -77,6 +101,14 @@ class KalmanParams:
         missing = [k for k in ("x0", "Q", "r") if k not in d]
         if missing:
             raise InputError(f"{source}: missing key(s) {', '.join(missing)} (need x0, Q, r; P0 optional)")
+        for key in ("x0", "Q", "r", "P0"):  # strict: `true` is not 1, "2" is not 2
+            if key == "P0" and d.get(key) is None:
+                continue
+            bad = _not_number(d[key])
+            if bad is not None:
+                raise InputError(
+                    f"{source}: {key}: must be numbers, not {type(bad).__name__} (got {short_repr(d[key])})"
+                )
         try:
             return cls(
                 x0=np.asarray(d["x0"], dtype=np.float64),
@@ -93,10 +125,7 @@ class KalmanParams:
     def load(cls, path: str | Path) -> KalmanParams:
         path = Path(path)
         text = read_text(path, "a params JSON file", f" (write one with `jahir-sim fit DATA.csv --out {path}`)")
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise InputError(f"{path}:{err.lineno}:{err.colno}: not valid JSON ({err.msg})") from None
+        d = parse_json(text, path)
         if not isinstance(d, dict):
             raise InputError(f"{path}: expected a JSON object with x0, Q, r, P0")
         return cls.from_dict(d, source=str(path))
