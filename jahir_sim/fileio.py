@@ -26,6 +26,7 @@ import json
 import os
 import shutil
 import stat
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -196,6 +197,33 @@ def _target(dest: Path) -> tuple[Path, bool]:
     return real, not stat.S_ISREG(mode)
 
 
+def _write_directly(src: Path, target: Path) -> None:
+    """Copy `src` into a device, FIFO or /dev, /proc path. If it is this process's own stdout or
+    stderr (`--out /dev/stdout`, even when the shell redirected it to a file), write through that
+    stream after what was already printed, in order."""
+    try:
+        here = os.stat(target)
+    except OSError:
+        here = None
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            fd = stream.fileno()
+            same = here is not None and os.path.samestat(os.fstat(fd), here)
+        except (AttributeError, OSError, ValueError):  # replaced by a test's capture, closed, ...
+            continue
+        if same:
+            stream.flush()
+            with open(src, "rb") as fh:
+                while chunk := fh.read(1 << 16):
+                    view = memoryview(chunk)
+                    while view:
+                        view = view[os.write(fd, view):]
+            return
+    regular = here is not None and stat.S_ISREG(here.st_mode)
+    with open(src, "rb") as fh, open(target, "ab" if regular else "wb") as sink:
+        shutil.copyfileobj(fh, sink)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path, flag: str = "--out") -> Iterator[Path]:
     """A temporary path to write `path`'s content to; moved onto `path` when the block succeeds.
@@ -220,10 +248,8 @@ def atomic_path(path: str | Path, flag: str = "--out") -> Iterator[Path]:
     try:
         try:
             yield tmp
-            if direct:  # appended if it is a regular file (stdout redirected by the shell to a file)
-                regular = stat.S_ISREG(os.stat(target).st_mode) if os.path.exists(target) else False
-                with open(tmp, "rb") as src, open(target, "ab" if regular else "wb") as sink:
-                    shutil.copyfileobj(src, sink)
+            if direct:
+                _write_directly(tmp, target)
             else:
                 # mkstemp makes the file 0600: keep the replaced file's permissions, else a plain open()'s
                 if target.exists():

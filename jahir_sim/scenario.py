@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -785,7 +786,8 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
         value = table.get(key)
         if isinstance(value, str) and (section != "human" or _is_path(value)):
             p = Path(value).expanduser()
-            table[key] = str(p if p.is_absolute() else (base / p).resolve())
+            # realpath, not Path.resolve(): a symlink loop is reported by the checks, not a RuntimeError here
+            table[key] = str(p if p.is_absolute() else Path(os.path.realpath(base / p)))
     return out
 
 

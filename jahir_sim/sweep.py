@@ -1260,9 +1260,9 @@ def run_sweep(
     resolve_episode_fn(episode_fn)  # fail fast, in this process, with a clear message
     if backend not in ("process", "dask"):
         raise InputError(f"--backend: must be process or dask (got {backend!r})")
+    _check_out(out, plan, episode_fn, resume)
     if episode_fn == DEFAULT_EPISODE_FN:
         check_cells(plan)  # every cell a valid scenario, before anything runs or is created
-    _check_out(out, plan, episode_fn, resume)
     runner: _Serial | _Pool | _Dask
     if backend == "dask":
         runner = _Dask(workers, scheduler)  # connect before writing anything: a typo leaves no directory

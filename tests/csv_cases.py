@@ -71,4 +71,26 @@ BAD_CASES: dict[str, tuple[str | bytes, str]] = {
     ),
     "not utf-8": (f"{HEADER}\nA,1,1,1,3\n".encode() + b"\xff,1,2,2,4\n", "{p}:3: not UTF-8 text (invalid start byte "
                   "at byte 44); save it as UTF-8"),
+    # hostile inputs (issue 10): ids that numpy would merge, trial numbers that overflow int64
+    "NUL in a subject id": (
+        GOOD + "A\0,2,1,3,7\n",
+        "{p}:4:1: column subject: subject id 'A\\x00' contains the control character U+0000; use printable text",
+    ),
+    "control character in a subject id": (
+        GOOD + "B\x07,1,1,1,3\nB\x07,1,2,2,4\n",
+        "{p}:4:1: column subject: subject id 'B\\x07' contains the control character U+0007; use printable text",
+    ),
+    "20-digit trial": (
+        GOOD + "A,99999999999999999999,1,3,7\n",
+        "{p}:4:2: column trial: must be a whole number of magnitude ≤ 2^53 = 9007199254740992 "
+        "(got '99999999999999999999')",
+    ),
+    "1e300 trial": (
+        GOOD + "A,1e300,1,3,7\n",
+        "{p}:4:2: column trial: must be a whole number of magnitude ≤ 2^53 = 9007199254740992 (got '1e300')",
+    ),
+    "huge step": (
+        GOOD + "A,2,-1e19,3,7\n",
+        "{p}:4:3: column step: must be a whole number of magnitude ≤ 2^53 = 9007199254740992 (got '-1e19')",
+    ),
 }  # fmt: skip

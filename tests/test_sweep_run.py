@@ -196,7 +196,7 @@ def test_shards_are_written_atomically(tmp_path: Path, monkeypatch: pytest.Monke
         raise OSError("disk full")
 
     monkeypatch.setattr("jahir_sim.sweep.os.replace", crash)
-    with pytest.raises(InputError, match="cannot write there .disk full"):  # fileio's one-line message
+    with pytest.raises(InputError, match=r"cannot write there \(disk full"):  # fileio's one-line message
         write_shard(target, rows, plan.axes)
     assert list(folder.iterdir()) == []  # neither the shard nor its temp file
     monkeypatch.undo()

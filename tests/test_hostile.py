@@ -1,0 +1,551 @@
+"""Hostile inputs (issue 10, part 3): one table per family, each case run through the CLI.
+
+Every refused case must end in exit status 2, exactly one message on stderr (one line, or for a
+scenario/sweep file the "N problems" block) naming the flag/file/key and the value, no traceback,
+and nothing that existed before destroyed. Families: output paths and the atomic writer (devices,
+symlinks, full disk, directories, read-only folders), the one safe reader (symlink loops,
+directories, non-UTF-8, deep nesting), strict finite numbers (scenario keys, presets, params.json;
+the CSV cases are in csv_cases.py), sweeps (every cell validated, size limit, damaged folders,
+the folder lock), misleading messages, the headless picture, and the grouping that made `fit`
+quadratic. Fast: in-process runs, timing mode, tiny inputs; subprocesses only where the case needs
+one (a file-size limit standing in for a full disk, /dev/stdout, a machine without a display).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import resource
+import signal
+import stat
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from csv_cases import GOOD
+from sweep_helpers import TOY, write_sweep
+
+from jahir_sim.cli import main
+from jahir_sim.dataset import group_rows
+from jahir_sim.fileio import atomic_open
+
+REPO = Path(__file__).resolve().parents[1]
+NOMINAL = str(REPO / "scenarios" / "nominal.toml")
+PARAMS = {"x0": [4.0, 1.5], "Q": [[0.5, 0.0], [0.0, 0.1]], "r": 2.0}
+OLD = "old content\n"
+IS_ROOT = os.geteuid() == 0
+
+
+def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    status = main(argv)
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+def _refused(status: int, err: str, *needles: str, one_line: bool = True) -> None:
+    """Exit 2, one message (one line unless it is a file's problem list), no traceback, needles in it."""
+    assert status == 2, err
+    assert "Traceback" not in err
+    lines = err.splitlines()
+    assert lines and ": error: " in lines[0], err
+    if one_line:
+        assert len(lines) == 1, err
+    assert len(err) < 3000, f"{len(err)} characters"
+    for needle in needles:
+        assert needle in err, f"{needle!r} not in {err!r}"
+
+
+class Workspace:
+    """A folder with the inputs the cases use, and things outputs must not destroy."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.csv = root / "d.csv"
+        self.csv.write_text(GOOD + "A,2,1,3,7\nA,2,2,1,4\n")
+        self.params = root / "params.json"
+        self.params.write_text(json.dumps(PARAMS))
+        self.file = root / "file.txt"  # a regular file; paths "below" it cannot be created
+        self.file.write_text(OLD)
+        self.dir = root / "adir"
+        self.dir.mkdir()
+        self.loop = root / "loop.json"  # a symlink loop
+        os.symlink(root / "loop2.json", self.loop)
+        os.symlink(self.loop, root / "loop2.json")
+
+    def fill(self, text: str) -> str:
+        return text.format(t=self.root, csv=self.csv, params=self.params, file=self.file, dir=self.dir,
+                           loop=self.loop, nominal=NOMINAL)
+
+    def untouched(self) -> None:
+        assert self.file.read_text() == OLD
+        assert self.dir.is_dir() and not any(self.dir.iterdir())
+        assert stat.S_ISCHR(os.stat("/dev/full").st_mode) and stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+@pytest.fixture
+def ws(tmp_path: Path) -> Workspace:
+    return Workspace(tmp_path)
+
+
+# --------------------------------------------------------------------------------------------------
+# Output paths: refused before any work, naming the flag
+# --------------------------------------------------------------------------------------------------
+
+OUTPUT_PATHS = {
+    "fit --out a directory": ("fit {csv} --out {dir}", "--out {dir}: is a directory"),
+    "fit --out below a file": ("fit {csv} --out {file}/p.json", "--out {file}/p.json: {file} is a file, not a folder"),
+    "predict --out below a file": ("predict {csv} --params {params} --out {file}/o.csv",
+                                   "--out {file}/o.csv: {file} is a file, not a folder"),
+    "cohort --out a directory": ("cohort --out {dir}", "--out {dir}: is a directory"),
+    "cohort --out below a file": ("cohort --out {file}/c.csv", "--out {file}/c.csv: {file} is a file"),
+    # replicate's 100 cohorts would take seconds: refused before them
+    "replicate --json a directory": ("replicate --json {dir}", "--json {dir}: is a directory"),
+    "replicate --json below a file": ("replicate --json {file}/t.json", "--json {file}/t.json: {file} is a file"),
+    "replicate --figures a file": ("replicate --figures {file}", "--figures {file}: exists and is not a directory"),
+    "replicate --figures below a file": ("replicate --figures {file}/figs", "--figures {file}/figs: {file} is a file"),
+    "scene --out a directory": ("scene --out {dir}", "--out {dir}: is a directory"),
+    "scene --out below a file": ("scene --out {file}/c.xml", "--out {file}/c.xml: {file} is a file"),
+    "scene --png below a file": ("scene --out {t}/c.xml --png {file}/c.png", "--png {file}/c.png: {file} is a file"),
+    # a physics episode would take ~10 s: these are refused before it, naming the right flag
+    "run --json below a file": ("run {nominal} --json {file}/o.json", "--json {file}/o.json: {file} is a file"),
+    "run --rerun a directory": ("run {nominal} --rerun {dir}", "--rerun {dir}: is a directory"),
+    "run --csv below a file": ("run {nominal} --csv {file}/o.csv", "--csv {file}/o.csv: {file} is a file"),
+    "run --json a symlink loop": ("run {nominal} --json {loop}", "--json {loop}: is a symlink loop"),
+    "sweep --out a file": ("sweep {t}/s.toml --episode-fn " + TOY + " --out {file}",
+                           "--out {file}: exists and is not a directory"),
+    "sweep --out below a file": ("sweep {t}/s.toml --out {file}/sw", "--out {file}/sw: {file} is a file"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("argv", "expected"), OUTPUT_PATHS.values(), ids=OUTPUT_PATHS.keys())
+def test_unusable_output_paths_are_refused_before_the_work(
+    ws: Workspace, capsys: pytest.CaptureFixture[str], argv: str, expected: str
+) -> None:
+    write_sweep(ws.root, name="s.toml")
+    status, out, err = _cli(ws.fill(argv).split(), capsys)
+    _refused(status, err, ws.fill(expected))
+    assert out == ""  # nothing ran: no progress lines, no summary, no table
+    ws.untouched()
+
+
+@pytest.mark.skipif(IS_ROOT, reason="root may write into a read-only folder")
+@pytest.mark.parametrize(
+    "argv",
+    ["fit {csv} --out {t}/ro/p.json", "run {nominal} --json {t}/ro/o.json", "replicate --json {t}/ro/t.json",
+     "scene --out {t}/ro/c.xml", "sweep {t}/s.toml --out {t}/ro/sw", "replicate --figures {t}/ro"],
+)
+def test_read_only_folders_are_refused_before_the_work(
+    ws: Workspace, capsys: pytest.CaptureFixture[str], argv: str
+) -> None:
+    write_sweep(ws.root, name="s.toml")
+    ro = ws.root / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        status, out, err = _cli(ws.fill(argv).split(), capsys)
+    finally:
+        ro.chmod(0o755)
+    _refused(status, err, str(ro), "permission denied")
+    assert out == "" and not any(ro.iterdir())
+
+
+# --------------------------------------------------------------------------------------------------
+# The atomic writer: full disks, devices, symlinks
+# --------------------------------------------------------------------------------------------------
+
+DISK_FULL = {
+    "fit": ("fit {csv} --out /dev/full", "--out /dev/full: disk full"),
+    "predict": ("predict {csv} --params {params} --out /dev/full", "--out /dev/full: disk full"),
+    "cohort": ("cohort --subjects 2 --out /dev/full", "--out /dev/full: disk full"),
+    "run --json": ("run {nominal} --mode timing --quiet --set task.towers=1 --json /dev/full",
+                   "--json /dev/full: disk full"),
+    "replicate --json": ("replicate --cohorts 1 --no-loso --json /dev/full", "--json /dev/full: disk full"),
+    "scene --out": ("scene --out /dev/full", "--out /dev/full: disk full"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("argv", "expected"), DISK_FULL.values(), ids=DISK_FULL.keys())
+def test_a_full_disk_is_one_line_and_the_device_stays(
+    ws: Workspace, capsys: pytest.CaptureFixture[str], argv: str, expected: str
+) -> None:
+    status, _, err = _cli(ws.fill(argv).split(), capsys)
+    _refused(status, err, expected)
+    ws.untouched()  # /dev/full is still the device: written directly, never renamed over
+
+
+def _limit_file_size() -> None:  # pragma: no cover - runs in the child before exec
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit then fails with EFBIG
+    resource.setrlimit(resource.RLIMIT_FSIZE, (200, 200))
+
+
+@pytest.mark.parametrize(
+    "argv",
+    ["fit {csv} --out {t}/old.out", "cohort --subjects 3 --out {t}/old.out"],
+    ids=["fit", "cohort"],
+)
+def test_a_full_disk_leaves_the_old_file_intact(ws: Workspace, argv: str) -> None:
+    """A real failed write (the kernel's file-size limit: EFBIG, like ENOSPC): one line, the old file
+    exactly as it was, no temp file left."""
+    old = ws.root / "old.out"
+    old.write_text(OLD)
+    proc = subprocess.run([sys.executable, "-m", "jahir_sim", *ws.fill(argv).split()], capture_output=True,
+                          text=True, cwd=ws.root, preexec_fn=_limit_file_size, timeout=60)
+    _refused(proc.returncode, proc.stderr, f"--out {old}: disk full")
+    assert old.read_text() == OLD
+    assert sorted(p.name for p in ws.root.iterdir() if p.name.startswith(".")) == []
+
+
+def test_symlinks_are_followed_not_replaced(ws: Workspace, capsys: pytest.CaptureFixture[str]) -> None:
+    real = ws.root / "real.json"
+    real.write_text(OLD)
+    link = ws.root / "link.json"
+    link.symlink_to(real)
+    to_null = ws.root / "null.json"
+    to_null.symlink_to("/dev/null")
+    for out in (link, to_null, Path("/dev/null")):
+        status, _, err = _cli(["fit", str(ws.csv), "--out", str(out)], capsys)
+        assert (status, err) == (0, "")
+    assert link.is_symlink() and to_null.is_symlink()
+    assert json.loads(real.read_text())["r"] > 0  # the file the link points to was replaced
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+@pytest.mark.parametrize("stdout_kind", ["pipe", "file"])
+def test_dev_stdout_is_written_directly(ws: Workspace, stdout_kind: str) -> None:
+    """`--out /dev/stdout` writes to stdout (a pipe, or the file the shell redirected to, appended
+    after what was printed), and /dev/stdout is never replaced by a regular file."""
+    assert os.path.islink("/dev/stdout")
+    argv = [sys.executable, "-m", "jahir_sim", "fit", str(ws.csv), "--out", "/dev/stdout"]
+    if stdout_kind == "pipe":
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+        text = proc.stdout
+    else:
+        sink = ws.root / "stdout.txt"
+        with open(sink, "w") as fh:
+            proc = subprocess.run(argv, stdout=fh, stderr=subprocess.PIPE, text=True, timeout=60)
+        text = sink.read_text()
+    assert proc.returncode == 0, proc.stderr
+    assert text.index('"x0"') < text.index("fit 4 rows")  # the JSON, then the summary printed after it
+    json.loads(text[: text.index("fit 4 rows")])
+    assert os.path.islink("/dev/stdout")
+
+
+def test_temp_names_are_unique(tmp_path: Path) -> None:
+    """Two writers of the same file at once each get their own temp file; the last to finish wins."""
+    dest = tmp_path / "o.json"
+    with atomic_open(dest) as a, atomic_open(dest) as b:
+        assert a.name != b.name
+        a.write("a")
+        b.write("b")
+    assert dest.read_text() == "a"  # `a` closed last
+    assert [p.name for p in tmp_path.iterdir()] == ["o.json"]
+
+
+# --------------------------------------------------------------------------------------------------
+# The one safe reader
+# --------------------------------------------------------------------------------------------------
+
+
+def _deep_json(n: int = 100_000) -> str:
+    return "[" * n + "]" * n
+
+
+READERS: dict[str, tuple[str, Callable[[Workspace], Path] | None, str]] = {
+    "scene --config a symlink loop": ("scene --out {t}/c.xml --config {loop}", None,
+                                      "{loop}: cannot read (Too many levels of symbolic links)"),
+    "scene --config a directory": ("scene --out {t}/c.xml --config {dir}", None, "{dir}: is a directory"),
+    "scene --config not UTF-8": ("scene --out {t}/c.xml --config {t}/in.json",
+                                 lambda w: _put(w.root / "in.json", b'{"cube_size": "\xff"}'),
+                                 "{t}/in.json:1: not UTF-8"),
+    "scene --config nested 100,000 deep": ("scene --out {t}/c.xml --config {t}/in.json",
+                                           lambda w: _put(w.root / "in.json", _deep_json()),
+                                           "{t}/in.json: nested too deeply"),
+    "cohort --preset a symlink loop": ("cohort --out {t}/c.csv --preset {loop}", None, "{loop}: cannot read"),
+    "cohort --preset a directory": ("cohort --out {t}/c.csv --preset {dir}/", None, "is a directory"),
+    "cohort --preset not UTF-8": ("cohort --out {t}/c.csv --preset {t}/p.json",
+                                  lambda w: _put(w.root / "p.json", b"\xfe{}"), "{t}/p.json:1: not UTF-8"),
+    "cohort --preset nested 100,000 deep": ("cohort --out {t}/c.csv --preset {t}/p.json",
+                                            lambda w: _put(w.root / "p.json", _deep_json()),
+                                            "{t}/p.json: nested too deeply"),
+    "fit a symlink loop": ("fit {loop} --out {t}/p.json", None, "{loop}: cannot read"),
+    "predict --params a symlink loop": ("predict {csv} --params {loop} --out {t}/o.csv", None, "{loop}: cannot read"),
+    "scenario nested 100,000 deep": ("validate {t}/deep.toml",
+                                     lambda w: _put(w.root / "deep.toml", "a = " + _deep_json()),
+                                     "{t}/deep.toml: nested too deeply"),
+    "sweep file nested 100,000 deep": ("sweep {t}/deep.toml --out {t}/sw",
+                                       lambda w: _put(w.root / "deep.toml", "a = " + _deep_json()),
+                                       "{t}/deep.toml: nested too deeply"),
+    "--set value nested 100,000 deep": ("validate {nominal} --set task.bolts=" + _deep_json(), None,
+                                        "--set: value nested too deeply"),
+}  # fmt: skip
+
+
+def _put(path: Path, content: str | bytes) -> Path:
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    return path
+
+
+@pytest.mark.parametrize(("argv", "make", "expected"), READERS.values(), ids=READERS.keys())
+def test_unreadable_inputs_are_one_line_naming_the_file(
+    ws: Workspace, capsys: pytest.CaptureFixture[str], argv: str, make: Callable[[Workspace], Path] | None,
+    expected: str,
+) -> None:
+    if make is not None:
+        make(ws)
+    status, _, err = _cli(ws.fill(argv).split(), capsys)
+    _refused(status, err, ws.fill(expected))
+    assert not (ws.root / "c.xml").exists() and not (ws.root / "sw").exists()
+    ws.untouched()
+
+
+@pytest.mark.parametrize(
+    ("toml", "expected"),
+    [
+        ('timer = {params = "loop.json"}', "timer.params: is a broken or looping symlink"),
+        ('human = {preset = "loop.json"}', "human.preset: is a broken or looping symlink"),
+        ('timer = {params = "adir"}', "timer.params: is a directory, not a file"),
+    ],
+)
+def test_scenario_paths_that_are_loops_or_folders(
+    ws: Workspace, capsys: pytest.CaptureFixture[str], toml: str, expected: str
+) -> None:
+    scenario = _put(ws.root / "s.toml", toml + "\n")
+    status, _, err = _cli(["validate", str(scenario)], capsys)
+    _refused(status, err, f"{scenario}: 1 problem", expected, one_line=False)
+
+
+# --------------------------------------------------------------------------------------------------
+# Strict finite numbers: the scenario schema, presets (params.json: tests/test_cli_data.py)
+# --------------------------------------------------------------------------------------------------
+
+FINITE = "must be a finite number, not NaN or infinite"
+STRICT = {
+    "bool as a whole number": ("task.towers=true", "task.towers: must be a whole number (got True)"),
+    "text as a whole number": ('task.towers="3"', "task.towers: must be a whole number (got '3')"),
+    "text as a number": ('physics.timestep="0.001"', "physics.timestep: must be a number (got '0.001')"),
+    "float as a whole number": ("task.towers=2.0", "task.towers: must be a whole number (got 2.0)"),
+    "inf noise_sd": ("human.noise_sd=inf", f"human.noise_sd: {FINITE} (got inf)"),
+    "nan offset_mean": ("human.offset_mean=nan", f"human.offset_mean: {FINITE} (got nan)"),
+    "inf min_duration": ("human.min_duration=inf", "human.min_duration: must be a finite number"),
+    "nan learning_decay": ("human.learning_decay=nan", "human.learning_decay: must be a finite number"),
+    "inf disturbance.median": ("disturbance.median=inf", "disturbance.median: must be a finite number"),
+    "nan subject offset": ("human.subject={offset=nan,slope=1}", f"human.subject.offset: {FINITE} (got nan)"),
+    "inf subject slope": ("human.subject={offset=1,slope=-inf}", f"human.subject.slope: {FINITE} (got -inf)"),
+    "nan strategy.d_offset": ("strategy.d_offset=nan", f"strategy.d_offset: {FINITE} (got nan)"),
+    "inf strategy.d_slope": ("strategy.d_slope=inf", "strategy.d_slope: must be a finite number"),
+    "nan in cell.slide_pick_xy": ("cell.slide_pick_xy=[nan,0]", f"cell.slide_pick_xy.0: {FINITE} (got nan)"),
+    "inf inline timer r": ("timer.r=inf", "timer.r: must be a finite number"),
+    "bool in an inline Q": ("timer.Q=[[1,0],[0,true]]", "timer.Q.1.1: must be a number (got True)"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("setting", "expected"), STRICT.values(), ids=STRICT.keys())
+def test_scenario_numbers_are_strict_and_finite(
+    capsys: pytest.CaptureFixture[str], setting: str, expected: str
+) -> None:
+    status, _, err = _cli(["validate", NOMINAL, "--set", setting], capsys)
+    _refused(status, err, f"{NOMINAL}: 1 problem", expected, one_line=False)
+    assert len(err.splitlines()) == 2
+
+
+def test_a_nan_subject_fails_before_the_episode_and_writes_nothing(
+    ws: Workspace, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = ws.root / "o.json"
+    status, stdout, err = _cli(["run", NOMINAL, "--mode", "timing", "--set", "human.subject.offset=nan",
+                                "--json", str(out)], capsys)
+    _refused(status, err, "human.subject.offset", "nan", one_line=False)
+    assert stdout == "" and not out.exists()
+
+
+def _preset(**population: object) -> str:
+    return json.dumps({"name": "x", "n_subjects": 3, "n_trials": 2, "n_steps": 5, "population": population})
+
+
+PRESETS = {
+    "NaN in a preset": (_preset(noise_sd=float("nan")),
+                        "population.noise_sd: Input should be a finite number (got nan)"),
+    "Infinity in a preset": (_preset(offset_mean=float("inf")),
+                             "population.offset_mean: Input should be a finite number"),
+    "bool in a preset": (_preset(bolt_max=True), "population.bolt_max: Input should be a valid integer (got True)"),
+    "text in a preset": (_preset(slope_mean="2"), "population.slope_mean: Input should be a valid number (got '2')"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("content", "expected"), PRESETS.values(), ids=PRESETS.keys())
+def test_presets_are_strict_and_finite(
+    ws: Workspace, capsys: pytest.CaptureFixture[str], content: str, expected: str
+) -> None:
+    preset = _put(ws.root / "p.json", content)
+    out = ws.root / "c.csv"
+    status, _, err = _cli(["cohort", "--preset", str(preset), "--out", str(out)], capsys)
+    _refused(status, err, f"{preset}: {expected}")
+    assert not out.exists()
+    # the same preset named by a scenario
+    scenario = _put(ws.root / "s.toml", f'human = {{preset = "{preset}"}}\n')
+    status, _, err = _cli(["validate", str(scenario)], capsys)
+    _refused(status, err, "human.preset", expected, one_line=False)
+
+
+# --------------------------------------------------------------------------------------------------
+# Misleading messages
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("setting", "expected"),
+    [
+        ("motion.velocity_scale=1e-6", "(given: motion.velocity_scale = 1e-06)"),
+        ("motion.velocity_scale=1e-300", "(given: motion.velocity_scale = 1e-300)"),
+        ("motion.jerk_time=1e-300", "(given: motion.jerk_time = 1e-300)"),
+    ],
+)
+def test_limits_the_planner_cannot_use_name_the_motion_key(
+    capsys: pytest.CaptureFixture[str], setting: str, expected: str
+) -> None:
+    status, _, err = _cli(["validate", NOMINAL, "--set", setting], capsys)
+    _refused(status, err, "motion: the robot's motions cannot be planned: Ruckig cannot plan", expected)
+    assert "is not a valid Result" not in err.split("(", 1)[0] and "inp.max_jerk" not in err
+
+
+def test_a_huge_value_is_not_echoed_back_in_full(capsys: pytest.CaptureFixture[str]) -> None:
+    steps = "[" + ",".join(["0"] * 200_000) + "]"  # 400 kB on the command line
+    status, _, err = _cli(["validate", NOMINAL, "--set", f"disturbance.steps={steps}"], capsys)
+    _refused(status, err, "disturbance.steps", "characters", one_line=False)
+    assert len(err) < 1000
+
+
+# --------------------------------------------------------------------------------------------------
+# Sweeps: every cell validated and the size checked before anything is created
+# --------------------------------------------------------------------------------------------------
+
+SWEEPS = {
+    "misspelt axis key": ('"human.nosie_sd" = [1.0, 2.0]', 'human.nosie_sd: unknown key (allowed: preset,'),
+    "non-dotted axis key": ("human = [1, 2]", "cell 0 (human = 1): human: Input should be a valid dictionary"),
+    "a value invalid in one cell": ('"human.noise_sd" = [1.0, -1.0]',
+                                    "cell 1 (human.noise_sd = -1.0): human.noise_sd: must be ≥ 0 (got -1.0)"),
+    "a cross-table problem in one cell": ('"task.towers" = [6, 1]',
+                                          "cell 1 (task.towers = 1): disturbance.steps: must be within 1..5, the "
+                                          "episode's steps (1 towers × 5 joins) (got [21])"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("axis", "expected"), SWEEPS.values(), ids=SWEEPS.keys())
+def test_every_cell_is_validated_before_the_sweep_starts(
+    ws: Workspace, capsys: pytest.CaptureFixture[str], axis: str, expected: str
+) -> None:
+    base = REPO / "scenarios" / ("dropped_bolt.toml" if "task.towers" in axis else "policy_kalman.toml")
+    sweep = _put(ws.root / "s.toml", f'scenario = "{base}"\nseeds_per_cell = 2\n[axes]\n{axis}\n')
+    out = ws.root / "sw"
+    status, stdout, err = _cli(["sweep", str(sweep), "--out", str(out), "--workers", "1"], capsys)
+    _refused(status, err, f"{sweep}: 1 of 2 cell(s) are not valid scenarios; nothing was run"
+             if "one cell" in expected or "cell 1" in expected else str(sweep), expected, one_line=False)
+    assert stdout == "" and not out.exists()
+
+
+def test_a_sweep_above_the_stated_size_is_refused_before_anything_is_created(
+    ws: Workspace, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = write_sweep(ws.root, seeds=10**12)
+    out = ws.root / "sw"
+    status, _, err = _cli(["sweep", str(sweep), "--out", str(out), "--episode-fn", TOY], capsys)
+    _refused(status, err, "seeds_per_cell: 6 cells × 1000000000000 seeds", "at most 1e+09", one_line=False)
+    assert not out.exists()
+
+
+@pytest.fixture
+def done_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[Path, Path]:
+    sweep = write_sweep(tmp_path, seeds=2, batch=2)
+    out = tmp_path / "sw"
+    assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--episode-fn", TOY]) == 0
+    capsys.readouterr()
+    return sweep, out
+
+
+def _shard_claiming_cell_99(out: Path) -> None:
+    shard = sorted((out / "shards").glob("*.parquet"))[0]
+    table = pq.read_table(shard)
+    cells = np.full(table.num_rows, 99, dtype=table.column("cell").type.to_pandas_dtype())
+    import pyarrow as pa
+
+    pq.write_table(table.set_column(table.schema.get_field_index("cell"), "cell", pa.array(cells)),
+                   out / "shards" / "c9999999-s0000000-0000001-n2.parquet")
+
+
+DAMAGED: dict[str, tuple[Callable[[Path], object], str]] = {
+    "sweep.json garbage": (lambda o: (o / "sweep.json").write_text("{garbage"), "sweep.json:1:2: not valid JSON"),
+    "sweep.json is []": (lambda o: (o / "sweep.json").write_text("[]"),
+                         "sweep.json: not a sweep manifest (a JSON list, expected an object)"),
+    "sweep.json is a directory": (lambda o: ((o / "sweep.json").unlink(), (o / "sweep.json").mkdir()),
+                                  "sweep.json: is a directory"),
+    "sweep.json without axes": (lambda o: (o / "sweep.json").write_text('{"hash": "x", "definition": {}}'),
+                                "definition.axes: not a list"),
+    "a shard claiming cell 99": (_shard_claiming_cell_99, "rows for cell 99, but the sweep has cell 0..5"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("damage", "expected"), DAMAGED.values(), ids=DAMAGED.keys())
+def test_a_damaged_sweep_folder_is_one_line(
+    done_sweep: tuple[Path, Path], capsys: pytest.CaptureFixture[str], damage: Callable[[Path], object],
+    expected: str,
+) -> None:
+    sweep, out = done_sweep
+    damage(out)
+    before = sorted(p.name for p in out.rglob("*"))
+    status, _, err = _cli(["sweep", str(sweep), "--out", str(out), "--resume", "--workers", "1",
+                           "--episode-fn", TOY], capsys)
+    _refused(status, err, expected)
+    assert sorted(p.name for p in out.rglob("*")) == before
+
+
+def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    sweep = write_sweep(tmp_path, seeds=2, batch=2)
+    out = tmp_path / "sw"
+    out.mkdir()
+    fd = os.open(out / ".sweep.lock", os.O_RDWR | os.O_CREAT)  # what a running sweep holds
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        status, _, err = _cli(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--episode-fn", TOY],
+                              capsys)
+    finally:
+        os.close(fd)
+    _refused(status, err, f"--out {out}: another sweep is running in this folder")
+    assert sorted(p.name for p in out.iterdir()) == [".sweep.lock"]
+    # once it is released, the folder (holding only the lock file) is a fresh sweep folder
+    assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--episode-fn", TOY]) == 0
+
+
+# --------------------------------------------------------------------------------------------------
+# The headless picture, and fit's grouping
+# --------------------------------------------------------------------------------------------------
+
+
+def test_scene_png_renders_on_a_machine_without_a_display(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL",
+                                                              "PYOPENGL_PLATFORM")}
+    proc = subprocess.run([sys.executable, "-m", "jahir_sim", "scene", "--out", "c.xml", "--png", "c.png",
+                           "--size", "64x48"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_grouping_rows_equals_a_scan_per_subject() -> None:
+    """fit, predict and read_csv group rows with one sort (linear in the number of subjects; timed in
+    scripts/bench_fit.py); the groups equal the per-subject scan they replace."""
+    rng = np.random.default_rng(5)
+    subject = rng.choice(np.array(["b", "a", "c", "A", "a "]), size=400)
+    trial, step = rng.integers(1, 4, size=400), rng.integers(1, 6, size=400)
+    ids, rows = group_rows(subject, (step, trial))
+    first_seen = list(dict.fromkeys(subject.tolist()))
+    assert ids == first_seen
+    for s, r in zip(ids, rows, strict=True):
+        scan = np.flatnonzero(subject == s)
+        assert np.array_equal(r, scan[np.lexsort((scan, step[scan], trial[scan]))])
