@@ -17,6 +17,7 @@ import fcntl
 import json
 import os
 import resource
+import shutil
 import signal
 import stat
 import subprocess
@@ -461,13 +462,25 @@ def test_a_sweep_above_the_stated_size_is_refused_before_anything_is_created(
     assert not out.exists()
 
 
-@pytest.fixture
-def done_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[Path, Path]:
-    sweep = write_sweep(tmp_path, seeds=2, batch=2)
-    out = tmp_path / "sw"
+@pytest.fixture(scope="module")
+def _finished_sweep(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("finished")
+    sweep = write_sweep(folder, seeds=2, batch=2)
+    out = folder / "sw"
     assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--episode-fn", TOY]) == 0
-    capsys.readouterr()
     return sweep, out
+
+
+@pytest.fixture
+def done_sweep(
+    _finished_sweep: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> tuple[Path, Path]:
+    """A copy of a finished toy sweep (sweep file, output folder) to damage."""
+    sweep, out = _finished_sweep
+    capsys.readouterr()
+    shutil.copy(sweep, tmp_path / sweep.name)
+    shutil.copytree(out, tmp_path / "sw")
+    return tmp_path / sweep.name, tmp_path / "sw"
 
 
 def _shard_claiming_cell_99(out: Path) -> None:
@@ -521,6 +534,21 @@ def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path: Path, capsys: py
     assert sorted(p.name for p in out.iterdir()) == [".sweep.lock"]
     # once it is released, the folder (holding only the lock file) is a fresh sweep folder
     assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--episode-fn", TOY]) == 0
+
+
+def test_two_sweeps_started_at_once_on_a_new_folder(tmp_path: Path) -> None:
+    """The issue's race (2 in 60 failed with FileNotFoundError on a fixed temp name): now one sweep
+    runs and the other is refused in one line (locked, or already not empty), never a traceback."""
+    sweep = write_sweep(tmp_path, seeds=4, batch=2)
+    out = tmp_path / "sw"
+    argv = [sys.executable, "-m", "jahir_sim", "sweep", str(sweep), "--out", str(out), "--workers", "1",
+            "--episode-fn", TOY]
+    procs = [subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [(p.wait(timeout=120), p.communicate()[1]) for p in procs]
+    assert sorted(code for code, _ in results) == [0, 2], results
+    err = next(e for code, e in results if code == 2)
+    _refused(2, err, f"--out {out}: ")
+    assert "another sweep is running in this folder" in err or "directory is not empty" in err
 
 
 # --------------------------------------------------------------------------------------------------
