@@ -5,7 +5,7 @@ Rerun observer (what `jahir-sim run … --rerun OUT.rrd` adds: the FrameRecorder
 write_rrd at the end), interleaved, best of --repeat wall times each, after one warm-up run (imports,
 the cached motion plan), and prints the ratio (the issue's target: ≤ 1.10).
 
-    PYTHONPATH=$PWD /work/venv/bin/python scripts/bench_rerun.py [--scenario scenarios/nominal.toml]
+    .venv/bin/python scripts/bench_rerun.py [--scenario scenarios/nominal.toml]
         [--repeat 2] [--rrd out/episode.rrd]
 
 `--synthetic`: the older isolated measurement, against stepping the same model for the same sim
@@ -16,7 +16,7 @@ frames plus a synthetic 30-step episode JSON. Prints (stepping + record + write_
 the issue's target is ≤ 1.10. CPU time of this process (all threads), best of --repeat interleaved
 runs: the machine may be shared.
 
-    PYTHONPATH=$PWD /work/venv/bin/python scripts/bench_rerun.py --synthetic [--xml CELL.xml]
+    .venv/bin/python scripts/bench_rerun.py --synthetic [--xml CELL.xml]
         [--seconds 150] [--rate 30] [--rrd out/bench.rrd]
 
 The model: --xml if given, else the JAHIR cell (jahir_sim.cell.builder.build_cell) if this checkout

@@ -5,7 +5,7 @@ with a few hundred entities has loaded on a software renderer. This script start
 headless viewer (bound to 127.0.0.1), waits until the recording is loaded, moves the time cursor
 to `--time` seconds of sim time, and then saves the screenshot.
 
-    PYTHONPATH=$PWD /work/venv/bin/python scripts/rrd_screenshot.py episode.rrd docs/episode.png \
+    .venv/bin/python scripts/rrd_screenshot.py episode.rrd docs/episode.png \
         [--time 60] [--size 1280x720] [--port 9877]
 
 Needs a Vulkan driver (Debian: `apt-get install mesa-vulkan-drivers`, the llvmpipe software

@@ -12,6 +12,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,11 +27,9 @@ from jahir_sim.sweep import load_sweep, read_results, run_sweep, run_task
 
 distributed = pytest.importorskip("distributed")
 
-DASK = str(Path(os.environ.get("VIRTUAL_ENV", "/work/venv")) / "bin" / "dask")
-if not Path(DASK).exists():
-    import shutil
-
-    DASK = shutil.which("dask") or DASK
+# The `dask` command of the interpreter running the tests, whatever is (or is not) on PATH or in
+# VIRTUAL_ENV: `python -m dask` is the same entry point as the `dask` script.
+DASK = [sys.executable, "-m", "dask"]
 
 
 def _listening(pids: set[int]) -> list[str]:
@@ -106,7 +105,7 @@ def dask_cluster(tmp_path: Path) -> Iterator[tuple[str, list[int]]]:
     procs: list[subprocess.Popen[bytes]] = []
     try:
         procs.append(subprocess.Popen(
-            [DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+            [*DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
              "--dashboard-address", "127.0.0.1:0",
              "--scheduler-file", str(sched_file)],
             env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=open(logs / "scheduler.log", "wb")))
@@ -118,7 +117,7 @@ def dask_cluster(tmp_path: Path) -> Iterator[tuple[str, list[int]]]:
         address = json.loads(sched_file.read_text())["address"]
         for i in range(2):
             procs.append(subprocess.Popen(
-                [DASK, "worker", address, "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny",
+                [*DASK, "worker", address, "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny",
                  "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--name", f"w{i}", "--death-timeout", "30",
                  "--local-directory", str(tmp_path / f"w{i}")],
                 env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=open(logs / f"worker{i}.log", "wb")))

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import mujoco
@@ -34,7 +35,19 @@ from jahir_sim.cell.handles import GRIPPER_OPEN, CellHandles
 
 __all__ = ["ASSETS", "BARRIER_GROUP", "Cell", "build_cell", "build_spec", "hole_layout", "load_part"]
 
-ASSETS = Path(__file__).resolve().parents[2] / "assets"
+
+
+def _assets_folder() -> Path:
+    """The MJCF assets: the package `jahir_sim.assets` (the repository's assets/ folder, mapped in
+    pyproject.toml; a wheel carries it), or assets/ beside the package in a checkout used without
+    installing (PYTHONPATH only)."""
+    try:
+        return Path(str(resources.files("jahir_sim.assets")))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parents[2] / "assets"
+
+
+ASSETS = _assets_folder()
 #: Geom group seen only by the light barrier (the hand's sensor geom is its only member).
 BARRIER_GROUP = 5
 
@@ -55,8 +68,8 @@ def load_part(relpath: str) -> mujoco.MjSpec:
     path = ASSETS / relpath
     if not path.is_file():
         raise FileNotFoundError(
-            f"{path}: cell asset not found; jahir_sim reads its MJCF assets from the repository's assets/ "
-            "folder, so run from a checkout (or an editable install) of jahir_sim"
+            f"{path}: cell asset not found; jahir_sim reads its MJCF assets from the package jahir_sim.assets "
+            "(the repository's assets/ folder): reinstall jahir-sim (`pip install .` from a checkout)"
         )
     return mujoco.MjSpec.from_file(str(path))
 
