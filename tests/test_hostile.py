@@ -155,6 +155,35 @@ def test_read_only_folders_are_refused_before_the_work(
     assert out == "" and not any(ro.iterdir())
 
 
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [("fit {csv} --out {t}/ro/p.json", "--out"), ("run {nominal} --json {t}/ro/o.json", "--json"),
+     ("replicate --json {t}/ro/t.json", "--json"), ("scene --out {t}/ro/c.xml", "--out"),
+     ("sweep {t}/s.toml --out {t}/ro/sw", "--out"), ("replicate --figures {t}/ro", "--figures")],
+)
+def test_read_only_file_systems_are_refused_before_the_work(
+    ws: Workspace, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, argv: str, flag: str
+) -> None:
+    """A read-only mount (statvfs says ST_RDONLY; even root cannot write there), checked before the work."""
+    write_sweep(ws.root, name="s.toml")
+    ro = ws.root / "ro"
+    ro.mkdir()
+    real_statvfs = os.statvfs
+
+    class ReadOnly:
+        def __init__(self, result: os.statvfs_result) -> None:
+            self.f_flag = result.f_flag | os.ST_RDONLY
+
+    def statvfs(path: str | os.PathLike[str]) -> object:
+        result = real_statvfs(path)
+        return ReadOnly(result) if Path(path) == ro else result
+
+    monkeypatch.setattr("jahir_sim.fileio.os.statvfs", statvfs)
+    status, out, err = _cli(ws.fill(argv).split(), capsys)
+    _refused(status, err, f"{flag} {ro}", "read-only file system")
+    assert out == "" and not any(ro.iterdir())
+
+
 # --------------------------------------------------------------------------------------------------
 # The atomic writer: full disks, devices, symlinks
 # --------------------------------------------------------------------------------------------------
@@ -199,6 +228,16 @@ def test_a_full_disk_leaves_the_old_file_intact(ws: Workspace, argv: str) -> Non
     _refused(proc.returncode, proc.stderr, f"--out {old}: disk full")
     assert old.read_text() == OLD
     assert sorted(p.name for p in ws.root.iterdir() if p.name.startswith(".")) == []
+
+
+def test_a_full_disk_during_a_sweep_is_one_line(tmp_path: Path) -> None:
+    sweep = write_sweep(tmp_path, seeds=2, batch=2)
+    out = tmp_path / "sw"
+    proc = subprocess.run([sys.executable, "-m", "jahir_sim", "sweep", str(sweep), "--out", str(out), "--workers",
+                           "1", "--episode-fn", TOY], capture_output=True, text=True, preexec_fn=_limit_file_size,
+                          timeout=60)
+    _refused(proc.returncode, proc.stderr, f"--out {out / 'sweep.json'}: disk full")
+    assert [p.name for p in out.iterdir()] == [".sweep.lock"]  # no half-written manifest, no temp file
 
 
 def test_symlinks_are_followed_not_replaced(ws: Workspace, capsys: pytest.CaptureFixture[str]) -> None:
