@@ -37,7 +37,7 @@ def test_cohort_writes_a_csv_that_reads_back_to_the_generator_output(tmp_path: P
         (["replicate", "--cohorts", "0"], "--cohorts: must be a whole number ≥ 1 (got 0)"),
         (["replicate", "--seed", "-3"], "--seed: must be a whole number ≥ 0 (got -3)"),
         (["cohort", "--preset", "nope", "--out", "x.csv"], "--preset: unknown preset 'nope'"),
-        (["cohort", "--subjects", "0", "--out", "x.csv"], "--subjects: must be a whole number ≥ 1 (got 0)"),
+        (["cohort", "--subjects", "0", "--out", "x.csv"], "--subjects: must be a whole number 1..1000000 (got 0)"),
         (["cohort", "--preset", "missing.json", "--out", "x.csv"], "--preset: no such file missing.json"),
     ],
 )

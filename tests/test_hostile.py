@@ -501,6 +501,15 @@ def test_a_sweep_above_the_stated_size_is_refused_before_anything_is_created(
     assert not out.exists()
 
 
+def test_a_cohort_above_the_stated_size_is_refused_before_anything_is_allocated(
+    ws: Workspace, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = ws.root / "c.csv"
+    status, _, err = _cli(["cohort", "--subjects", str(10**12), "--out", str(out)], capsys)
+    _refused(status, err, "--subjects: must be a whole number 1..1000000 (got 1000000000000)")
+    assert not out.exists()
+
+
 @pytest.fixture(scope="module")
 def _finished_sweep(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     folder = tmp_path_factory.mktemp("finished")

@@ -12,9 +12,15 @@ from jahir_sim.errors import InputError
 __all__ = ["register"]
 
 
-def _whole(flag: str, value: int, minimum: int) -> int:
-    if value < minimum:
-        raise InputError(f"{flag}: must be a whole number ≥ {minimum} (got {value})")
+#: Most subjects `cohort` writes (30 rows each with the paper's shape: a 1 GB CSV); more is refused
+#: before anything is allocated.
+MAX_SUBJECTS = 1_000_000
+
+
+def _whole(flag: str, value: int, minimum: int, maximum: int | None = None) -> int:
+    if value < minimum or (maximum is not None and value > maximum):
+        bound = f"{minimum}..{maximum}" if maximum is not None else f"≥ {minimum}"
+        raise InputError(f"{flag}: must be a whole number {bound} (got {value})")
     return value
 
 
@@ -56,7 +62,7 @@ def run_cohort(args: argparse.Namespace) -> int:
     _whole("--seed", args.seed, 0)
     check_output_path(args.out, "--out")
     preset = load_preset(args.preset)
-    n_subjects = preset.n_subjects if args.subjects is None else _whole("--subjects", args.subjects, 1)
+    n_subjects = preset.n_subjects if args.subjects is None else _whole("--subjects", args.subjects, 1, MAX_SUBJECTS)
     cohort = sample_cohort(preset.population, n_subjects, preset.n_trials, preset.n_steps,
                            np.random.default_rng(args.seed))
     table = cohort.to_table()
