@@ -3,7 +3,7 @@
 A sweep file (TOML) names a base scenario and axes over dotted scenario keys:
 
 ```toml
-scenario = "nominal.toml"          # relative to this file; or an inline [base] table
+scenario = "policy_kalman.toml"    # relative to this file; or an inline [base] table
 seeds_per_cell = 50
 seed = 1                           # the root of every episode seed
 mode = "timing"                    # or "physics"
@@ -14,7 +14,7 @@ paired = ["policy"]                # axes that share seeds (common random number
 "human.noise_sd" = [0.5, 1, 2, 4]                 # grid values
 policy = ["kalman", "pooled", "reactive", "oracle"]
 "disturbance.rate" = {low = 0.0, high = 0.1, n = 3}   # n values drawn uniformly, stored
-"human.subject" = {choices = [1, 2, 3, 4, 5], n = 2}  # n of the choices, drawn without replacement
+"task.towers" = {choices = [1, 2, 3, 4, 5, 6], n = 2}  # n of the choices, drawn without replacement
 ```
 
 The cells are the Cartesian product of the axes in file order (the first axis varies slowest);
