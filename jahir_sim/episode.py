@@ -46,7 +46,7 @@ from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
 from jahir_sim.sensors import LightBarrier
-from jahir_sim.timing.policies import Policy
+from jahir_sim.timing.policies import Policy, forecast_quantiles
 from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_start
 
 __all__ = [
@@ -594,6 +594,7 @@ def run_cell_episode(
             ev["predicted"][0, k] = fc.predicted[0]
             ev["sigma"][0, k] = fc.sigma[0]
             ev["sigma_total"][0, k] = fc.sigma_total[0]
+            ev["q05"][0, k], ev["q95"][0, k] = (q[0] for q in forecast_quantiles(fc))
             offset = data.xpos[cube_body[cube_in_hand]] - data.site_xpos[grasp_site]
             turn = upright_turn(data.xquat[cube_body[cube_in_hand]])
             step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset, turn)
@@ -715,6 +716,7 @@ def run_experiment_episode(
         ev["t_pick"][0, k] = t
         ev["predicted"][0, k], ev["sigma"][0, k], ev["sigma_total"][0, k] = fc.predicted[0], fc.sigma[0], \
             fc.sigma_total[0]
+        ev["q05"][0, k], ev["q95"][0, k] = (q[0] for q in forecast_quantiles(fc))
         for fn in event_hooks:
             fn(t, "pick", f"step {k + 1}: cube {cube} taken from the chute, {int(u[k])} bolts")
         return agent.plan_experiment_step(tick, float(ends[k]), int(u[k]), 1 + k % joins, offset)

@@ -44,6 +44,7 @@ __all__ = [
 STEP_FIELDS: tuple[str, ...] = (
     "step", "trial", "bolts", "true_duration", "measured_duration", "predicted", "sigma", "sigma_total",
     "t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "barrier_triggered", "human_wait", "robot_hold",
+    "q05", "q95",
 )
 SUMMARY_FIELDS: tuple[str, ...] = (
     "human_wait_mean", "human_wait_total", "robot_hold_mean", "robot_hold_total", "rms_all",
@@ -189,6 +190,8 @@ class EpisodeResult:
                 "barrier_triggered": bool(events.barrier_triggered[i, k]),
                 "human_wait": _clean(events.human_wait[i, k]),
                 "robot_hold": _clean(events.robot_hold[i, k]),
+                "q05": None if events.q05 is None else _clean(events.q05[i, k]),
+                "q95": None if events.q95 is None else _clean(events.q95[i, k]),
             })
         summary = episode_summary(events, i, physics, wall_time, summaries)
         return cls(scenario, seed, mode, steps, summary)

@@ -24,6 +24,7 @@ README, section "Scenarios"; `tests/test_scenario.py` checks that it is up to da
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -296,6 +297,10 @@ class TimerSection(StrictModel):
     fit_subjects: int | None = Field(
         default=None, ge=2, le=10000, description="default parameters: cohort size; default: the preset's (paper: 23)"
     )
+    method: Literal["paper", "mle"] = Field(
+        default="paper",
+        description="default parameters: fitted by the paper's recipe or by maximum likelihood (`fit --method`)",
+    )
 
     @property
     def inline(self) -> bool:
@@ -305,6 +310,12 @@ class TimerSection(StrictModel):
     def problems(self) -> list[str]:
         """Inline parameters: all of x0, Q, r (P0 optional), not together with a file; valid matrices."""
         given = [k for k in ("x0", "Q", "r", "P0") if getattr(self, k) is not None]
+        if self.method != "paper" and (given or self.params is not None):
+            return [
+                f"timer.method: has no effect with given parameters (got {self.method!r} with "
+                f"{'timer.params' if self.params is not None else ', '.join(given)}); drop it, or drop the "
+                "parameters to fit them on the population"
+            ]
         if not given:
             return []
         if self.params is not None:
@@ -481,9 +492,10 @@ class Scenario(StrictModel):
     mode: Literal["physics", "timing"] = Field(
         default="physics", description="`physics` (MuJoCo) or `timing` (discrete events, batched); `--mode` overrides"
     )
-    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle"] = Field(
+    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle", "robust"] = Field(
         default="kalman",
-        description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`",
+        description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`, "
+        "`robust` (outliers and strategy changes)",
     )
     fixed_duration: float = Field(
         default=PAPER_MEAN_DURATION, gt=0, le=600, description="planned step duration of the `fixed` policy (s)"
@@ -552,7 +564,21 @@ class Scenario(StrictModel):
         preset = _load_preset(self.human.preset)
         pop = self.population() if t.fit_on == "population" else preset.population
         n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
-        return _fit_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed)
+        return _fit_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed,
+                              t.method)
+
+    def robust_params(self) -> Any:
+        """The `robust` policy's `timing.robust.RobustParams`: its Gaussian part from `timer.params` or
+        inline, else fitted by maximum likelihood (whatever `timer.method` says) on the same synthetic
+        cohort as `timer_params`; its regimes (p_outlier, outlier_var, p_change) fitted by maximum
+        likelihood on that cohort. Deterministic and cached."""
+        t = self.timer
+        preset = _load_preset(self.human.preset)
+        pop = self.population() if t.fit_on == "population" else preset.population
+        n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
+        given = None if t.params is None and not t.inline else self.timer_params()
+        return _fit_robust_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed,
+                                     None if given is None else json.dumps(given.to_dict()))
 
     def bolt_sequence(self, rng: np.random.Generator | None = None) -> NDArray[np.int64]:
         """A bolt sequence (towers × joins,) in order: `task.bolts` as given, or random towers from `rng`.
@@ -751,15 +777,41 @@ def _load_preset(name: str) -> Any:
 
 
 @functools.lru_cache(maxsize=64)
-def _fit_on_cohort(population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int) -> KalmanParams:
-    """The paper's recipe on a synthetic cohort: deterministic in its arguments, cached per process."""
+def _fit_on_cohort(
+    population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int, method: str = "paper"
+) -> KalmanParams:
+    """The paper's recipe (or maximum likelihood) on a synthetic cohort: deterministic in its
+    arguments, cached per process."""
     from jahir_sim.human.durations import Population, sample_cohort
-    from jahir_sim.timing.fit import fit_params
+    from jahir_sim.timing.fit import fit_params, fit_table
 
     pop = Population.model_validate(json.loads(population_json))
     cohort = sample_cohort(pop, n_subjects, n_trials, n_steps, np.random.default_rng(seed))
     table = cohort.to_table()
-    return fit_params(table.subject, table.trial, table.bolts, table.duration).params
+    if method == "paper":
+        return fit_params(table.subject, table.trial, table.bolts, table.duration).params
+    return fit_table(table.subject, table.trial, table.step, table.bolts, table.duration, method).params
+
+
+@functools.lru_cache(maxsize=64)
+def _fit_robust_on_cohort(
+    population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int, base_json: str | None
+) -> Any:
+    """`Scenario.robust_params` on the cohort of `_fit_on_cohort` (`base_json`: given Gaussian part)."""
+    from jahir_sim.human.durations import Population, sample_cohort
+    from jahir_sim.timing.mle import pad_sequences
+    from jahir_sim.timing.robust import fit_robust
+
+    if base_json is None:
+        base = _fit_on_cohort(population_json, n_subjects, n_trials, n_steps, seed, "mle")
+    else:
+        base = KalmanParams.from_dict(json.loads(base_json))
+    pop = Population.model_validate(json.loads(population_json))
+    table = sample_cohort(pop, n_subjects, n_trials, n_steps, np.random.default_rng(seed)).to_table()
+    u, z, _ = pad_sequences(table.subject, table.trial, table.step, table.bolts, table.duration)
+    # the change hazard: a priori one change per session of the fitting data (see timing.robust)
+    fitted = fit_robust(base, u, z, p_change=0.0)[0]
+    return dataclasses.replace(fitted, p_change=1.0 / (n_trials * n_steps))
 
 
 # --------------------------------------------------------------------------------------------------

@@ -38,7 +38,7 @@ from jahir_sim.result import (
 )
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.kalman import KalmanParams
-from jahir_sim.timing.policies import Policy, make_policy
+from jahir_sim.timing.policies import Policy, forecast_quantiles, make_policy
 from jahir_sim.timing.schedule import CellTiming, StepEvents, simulate_steps
 
 __all__ = [
@@ -91,7 +91,8 @@ def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
     """The scenario's policy for `batch` episodes (the timer's parameters only where needed)."""
     needs_params = scenario.policy in ("kalman", "pooled")
     params = scenario.timer_params() if needs_params else _UNUSED_PARAMS
-    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration)
+    robust = scenario.robust_params() if scenario.policy == "robust" else None
+    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration, robust_params=robust)
 
 
 _UNUSED_PARAMS = KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0)  # fixed/reactive/oracle ignore the timer
@@ -187,10 +188,11 @@ def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
     t_finish = np.cumsum(d, axis=1)
     t_pick = t_finish - d
     policy = make_scenario_policy(scenario, n_ep)
-    predicted, sigma, sigma_total = (np.empty_like(d) for _ in range(3))
+    predicted, sigma, sigma_total, q05, q95 = (np.empty_like(d) for _ in range(5))
     for k in range(n_steps):
         fc = policy.forecast(draws.bolts[:, k], d[:, k])
         predicted[:, k], sigma[:, k], sigma_total[:, k] = fc.predicted, fc.sigma, fc.sigma_total
+        q05[:, k], q95[:, k] = forecast_quantiles(fc)
         policy.observe(draws.bolts[:, k], d[:, k])
     nan = np.full_like(d, np.nan)
     return StepEvents(
@@ -206,6 +208,8 @@ def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
         human_wait=nan,
         robot_hold=nan,
         late=np.zeros_like(d),
+        q05=q05,
+        q95=q95,
     )
 
 

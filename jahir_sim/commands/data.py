@@ -40,6 +40,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         metavar="MATRIX",
         help=f"initial covariance P_0|0 as {_P0_FORMAT}; default: the fitted Q. Write --p0=... if it starts with '-'.",
     )
+    fit.add_argument(
+        "--method",
+        choices=("paper", "mle"),
+        default="paper",
+        help="`paper` (default): the paper's recipe; `mle`: maximum likelihood of x0, Q, r and P0 over all "
+        "subjects (the filter's innovations log-likelihood, statsmodels' state-space fit)",
+    )
     fit.set_defaults(func=run_fit)
 
     predict = subparsers.add_parser(
@@ -79,11 +86,13 @@ def run_fit(args: argparse.Namespace) -> int:
     """`jahir-sim fit`: read, fit, write params.json; warnings on stderr, summary on stdout."""
     from jahir_sim.dataset import read_csv
     from jahir_sim.fileio import atomic_open, check_output_path
-    from jahir_sim.timing.fit import fit_params
+    from jahir_sim.timing.fit import fit_table
     from jahir_sim.timing.kalman import KalmanParams
 
     out = check_output_path(args.out, "--out", inputs=(args.data,))
     p0 = None
+    if args.p0 is not None and args.method == "mle":
+        raise InputError("--p0: maximum likelihood estimates P0 itself; drop --p0 or use --method paper")
     if args.p0 is not None:
         p0 = parse_matrix(args.p0, "--p0")
         try:
@@ -92,10 +101,10 @@ def run_fit(args: argparse.Namespace) -> int:
             raise InputError(f"--p0: {str(err).removeprefix('P0: ')}") from None
     table = read_csv(args.data)
     try:
-        result = fit_params(table.subject, table.trial, table.bolts, table.duration, P0=p0)
+        result = fit_table(table.subject, table.trial, table.step, table.bolts, table.duration, args.method, P0=p0)
     except InputError as err:
         raise InputError(f"{args.data}: {err}") from None
-    for warning in result.warnings:
+    for warning in result.warnings if args.method == "paper" else []:  # mle: they concern its start only
         print(f"jahir-sim fit: warning: {args.data}: {warning}", file=sys.stderr)
     doc: dict[str, Any] = {**result.to_dict(), "data": str(args.data)}
     with atomic_open(out) as fh:
@@ -103,12 +112,27 @@ def run_fit(args: argparse.Namespace) -> int:
 
     p = result.params
     n_subjects = len(table.subjects())
+    if args.method == "mle":
+        p0_text = np.array2string(p.p0, precision=4, separator=", ")
+        print(
+            f"fit {result.n_rows} rows of {n_subjects} subject(s) from {args.data} by maximum likelihood → {out}\n"
+            f"  x0 = [offset {p.x0[0]:.4g} s, slope {p.x0[1]:.4g} s/bolt]\n"
+            f"  Q  = diag({p.Q[0, 0]:.4g}, {p.Q[1, 1]:.4g})\n"
+            f"  r  = {p.r:.4g} s²\n"
+            f"  P0 = {p0_text}\n"
+            f"  log-likelihood {result.log_likelihood:.6g} (the paper's recipe: "
+            f"{result.optimizer['start_log_likelihood']:.6g}); converged: {result.optimizer['converged']}"
+        )
+        if not result.optimizer["converged"]:
+            print(f"jahir-sim fit: warning: {args.data}: the optimiser did not converge", file=sys.stderr)
+        return 0
     print(
         f"fit {result.n_rows} rows of {n_subjects} subject(s) from {args.data} → {out}\n"
         f"  x0 = [offset {p.x0[0]:.4g} s, slope {p.x0[1]:.4g} s/bolt]\n"
         f"  Q  = diag({p.Q[0, 0]:.4g}, {p.Q[1, 1]:.4g}) over {len(result.subjects_in_Q)} subject(s)\n"
         f"  r  = {p.r:.4g} s² over {len(result.subjects_in_r)} subject(s)\n"
         f"  P0 = {'Q' if p0 is None else np.array2string(p.p0, precision=4, separator=', ')}\n"
+        f"  log-likelihood {result.log_likelihood:.6g}\n"
         f"  skipped: {len(result.skipped_trials)} trial(s), {len(result.skipped_subjects)} subject median(s)"
         + (" (see warnings)" if result.warnings else "")
     )

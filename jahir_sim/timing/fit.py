@@ -23,7 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 from jahir_sim.errors import InputError
 from jahir_sim.timing.kalman import KalmanParams
 
-__all__ = ["FitResult", "fit_params", "ols"]
+__all__ = ["FIT_METHODS", "FitResult", "fit_params", "fit_table", "ols"]
+
+#: `fit --method` / `timer.method`: the paper's recipe, or maximum likelihood (`timing.mle`).
+FIT_METHODS: tuple[str, ...] = ("paper", "mle")
 
 FloatArray = NDArray[np.float64]
 
@@ -56,6 +59,9 @@ class FitResult:
     n_rows: int = 0
     subjects_in_Q: list[str] = field(default_factory=list)
     subjects_in_r: list[str] = field(default_factory=list)
+    method: str = "paper"
+    log_likelihood: float | None = None
+    optimizer: dict[str, Any] = field(default_factory=dict)
 
     @property
     def warnings(self) -> list[str]:
@@ -76,6 +82,9 @@ class FitResult:
             "n_rows": self.n_rows,
             "subjects_in_Q": self.subjects_in_Q,
             "subjects_in_r": self.subjects_in_r,
+            "method": self.method,
+            "log_likelihood": self.log_likelihood,
+            **({"optimizer": self.optimizer} if self.optimizer else {}),
         }
 
 
@@ -184,6 +193,51 @@ def fit_params(
     q = np.diag([float(np.median(var_offset)), float(np.median(var_slope))])
     params = KalmanParams(x0=x0, Q=q, r=r, P0=None if P0 is None else np.asarray(P0, dtype=np.float64))
     return FitResult(params, skipped_trials, skipped_subjects, len(u), in_q, in_r)
+
+
+def fit_table(
+    subject: ArrayLike,
+    trial: ArrayLike,
+    step: ArrayLike,
+    bolts: ArrayLike,
+    durations: ArrayLike,
+    method: str = "paper",
+    P0: ArrayLike | None = None,
+) -> FitResult:
+    """`fit_params` by `method`, with the log-likelihood of the result (`timing.mle.innovations_loglik`,
+    each subject's rows in (trial, step) order) recorded in both cases.
+
+    `method = "mle"`: maximum likelihood of x0, Q (diagonal), r and P0 (`timing.mle.fit_mle`), started
+    from the paper's recipe with P0 = the covariance of the subjects' own OLS lines; `P0` given fixes
+    nothing there (it is estimated) and is refused. The recipe's skipped trials/subjects are kept in
+    the result for reference (they concern the start only).
+    """
+    from jahir_sim.timing.mle import fit_mle, innovations_loglik, pad_sequences
+
+    if method not in FIT_METHODS:
+        raise InputError(f"method: must be one of {', '.join(FIT_METHODS)} (got {method!r})")
+    if method == "mle" and P0 is not None:
+        raise InputError("P0: maximum likelihood estimates P0; drop --p0 or use --method paper")
+    recipe = fit_params(subject, trial, bolts, durations, P0=P0)
+    ub, zb, _ = pad_sequences(subject, trial, step, bolts, durations)
+    if method == "paper":
+        recipe.log_likelihood = innovations_loglik(recipe.params, ub, zb)
+        return recipe
+    lines = [ols(ub[b][np.isfinite(zb[b])], zb[b][np.isfinite(zb[b])]) for b in range(ub.shape[0])
+             if len(np.unique(ub[b][np.isfinite(zb[b])])) >= 2]
+    spread = np.cov(np.array(lines).T) if len(lines) >= 3 else recipe.params.Q
+    start = KalmanParams(x0=recipe.params.x0, Q=recipe.params.Q, r=recipe.params.r, P0=spread)
+    fit = fit_mle(ub, zb, start)
+    recipe.params = fit.params
+    recipe.method = "mle"
+    recipe.log_likelihood = fit.log_likelihood
+    recipe.optimizer = {
+        "converged": fit.converged,
+        "iterations": fit.iterations,
+        "start": "paper recipe, P0 = covariance of the subjects' OLS lines",
+        "start_log_likelihood": fit.start_log_likelihood,
+    }
+    return recipe
 
 
 def _unique_in_order(a: NDArray[Any]) -> list[Any]:

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
+from jahir_sim.timing.robust import RobustParams, RobustTimer
 
 __all__ = [
     "POLICY_NAMES",
@@ -30,12 +31,16 @@ __all__ = [
     "Policy",
     "PooledPolicy",
     "ReactivePolicy",
+    "RobustPolicy",
+    "forecast_quantiles",
     "make_policy",
 ]
 
 FloatArray = NDArray[np.float64]
-PolicyName = Literal["kalman", "pooled", "fixed", "reactive", "oracle"]
-POLICY_NAMES: tuple[str, ...] = ("kalman", "pooled", "fixed", "reactive", "oracle")
+PolicyName = Literal["kalman", "pooled", "fixed", "reactive", "oracle", "robust"]
+POLICY_NAMES: tuple[str, ...] = ("kalman", "pooled", "fixed", "reactive", "oracle", "robust")
+#: z of the 95 % quantile of a normal: a Gaussian predictive's 90 % interval is ẑ ± 1.645 σ_total.
+Z95 = 1.6448536269514722
 
 
 @dataclass(frozen=True)
@@ -46,6 +51,15 @@ class Forecast:
     predicted: FloatArray  # reported prediction, s; NaN where the policy makes none
     sigma: FloatArray
     sigma_total: FloatArray
+    q05: FloatArray | None = None  # predictive 5 % / 95 % quantiles; None = Gaussian, ẑ ∓ 1.645 σ_total
+    q95: FloatArray | None = None
+
+
+def forecast_quantiles(fc: Forecast) -> tuple[FloatArray, FloatArray]:
+    """The forecast's predictive 5 % and 95 % quantiles: its own, or ẑ ∓ 1.645 σ_total (Gaussian)."""
+    if fc.q05 is not None and fc.q95 is not None:
+        return fc.q05, fc.q95
+    return fc.predicted - Z95 * fc.sigma_total, fc.predicted + Z95 * fc.sigma_total
 
 
 class Policy(Protocol):
@@ -71,6 +85,23 @@ class KalmanPolicy:
     def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
         z_hat, sigma, sigma_total = self.timer.forecast(bolts)
         return Forecast(z_hat, z_hat, sigma, sigma_total)
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        self.timer.update(bolts, measured)
+
+
+class RobustPolicy:
+    """The switching-regime timer (`timing.robust`): arrive after its predictive mean, which neither
+    follows a single long step nor lags behind a lasting change of the person's line."""
+
+    name = "robust"
+
+    def __init__(self, params: RobustParams, batch: int) -> None:
+        self.timer = RobustTimer(params, batch)
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        f = self.timer.forecast(bolts)
+        return Forecast(f["predicted"], f["predicted"], f["sigma"], f["sigma_total"], f["q05"], f["q95"])
 
     def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
         self.timer.update(bolts, measured)
@@ -149,8 +180,19 @@ class OraclePolicy:
         return None
 
 
-def make_policy(name: str, params: KalmanParams, batch: int, fixed_duration: float = 11.445) -> Policy:
-    """Build a policy by name; `fixed_duration` defaults to the paper's mean step duration."""
+def make_policy(
+    name: str,
+    params: KalmanParams,
+    batch: int,
+    fixed_duration: float = 11.445,
+    robust_params: RobustParams | None = None,
+) -> Policy:
+    """Build a policy by name; `fixed_duration` defaults to the paper's mean step duration;
+    `robust` needs `robust_params`."""
+    if name == "robust":
+        if robust_params is None:
+            raise ValueError("policy robust needs robust_params (Scenario.robust_params())")
+        return RobustPolicy(robust_params, batch)
     if name == "kalman":
         return KalmanPolicy(params, batch)
     if name == "pooled":

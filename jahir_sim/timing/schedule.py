@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from jahir_sim.timing.policies import Policy
+from jahir_sim.timing.policies import Policy, forecast_quantiles
 
 __all__ = ["CellTiming", "StepEvents", "delivery_start", "scheduled_start", "simulate_steps"]
 
@@ -100,6 +100,8 @@ class StepEvents:
     human_wait: FloatArray
     robot_hold: FloatArray
     late: FloatArray  # how much later than scheduled the delivery started because the robot was not ready
+    q05: FloatArray | None = None  # the policy's predictive 5 % / 95 % quantiles (None: not recorded)
+    q95: FloatArray | None = None
 
 
 def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timing: CellTiming) -> StepEvents:
@@ -136,6 +138,7 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
         out["predicted"][:, k] = fc.predicted
         out["sigma"][:, k] = fc.sigma
         out["sigma_total"][:, k] = fc.sigma_total
+        out["q05"][:, k], out["q95"][:, k] = forecast_quantiles(fc)
         out["barrier_triggered"][:, k] = t_finish < scheduled
         out["human_wait"][:, k] = np.maximum(0.0, t_arrive - t_finish)
         out["robot_hold"][:, k] = np.maximum(0.0, t_finish - t_arrive)
