@@ -49,6 +49,7 @@ __all__ = [
     "hand_durations",
     "make_scenario_policy",
     "run_timing_batch",
+    "run_timing_events",
     "timing_summaries",
     "timing_summary_columns",
 ]
@@ -106,6 +107,11 @@ def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, S
     delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
     policy = make_scenario_policy(scenario, len(seeds))
     return draws, simulate_steps(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing)
+
+
+def run_timing_events(scenario: Scenario, seeds: Sequence[int]) -> StepEvents:
+    """The per-step events of `run_timing_batch` as (B, K) arrays (no per-episode records)."""
+    return _batch_events(scenario, [int(s) for s in seeds])[1]
 
 
 def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:

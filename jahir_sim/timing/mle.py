@@ -114,7 +114,7 @@ def _panel_model(u: FloatArray, z: FloatArray, start: FloatArray, scale: float) 
     ends = np.cumsum(lengths)[:-1] - 1  # last step of every subject but the last: α_{t+1} restarts
     log_lo, log_hi = _LOG_LO + 2 * np.log(scale), _LOG_HI + 2 * np.log(scale)
 
-    class PanelTimerModel(MLEModel):  # type: ignore[misc]
+    class PanelTimerModel(MLEModel):
         def __init__(self) -> None:
             super().__init__(flat_z, k_states=2, k_posdef=2)
             self["design"] = np.stack([np.ones(n), flat_u])[None, :, :]

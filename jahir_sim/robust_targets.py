@@ -1,0 +1,94 @@
+"""The `robust` policy's three targets (issue 14), measured in timing mode on paired seeds.
+
+- outlier: +12 s forced at step 21; ratio = MAE over steps 22–24 / the same policy's MAE over 17–20.
+- change: +6 s offset jump from step 15 (`strategy.step`, `strategy.d_offset`); MAE over steps 16–20,
+  and robust's over kalman's on the same seeds.
+- no price: the undisturbed scenario; RMS after adaptation (mean over episodes of each episode's RMS
+  over steps 3–30, the sweep's `rms_after_adaptation`), and the share of measured durations of steps
+  3–30 inside [q05, q95].
+
+MAE = mean over episodes and the given steps of |predicted − measured| (steps 1-based, inclusive).
+`python -m jahir_sim.robust_targets [SCENARIO.toml] --seeds 500` prints the table of the README.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jahir_sim.result import ADAPTATION_STEPS
+from jahir_sim.scenario import load_scenario
+
+__all__ = ["OUTLIER", "STRATEGY", "measure", "measure_policy"]
+
+OUTLIER: tuple[str, ...] = ("disturbance.steps=[21]", "disturbance.extra=12")
+STRATEGY: tuple[str, ...] = ("strategy.step=15", "strategy.d_offset=6")
+
+
+def _events(path: str | Path, policy: str, overrides: Sequence[str], seeds: Sequence[int]) -> Any:
+    from jahir_sim.timing_mode import run_timing_events
+
+    return run_timing_events(load_scenario(path, [f"policy={policy}", *overrides]), seeds)
+
+
+def _mae(err: np.ndarray, first: int, last: int) -> float:
+    return float(np.mean(np.abs(err[:, first - 1 : last])))
+
+
+def measure_policy(path: str | Path, policy: str, seeds: Sequence[int]) -> dict[str, float]:
+    """One policy's numbers on the three scenarios (see the module docstring)."""
+    ev = _events(path, policy, OUTLIER, seeds)
+    err = ev.predicted - ev.measured_duration
+    out = {"outlier_mae_22_24": _mae(err, 22, 24), "outlier_mae_17_20": _mae(err, 17, 20)}
+    out["outlier_ratio"] = out["outlier_mae_22_24"] / out["outlier_mae_17_20"]
+    ev = _events(path, policy, STRATEGY, seeds)
+    err = ev.predicted - ev.measured_duration
+    out["change_mae_16_20"] = _mae(err, 16, 20)
+    out["change_mae_10_14"] = _mae(err, 10, 14)
+    ev = _events(path, policy, (), seeds)
+    err = (ev.predicted - ev.measured_duration)[:, ADAPTATION_STEPS:]
+    out["rms_after_adaptation"] = float(np.mean(np.sqrt(np.mean(err**2, axis=1))))
+    m = ev.measured_duration[:, ADAPTATION_STEPS:]
+    q05, q95 = ev.q05[:, ADAPTATION_STEPS:], ev.q95[:, ADAPTATION_STEPS:]
+    out["coverage_90"] = float(np.mean((m >= q05) & (m <= q95)))
+    return out
+
+
+def measure(path: str | Path, seeds: Sequence[int]) -> dict[str, dict[str, float]]:
+    """`measure_policy` for kalman and robust on the same seeds, and robust's ratios to kalman."""
+    res = {p: measure_policy(path, p, seeds) for p in ("kalman", "robust")}
+    res["ratio"] = {
+        "change_vs_kalman": res["robust"]["change_mae_16_20"] / res["kalman"]["change_mae_16_20"],
+        "rms_vs_kalman": res["robust"]["rms_after_adaptation"] / res["kalman"]["rms_after_adaptation"],
+    }
+    return res
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    here = Path(__file__).resolve().parent.parent
+    parser.add_argument("scenario", nargs="?", default=str(here / "scenarios" / "policy_kalman.toml"))
+    parser.add_argument("--seeds", type=int, default=500, help="paired seeds (default 500)")
+    parser.add_argument("--seed0", type=int, default=1000, help="first seed (default 1000)")
+    args = parser.parse_args(argv)
+    seeds = list(range(args.seed0, args.seed0 + args.seeds))
+    res = measure(args.scenario, seeds)
+    k, r = res["kalman"], res["robust"]
+    print(f"{len(seeds)} paired seeds {seeds[0]}..{seeds[-1]}, {args.scenario}")
+    print("| target | kalman | robust | target |\n|---|---|---|---|")
+    print(f"| outlier: MAE 22–24 / MAE 17–20 | {k['outlier_ratio']:.3f} | {r['outlier_ratio']:.3f} | ≤ 1.2 |")
+    print(f"| change: MAE 16–20 (s) | {k['change_mae_16_20']:.3f} | {r['change_mae_16_20']:.3f} "
+          f"(× {res['ratio']['change_vs_kalman']:.3f}) | ≤ 1.05 × kalman |")
+    print(f"| change: MAE 10–14 (s) | {k['change_mae_10_14']:.3f} | {r['change_mae_10_14']:.3f} | |")
+    print(f"| no price: RMS after adaptation (s) | {k['rms_after_adaptation']:.4f} | {r['rms_after_adaptation']:.4f} "
+          f"(× {res['ratio']['rms_vs_kalman']:.4f}) | ≤ 1.02 × kalman |")
+    print(f"| no price: coverage of [q05, q95] | {k['coverage_90']:.4f} | {r['coverage_90']:.4f} | 0.90 ± 0.02 |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
