@@ -810,6 +810,8 @@ def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur:
                                                   "t_finish", "t_robot_start", "t_robot_arrive", "human_wait",
                                                   "robot_hold")},
         "barrier_triggered": bool(ev["barrier_triggered"][0, k]),
+        "q05": _py(ev["q05"][0, k]),
+        "q95": _py(ev["q95"][0, k]),
     }
     for fn in hooks:
         fn(step, n_steps)

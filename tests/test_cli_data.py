@@ -15,7 +15,7 @@ from csv_cases import BAD_CASES, GOOD
 
 from jahir_sim.cli import main
 from jahir_sim.dataset import read_csv
-from jahir_sim.timing.fit import fit_params
+from jahir_sim.timing.fit import fit_params, fit_table
 from jahir_sim.timing.kalman import KalmanParams, run_filter
 
 REPO = Path(__file__).resolve().parents[1]
@@ -173,7 +173,7 @@ def test_fit_warns_on_stderr_and_writes_what_was_skipped(tmp_path: Path, capsys:
     ]
     doc = json.loads(out.read_text())
     table = read_csv(data)
-    ref = fit_params(table.subject, table.trial, table.bolts, table.duration, P0=[[2, 0.5], [0.5, 1]])
+    ref = fit_table(table.subject, table.trial, table.step, table.bolts, table.duration, P0=[[2, 0.5], [0.5, 1]])
     assert doc == {**json.loads(json.dumps(ref.to_dict())), "data": str(data)}
     assert doc["P0"] == [[2.0, 0.5], [0.5, 1.0]]
     assert doc["subjects_in_Q"] == ["A", "B", "C"] and doc["subjects_in_r"] == ["A", "B", "C", "D"]

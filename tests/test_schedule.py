@@ -9,6 +9,7 @@ import pytest
 
 from jahir_sim.timing.kalman import KalmanParams, run_filter
 from jahir_sim.timing.policies import POLICY_NAMES, make_policy
+from jahir_sim.timing.robust import RobustParams
 from jahir_sim.timing.schedule import CellTiming, simulate_steps
 
 TIMING = CellTiming(deliver=1.5, fetch=4.0, control_dt=0.01, first_ready=0.0)
@@ -103,10 +104,12 @@ def test_batched_episodes_equal_single_episodes() -> None:
     rng = np.random.default_rng(7)
     bolts = rng.integers(1, 6, size=(4, 30)).astype(float)
     d = rng.uniform(2.0, 25.0, size=(4, 30))
+    robust = RobustParams(PARAMS, 0.02, 50.0, 0.03)
     for name in POLICY_NAMES:
-        batch = simulate_steps(bolts, d, make_policy(name, PARAMS, 4), TIMING)
+        batch = simulate_steps(bolts, d, make_policy(name, PARAMS, 4, robust_params=robust), TIMING)
         for i in range(4):
-            single = simulate_steps(bolts[i:i + 1], d[i:i + 1], make_policy(name, PARAMS, 1), TIMING)
+            single = simulate_steps(bolts[i:i + 1], d[i:i + 1], make_policy(name, PARAMS, 1, robust_params=robust),
+                                    TIMING)
             np.testing.assert_array_equal(batch.t_pick[i], single.t_pick[0])
             np.testing.assert_array_equal(batch.human_wait[i], single.human_wait[0])
 
