@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from jahir_sim.scenario import Scenario
 
-__all__ = ["COMPONENTS", "EpisodeDraw", "EpisodeDraws", "aux_rng", "draw_episode", "draw_episodes"]
+__all__ = ["COMPONENTS", "EpisodeDraw", "EpisodeDraws", "aux_rng", "draw_episode", "draw_episodes", "replay_draw"]
 
 FloatArray = NDArray[np.float64]
 #: What a duration is made of (seconds per step) and the strategy phase (0/1): stored with the draw.
@@ -87,8 +87,12 @@ def _forced(scenario: Scenario) -> tuple[dict[int, float], tuple[int, float, flo
 
 
 def draw_episode(scenario: Scenario, seed: int) -> EpisodeDraw:
-    """The human of episode `seed`, step by step with the population API (the reference definition)."""
+    """The human of episode `seed`, step by step with the population API (the reference definition);
+    with `human.data`, the measured subject of that seed, replayed (`replay_draw`)."""
     from jahir_sim.human.durations import sample_tower
+
+    if scenario.human.data is not None:
+        return replay_draw(scenario, seed)
 
     rng = np.random.default_rng(seed)
     pop = scenario.subject_population()
@@ -113,7 +117,7 @@ def draw_episode(scenario: Scenario, seed: int) -> EpisodeDraw:
 
 def draw_episodes(scenario: Scenario, seeds: Sequence[int]) -> EpisodeDraws:
     """The humans of many episodes at once; episode i equals `draw_episode(scenario, seeds[i])`."""
-    if scenario.task.bolts != "random":
+    if scenario.task.bolts != "random" or scenario.human.data is not None:
         draws = [draw_episode(scenario, int(s)) for s in seeds]
         return _stack(draws)
     from jahir_sim.human.durations import UNIFORMS_PER_SUBJECT, cohort_from_uniforms, uniforms_per_subject_block
@@ -137,6 +141,46 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int]) -> EpisodeDraws:
         subject={k: np.asarray(params[k], dtype=np.float64).reshape(n) for k in _SUBJECT_KEYS},
         components=components,
     )
+
+
+def replay_draw(scenario: Scenario, seed: int) -> EpisodeDraw:
+    """Episode `seed` with `human.data`: the chosen subject's measured bolts and durations
+    (`human.replay`), forced disturbances and a forced strategy change added on top. No random draw.
+
+    `subject`: offset and slope of the subject's least-squares line over the replayed steps,
+    noise_sd the sd of its residuals, learning_amplitude NaN (not estimated). `components`: base =
+    the measured duration (plus a forced strategy change's jump), learning and noise 0, disturbance
+    the forced extra seconds.
+    """
+    from jahir_sim.human.replay import replay_sequence
+
+    n = scenario.task.n_steps
+    _, bolts, measured = replay_sequence(str(scenario.human.data), scenario.human.subject_id, seed, n)
+    k = np.arange(1, n + 1)
+    disturbance = np.zeros(n)
+    for step, extra in scenario.disturbance.forced().items():
+        disturbance[k == step] = extra
+    phase = np.zeros(n)
+    forced = scenario.strategy.forced()
+    base = measured.copy()
+    if forced is not None:
+        on = k >= forced[0]
+        phase[on] = 1.0
+        base[on] += forced[1] + forced[2] * bolts[on]
+    durations = np.maximum(base + disturbance, 0.0)
+    design = np.column_stack([np.ones(n), bolts])
+    coef, *_ = np.linalg.lstsq(design, measured, rcond=None)
+    resid = measured - design @ coef
+    info = {
+        "offset": float(coef[0]),
+        "slope": float(coef[1]),
+        "noise_sd": float(np.std(resid, ddof=2)) if n > 2 else float("nan"),
+        "learning_amplitude": float("nan"),
+    }
+    zeros = np.zeros(n)
+    components = {"base": base, "learning": zeros, "noise": zeros.copy(), "disturbance": disturbance,
+                  "strategy_phase": phase}
+    return EpisodeDraw(bolts, durations, info, components)
 
 
 def _stack(draws: list[EpisodeDraw]) -> EpisodeDraws:

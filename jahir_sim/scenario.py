@@ -68,7 +68,7 @@ MAX_BOLTS = 6
 #: The paper's mean assembly-step duration (s): the default of the `fixed` policy.
 PAPER_MEAN_DURATION = 11.445
 #: Keys holding file paths, resolved against the scenario file's folder.
-PATH_KEYS: tuple[tuple[str, str], ...] = (("timer", "params"), ("human", "preset"))
+PATH_KEYS: tuple[tuple[str, str], ...] = (("timer", "params"), ("human", "preset"), ("human", "data"))
 
 # Population fields that [disturbance] and [strategy] also set (one of the two places only).
 _SECTION_ALIASES: dict[str, tuple[str, str]] = {
@@ -146,10 +146,18 @@ class HumanSection(StrictModel):
     subject: SubjectParams | None = Field(
         default=None, description="`{offset, slope, noise_sd, learning_amplitude}`: this subject instead of a drawn one"
     )
+    data: str | None = Field(
+        default=None,
+        description="measured durations CSV (the format of `fit`; relative to the scenario file): the human replays "
+        "one subject's bolts and durations",
+    )
+    subject_id: str | None = Field(
+        default=None, description="with `human.data`: the subject replayed; default: seed mod N in sorted order"
+    )
 
     def population_overrides(self) -> dict[str, Any]:
         """The population fields set in this table (not None)."""
-        skip = {"preset", "subject"}
+        skip = {"preset", "subject", "data", "subject_id"}
         return {k: v for k, v in self.model_dump().items() if k not in skip and v is not None}
 
 
@@ -662,10 +670,11 @@ class Scenario(StrictModel):
                         'drop it, or set task.bolts = "random" to draw them'
                     )
         out.extend(_subject_problems(self.human))
+        out.extend(self._data_key_problems())
         out.extend(self.timer.problems())
         for section, key in PATH_KEYS:
             value = getattr(getattr(self, section), key)
-            if value is None or (section == "human" and not _is_path(value)):
+            if value is None or ((section, key) == ("human", "preset") and not _is_path(value)):
                 continue
             if not Path(value).is_file():
                 hint = " (write one with `jahir-sim fit DATA.csv --out FILE`)" if section == "timer" else ""
@@ -694,6 +703,31 @@ class Scenario(StrictModel):
                 self.timer_params()
             except InputError as err:
                 out.append(f"timer.params: {err}")
+        if self.human.data is not None:
+            from jahir_sim.human.replay import data_problems
+
+            out.extend(data_problems(self.human.data, self.human.subject_id, self.task.n_steps))
+        return out
+
+    def _data_key_problems(self) -> list[str]:
+        """With `human.data` the measured subject replaces the population's draw: keys of the draw are
+        refused (they would change nothing but the population the default timer is fitted on)."""
+        h = self.human
+        if h.data is None:
+            return ["human.subject_id: needs human.data, the file it picks a subject from"] if h.subject_id else []
+        out = []
+        for key, value in self._population_overrides().items():
+            where = f"human.{key}"
+            if key in _SECTION_ALIASES and getattr(h, key) is None:
+                where = ".".join(_SECTION_ALIASES[key])
+            out.append(
+                f"{where}: has no effect because human.data replays measured durations (got {value!r}); drop it, "
+                "or drop human.data to draw subjects from the population"
+            )
+        if h.subject is not None:
+            out.append("human.subject: give either human.subject or human.data, not both")
+        if self.task.bolts != "random":
+            out.append("task.bolts: has no effect because human.data gives the bolts of every step; drop it")
         return out
 
 
@@ -827,7 +861,7 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
         if not isinstance(table, dict):
             continue
         value = table.get(key)
-        if isinstance(value, str) and (section != "human" or _is_path(value)):
+        if isinstance(value, str) and ((section, key) != ("human", "preset") or _is_path(value)):
             p = Path(value).expanduser()
             table[key] = str(p if p.is_absolute() else (base / p).resolve())
     return out
