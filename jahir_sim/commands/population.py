@@ -71,8 +71,9 @@ def run_fit_population(args: argparse.Namespace) -> int:
         f"fit-population: {len(subjects)} subject(s) from {args.data} → {out}\n"
         f"  offset {pop.offset_mean:.3g} ± {pop.offset_sd:.3g} s, slope {pop.slope_mean:.3g} ± {pop.slope_sd:.3g} "
         f"s/bolt, correlation {pop.correlation:.2f}\n"
-        f"  noise sd {pop.noise_sd:.3g} s (log-spread {pop.noise_sd_spread:.2f}); learning {pop.learning_amplitude:.3g} s "
-        f"(log-spread {pop.learning_spread:.2f}), decay {pop.learning_decay:.3g} steps; bolts {pop.bolt_min}–{pop.bolt_max}\n"
+        f"  noise sd {pop.noise_sd:.3g} s (log-spread {pop.noise_sd_spread:.2f}); "
+        f"learning {pop.learning_amplitude:.3g} s (log-spread {pop.learning_spread:.2f}), "
+        f"decay {pop.learning_decay:.3g} steps; bolts {pop.bolt_min}–{pop.bolt_max}\n"
         f"  from --base {args.base}: {', '.join(report['not_estimated'])}"
     )
     return 0
