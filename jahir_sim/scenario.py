@@ -309,6 +309,10 @@ class TimerSection(StrictModel):
         default="paper",
         description="default parameters: fitted by the paper's recipe or by maximum likelihood (`fit --method`)",
     )
+    burn: int = Field(
+        default=2, ge=0, le=100,
+        description="`method = \"mle\"`: first steps of each subject left out of the likelihood (0 = all steps)",
+    )
 
     @property
     def inline(self) -> bool:
@@ -318,6 +322,8 @@ class TimerSection(StrictModel):
     def problems(self) -> list[str]:
         """Inline parameters: all of x0, Q, r (P0 optional), not together with a file; valid matrices."""
         given = [k for k in ("x0", "Q", "r", "P0") if getattr(self, k) is not None]
+        if self.burn != 2 and (given or self.params is not None):
+            return [f"timer.burn: has no effect with given parameters (got {self.burn}); drop it"]
         if self.method != "paper" and (given or self.params is not None):
             return [
                 f"timer.method: has no effect with given parameters (got {self.method!r} with "
@@ -573,7 +579,7 @@ class Scenario(StrictModel):
         pop = self.population() if t.fit_on == "population" else preset.population
         n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
         return _fit_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed,
-                              t.method)
+                              t.method, t.burn)
 
     def robust_params(self) -> Any:
         """The `robust` policy's `timing.robust.RobustParams`: its Gaussian part from `timer.params` or
@@ -671,6 +677,9 @@ class Scenario(StrictModel):
                     )
         out.extend(_subject_problems(self.human))
         out.extend(self._data_key_problems())
+        if self.timer.burn != 2 and (self.timer.method == "paper" or self.policy == "robust"):
+            why = 'timer.method = "paper"' if self.policy != "robust" else "policy robust (its fit uses all steps)"
+            out.append(f"timer.burn: has no effect with {why} (got {self.timer.burn}); drop it")
         out.extend(self.timer.problems())
         for section, key in PATH_KEYS:
             value = getattr(getattr(self, section), key)
@@ -812,7 +821,8 @@ def _load_preset(name: str) -> Any:
 
 @functools.lru_cache(maxsize=64)
 def _fit_on_cohort(
-    population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int, method: str = "paper"
+    population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int, method: str = "paper",
+    burn: int = 2,
 ) -> KalmanParams:
     """The paper's recipe (or maximum likelihood) on a synthetic cohort: deterministic in its
     arguments, cached per process."""
@@ -824,7 +834,7 @@ def _fit_on_cohort(
     table = cohort.to_table()
     if method == "paper":
         return fit_params(table.subject, table.trial, table.bolts, table.duration).params
-    return fit_table(table.subject, table.trial, table.step, table.bolts, table.duration, method).params
+    return fit_table(table.subject, table.trial, table.step, table.bolts, table.duration, method, burn=burn).params
 
 
 @functools.lru_cache(maxsize=64)
@@ -837,7 +847,8 @@ def _fit_robust_on_cohort(
     from jahir_sim.timing.robust import fit_robust
 
     if base_json is None:
-        base = _fit_on_cohort(population_json, n_subjects, n_trials, n_steps, seed, "mle")
+        # the full likelihood (burn 0): see timing.robust for why the change regime needs its P0
+        base = _fit_on_cohort(population_json, n_subjects, n_trials, n_steps, seed, "mle", 0)
     else:
         base = KalmanParams.from_dict(json.loads(base_json))
     pop = Population.model_validate(json.loads(population_json))

@@ -47,6 +47,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="`paper` (default): the paper's recipe; `mle`: maximum likelihood of x0, Q, r and P0 over all "
         "subjects (the filter's innovations log-likelihood, statsmodels' state-space fit)",
     )
+    fit.add_argument(
+        "--burn",
+        type=int,
+        default=2,
+        metavar="N",
+        help="--method mle: leave each subject's first N steps out of the maximised likelihood (default 2, the "
+        "paper's adaptation steps; 0 = the full likelihood; see the README)",
+    )
     fit.set_defaults(func=run_fit)
 
     predict = subparsers.add_parser(
@@ -91,6 +99,8 @@ def run_fit(args: argparse.Namespace) -> int:
 
     out = check_output_path(args.out, "--out", inputs=(args.data,))
     p0 = None
+    if args.burn < 0:
+        raise InputError(f"--burn: must be a whole number ≥ 0 (got {args.burn})")
     if args.p0 is not None and args.method == "mle":
         raise InputError("--p0: maximum likelihood estimates P0 itself; drop --p0 or use --method paper")
     if args.p0 is not None:
@@ -101,7 +111,8 @@ def run_fit(args: argparse.Namespace) -> int:
             raise InputError(f"--p0: {str(err).removeprefix('P0: ')}") from None
     table = read_csv(args.data)
     try:
-        result = fit_table(table.subject, table.trial, table.step, table.bolts, table.duration, args.method, P0=p0)
+        result = fit_table(table.subject, table.trial, table.step, table.bolts, table.duration, args.method, P0=p0,
+                           burn=args.burn)
     except InputError as err:
         raise InputError(f"{args.data}: {err}") from None
     for warning in result.warnings if args.method == "paper" else []:  # mle: they concern its start only
@@ -120,8 +131,9 @@ def run_fit(args: argparse.Namespace) -> int:
             f"  Q  = diag({p.Q[0, 0]:.4g}, {p.Q[1, 1]:.4g})\n"
             f"  r  = {p.r:.4g} s²\n"
             f"  P0 = {p0_text}\n"
-            f"  log-likelihood {result.log_likelihood:.6g} (the paper's recipe: "
-            f"{result.optimizer['start_log_likelihood']:.6g}); converged: {result.optimizer['converged']}"
+            f"  log-likelihood {result.log_likelihood:.6g} over all steps; maximised without each subject's first "
+            f"{args.burn} step(s): {result.optimizer['maximised_log_likelihood']:.6g} "
+            f"(from {result.optimizer['start_maximised_log_likelihood']:.6g}); converged: {result.optimizer['converged']}"
         )
         if not result.optimizer["converged"]:
             print(f"jahir-sim fit: warning: {args.data}: the optimiser did not converge", file=sys.stderr)

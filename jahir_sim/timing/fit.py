@@ -203,14 +203,16 @@ def fit_table(
     durations: ArrayLike,
     method: str = "paper",
     P0: ArrayLike | None = None,
+    burn: int = 2,
 ) -> FitResult:
-    """`fit_params` by `method`, with the log-likelihood of the result (`timing.mle.innovations_loglik`,
-    each subject's rows in (trial, step) order) recorded in both cases.
+    """`fit_params` by `method`, with the log-likelihood of the result over all steps
+    (`timing.mle.innovations_loglik`, each subject's rows in (trial, step) order) recorded in both cases.
 
     `method = "mle"`: maximum likelihood of x0, Q (diagonal), r and P0 (`timing.mle.fit_mle`), started
     from the paper's recipe with P0 = the covariance of the subjects' own OLS lines; `P0` given fixes
-    nothing there (it is estimated) and is refused. The recipe's skipped trials/subjects are kept in
-    the result for reference (they concern the start only).
+    nothing there (it is estimated) and is refused; `burn`: each subject's first steps left out of the
+    maximised sum (`timing.mle`). The recipe's skipped trials/subjects are kept in the result for
+    reference (they concern the start only).
     """
     from jahir_sim.timing.mle import fit_mle, innovations_loglik, pad_sequences
 
@@ -227,15 +229,18 @@ def fit_table(
              if len(np.unique(ub[b][np.isfinite(zb[b])])) >= 2]
     spread = np.cov(np.array(lines).T) if len(lines) >= 3 else recipe.params.Q
     start = KalmanParams(x0=recipe.params.x0, Q=recipe.params.Q, r=recipe.params.r, P0=spread)
-    fit = fit_mle(ub, zb, start)
+    fit = fit_mle(ub, zb, start, burn=burn)
     recipe.params = fit.params
     recipe.method = "mle"
-    recipe.log_likelihood = fit.log_likelihood
+    recipe.log_likelihood = innovations_loglik(fit.params, ub, zb)
     recipe.optimizer = {
+        "burn": burn,
+        "maximised": f"log-likelihood without each subject's first {burn} step(s)",
+        "maximised_log_likelihood": fit.log_likelihood,
         "converged": fit.converged,
         "iterations": fit.iterations,
         "start": "paper recipe, P0 = covariance of the subjects' OLS lines",
-        "start_log_likelihood": fit.start_log_likelihood,
+        "start_maximised_log_likelihood": fit.start_log_likelihood,
     }
     return recipe
 

@@ -10,12 +10,20 @@ decomposition):
 
     log L = Σ_subjects Σ_k  −½ (log 2π s_k + y_k² / s_k),   y_k = z_k − ẑ_k,  s_k = σ_total,k²
 
-It is maximised with statsmodels' state-space machinery (`MLEModel`, its Kalman filter and its
-L-BFGS fit), which handles the time-varying H_k = [1, u_k]. The subjects are laid end to end as
-ONE series whose transition restarts at every subject boundary (T = 0, intercept x0, state noise
-P0 + Q there), which is the same likelihood as the subjects filtered separately.
-`innovations_loglik` computes it with this project's own filter (`run_filter`); the tests check
-that the two agree.
+The likelihood is computed by statsmodels' state-space machinery (`MLEModel`, its Kalman filter
+with the time-varying H_k = [1, u_k]): the subjects are laid end to end as ONE series whose
+transition restarts at every subject boundary (T = 0, intercept x0, state noise P0 + Q there),
+which is the same likelihood as the subjects filtered separately. `innovations_loglik` computes it
+with this project's own filter (`run_filter`); the tests check that the two agree. scipy's L-BFGS-B
+maximises it.
+
+`burn` (`fit --burn`, `timer.burn`; default 2, the paper's adaptation steps; 0 = the full
+likelihood) leaves each subject's first `burn` terms out of the sum: the likelihood of the later steps *given* the first ones (the filter
+still runs over them). The paper's population has a strong learning effect over the first steps of
+a session, which the random-walk model describes badly; the full likelihood then trades the later
+steps' forecasts for those first steps. Measured on the paper population (README, "Fitting by
+maximum likelihood"), burn 2 predicts steps 3–30 better than burn 0 at every noise level, and
+better than the paper's recipe.
 
 Parameters are optimised unconstrained: x0 as is, log q_offset, log q_slope, log r, and P0 by its
 Cholesky factor with log-diagonal. The start is the paper's recipe (x0, Q, r) with P0 = the
@@ -66,11 +74,13 @@ def pad_sequences(
     return ub, zb, ids
 
 
-def innovations_loglik(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> float:
-    """The exact Gaussian log-likelihood of (B, K) sequences under the filter's model (NaN = no step)."""
+def innovations_loglik(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike, burn: int = 0) -> float:
+    """The exact Gaussian log-likelihood of (B, K) sequences under the filter's model (NaN = no step),
+    without each sequence's first `burn` terms (the filter still runs over them)."""
     z = np.atleast_2d(np.asarray(durations, dtype=np.float64))
     out = run_filter(params, np.atleast_2d(np.asarray(bolts, dtype=np.float64)), z)
     seen = np.isfinite(z)
+    seen[:, :burn] = False
     s = out.sigma_total[seen] ** 2
     y = z[seen] - out.predicted[seen]
     return float(-0.5 * np.sum(np.log(2.0 * np.pi * s) + y * y / s))
@@ -160,45 +170,56 @@ class MleFit:
     """The maximum-likelihood parameters, the log-likelihood reached and the optimiser's report."""
 
     def __init__(self, params: KalmanParams, log_likelihood: float, converged: bool, iterations: int,
-                 start_log_likelihood: float) -> None:
+                 start_log_likelihood: float, burn: int = 0) -> None:
         self.params = params
         self.log_likelihood = log_likelihood
+        self.burn = burn
         self.converged = converged
         self.iterations = iterations
         self.start_log_likelihood = start_log_likelihood
 
 
-def fit_mle(bolts: ArrayLike, durations: ArrayLike, start: KalmanParams, maxiter: int = 500) -> MleFit:
-    """Maximise the log-likelihood of (B, K) padded sequences from `start` (usually the paper's recipe).
+def fit_mle(bolts: ArrayLike, durations: ArrayLike, start: KalmanParams, burn: int = 0, maxiter: int = 1000) -> MleFit:
+    """Maximise the log-likelihood (without each subject's first `burn` terms) of (B, K) padded
+    sequences from `start` (usually the paper's recipe).
 
     Raises:
-        InputError: fewer than 2 subjects or fewer than 3 steps in all, or the optimiser found no
-            finite likelihood.
+        InputError: fewer than 2 subjects or fewer than 3 steps after the burn in all, or the
+            optimiser found no finite likelihood.
     """
+    from scipy.optimize import minimize
+
     u = np.atleast_2d(np.asarray(bolts, dtype=np.float64))
     z = np.atleast_2d(np.asarray(durations, dtype=np.float64))
     seen = np.isfinite(z)
-    if u.shape[0] < 2 or seen.sum() < 3:
+    counted = seen.copy()
+    counted[:, :burn] = False
+    if u.shape[0] < 2 or counted.sum() < 3:
         raise InputError(
-            f"maximum likelihood needs ≥ 2 subjects and ≥ 3 steps (got {u.shape[0]} subject(s), {int(seen.sum())} "
-            "step(s)); use --method paper or record more"
+            f"maximum likelihood needs ≥ 2 subjects and ≥ 3 steps after the first {burn} of each (got {u.shape[0]} "
+            f"subject(s), {int(counted.sum())} step(s)); use --method paper or record more"
         )
     scale = float(np.std(z[seen])) or 1.0
     theta0 = _pack(start, scale)
     model = _panel_model(u, z, theta0, scale)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # statsmodels' convergence chatter; convergence is reported below
-        res = model.fit(start_params=theta0, method="lbfgs", maxiter=maxiter, disp=False)
-    theta = model.transform_params(np.asarray(res.params, dtype=np.float64))
-    params = _unpack(theta)
-    llf = innovations_loglik(params, u, z)
+    mask = counted[seen]  # the flat series' terms that count (row-major, as laid out)
+
+    def cost(theta: FloatArray) -> float:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            value = float(np.sum(model.loglikeobs(model.transform_params(theta))[mask]))
+        return -value if np.isfinite(value) else 1e300
+
+    res = minimize(cost, theta0, method="L-BFGS-B", options={"maxiter": maxiter})
+    params = _unpack(model.transform_params(np.asarray(res.x, dtype=np.float64)))
+    llf = innovations_loglik(params, u, z, burn)
     if not np.isfinite(llf):
         raise InputError("maximum likelihood found no finite log-likelihood; use --method paper")
-    info = res.mle_retvals or {}
     return MleFit(
         params=params,
         log_likelihood=llf,
-        converged=bool(info.get("converged", True)),
-        iterations=int(info.get("iterations", 0) or 0),
-        start_log_likelihood=innovations_loglik(_unpack(theta0), u, z),
+        converged=bool(res.success),
+        iterations=int(res.nit),
+        start_log_likelihood=innovations_loglik(_unpack(theta0), u, z, burn),
+        burn=burn,
     )
