@@ -39,32 +39,42 @@ def _mae(err: np.ndarray, first: int, last: int) -> float:
     return float(np.mean(np.abs(err[:, first - 1 : last])))
 
 
-def measure_policy(path: str | Path, policy: str, seeds: Sequence[int]) -> dict[str, float]:
-    """One policy's numbers on the three scenarios (see the module docstring)."""
+def measure_policy(path: str | Path, policy: str, seeds: Sequence[int]) -> dict[str, Any]:
+    """One policy's numbers on the three scenarios (see the module docstring); `per_episode` holds
+    each episode's change-scenario MAE over steps 16–20 and undisturbed RMS (for paired intervals)."""
     ev = _events(path, policy, OUTLIER, seeds)
     err = ev.predicted - ev.measured_duration
-    out = {"outlier_mae_22_24": _mae(err, 22, 24), "outlier_mae_17_20": _mae(err, 17, 20)}
+    out: dict[str, Any] = {"outlier_mae_22_24": _mae(err, 22, 24), "outlier_mae_17_20": _mae(err, 17, 20)}
     out["outlier_ratio"] = out["outlier_mae_22_24"] / out["outlier_mae_17_20"]
     ev = _events(path, policy, STRATEGY, seeds)
     err = ev.predicted - ev.measured_duration
     out["change_mae_16_20"] = _mae(err, 16, 20)
     out["change_mae_10_14"] = _mae(err, 10, 14)
+    change_each = np.mean(np.abs(err[:, 15:20]), axis=1)
     ev = _events(path, policy, (), seeds)
     err = (ev.predicted - ev.measured_duration)[:, ADAPTATION_STEPS:]
-    out["rms_after_adaptation"] = float(np.mean(np.sqrt(np.mean(err**2, axis=1))))
+    rms_each = np.sqrt(np.mean(err**2, axis=1))
+    out["rms_after_adaptation"] = float(np.mean(rms_each))
+    out["per_episode"] = {"change_mae_16_20": change_each, "rms_after_adaptation": rms_each}
     m = ev.measured_duration[:, ADAPTATION_STEPS:]
     q05, q95 = ev.q05[:, ADAPTATION_STEPS:], ev.q95[:, ADAPTATION_STEPS:]
     out["coverage_90"] = float(np.mean((m >= q05) & (m <= q95)))
     return out
 
 
-def measure(path: str | Path, seeds: Sequence[int]) -> dict[str, dict[str, float]]:
-    """`measure_policy` for kalman and robust on the same seeds, and robust's ratios to kalman."""
+def measure(path: str | Path, seeds: Sequence[int], n_boot: int = 2000) -> dict[str, dict[str, Any]]:
+    """`measure_policy` for kalman and robust on the same seeds, robust's ratios to kalman and their
+    95 % paired bootstrap intervals (episodes resampled; `numpy.random.default_rng(0)`)."""
     res = {p: measure_policy(path, p, seeds) for p in ("kalman", "robust")}
-    res["ratio"] = {
-        "change_vs_kalman": res["robust"]["change_mae_16_20"] / res["kalman"]["change_mae_16_20"],
-        "rms_vs_kalman": res["robust"]["rms_after_adaptation"] / res["kalman"]["rms_after_adaptation"],
-    }
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, len(seeds), size=(n_boot, len(seeds)))
+    ratio: dict[str, Any] = {}
+    for name, key in (("change_vs_kalman", "change_mae_16_20"), ("rms_vs_kalman", "rms_after_adaptation")):
+        a, b = res["robust"]["per_episode"][key], res["kalman"]["per_episode"][key]
+        ratio[name] = float(a.mean() / b.mean())
+        boot = a[idx].mean(axis=1) / b[idx].mean(axis=1)
+        ratio[name + "_ci"] = (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
+    res["ratio"] = ratio
     return res
 
 
@@ -78,14 +88,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     res = measure(args.scenario, seeds)
     k, r = res["kalman"], res["robust"]
+
+    def ci(pair: tuple[float, float]) -> str:
+        return f"{pair[0]:.3f}, {pair[1]:.3f}"
+
     print(f"{len(seeds)} paired seeds {seeds[0]}..{seeds[-1]}, {args.scenario}")
     print("| target | kalman | robust | target |\n|---|---|---|---|")
     print(f"| outlier: MAE 22–24 / MAE 17–20 | {k['outlier_ratio']:.3f} | {r['outlier_ratio']:.3f} | ≤ 1.2 |")
     print(f"| change: MAE 16–20 (s) | {k['change_mae_16_20']:.3f} | {r['change_mae_16_20']:.3f} "
-          f"(× {res['ratio']['change_vs_kalman']:.3f}) | ≤ 1.05 × kalman |")
+          f"(× {res['ratio']['change_vs_kalman']:.4f} [{ci(res['ratio']['change_vs_kalman_ci'])}]) | ≤ 1.05 × kalman |")
     print(f"| change: MAE 10–14 (s) | {k['change_mae_10_14']:.3f} | {r['change_mae_10_14']:.3f} | |")
     print(f"| no price: RMS after adaptation (s) | {k['rms_after_adaptation']:.4f} | {r['rms_after_adaptation']:.4f} "
-          f"(× {res['ratio']['rms_vs_kalman']:.4f}) | ≤ 1.02 × kalman |")
+          f"(× {res['ratio']['rms_vs_kalman']:.4f} [{ci(res['ratio']['rms_vs_kalman_ci'])}]) | ≤ 1.02 × kalman |")
     print(f"| no price: coverage of [q05, q95] | {k['coverage_90']:.4f} | {r['coverage_90']:.4f} | 0.90 ± 0.02 |")
     return 0
 
