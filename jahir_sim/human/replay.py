@@ -64,10 +64,11 @@ def data_problems(path: str, subject_id: str | None, n_steps: int) -> list[str]:
     out = []
     short = [f"{s} ({len(subjects[s][0])})" for s in chosen if len(subjects[s][0]) < n_steps]
     if short:
+        pick = ", or pick a long enough subject with human.subject_id" if len(short) < len(chosen) else ""
         out.append(
             f"human.data: {len(short)} subject(s) have fewer steps than the episode's {n_steps} "
             f"(towers × joins): {', '.join(short[:10])}{' …' if len(short) > 10 else ''}; "
-            "reduce task.towers / task.cubes_per_tower, or pick a subject with human.subject_id"
+            f"reduce task.towers / task.cubes_per_tower{pick}"
         )
     bad = []
     for s in chosen:

@@ -7,10 +7,13 @@ Every step k is in one of three regimes, independently, with probabilities π = 
     change    x_k = x_{k-1} + w + c,    c ~ N(0, P0)           z_k = H_k x_k + v,  v ~ N(0, r)
 
 An outlier is one long step (a bolt falls) that says nothing about the person's line; a change is a
-lasting jump of the line, as large as the difference between two people (P0, the population's
-spread of lines). x0, Q, r and P0 are the maximum-likelihood fit of the Gaussian model
-(`timing.mle`); p_o, σ_o² and p_c are fitted by maximum likelihood of this switching model on the
-same data, with the Gaussian part held fixed (`fit_robust`). Nothing is set by hand per scenario.
+lasting jump of the line, with the covariance P0 of the subjects' starting lines around x0. x0, Q,
+r and P0 are the maximum-likelihood fit of the Gaussian model on all steps (`timing.mle`, burn 0);
+p_o, σ_o² and r are then fitted by maximum likelihood of this switching model on the same data
+with x0, Q, P0 held (`fit_robust`). The change hazard p_c cannot be fitted on data without changes
+(the paper population's): `Scenario.robust_params` sets it to one change per session of the fitting
+data, a priori. Nothing is set by hand per scenario (README, "The robust timer", has the evidence
+for these choices).
 
 The exact filter of a switching model keeps 3^k Gaussians; this one is the second-order
 generalised pseudo-Bayes filter (GPB2): it keeps one Gaussian per regime of the *last* step (3 in
