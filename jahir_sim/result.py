@@ -3,7 +3,8 @@
 ```
 {"scenario", "seed", "mode",
  "steps": [{step, trial, bolts, true_duration, measured_duration, predicted, sigma, sigma_total,
-            t_pick, t_finish, t_robot_start, t_robot_arrive, barrier_triggered, human_wait, robot_hold}],
+            t_pick, t_finish, t_robot_start, t_robot_arrive, barrier_triggered, human_wait, robot_hold,
+            q05, q95}],
  "summary": {human_wait_mean, human_wait_total, robot_hold_mean, robot_hold_total, rms_all,
              rms_after_adaptation, makespan, barrier_deliveries, limit_ratio_velocity,
              limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,

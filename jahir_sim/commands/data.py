@@ -133,7 +133,8 @@ def run_fit(args: argparse.Namespace) -> int:
             f"  P0 = {p0_text}\n"
             f"  log-likelihood {result.log_likelihood:.6g} over all steps; maximised without each subject's first "
             f"{args.burn} step(s): {result.optimizer['maximised_log_likelihood']:.6g} "
-            f"(from {result.optimizer['start_maximised_log_likelihood']:.6g}); converged: {result.optimizer['converged']}"
+            f"(from {result.optimizer['start_maximised_log_likelihood']:.6g}); "
+            f"converged: {result.optimizer['converged']}"
         )
         if not result.optimizer["converged"]:
             print(f"jahir-sim fit: warning: {args.data}: the optimiser did not converge", file=sys.stderr)
