@@ -99,3 +99,14 @@ def test_the_three_targets_on_200_seeds() -> None:
     assert res["ratio"]["change_vs_kalman"] < 1.12  # README: 1.050 (target 1.05)
     assert res["ratio"]["rms_vs_kalman"] < 1.0  # README: 0.961 (target ≤ 1.02)
     assert 0.88 <= r["coverage_90"] <= 0.93  # README: 0.912 (target 0.90 ± 0.02)
+
+
+def test_robust_drives_a_physics_episode_like_the_timing_one() -> None:
+    from jahir_sim.episodes import run_episode
+
+    sc = load_scenario(SCENARIO, ["policy=robust", "task.towers=1"])
+    physics = run_episode(sc, 5, "physics").to_dict()["steps"]
+    timing = run_episode(sc, 5, "timing").to_dict()["steps"]
+    assert physics[0]["predicted"] == pytest.approx(timing[0]["predicted"], rel=1e-12)  # nothing seen yet
+    assert physics[0]["q95"] == pytest.approx(timing[0]["q95"], rel=1e-9)
+    assert all(s["q05"] < s["predicted"] < s["q95"] for s in physics)

@@ -68,6 +68,7 @@ def _describe(scenario: Any) -> str:
         f"{scenario.name}: {what}, mode {scenario.mode}, {t.towers} towers × {t.joins} joins = {t.n_steps} steps, "
         f"{bolts}, human preset {scenario.human.preset}"
         + (" (explicit subject)" if scenario.human.subject is not None else "")
+        + (f", measured subjects from {scenario.human.data}" if scenario.human.data is not None else "")
     )
 
 
@@ -79,6 +80,8 @@ def run_validate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.overrides)
     if scenario.policy in ("kalman", "pooled"):
         scenario.timer_params()  # a broken params file is an error here too
+    if scenario.policy == "robust":
+        scenario.robust_params()
     check_cell(scenario, scenario.mode)  # the arm reaches every pose, the hand crosses the beam
     print(f"ok: {args.scenario}: {_describe(scenario)}")
     return 0
