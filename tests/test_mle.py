@@ -108,3 +108,12 @@ def test_timer_method_key() -> None:
     assert mle.Q[0, 0] < 0.1 * paper.Q[0, 0]
     with pytest.raises(InputError, match=r"timer\.method: has no effect"):
         scenario_from_dict({"timer": {"method": "mle", "x0": [1, 1], "Q": [[1, 0], [0, 1]], "r": 1.0}})
+
+
+def test_mle_warns_when_the_noise_comes_out_zero(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    noiseless = KalmanParams(x0=np.array([6.0, 2.0]), Q=np.diag([0.5, 0.1]), r=1e-12, P0=TRUTH.P0)
+    u, z = _simulate(noiseless, 6, 10, seed=3)
+    data = _write_csv(tmp_path / "d.csv", u, z)
+    assert main(["fit", str(data), "--out", str(tmp_path / "p.json"), "--method", "mle", "--burn", "0"]) == 0
+    assert "r came out ≈ 0" in capsys.readouterr().err
+    assert json.loads((tmp_path / "p.json").read_text())["optimizer"]["at_bound"] == ["r"]

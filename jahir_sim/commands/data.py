@@ -138,6 +138,12 @@ def run_fit(args: argparse.Namespace) -> int:
         )
         if not result.optimizer["converged"]:
             print(f"jahir-sim fit: warning: {args.data}: the optimiser did not converge", file=sys.stderr)
+        if result.optimizer["at_bound"]:
+            print(
+                f"jahir-sim fit: warning: {args.data}: r came out ≈ 0 ({p.r:.3g} s²): the data are too few to "
+                "tell the noise from the drift; use --method paper or record more",
+                file=sys.stderr,
+            )
         return 0
     print(
         f"fit {result.n_rows} rows of {n_subjects} subject(s) from {args.data} → {out}\n"

@@ -238,6 +238,7 @@ def fit_table(
         "maximised": f"log-likelihood without each subject's first {burn} step(s)",
         "maximised_log_likelihood": fit.log_likelihood,
         "converged": fit.converged,
+        "at_bound": fit.at_bound,
         "iterations": fit.iterations,
         "start": "paper recipe, P0 = covariance of the subjects' OLS lines",
         "start_maximised_log_likelihood": fit.start_log_likelihood,

@@ -48,6 +48,7 @@ FloatArray = NDArray[np.float64]
 # log-variances are kept inside [log(1e-10 · scale²), log(1e4 · scale²)] (scale = sd of the
 # durations): a drift variance that the data cannot tell from 0 ends at the floor, not at −inf.
 _LOG_LO, _LOG_HI = np.log(1e-10), np.log(1e4)
+_N_PARAMS = 8  # x0 (2), diag Q (2), r, P0 (3)
 
 
 def pad_sequences(
@@ -170,8 +171,9 @@ class MleFit:
     """The maximum-likelihood parameters, the log-likelihood reached and the optimiser's report."""
 
     def __init__(self, params: KalmanParams, log_likelihood: float, converged: bool, iterations: int,
-                 start_log_likelihood: float, burn: int = 0) -> None:
+                 start_log_likelihood: float, burn: int = 0, at_bound: list[str] | None = None) -> None:
         self.params = params
+        self.at_bound = at_bound or []  # ["r"] when the noise variance came out ≈ 0 (too few data?)
         self.log_likelihood = log_likelihood
         self.burn = burn
         self.converged = converged
@@ -194,10 +196,11 @@ def fit_mle(bolts: ArrayLike, durations: ArrayLike, start: KalmanParams, burn: i
     seen = np.isfinite(z)
     counted = seen.copy()
     counted[:, :burn] = False
-    if u.shape[0] < 2 or counted.sum() < 3:
+    if u.shape[0] < 2 or counted.sum() <= 2 * _N_PARAMS:
         raise InputError(
-            f"maximum likelihood needs ≥ 2 subjects and ≥ 3 steps after the first {burn} of each (got {u.shape[0]} "
-            f"subject(s), {int(counted.sum())} step(s)); use --method paper or record more"
+            f"maximum likelihood of {_N_PARAMS} parameters needs ≥ 2 subjects and more than {2 * _N_PARAMS} steps "
+            f"after the first {burn} of each (got {u.shape[0]} subject(s), {int(counted.sum())} step(s)); "
+            "use --method paper or record more"
         )
     scale = float(np.std(z[seen])) or 1.0
     theta0 = _pack(start, scale)
@@ -211,7 +214,9 @@ def fit_mle(bolts: ArrayLike, durations: ArrayLike, start: KalmanParams, burn: i
         return -value if np.isfinite(value) else 1e300
 
     res = minimize(cost, theta0, method="L-BFGS-B", options={"maxiter": maxiter})
-    params = _unpack(model.transform_params(np.asarray(res.x, dtype=np.float64)))
+    theta = model.transform_params(np.asarray(res.x, dtype=np.float64))
+    params = _unpack(theta)
+    at_bound = ["r"] if theta[4] < np.log(1e-6) + 2 * np.log(scale) else []  # r ≈ 0: noise-free durations?
     llf = innovations_loglik(params, u, z, burn)
     if not np.isfinite(llf):
         raise InputError("maximum likelihood found no finite log-likelihood; use --method paper")
@@ -222,4 +227,5 @@ def fit_mle(bolts: ArrayLike, durations: ArrayLike, start: KalmanParams, burn: i
         iterations=int(res.nit),
         start_log_likelihood=innovations_loglik(_unpack(theta0), u, z, burn),
         burn=burn,
+        at_bound=at_bound,
     )
