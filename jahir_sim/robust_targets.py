@@ -45,6 +45,7 @@ def measure_policy(path: str | Path, policy: str, seeds: Sequence[int]) -> dict[
     ev = _events(path, policy, OUTLIER, seeds)
     err = ev.predicted - ev.measured_duration
     out: dict[str, Any] = {"outlier_mae_22_24": _mae(err, 22, 24), "outlier_mae_17_20": _mae(err, 17, 20)}
+    after, before = np.mean(np.abs(err[:, 21:24]), axis=1), np.mean(np.abs(err[:, 16:20]), axis=1)
     out["outlier_ratio"] = out["outlier_mae_22_24"] / out["outlier_mae_17_20"]
     ev = _events(path, policy, STRATEGY, seeds)
     err = ev.predicted - ev.measured_duration
@@ -55,7 +56,8 @@ def measure_policy(path: str | Path, policy: str, seeds: Sequence[int]) -> dict[
     err = (ev.predicted - ev.measured_duration)[:, ADAPTATION_STEPS:]
     rms_each = np.sqrt(np.mean(err**2, axis=1))
     out["rms_after_adaptation"] = float(np.mean(rms_each))
-    out["per_episode"] = {"change_mae_16_20": change_each, "rms_after_adaptation": rms_each}
+    out["per_episode"] = {"change_mae_16_20": change_each, "rms_after_adaptation": rms_each,
+                          "outlier_mae_22_24": after, "outlier_mae_17_20": before}
     m = ev.measured_duration[:, ADAPTATION_STEPS:]
     q05, q95 = ev.q05[:, ADAPTATION_STEPS:], ev.q95[:, ADAPTATION_STEPS:]
     out["coverage_90"] = float(np.mean((m >= q05) & (m <= q95)))
@@ -74,6 +76,9 @@ def measure(path: str | Path, seeds: Sequence[int], n_boot: int = 2000) -> dict[
         ratio[name] = float(a.mean() / b.mean())
         boot = a[idx].mean(axis=1) / b[idx].mean(axis=1)
         ratio[name + "_ci"] = (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
+    a, b = res["robust"]["per_episode"]["outlier_mae_22_24"], res["robust"]["per_episode"]["outlier_mae_17_20"]
+    boot = a[idx].mean(axis=1) / b[idx].mean(axis=1)
+    ratio["robust_outlier_ci"] = (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
     res["ratio"] = ratio
     return res
 
@@ -94,7 +99,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     print(f"{len(seeds)} paired seeds {seeds[0]}..{seeds[-1]}, {args.scenario}")
     print("| target | kalman | robust | target |\n|---|---|---|---|")
-    print(f"| outlier: MAE 22–24 / MAE 17–20 | {k['outlier_ratio']:.3f} | {r['outlier_ratio']:.3f} | ≤ 1.2 |")
+    print(f"| outlier: MAE 22–24 / MAE 17–20 | {k['outlier_ratio']:.3f} | {r['outlier_ratio']:.3f} "
+          f"[{ci(res['ratio']['robust_outlier_ci'])}] | ≤ 1.2 |")
     print(f"| change: MAE 16–20 (s) | {k['change_mae_16_20']:.3f} | {r['change_mae_16_20']:.3f} "
           f"(× {res['ratio']['change_vs_kalman']:.4f} [{ci(res['ratio']['change_vs_kalman_ci'])}]) | ≤ 1.05 × kalman |")
     print(f"| change: MAE 10–14 (s) | {k['change_mae_10_14']:.3f} | {r['change_mae_10_14']:.3f} | |")

@@ -311,7 +311,8 @@ class TimerSection(StrictModel):
     )
     burn: int = Field(
         default=2, ge=0, le=100,
-        description="`method = \"mle\"`: first steps of each subject left out of the likelihood (0 = all steps)",
+        description="`method = \"mle\"` and `robust`'s regimes: first steps of each subject left out of the "
+        "likelihood (0 = all steps)",
     )
 
     @property
@@ -322,8 +323,6 @@ class TimerSection(StrictModel):
     def problems(self) -> list[str]:
         """Inline parameters: all of x0, Q, r (P0 optional), not together with a file; valid matrices."""
         given = [k for k in ("x0", "Q", "r", "P0") if getattr(self, k) is not None]
-        if self.burn != 2 and (given or self.params is not None):
-            return [f"timer.burn: has no effect with given parameters (got {self.burn}); drop it"]
         if self.method != "paper" and (given or self.params is not None):
             return [
                 f"timer.method: has no effect with given parameters (got {self.method!r} with "
@@ -583,16 +582,17 @@ class Scenario(StrictModel):
 
     def robust_params(self) -> Any:
         """The `robust` policy's `timing.robust.RobustParams`: its Gaussian part from `timer.params` or
-        inline, else fitted by maximum likelihood (whatever `timer.method` says) on the same synthetic
-        cohort as `timer_params`; its regimes (p_outlier, outlier_var, p_change) fitted by maximum
-        likelihood on that cohort. Deterministic and cached."""
+        inline, else fitted by maximum likelihood on all steps (whatever `timer.method` and `timer.burn`
+        say) on the same synthetic cohort as `timer_params`; its regimes (p_outlier, outlier_var, and r
+        again) fitted by maximum likelihood on that cohort without each subject's first `timer.burn`
+        steps; p_change one change per session. Deterministic and cached."""
         t = self.timer
         preset = _load_preset(self.human.preset)
         pop = self.population() if t.fit_on == "population" else preset.population
         n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
         given = None if t.params is None and not t.inline else self.timer_params()
         return _fit_robust_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed,
-                                     None if given is None else json.dumps(given.to_dict()))
+                                     None if given is None else json.dumps(given.to_dict()), t.burn)
 
     def bolt_sequence(self, rng: np.random.Generator | None = None) -> NDArray[np.int64]:
         """A bolt sequence (towers × joins,) in order: `task.bolts` as given, or random towers from `rng`.
@@ -677,8 +677,9 @@ class Scenario(StrictModel):
                     )
         out.extend(_subject_problems(self.human))
         out.extend(self._data_key_problems())
-        if self.timer.burn != 2 and (self.timer.method == "paper" or self.policy == "robust"):
-            why = 'timer.method = "paper"' if self.policy != "robust" else "policy robust (its fit uses all steps)"
+        given = self.timer.params is not None or self.timer.inline
+        if self.timer.burn != 2 and self.policy != "robust" and (self.timer.method == "paper" or given):
+            why = "given parameters" if given else 'timer.method = "paper"'
             out.append(f"timer.burn: has no effect with {why} (got {self.timer.burn}); drop it")
         out.extend(self.timer.problems())
         for section, key in PATH_KEYS:
@@ -839,7 +840,8 @@ def _fit_on_cohort(
 
 @functools.lru_cache(maxsize=64)
 def _fit_robust_on_cohort(
-    population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int, base_json: str | None
+    population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int, base_json: str | None,
+    burn: int = 2,
 ) -> Any:
     """`Scenario.robust_params` on the cohort of `_fit_on_cohort` (`base_json`: given Gaussian part)."""
     from jahir_sim.human.durations import Population, sample_cohort
@@ -855,7 +857,7 @@ def _fit_robust_on_cohort(
     table = sample_cohort(pop, n_subjects, n_trials, n_steps, np.random.default_rng(seed)).to_table()
     u, z, _ = pad_sequences(table.subject, table.trial, table.step, table.bolts, table.duration)
     # the change hazard: a priori one change per session of the fitting data (see timing.robust)
-    fitted = fit_robust(base, u, z, p_change=0.0)[0]
+    fitted = fit_robust(base, u, z, p_change=0.0, burn=burn)[0]
     return dataclasses.replace(fitted, p_change=1.0 / (n_trials * n_steps))
 
 

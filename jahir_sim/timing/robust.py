@@ -10,7 +10,8 @@ An outlier is one long step (a bolt falls) that says nothing about the person's 
 lasting jump of the line, with the covariance P0 of the subjects' starting lines around x0. x0, Q,
 r and P0 are the maximum-likelihood fit of the Gaussian model on all steps (`timing.mle`, burn 0);
 p_o, σ_o² and r are then fitted by maximum likelihood of this switching model on the same data
-with x0, Q, P0 held (`fit_robust`). The change hazard p_c cannot be fitted on data without changes
+without each subject's first `timer.burn` steps (default 2, as for `timer.method = "mle"`), with x0,
+Q, P0 held (`fit_robust`). The change hazard p_c cannot be fitted on data without changes
 (the paper population's): `Scenario.robust_params` sets it to one change per session of the fitting
 data, a priori. Nothing is set by hand per scenario (README, "The robust timer", has the evidence
 for these choices).
@@ -167,23 +168,27 @@ def mixture_quantile(q: float, weight: FloatArray, mean: FloatArray, sd: FloatAr
     return np.asarray(0.5 * (lo + hi), dtype=np.float64)
 
 
-def robust_loglik(params: RobustParams, bolts: ArrayLike, durations: ArrayLike) -> float:
-    """The GPB2 filter's log-likelihood of (B, K) sequences (NaN = no step): Σ log p(z_k | z_<k)."""
+def robust_loglik(params: RobustParams, bolts: ArrayLike, durations: ArrayLike, burn: int = 0) -> float:
+    """The GPB2 filter's log-likelihood of (B, K) sequences (NaN = no step): Σ log p(z_k | z_<k),
+    without each sequence's first `burn` terms (the filter still runs over them)."""
     u = np.atleast_2d(np.asarray(bolts, dtype=np.float64))
     z = np.atleast_2d(np.asarray(durations, dtype=np.float64))
     timer = RobustTimer(params, batch=u.shape[0])
     total = 0.0
     for k in range(u.shape[1]):
-        total += float(timer.update(u[:, k], z[:, k]).sum())
+        term = float(timer.update(u[:, k], z[:, k]).sum())
+        if k >= burn:
+            total += term
     return total
 
 
 def fit_robust(
-    base: KalmanParams, bolts: ArrayLike, durations: ArrayLike, p_change: float | None = None
+    base: KalmanParams, bolts: ArrayLike, durations: ArrayLike, p_change: float | None = None, burn: int = 0
 ) -> tuple[RobustParams, float]:
     """p_outlier, outlier_var and r (and p_change unless given) by maximum likelihood of the switching
-    model (Nelder–Mead on logits and log variances; start 1 %, 10 r, the Gaussian r), with x0, Q and
-    P0 of `base` held fixed. Returns the parameters and the log-likelihood reached."""
+    model without each subject's first `burn` steps (Nelder–Mead on logits and log variances; start
+    1 %, 10 r, the Gaussian r), with x0, Q and P0 of `base` held fixed. Returns the parameters and the
+    log-likelihood reached."""
     from dataclasses import replace
 
     from scipy.optimize import minimize
@@ -200,11 +205,11 @@ def fit_robust(
         return RobustParams(replace(base, r=float(r)), float(p_o), float(var), float(p_c))
 
     def cost(theta: FloatArray) -> float:
-        value = robust_loglik(unpack(theta), u, z)
+        value = robust_loglik(unpack(theta), u, z, burn)
         return -value if np.isfinite(value) else 1e300
 
     logit = float(np.log(0.01 / 0.44))
     start = np.array([logit, np.log(10.0), 0.0] + ([] if p_change is not None else [logit]))
     res = minimize(cost, start, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-3, "maxiter": 600})
     params = unpack(np.asarray(res.x, dtype=np.float64))
-    return params, robust_loglik(params, u, z)
+    return params, robust_loglik(params, u, z, burn)
