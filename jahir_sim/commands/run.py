@@ -64,6 +64,8 @@ def _describe(scenario: Any) -> str:
     t = scenario.task
     what = "experiment (no robot)" if scenario.experiment else f"policy {scenario.policy}"
     bolts = "random bolts" if t.bolts == "random" else "given bolts"
+    if scenario.human.data is not None:
+        bolts = "measured bolts"
     return (
         f"{scenario.name}: {what}, mode {scenario.mode}, {t.towers} towers × {t.joins} joins = {t.n_steps} steps, "
         f"{bolts}, human preset {scenario.human.preset}"
