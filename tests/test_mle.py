@@ -117,3 +117,12 @@ def test_mle_warns_when_the_noise_comes_out_zero(tmp_path: Path, capsys: pytest.
     assert main(["fit", str(data), "--out", str(tmp_path / "p.json"), "--method", "mle", "--burn", "0"]) == 0
     assert "r came out ≈ 0" in capsys.readouterr().err
     assert json.loads((tmp_path / "p.json").read_text())["optimizer"]["at_bound"] == ["r"]
+
+
+def test_timer_burn_is_refused_where_it_changes_nothing() -> None:
+    assert scenario_from_dict({"timer": {"method": "mle", "burn": 0}}).timer.burn == 0
+    with pytest.raises(InputError, match=r'timer\.burn: has no effect with timer\.method = "paper"'):
+        scenario_from_dict({"timer": {"burn": 0}})
+    with pytest.raises(InputError, match=r"timer\.burn: has no effect with given parameters"):
+        scenario_from_dict({"timer": {"burn": 0, "x0": [1, 1], "Q": [[1, 0], [0, 1]], "r": 1.0}})
+    assert scenario_from_dict({"policy": "robust", "timer": {"burn": 0}}).timer.burn == 0  # its regimes' fit
