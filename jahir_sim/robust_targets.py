@@ -8,7 +8,8 @@
   3–30 inside [q05, q95].
 
 MAE = mean over episodes and the given steps of |predicted − measured| (steps 1-based, inclusive).
-`python -m jahir_sim.robust_targets [SCENARIO.toml] --seeds 500` prints the table of the README.
+`python -m jahir_sim.robust_targets [SCENARIO.toml] --seeds 500` prints the table of the README;
+without a scenario file it uses `DEFAULT_SCENARIO` (the same as `scenarios/policy_kalman.toml`).
 """
 
 from __future__ import annotations
@@ -20,26 +21,37 @@ from typing import Any
 
 import numpy as np
 
+from jahir_sim.config import apply_overrides
 from jahir_sim.result import ADAPTATION_STEPS
-from jahir_sim.scenario import load_scenario
+from jahir_sim.scenario import load_scenario, scenario_from_dict
 
-__all__ = ["OUTLIER", "STRATEGY", "measure", "measure_policy"]
+__all__ = ["DEFAULT_SCENARIO", "OUTLIER", "STRATEGY", "measure", "measure_policy"]
+
+#: scenarios/policy_kalman.toml as data (the checkout's file is not installed with the package)
+DEFAULT_SCENARIO: dict[str, Any] = {
+    "name": "policy_kalman", "policy": "kalman", "seed": 7, "human": {"preset": "paper"},
+}  # fmt: skip
 
 OUTLIER: tuple[str, ...] = ("disturbance.steps=[21]", "disturbance.extra=12")
 STRATEGY: tuple[str, ...] = ("strategy.step=15", "strategy.d_offset=6")
 
 
-def _events(path: str | Path, policy: str, overrides: Sequence[str], seeds: Sequence[int]) -> Any:
+def _events(path: str | Path | None, policy: str, overrides: Sequence[str], seeds: Sequence[int]) -> Any:
     from jahir_sim.timing_mode import run_timing_events
 
-    return run_timing_events(load_scenario(path, [f"policy={policy}", *overrides]), seeds)
+    sets = [f"policy={policy}", *overrides]
+    if path is None:
+        scenario = scenario_from_dict(apply_overrides(DEFAULT_SCENARIO, sets), source="DEFAULT_SCENARIO")
+    else:
+        scenario = load_scenario(path, sets)
+    return run_timing_events(scenario, seeds)
 
 
 def _mae(err: np.ndarray, first: int, last: int) -> float:
     return float(np.mean(np.abs(err[:, first - 1 : last])))
 
 
-def measure_policy(path: str | Path, policy: str, seeds: Sequence[int]) -> dict[str, Any]:
+def measure_policy(path: str | Path | None, policy: str, seeds: Sequence[int]) -> dict[str, Any]:
     """One policy's numbers on the three scenarios (see the module docstring); `per_episode` holds
     each episode's change-scenario MAE over steps 16–20 and undisturbed RMS (for paired intervals)."""
     ev = _events(path, policy, OUTLIER, seeds)
@@ -64,7 +76,7 @@ def measure_policy(path: str | Path, policy: str, seeds: Sequence[int]) -> dict[
     return out
 
 
-def measure(path: str | Path, seeds: Sequence[int], n_boot: int = 2000) -> dict[str, dict[str, Any]]:
+def measure(path: str | Path | None, seeds: Sequence[int], n_boot: int = 2000) -> dict[str, dict[str, Any]]:
     """`measure_policy` for kalman and robust on the same seeds, robust's ratios to kalman and their
     95 % paired bootstrap intervals (episodes resampled; `numpy.random.default_rng(0)`)."""
     res = {p: measure_policy(path, p, seeds) for p in ("kalman", "robust")}
@@ -85,8 +97,7 @@ def measure(path: str | Path, seeds: Sequence[int], n_boot: int = 2000) -> dict[
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    here = Path(__file__).resolve().parent.parent
-    parser.add_argument("scenario", nargs="?", default=str(here / "scenarios" / "policy_kalman.toml"))
+    parser.add_argument("scenario", nargs="?", default=None, help="default: DEFAULT_SCENARIO (policy_kalman)")
     parser.add_argument("--seeds", type=int, default=500, help="paired seeds (default 500)")
     parser.add_argument("--seed0", type=int, default=1000, help="first seed (default 1000)")
     args = parser.parse_args(argv)
@@ -97,7 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def ci(pair: tuple[float, float]) -> str:
         return f"{pair[0]:.3f}, {pair[1]:.3f}"
 
-    print(f"{len(seeds)} paired seeds {seeds[0]}..{seeds[-1]}, {args.scenario}")
+    print(f"{len(seeds)} paired seeds {seeds[0]}..{seeds[-1]}, {args.scenario or 'DEFAULT_SCENARIO (policy_kalman)'}")
     print("| target | kalman | robust | target |\n|---|---|---|---|")
     print(f"| outlier: MAE 22–24 / MAE 17–20 | {k['outlier_ratio']:.3f} | {r['outlier_ratio']:.3f} "
           f"[{ci(res['ratio']['robust_outlier_ci'])}] | ≤ 1.2 |")

@@ -110,3 +110,10 @@ def test_robust_drives_a_physics_episode_like_the_timing_one() -> None:
     assert physics[0]["predicted"] == pytest.approx(timing[0]["predicted"], rel=1e-12)  # nothing seen yet
     assert physics[0]["q95"] == pytest.approx(timing[0]["q95"], rel=1e-9)
     assert all(s["q05"] < s["predicted"] < s["q95"] for s in physics)
+
+
+def test_default_scenario_is_the_shipped_policy_kalman_file() -> None:
+    from jahir_sim.robust_targets import DEFAULT_SCENARIO
+
+    shipped = load_scenario(SCENARIO).to_dict()
+    assert scenario_from_dict(DEFAULT_SCENARIO).to_dict() == shipped
