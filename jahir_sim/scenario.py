@@ -24,6 +24,7 @@ README, section "Scenarios"; `tests/test_scenario.py` checks that it is up to da
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -68,7 +69,7 @@ MAX_BOLTS = 6
 #: The paper's mean assembly-step duration (s): the default of the `fixed` policy.
 PAPER_MEAN_DURATION = 11.445
 #: Keys holding file paths, resolved against the scenario file's folder.
-PATH_KEYS: tuple[tuple[str, str], ...] = (("timer", "params"), ("human", "preset"))
+PATH_KEYS: tuple[tuple[str, str], ...] = (("timer", "params"), ("human", "preset"), ("human", "data"))
 
 # Population fields that [disturbance] and [strategy] also set (one of the two places only).
 _SECTION_ALIASES: dict[str, tuple[str, str]] = {
@@ -146,10 +147,18 @@ class HumanSection(StrictModel):
     subject: SubjectParams | None = Field(
         default=None, description="`{offset, slope, noise_sd, learning_amplitude}`: this subject instead of a drawn one"
     )
+    data: str | None = Field(
+        default=None,
+        description="measured durations CSV (the format of `fit`; relative to the scenario file): the human replays "
+        "one subject's bolts and durations",
+    )
+    subject_id: str | None = Field(
+        default=None, description="with `human.data`: the subject replayed; default: seed mod N in sorted order"
+    )
 
     def population_overrides(self) -> dict[str, Any]:
         """The population fields set in this table (not None)."""
-        skip = {"preset", "subject"}
+        skip = {"preset", "subject", "data", "subject_id"}
         return {k: v for k, v in self.model_dump().items() if k not in skip and v is not None}
 
 
@@ -297,6 +306,15 @@ class TimerSection(StrictModel):
     fit_subjects: int | None = Field(
         default=None, ge=2, le=10000, description="default parameters: cohort size; default: the preset's (paper: 23)"
     )
+    method: Literal["paper", "mle"] = Field(
+        default="paper",
+        description="default parameters: fitted by the paper's recipe or by maximum likelihood (`fit --method`)",
+    )
+    burn: int = Field(
+        default=2, ge=0, le=100,
+        description="`method = \"mle\"` and `robust`'s regimes: first steps of each subject left out of the "
+        "likelihood (0 = all steps)",
+    )
 
     @property
     def inline(self) -> bool:
@@ -306,6 +324,12 @@ class TimerSection(StrictModel):
     def problems(self) -> list[str]:
         """Inline parameters: all of x0, Q, r (P0 optional), not together with a file; valid matrices."""
         given = [k for k in ("x0", "Q", "r", "P0") if getattr(self, k) is not None]
+        if self.method != "paper" and (given or self.params is not None):
+            return [
+                f"timer.method: has no effect with given parameters (got {self.method!r} with "
+                f"{'timer.params' if self.params is not None else ', '.join(given)}); drop it, or drop the "
+                "parameters to fit them on the population"
+            ]
         if not given:
             return []
         if self.params is not None:
@@ -487,9 +511,10 @@ class Scenario(StrictModel):
     mode: Literal["physics", "timing"] = Field(
         default="physics", description="`physics` (MuJoCo) or `timing` (discrete events, batched); `--mode` overrides"
     )
-    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle"] = Field(
+    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle", "robust"] = Field(
         default="kalman",
-        description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`",
+        description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`, "
+        "`robust` (outliers and strategy changes)",
     )
     fixed_duration: float = Field(
         default=PAPER_MEAN_DURATION, gt=0, le=600, description="planned step duration of the `fixed` policy (s)"
@@ -558,7 +583,22 @@ class Scenario(StrictModel):
         preset = _load_preset(self.human.preset)
         pop = self.population() if t.fit_on == "population" else preset.population
         n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
-        return _fit_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed)
+        return _fit_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed,
+                              t.method, t.burn)
+
+    def robust_params(self) -> Any:
+        """The `robust` policy's `timing.robust.RobustParams`: its Gaussian part from `timer.params` or
+        inline, else fitted by maximum likelihood on all steps (whatever `timer.method` and `timer.burn`
+        say) on the same synthetic cohort as `timer_params`; its regimes (p_outlier, outlier_var, and r
+        again) fitted by maximum likelihood on that cohort without each subject's first `timer.burn`
+        steps; p_change one change per session. Deterministic and cached."""
+        t = self.timer
+        preset = _load_preset(self.human.preset)
+        pop = self.population() if t.fit_on == "population" else preset.population
+        n_subjects = preset.n_subjects if t.fit_subjects is None else t.fit_subjects
+        given = None if t.params is None and not t.inline else self.timer_params()
+        return _fit_robust_on_cohort(pop.model_dump_json(), n_subjects, preset.n_trials, preset.n_steps, t.fit_seed,
+                                     None if given is None else json.dumps(given.to_dict()), t.burn)
 
     def bolt_sequence(self, rng: np.random.Generator | None = None) -> NDArray[np.int64]:
         """A bolt sequence (towers × joins,) in order: `task.bolts` as given, or random towers from `rng`.
@@ -642,10 +682,15 @@ class Scenario(StrictModel):
                         'drop it, or set task.bolts = "random" to draw them'
                     )
         out.extend(_subject_problems(self.human))
+        out.extend(self._data_key_problems())
+        given = self.timer.params is not None or self.timer.inline
+        if self.timer.burn != 2 and self.policy != "robust" and (self.timer.method == "paper" or given):
+            why = "given parameters" if given else 'timer.method = "paper"'
+            out.append(f"timer.burn: has no effect with {why} (got {self.timer.burn}); drop it")
         out.extend(self.timer.problems())
         for section, key in PATH_KEYS:
             value = getattr(getattr(self, section), key)
-            if value is None or (section == "human" and not _is_path(value)):
+            if value is None or ((section, key) == ("human", "preset") and not _is_path(value)):
                 continue
             p = Path(value)
             if not p.is_file():
@@ -677,6 +722,31 @@ class Scenario(StrictModel):
                 self.timer_params()
             except InputError as err:
                 out.append(f"timer.params: {err}")
+        if self.human.data is not None:
+            from jahir_sim.human.replay import data_problems
+
+            out.extend(data_problems(self.human.data, self.human.subject_id, self.task.n_steps))
+        return out
+
+    def _data_key_problems(self) -> list[str]:
+        """With `human.data` the measured subject replaces the population's draw: keys of the draw are
+        refused (they would change nothing but the population the default timer is fitted on)."""
+        h = self.human
+        if h.data is None:
+            return ["human.subject_id: needs human.data, the file it picks a subject from"] if h.subject_id else []
+        out = []
+        for key, value in self._population_overrides().items():
+            where = f"human.{key}"
+            if key in _SECTION_ALIASES and getattr(h, key) is None:
+                where = ".".join(_SECTION_ALIASES[key])
+            out.append(
+                f"{where}: has no effect because human.data replays measured durations (got {value!r}); drop it, "
+                "or drop human.data to draw subjects from the population"
+            )
+        if h.subject is not None:
+            out.append("human.subject: give either human.subject or human.data, not both")
+        if self.task.bolts != "random":
+            out.append("task.bolts: has no effect because human.data gives the bolts of every step; drop it")
         return out
 
 
@@ -760,15 +830,44 @@ def _load_preset(name: str) -> Any:
 
 
 @functools.lru_cache(maxsize=64)
-def _fit_on_cohort(population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int) -> KalmanParams:
-    """The paper's recipe on a synthetic cohort: deterministic in its arguments, cached per process."""
+def _fit_on_cohort(
+    population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int, method: str = "paper",
+    burn: int = 2,
+) -> KalmanParams:
+    """The paper's recipe (or maximum likelihood) on a synthetic cohort: deterministic in its
+    arguments, cached per process."""
     from jahir_sim.human.durations import Population, sample_cohort
-    from jahir_sim.timing.fit import fit_params
+    from jahir_sim.timing.fit import fit_params, fit_table
 
     pop = Population.model_validate(json.loads(population_json))
     cohort = sample_cohort(pop, n_subjects, n_trials, n_steps, np.random.default_rng(seed))
     table = cohort.to_table()
-    return fit_params(table.subject, table.trial, table.bolts, table.duration).params
+    if method == "paper":
+        return fit_params(table.subject, table.trial, table.bolts, table.duration).params
+    return fit_table(table.subject, table.trial, table.step, table.bolts, table.duration, method, burn=burn).params
+
+
+@functools.lru_cache(maxsize=64)
+def _fit_robust_on_cohort(
+    population_json: str, n_subjects: int, n_trials: int, n_steps: int, seed: int, base_json: str | None,
+    burn: int = 2,
+) -> Any:
+    """`Scenario.robust_params` on the cohort of `_fit_on_cohort` (`base_json`: given Gaussian part)."""
+    from jahir_sim.human.durations import Population, sample_cohort
+    from jahir_sim.timing.mle import pad_sequences
+    from jahir_sim.timing.robust import fit_robust
+
+    if base_json is None:
+        # the full likelihood (burn 0): see timing.robust for why the change regime needs its P0
+        base = _fit_on_cohort(population_json, n_subjects, n_trials, n_steps, seed, "mle", 0)
+    else:
+        base = KalmanParams.from_dict(json.loads(base_json))
+    pop = Population.model_validate(json.loads(population_json))
+    table = sample_cohort(pop, n_subjects, n_trials, n_steps, np.random.default_rng(seed)).to_table()
+    u, z, _ = pad_sequences(table.subject, table.trial, table.step, table.bolts, table.duration)
+    # the change hazard: a priori one change per session of the fitting data (see timing.robust)
+    fitted = fit_robust(base, u, z, p_change=0.0, burn=burn)[0]
+    return dataclasses.replace(fitted, p_change=1.0 / (n_trials * n_steps))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -784,7 +883,7 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
         if not isinstance(table, dict):
             continue
         value = table.get(key)
-        if isinstance(value, str) and (section != "human" or _is_path(value)):
+        if isinstance(value, str) and ((section, key) != ("human", "preset") or _is_path(value)):
             p = Path(value).expanduser()
             # realpath, not Path.resolve(): a symlink loop is reported by the checks, not a RuntimeError here
             table[key] = str(p if p.is_absolute() else Path(os.path.realpath(base / p)))

@@ -38,7 +38,7 @@ from jahir_sim.result import (
 )
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.kalman import KalmanParams
-from jahir_sim.timing.policies import Policy, make_policy
+from jahir_sim.timing.policies import Policy, forecast_quantiles, make_policy
 from jahir_sim.timing.schedule import CellTiming, StepEvents, simulate_steps
 
 __all__ = [
@@ -49,6 +49,7 @@ __all__ = [
     "hand_durations",
     "make_scenario_policy",
     "run_timing_batch",
+    "run_timing_events",
     "timing_summaries",
     "timing_summary_columns",
 ]
@@ -91,7 +92,8 @@ def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
     """The scenario's policy for `batch` episodes (the timer's parameters only where needed)."""
     needs_params = scenario.policy in ("kalman", "pooled")
     params = scenario.timer_params() if needs_params else _UNUSED_PARAMS
-    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration)
+    robust = scenario.robust_params() if scenario.policy == "robust" else None
+    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration, robust_params=robust)
 
 
 _UNUSED_PARAMS = KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0)  # fixed/reactive/oracle ignore the timer
@@ -105,6 +107,11 @@ def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, S
     delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
     policy = make_scenario_policy(scenario, len(seeds))
     return draws, simulate_steps(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing)
+
+
+def run_timing_events(scenario: Scenario, seeds: Sequence[int]) -> StepEvents:
+    """The per-step events of `run_timing_batch` as (B, K) arrays (no per-episode records)."""
+    return _batch_events(scenario, [int(s) for s in seeds])[1]
 
 
 def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
@@ -187,10 +194,11 @@ def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
     t_finish = np.cumsum(d, axis=1)
     t_pick = t_finish - d
     policy = make_scenario_policy(scenario, n_ep)
-    predicted, sigma, sigma_total = (np.empty_like(d) for _ in range(3))
+    predicted, sigma, sigma_total, q05, q95 = (np.empty_like(d) for _ in range(5))
     for k in range(n_steps):
         fc = policy.forecast(draws.bolts[:, k], d[:, k])
         predicted[:, k], sigma[:, k], sigma_total[:, k] = fc.predicted, fc.sigma, fc.sigma_total
+        q05[:, k], q95[:, k] = forecast_quantiles(fc)
         policy.observe(draws.bolts[:, k], d[:, k])
     nan = np.full_like(d, np.nan)
     return StepEvents(
@@ -206,6 +214,8 @@ def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
         human_wait=nan,
         robot_hold=nan,
         late=np.zeros_like(d),
+        q05=q05,
+        q95=q95,
     )
 
 

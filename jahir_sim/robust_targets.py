@@ -1,0 +1,125 @@
+"""The `robust` policy's three targets (issue 14), measured in timing mode on paired seeds.
+
+- outlier: +12 s forced at step 21; ratio = MAE over steps 22–24 / the same policy's MAE over 17–20.
+- change: +6 s offset jump from step 15 (`strategy.step`, `strategy.d_offset`); MAE over steps 16–20,
+  and robust's over kalman's on the same seeds.
+- no price: the undisturbed scenario; RMS after adaptation (mean over episodes of each episode's RMS
+  over steps 3–30, the sweep's `rms_after_adaptation`), and the share of measured durations of steps
+  3–30 inside [q05, q95].
+
+MAE = mean over episodes and the given steps of |predicted − measured| (steps 1-based, inclusive).
+`python -m jahir_sim.robust_targets [SCENARIO.toml] --seeds 500` prints the table of the README;
+without a scenario file it uses `DEFAULT_SCENARIO` (the same as `scenarios/policy_kalman.toml`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jahir_sim.config import apply_overrides
+from jahir_sim.result import ADAPTATION_STEPS
+from jahir_sim.scenario import load_scenario, scenario_from_dict
+
+__all__ = ["DEFAULT_SCENARIO", "OUTLIER", "STRATEGY", "measure", "measure_policy"]
+
+#: scenarios/policy_kalman.toml as data (the checkout's file is not installed with the package)
+DEFAULT_SCENARIO: dict[str, Any] = {
+    "name": "policy_kalman", "policy": "kalman", "seed": 7, "human": {"preset": "paper"},
+}  # fmt: skip
+
+OUTLIER: tuple[str, ...] = ("disturbance.steps=[21]", "disturbance.extra=12")
+STRATEGY: tuple[str, ...] = ("strategy.step=15", "strategy.d_offset=6")
+
+
+def _events(path: str | Path | None, policy: str, overrides: Sequence[str], seeds: Sequence[int]) -> Any:
+    from jahir_sim.timing_mode import run_timing_events
+
+    sets = [f"policy={policy}", *overrides]
+    if path is None:
+        scenario = scenario_from_dict(apply_overrides(DEFAULT_SCENARIO, sets), source="DEFAULT_SCENARIO")
+    else:
+        scenario = load_scenario(path, sets)
+    return run_timing_events(scenario, seeds)
+
+
+def _mae(err: np.ndarray, first: int, last: int) -> float:
+    return float(np.mean(np.abs(err[:, first - 1 : last])))
+
+
+def measure_policy(path: str | Path | None, policy: str, seeds: Sequence[int]) -> dict[str, Any]:
+    """One policy's numbers on the three scenarios (see the module docstring); `per_episode` holds
+    each episode's change-scenario MAE over steps 16–20 and undisturbed RMS (for paired intervals)."""
+    ev = _events(path, policy, OUTLIER, seeds)
+    err = ev.predicted - ev.measured_duration
+    out: dict[str, Any] = {"outlier_mae_22_24": _mae(err, 22, 24), "outlier_mae_17_20": _mae(err, 17, 20)}
+    after, before = np.mean(np.abs(err[:, 21:24]), axis=1), np.mean(np.abs(err[:, 16:20]), axis=1)
+    out["outlier_ratio"] = out["outlier_mae_22_24"] / out["outlier_mae_17_20"]
+    ev = _events(path, policy, STRATEGY, seeds)
+    err = ev.predicted - ev.measured_duration
+    out["change_mae_16_20"] = _mae(err, 16, 20)
+    out["change_mae_10_14"] = _mae(err, 10, 14)
+    change_each = np.mean(np.abs(err[:, 15:20]), axis=1)
+    ev = _events(path, policy, (), seeds)
+    err = (ev.predicted - ev.measured_duration)[:, ADAPTATION_STEPS:]
+    rms_each = np.sqrt(np.mean(err**2, axis=1))
+    out["rms_after_adaptation"] = float(np.mean(rms_each))
+    out["per_episode"] = {"change_mae_16_20": change_each, "rms_after_adaptation": rms_each,
+                          "outlier_mae_22_24": after, "outlier_mae_17_20": before}
+    m = ev.measured_duration[:, ADAPTATION_STEPS:]
+    q05, q95 = ev.q05[:, ADAPTATION_STEPS:], ev.q95[:, ADAPTATION_STEPS:]
+    out["coverage_90"] = float(np.mean((m >= q05) & (m <= q95)))
+    return out
+
+
+def measure(path: str | Path | None, seeds: Sequence[int], n_boot: int = 2000) -> dict[str, dict[str, Any]]:
+    """`measure_policy` for kalman and robust on the same seeds, robust's ratios to kalman and their
+    95 % paired bootstrap intervals (episodes resampled; `numpy.random.default_rng(0)`)."""
+    res = {p: measure_policy(path, p, seeds) for p in ("kalman", "robust")}
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, len(seeds), size=(n_boot, len(seeds)))
+    ratio: dict[str, Any] = {}
+    for name, key in (("change_vs_kalman", "change_mae_16_20"), ("rms_vs_kalman", "rms_after_adaptation")):
+        a, b = res["robust"]["per_episode"][key], res["kalman"]["per_episode"][key]
+        ratio[name] = float(a.mean() / b.mean())
+        boot = a[idx].mean(axis=1) / b[idx].mean(axis=1)
+        ratio[name + "_ci"] = (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
+    a, b = res["robust"]["per_episode"]["outlier_mae_22_24"], res["robust"]["per_episode"]["outlier_mae_17_20"]
+    boot = a[idx].mean(axis=1) / b[idx].mean(axis=1)
+    ratio["robust_outlier_ci"] = (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
+    res["ratio"] = ratio
+    return res
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", default=None, help="default: DEFAULT_SCENARIO (policy_kalman)")
+    parser.add_argument("--seeds", type=int, default=500, help="paired seeds (default 500)")
+    parser.add_argument("--seed0", type=int, default=1000, help="first seed (default 1000)")
+    args = parser.parse_args(argv)
+    seeds = list(range(args.seed0, args.seed0 + args.seeds))
+    res = measure(args.scenario, seeds)
+    k, r = res["kalman"], res["robust"]
+
+    def ci(pair: tuple[float, float]) -> str:
+        return f"{pair[0]:.3f}, {pair[1]:.3f}"
+
+    print(f"{len(seeds)} paired seeds {seeds[0]}..{seeds[-1]}, {args.scenario or 'DEFAULT_SCENARIO (policy_kalman)'}")
+    print("| target | kalman | robust | target |\n|---|---|---|---|")
+    print(f"| outlier: MAE 22–24 / MAE 17–20 | {k['outlier_ratio']:.3f} | {r['outlier_ratio']:.3f} "
+          f"[{ci(res['ratio']['robust_outlier_ci'])}] | ≤ 1.2 |")
+    print(f"| change: MAE 16–20 (s) | {k['change_mae_16_20']:.3f} | {r['change_mae_16_20']:.3f} "
+          f"(× {res['ratio']['change_vs_kalman']:.4f} [{ci(res['ratio']['change_vs_kalman_ci'])}]) | ≤ 1.05 × kalman |")
+    print(f"| change: MAE 10–14 (s) | {k['change_mae_10_14']:.3f} | {r['change_mae_10_14']:.3f} | |")
+    print(f"| no price: RMS after adaptation (s) | {k['rms_after_adaptation']:.4f} | {r['rms_after_adaptation']:.4f} "
+          f"(× {res['ratio']['rms_vs_kalman']:.4f} [{ci(res['ratio']['rms_vs_kalman_ci'])}]) | ≤ 1.02 × kalman |")
+    print(f"| no price: coverage of [q05, q95] | {k['coverage_90']:.4f} | {r['coverage_90']:.4f} | 0.90 ± 0.02 |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
