@@ -7,11 +7,14 @@ on stderr and exit status 2 (no traceback).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import importlib
+import io
+import os
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import NoReturn, TextIO
 
 from jahir_sim import __version__
 from jahir_sim.commands import COMMAND_MODULES
@@ -41,7 +44,51 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _PipeSafeStdout(io.TextIOBase):
+    """stdout that survives its reader going away (`jahir-sim run … | head`): after a broken pipe,
+    what is printed goes to /dev/null and the command carries on, so the files it writes
+    (`--json`, `--rerun`, …) are still written and nothing computed is lost."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+
+    def _drop(self) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self.stream.fileno())  # the interpreter's last flush then goes nowhere
+            os.close(devnull)
+        self.stream = open(os.devnull, "w")  # lives as long as the process
+
+    def write(self, text: str) -> int:
+        try:
+            return self.stream.write(text)
+        except BrokenPipeError:
+            self._drop()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self.stream.flush()
+        except BrokenPipeError:
+            self._drop()
+
+    def fileno(self) -> int:
+        return self.stream.fileno()
+
+    def isatty(self) -> bool:
+        return self.stream.isatty()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    stdout = sys.stdout
+    sys.stdout = _PipeSafeStdout(stdout)
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout = stdout
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not hasattr(args, "func"):

@@ -293,3 +293,20 @@ def test_bad_flags_anywhere_are_one_line_and_exit_2(capsys: pytest.CaptureFixtur
         assert info.value.code == 2
         err = capsys.readouterr().err
         assert err.startswith(line) and err.count("\n") == 1, err
+
+
+def test_closed_stdout_pipe_loses_nothing(tmp_path: Path) -> None:
+    """`jahir-sim run … | head`: the reader goes away; no traceback, and the JSON is still written."""
+    out = tmp_path / "o.json"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}  # every line its own write
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jahir_sim", "run", str(REPO / "scenarios" / "nominal.toml"), "--mode", "timing",
+         "--json", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # like `| head -0`: gone before the first line (the interpreter takes ~1 s to start)
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0, stderr
+    assert "Traceback" not in stderr and "BrokenPipe" not in stderr
+    assert len(json.loads(out.read_text())["steps"]) == 30
