@@ -7,7 +7,8 @@ timing-only mode uses their durations. Poses (TCP = the gripper's grasp centre, 
 
     pick_at      the front cube on the chute (`slide_pick`), tool along the chute's normal
                  (pointing into the chute), pads across the chute
-    pick_above   12 cm up the chute's normal from pick_at
+    pick_above   12 cm up the chute's normal from pick_at (the descent comes straight down)
+    pick_lift    pick_above moved 1 cm up the chute (the lift draws the cube off the end stop)
     handover     the hand-over site; tool horizontal along +y (towards the human's left, never
                  at the human), pads on the cube's ±x faces, so the human's palm-down hand takes
                  the cube from above with its fingers on the +x face (README "The closed loop")
@@ -30,6 +31,7 @@ from the human agent's approach geometry, `jahir_sim.human.agent.HandGeometry`.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -60,7 +62,16 @@ FloatArray = NDArray[np.float64]
 GRIPPER_RELEASE = 0.026
 #: Time given to the gripper to close on a cube or open (s): the pads travel 17.5 mm.
 GRIPPER_TIME = 0.3
+#: The motions are planned to this fraction of the velocity limit: the servos overshoot a
+#: limit-tight plan's plateau by ~0.2 %, and the limit holds for the *simulated* arm.
+SERVO_VELOCITY_MARGIN = 0.995
+#: Fraction of a gripper wait over which its command ramps (smoothstep) to the new opening.
+GRIP_RAMP = 1.0
 PICK_LIFT = 0.12
+#: The lift from the chute ends this far up the chute from straight above pick_at (pose `pick_lift`),
+#: so that it draws the cube away from the end stop instead of scraping it along the stop (which
+#: jolted the arm: 2× its acceleration limit); the descent comes straight down the chute's normal.
+PICK_BACK = 0.01
 READY_OFFSET = (0.05, 0.0, -0.12)
 RETREAT_OFFSET = (0.0, -0.07, 0.0)
 
@@ -82,7 +93,12 @@ class RobotSchedule:
 
     Attributes:
         q: (n, 6) joint reference (rad).
-        ctrl: (n, 6) arm actuator ctrl: q + kv/kp · qd (position servo with velocity feed-forward).
+        ctrl: (n, 6) the arm servos' set-point at the end of each tick: q + kv/kp · qd (position
+            servo with velocity feed-forward).
+        rate: (n, 6) the set-point's rate through each tick, (ctrl[j] − ctrl[j−1]) / dt (ctrl[−1] =
+            the table's start pose, at rest): what the runner writes into `data.ctrl`, so that MuJoCo
+            moves the set-point linearly at every physics step (`CellHandles.set_arm_rate`).
+        start: (6,) the set-point at the table's start (its start pose, at rest).
         gripper: (n,) gripper ctrl.
         duration: n · dt (s).
         lateness: how much longer than requested the planners had to make it (s).
@@ -93,6 +109,8 @@ class RobotSchedule:
     gripper: FloatArray
     duration: float
     lateness: float
+    rate: FloatArray
+    start: FloatArray
 
     @property
     def ticks(self) -> int:
@@ -129,6 +147,8 @@ class _Builder:
         self.segments: list[tuple[float, JointTrajectory | None, FloatArray, float]] = []
         self.t = 0.0
         self.q = np.asarray(q0, dtype=np.float64)
+        self.q0 = self.q.copy()
+        self.ramps: list[tuple[float, float, float, float]] = []
         self.gripper = gripper
         self.lateness = 0.0
 
@@ -139,6 +159,10 @@ class _Builder:
         self.lateness += traj.lateness
 
     def grip(self, value: float, wait: float) -> None:
+        """Drive the gripper to `value` and hold the arm for `wait` s. The command moves there on a
+        smoothstep ramp over GRIP_RAMP of the wait, so the pads meet the cube slowly (a stepped
+        command slams them onto it and jolts the arm)."""
+        self.ramps.append((self.t, self.t + GRIP_RAMP * wait, self.gripper, value))
         self.gripper = value
         self.segments.append((self.t, None, self.q, value))
         self.t += wait
@@ -158,10 +182,16 @@ class _Builder:
             else:
                 qs, qds, _ = traj.sample(times[sel] - t0)
                 q[sel], qd[sel] = qs, qds
+        for t0, t1, g0, g1 in self.ramps:
+            sel = (times > t0 - 1e-12) & (times < t1 - 1e-12)
+            x = (times[sel] - t0) / (t1 - t0)
+            grip[sel] = g0 + (g1 - g0) * x
         ctrl = q + kv_over_kp[None, :] * qd
-        for a in (q, ctrl, grip):
+        start = self.q0.copy()
+        rate = np.diff(np.vstack([start[None, :], ctrl]), axis=0) / self.dt
+        for a in (q, ctrl, grip, rate, start):
             a.setflags(write=False)
-        return RobotSchedule(q, ctrl, grip, n * self.dt, self.lateness)
+        return RobotSchedule(q, ctrl, grip, n * self.dt, self.lateness, rate, start)
 
 
 def _ratios(schedules: list[RobotSchedule], q_start: FloatArray, dt: float, limits: JointLimits) -> tuple[float, ...]:
@@ -208,12 +238,13 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     tool = h.tcp_offset(data)
     inv_base = np.linalg.inv(base)
     pick = h.site_pose(data, "slide_pick")
-    normal, across = pick[:3, 2], pick[:3, 1]
+    normal, across, up_chute = pick[:3, 2], pick[:3, 1], pick[:3, 0]
     ho = data.site_xpos[h.site["handover"]].copy()
     z_side, y_side = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
     poses = {
         "pick_at": _tcp_pose(pick[:3, 3], -normal, across),
         "pick_above": _tcp_pose(pick[:3, 3] + PICK_LIFT * normal, -normal, across),
+        "pick_lift": _tcp_pose(pick[:3, 3] + PICK_LIFT * normal + PICK_BACK * up_chute, -normal, across),
         "ready": _tcp_pose(ho + np.array(READY_OFFSET), z_side, y_side),
         "handover": _tcp_pose(ho, z_side, y_side),
         "retreat": _tcp_pose(ho + np.array(RETREAT_OFFSET), z_side, y_side),
@@ -224,8 +255,10 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     s = settings
     kinds = s.kind
 
+    limits = dataclasses.replace(s.limits, velocity=tuple(v * SERVO_VELOCITY_MARGIN for v in s.limits.velocity))
+
     def plan(a: str, b: str, q_ref: FloatArray, duration: float | None = None) -> JointTrajectory:
-        traj = plan_motion(kinds, inv_base @ poses[a], inv_base @ poses[b], s.limits, duration, q_ref, tool)
+        traj = plan_motion(kinds, inv_base @ poses[a], inv_base @ poses[b], limits, duration, q_ref, tool)
         joints.setdefault(b, np.asarray(traj.q1))
         return traj
 
@@ -236,9 +269,9 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     descend = plan("pick_above", "pick_at", joints["pick_above"])
     fb.move(descend)
     fb.grip(GRIPPER_CLOSED, s.gripper_time)
-    lift = plan("pick_at", "pick_above", fb.q)
+    lift = plan("pick_at", "pick_lift", fb.q)
     fb.move(lift)
-    to_ready = plan("pick_above", "ready", fb.q)
+    to_ready = plan("pick_lift", "ready", fb.q)
     fb.move(to_ready)
     first = fb.build(kv_over_kp)
     # deliver
@@ -253,8 +286,8 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     kb.move(plan("retreat", "pick_above", kb.q))
     kb.move(plan("pick_above", "pick_at", kb.q))
     kb.grip(GRIPPER_CLOSED, s.gripper_time)
-    kb.move(plan("pick_at", "pick_above", kb.q))
-    kb.move(plan("pick_above", "ready", kb.q))
+    kb.move(plan("pick_at", "pick_lift", kb.q))
+    kb.move(plan("pick_lift", "ready", kb.q))
     fetch = kb.build(kv_over_kp)
     if not np.allclose(fetch.q[-1], first.q[-1], atol=1e-9):
         raise ValueError("the fetch motion ends in another IK branch than the first one; report the cell config")

@@ -166,9 +166,13 @@ class RobotController:
 
     FIRST, READY, DELIVER, AT_HANDOVER, FETCH = range(5)
 
-    def __init__(self, plan: CellPlan, arm_ctrl: slice, gripper_ctrl: int) -> None:
+    def __init__(self, plan: CellPlan, arm_ctrl: slice, gripper_ctrl: int, act: FloatArray | None = None,
+                 arm_act: slice | None = None) -> None:
         self.plan = plan
         self.arm, self.grip = arm_ctrl, gripper_ctrl
+        # the servos' set-points (`data.act`): snapped to each table's exact start and end values, so
+        # that integrating the rates cannot drift over an episode
+        self.act, self.arm_act = act, arm_act
         self.state = self.FIRST
         self.table: RobotSchedule | None = plan.first
         self.row = 0
@@ -178,16 +182,25 @@ class RobotController:
         self.t_ready = math.inf
         self.t_start = math.inf
         self.t_arrive = math.inf
+        self._moving = False
 
     def write(self, ctrl: FloatArray) -> None:
-        """Write the command for the coming tick into `data.ctrl` (`q_cmd` is its joint reference)."""
+        """Write the command for the coming tick into `data.ctrl`: the set-point's rate through the
+        tick (MuJoCo integrates it at every physics step) and the gripper; `q_cmd` is the joint
+        reference at the tick's end."""
         table = self.table
         if table is not None:
             row = self.row
-            ctrl[self.arm] = table.ctrl[row]
+            if row == 0 and self.act is not None:
+                self.act[self.arm_act] = table.start
+            ctrl[self.arm] = table.rate[row]
             ctrl[self.grip] = table.gripper[row]
             self.q_cmd = table.q[row]
             self.row = row + 1
+            self._moving = True
+        elif self._moving:
+            ctrl[self.arm] = 0.0
+            self._moving = False
 
     def advance(self, t: float) -> str | None:
         """After a tick ending at t: finish a table, start a due delivery. Returns the event
@@ -195,6 +208,8 @@ class RobotController:
         table = self.table
         if table is not None and self.row == table.ticks:
             self.table, self.row = None, 0
+            if self.act is not None:
+                self.act[self.arm_act] = table.ctrl[-1]
             if self.state == self.DELIVER:
                 self.state, self.t_arrive = self.AT_HANDOVER, t
                 return "arrival"
@@ -319,6 +334,16 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         observers=observers,
         record_hz=scenario.physics.record_hz,
     )
+
+
+def simulated_limit_ratios(qvel: FloatArray, dt: float, limits: Any) -> tuple[float, float, float]:
+    """Worst |value| / limit of the simulated arm, from its joint velocities (`qvel`) sampled every
+    `dt` (the control tick): velocity as sampled, acceleration as the first difference of qvel over
+    one tick (dt), jerk as its second difference (over two ticks, dt²)."""
+    v, a, j = limits.arrays
+    d1 = np.diff(qvel, 1, axis=0) / dt
+    d2 = np.diff(qvel, 2, axis=0) / dt**2
+    return (float(np.max(np.abs(qvel) / v)), float(np.max(np.abs(d1) / a)), float(np.max(np.abs(d2) / j)))
 
 
 def _hooks(observers: Sequence[Any], name: str) -> list[Any]:
@@ -483,6 +508,18 @@ def run_cell_episode(
                      + timing.take + 4.0) + 10.0) / dt)  # + 4 s a step: more than the hand's floor adds
     qref = np.empty((ticks_max + 1, 6))
     qref[0] = q0
+    # the simulated arm after every tick (joint angles and qvel): the limit ratios and the tracking
+    # error are measured on these, not on the plan
+    qa = int(h.arm_qpos_adr[0])
+    va = int(h.arm_dof_adr[0])
+    if not (np.array_equal(h.arm_qpos_adr, np.arange(qa, qa + 6))
+            and np.array_equal(h.arm_dof_adr, np.arange(va, va + 6))):
+        raise ValueError("the arm's joints must be contiguous in the model")
+    qsim = np.empty((ticks_max + 1, 6))
+    vsim = np.empty((ticks_max + 1, 6))
+    qsim[0] = data.qpos[qa : qa + 6]
+    vsim[0] = data.qvel[va : va + 6]
+    qpos, qvel = data.qpos, data.qvel
     tick_hooks = _hooks(observers, "on_tick")
     event_hooks = _hooks(observers, "on_event")
     step_hooks = _hooks(observers, "on_step")
@@ -504,7 +541,10 @@ def run_cell_episode(
     known = np.maximum(dur, floors) + (debounce_ticks - 1) * dt
 
     # --- state ------------------------------------------------------------------------------------
-    robot = RobotController(plan, slice(a0, a1), g_act)
+    act_adr = h.arm_act_adr
+    if not np.array_equal(act_adr, np.arange(act_adr[0], act_adr[0] + 6)):
+        raise ValueError("the arm's actuator activations must be contiguous in the model")
+    robot = RobotController(plan, slice(a0, a1), g_act, data.act, slice(int(act_adr[0]), int(act_adr[0]) + 6))
     gate = _Debounce(debounce_ticks)
     k = -1  # the current step (its cube was taken at pick k)
     cube_next = 0  # index into deliver_order of the cube the robot brings next
@@ -536,6 +576,8 @@ def run_cell_episode(
         step_time += clock() - t_step
         tick += 1
         t = tick * dt
+        qsim[tick] = qpos[qa : qa + 6]
+        vsim[tick] = qvel[va : va + 6]
         # 3. the hand's actions and the light barrier
         if step_plan is not None:
             if tick == step_plan.release_tick:
@@ -623,7 +665,9 @@ def run_cell_episode(
     ev["robot_hold"][0, last] = max(0.0, t_fire - arrive)
     _emit_step(step_hooks, ev, last, u, dur, joins, n_steps)
 
-    vr, ar, jr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
+    pvr, par, pjr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
+    vr, ar, jr = simulated_limit_ratios(vsim[: tick + 1], dt, plan.settings.limits)
+    tracking = float(np.abs(qsim[: tick + 1] - qref[: tick + 1]).max())
     warnings = int(sum(w.number for w in data.warning))
     if raise_on_warnings:
         check_warnings(data)
@@ -631,6 +675,10 @@ def run_cell_episode(
         limit_ratio_velocity=vr,
         limit_ratio_acceleration=ar,
         limit_ratio_jerk=jr,
+        planned_limit_ratio_velocity=pvr,
+        planned_limit_ratio_acceleration=par,
+        planned_limit_ratio_jerk=pjr,
+        tracking_error_max=tracking,
         min_robot_hand_distance=None if distance.minimum == math.inf else float(distance.minimum),
         robot_hand_contacts=distance.contacts,
         mujoco_warnings=warnings,

@@ -7,9 +7,14 @@
  "summary": {human_wait_mean, human_wait_total, robot_hold_mean, robot_hold_total, rms_all,
              rms_after_adaptation, makespan, barrier_deliveries, limit_ratio_velocity,
              limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,
-             mujoco_warnings, physics_steps, wall_time, real_time_factor}}
+             mujoco_warnings, physics_steps, wall_time, real_time_factor,
+             planned_limit_ratio_velocity, planned_limit_ratio_acceleration, planned_limit_ratio_jerk,
+             tracking_error_max, barrier_blocked_by_robot_steps}}
 ```
-Times are seconds of simulated time from the episode start, distances metres. Values that do not
+`limit_ratio_*` are of the *simulated* arm (physics mode only; README "Robot motion" says how they
+are measured), `planned_limit_ratio_*` of the planned motions (both modes), `tracking_error_max`
+the worst |simulated − planned| joint angle (rad). Times are seconds of simulated time from the
+episode start, distances metres. Values that do not
 exist for a policy or mode (a reactive policy's prediction, the robot–hand distance without
 physics) are JSON `null`. Everything but `wall_time` and `real_time_factor` is identical for the
 same seed. Extra keys may be added; none of these is renamed or dropped.
@@ -50,6 +55,8 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "rms_after_adaptation", "makespan", "barrier_deliveries", "limit_ratio_velocity",
     "limit_ratio_acceleration", "limit_ratio_jerk", "min_robot_hand_distance", "robot_hand_contacts",
     "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor",
+    "planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk",
+    "tracking_error_max", "barrier_blocked_by_robot_steps",
 )
 # The paper's adaptation phase: predictions are scored "after adaptation" from step 3 on.
 ADAPTATION_STEPS = 2
@@ -68,6 +75,11 @@ class PhysicsStats:
     robot_hand_contacts: int = 0
     mujoco_warnings: int = 0
     physics_steps: int = 0
+    planned_limit_ratio_velocity: float = math.nan
+    planned_limit_ratio_acceleration: float = math.nan
+    planned_limit_ratio_jerk: float = math.nan
+    tracking_error_max: float | None = None
+    barrier_blocked_by_robot_steps: int | None = None
 
 
 def _rms(err: FloatArray, axis: int = -1) -> FloatArray:

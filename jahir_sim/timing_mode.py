@@ -19,6 +19,7 @@ wait and hold are null; `predicted` is what the scenario's policy would have for
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -77,14 +78,16 @@ def cell_timing(scenario: Scenario) -> CellTiming:
 
 def timing_stats(scenario: Scenario) -> PhysicsStats:
     """What the timing-only mode reports of the physics: the planned trajectories' worst limit ratios
-    (the physics episode's commanded trajectory is these motions played back); no distance, contacts
-    or MuJoCo."""
+    (`planned_limit_ratio_*`; the simulated arm's `limit_ratio_*` are unknown without a simulation);
+    no distance, contacts or MuJoCo."""
     from jahir_sim.cell_motions import scenario_cell_plan
 
     if scenario.experiment:
         return TIMING_STATS
     v, a, j = scenario_cell_plan(scenario).limit_ratios
-    return PhysicsStats(limit_ratio_velocity=v, limit_ratio_acceleration=a, limit_ratio_jerk=j)
+    return PhysicsStats(limit_ratio_velocity=math.nan, limit_ratio_acceleration=math.nan, limit_ratio_jerk=math.nan,
+                        planned_limit_ratio_velocity=v, planned_limit_ratio_acceleration=a,
+                        planned_limit_ratio_jerk=j)
 
 
 def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:

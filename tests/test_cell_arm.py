@@ -56,11 +56,13 @@ def test_zero_pose_flange_at_published_position(cell: Cell) -> None:
     np.testing.assert_allclose(_flange_in_base(cell.model, data)[:3, 3], [-0.015, 0.0, 1.240], atol=1e-9)
 
 
-def test_joint_ranges_and_ctrlranges_are_the_published_limits(cell: Cell) -> None:
+def test_joint_ranges_and_setpoint_ranges_are_the_published_limits(cell: Cell) -> None:
     m, h = cell.model, cell.handles
     np.testing.assert_allclose(m.jnt_range[h.arm_joint_ids], np.column_stack([LOWER, UPPER]), atol=1e-12)
-    np.testing.assert_allclose(m.actuator_ctrlrange[h.arm_actuator_ids], np.column_stack([LOWER, UPPER]), atol=1e-12)
-    assert all(m.jnt_limited[h.arm_joint_ids]) and all(m.actuator_ctrllimited[h.arm_actuator_ids])
+    # the servo set-point is the actuator's activation (ctrl is its rate): its range is the joint's
+    np.testing.assert_allclose(m.actuator_actrange[h.arm_actuator_ids], np.column_stack([LOWER, UPPER]), atol=1e-12)
+    assert all(m.jnt_limited[h.arm_joint_ids]) and all(m.actuator_actlimited[h.arm_actuator_ids])
+    assert all(m.actuator_dyntype[h.arm_actuator_ids] == mujoco.mjtDyn.mjDYN_INTEGRATOR)
     # each actuator drives the joint of the same index
     np.testing.assert_array_equal(m.actuator_trnid[h.arm_actuator_ids, 0], h.arm_joint_ids)
 
@@ -96,7 +98,9 @@ def test_asset_files_compile_and_step_1s_without_warnings(asset: str) -> None:
     if model.nkey:
         mujoco.mj_resetDataKeyframe(model, data, 0)
     rng = np.random.default_rng(11)
-    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    limited = model.actuator_ctrllimited.astype(bool)
+    lo = np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf)
+    hi = np.where(limited, model.actuator_ctrlrange[:, 1], np.inf)
     for i in range(round(1.0 / model.opt.timestep)):
         if model.nu and i % 10 == 0:
             data.ctrl[:] = np.clip(data.ctrl + rng.normal(0.0, 0.02, model.nu), lo, hi)

@@ -35,10 +35,8 @@ def _rollout(cell: Cell, seconds: float, seed: int) -> tuple[mujoco.MjData, floa
     deepest = 0.0
     for i in range(round(seconds / m.opt.timestep)):
         if i % 10 == 0:
-            ctrl = data.ctrl.copy()
-            ctrl[h.arm_actuator_ids] = q_home + rng.normal(0.0, 0.05, 6)
-            ctrl[h.gripper_actuator_id] = rng.uniform(lo[h.gripper_actuator_id], hi[h.gripper_actuator_id])
-            data.ctrl[:] = np.clip(ctrl, lo, hi)
+            h.set_arm(data, q_home + rng.normal(0.0, 0.05, 6))  # the servos' set-points
+            h.set_gripper(data, rng.uniform(lo[h.gripper_actuator_id], hi[h.gripper_actuator_id]))
         mujoco.mj_step(m, data)
         deepest = max(deepest, max_penetration(data))
     return data, deepest

@@ -78,9 +78,11 @@ def test_physics_and_timing_mode_agree_per_step_and_in_the_summary(nominal: Any)
     assert [st["barrier_triggered"] for st in physics.steps] == [st["barrier_triggered"] for st in timing.steps]
     for key in EVENT_SUMMARY:
         assert physics.summary[key] == pytest.approx(timing.summary[key], abs=0.05), key
-    # the timing mode reports the planned trajectories' ratios; physics those of the commanded trajectory
-    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+    # both modes report the planned trajectories' ratios; only physics has the simulated arm's
+    for key in ("planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk"):
         assert physics.summary[key] == pytest.approx(timing.summary[key], abs=1e-9), key
+    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk", "tracking_error_max"):
+        assert timing.summary[key] is None and physics.summary[key] is not None, key
 
 
 def test_measured_duration_is_pick_to_barrier_and_the_sampled_duration_plus_debounce(nominal: Any) -> None:
@@ -119,9 +121,20 @@ def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(n
     assert summary["robot_hand_contacts"] == 0
     assert summary["min_robot_hand_distance"] > 0.002
     assert summary["mujoco_warnings"] == 0
-    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+    for key in ("planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk"):
         assert 0.5 < summary[key] <= 1 + 1e-6, key
+    # the simulated arm (qvel after every tick; acceleration and jerk by differences over 10 ms ticks)
+    assert 0.9 < summary["limit_ratio_velocity"] <= 1.0
+    assert 0.9 < summary["limit_ratio_acceleration"] <= 1.05
+    assert 0 < summary["tracking_error_max"] <= 5e-3
     assert summary["physics_steps"] == round(summary["makespan"] / 0.002)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 5.3 (contact "
+                   "jolts when the gripper takes and lifts a cube at the chute; README 'Robot motion')")
+def test_nominal_simulated_jerk_is_within_1_5_of_the_limit(nominal: Any) -> None:
+    _, physics, _, _ = nominal
+    assert physics.summary["limit_ratio_jerk"] <= 1.5
 
 
 def test_observers_get_ticks_events_and_steps(nominal: Any) -> None:
@@ -180,8 +193,10 @@ def test_minjerk_motions_run_the_loop_within_limits() -> None:
     s = _scenario("nominal", "task.towers=1", 'motion.type="minjerk"')
     r = run_physics_episode(s, s.seed)
     assert r.summary["mujoco_warnings"] == 0 and r.summary["robot_hand_contacts"] == 0
-    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+    for key in ("planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk"):
         assert r.summary[key] <= 1 + 1e-6
+    assert r.summary["limit_ratio_velocity"] <= 1.0 and r.summary["limit_ratio_acceleration"] <= 1.05
+    assert r.summary["tracking_error_max"] <= 5e-3
     pos = np.array(r.extra["physics"]["final_cube_positions"])
     spot = np.array(r.extra["physics"]["tower_spots"][0])
     np.testing.assert_allclose(pos[:, 2] - spot[2], np.arange(6) * CellConfig().cube_size, atol=2e-3)

@@ -35,15 +35,15 @@
       <!-- Joint classes: armature = estimated reflected rotor inertia (rotor inertia x gear ratio^2). -->
       <default class="axis_large">
         <joint armature="1.2" actuatorgravcomp="true"/>
-        <position kp="60000" kv="1100" forcerange="-600 600"/>
+        <general dyntype="integrator" gaintype="fixed" biastype="affine" gainprm="60000" biasprm="0 -60000 -1100" forcerange="-600 600"/>
       </default>
       <default class="axis_medium">
         <joint armature="0.6" actuatorgravcomp="true"/>
-        <position kp="15000" kv="270" forcerange="-300 300"/>
+        <general dyntype="integrator" gaintype="fixed" biastype="affine" gainprm="15000" biasprm="0 -15000 -270" forcerange="-300 300"/>
       </default>
       <default class="axis_small">
         <joint armature="0.1" damping="0.5" actuatorgravcomp="true"/>
-        <position kp="2000" kv="32" forcerange="-60 60"/>
+        <general dyntype="integrator" gaintype="fixed" biastype="affine" gainprm="2000" biasprm="0 -2000 -32" forcerange="-60 60"/>
       </default>
     </default>
   </default>
@@ -118,15 +118,15 @@
   </worldbody>
 
   <actuator>
-    <position name="a1" joint="j1" class="axis_large" ctrlrange="-2.9670597283903604 2.9670597283903604"/>
-    <position name="a2" joint="j2" class="axis_large" ctrlrange="-1.6057029118347832 2.356194490192345"/>
-    <position name="a3" joint="j3" class="axis_medium" ctrlrange="-2.251474735072685 2.897246558310587"/>
-    <position name="a4" joint="j4" class="axis_small" ctrlrange="-2.792526803190927 2.792526803190927"/>
-    <position name="a5" joint="j5" class="axis_small" ctrlrange="-2.0943951023931953 2.0943951023931953"/>
-    <position name="a6" joint="j6" class="axis_small" ctrlrange="-6.283185307179586 6.283185307179586"/>
+    <general name="a1" joint="j1" class="axis_large" actrange="-2.9670597283903604 2.9670597283903604"/>
+    <general name="a2" joint="j2" class="axis_large" actrange="-1.6057029118347832 2.356194490192345"/>
+    <general name="a3" joint="j3" class="axis_medium" actrange="-2.251474735072685 2.897246558310587"/>
+    <general name="a4" joint="j4" class="axis_small" actrange="-2.792526803190927 2.792526803190927"/>
+    <general name="a5" joint="j5" class="axis_small" actrange="-2.0943951023931953 2.0943951023931953"/>
+    <general name="a6" joint="j6" class="axis_small" actrange="-6.283185307179586 6.283185307179586"/>
   </actuator>
 
   <keyframe>
-    <key name="home" qpos="0 0.35 1.25 0 1.1 0" ctrl="0 0.35 1.25 0 1.1 0"/>
+    <key name="home" qpos="0 0.35 1.25 0 1.1 0" act="0 0.35 1.25 0 1.1 0"/>
   </keyframe>
 </mujoco>

@@ -370,9 +370,10 @@ def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
     qpos[handles.arm_qpos_adr] = q
     qpos[handles.finger_qpos_adr] = GRIPPER_OPEN
     ctrl = np.zeros(model.nu)
-    ctrl[handles.arm_actuator_ids] = q
     ctrl[handles.gripper_actuator_id] = GRIPPER_OPEN
-    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist(),
+    act = np.zeros(model.na)
+    act[handles.arm_act_adr] = q  # the arm's servo set-points (their rates, ctrl, are 0)
+    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist(), act=act.tolist(),
                  mpos=data.mocap_pos.ravel().tolist(), mquat=data.mocap_quat.ravel().tolist())
 
 

@@ -2,10 +2,14 @@
 
 How to drive the cell (all through `CellHandles`, nothing here allocates per step except where said):
 
-* Arm: `set_arm(data, q_ref, qd_ref)` writes the six position-actuator ctrls. The actuators are PD
-  servos (force = kp·(ctrl − q) − kv·q̇, gravity compensated through the actuators); passing the
-  reference velocity adds the feed-forward `kv/kp · q̇_ref`, which turns them into
-  kp·(q_ref − q) + kv·(q̇_ref − q̇) and removes the velocity lag (≈ 10 mm at 1 rad/s otherwise).
+* Arm: the six actuators are PD servos on an *integrated* set-point: the set-point s is the
+  actuator's activation (`data.act`), ctrl is its rate ds/dt, and force = kp·(s − q) − kv·q̇
+  (gravity compensated through the actuators). MuJoCo integrates s at every physics step, so a
+  set-point that is given as a rate over a control tick moves smoothly (linearly) through the tick
+  instead of jumping at the tick (README "Robot motion"). `set_arm(data, q_ref, qd_ref)` puts the
+  set-point at q_ref (held: rate 0); passing the reference velocity adds the feed-forward
+  `kv/kp · q̇_ref`, which turns the servo into kp·(q_ref − q) + kv·(q̇_ref − q̇) and removes the
+  velocity lag (≈ 10 mm at 1 rad/s otherwise). `set_arm_rate(data, rate)` sets ds/dt.
 * Gripper: `set_gripper(data, GRIPPER_OPEN)` opens to an 80 mm gap; `GRIPPER_CLOSED` squeezes a
   cube between the pads (physical friction grasp; ≈ 22 N per pad on a 45 mm cube).
 * Hand: the human's hand is the mocap body `hand` (`data.mocap_pos[hand_mocap_id]`,
@@ -59,6 +63,7 @@ class CellHandles:
     arm_qpos_adr: IntArray
     arm_dof_adr: IntArray
     arm_actuator_ids: IntArray
+    arm_act_adr: IntArray
     arm_kp: FloatArray
     arm_kv: FloatArray
     gripper_actuator_id: int
@@ -90,6 +95,7 @@ class CellHandles:
             arm_qpos_adr=model.jnt_qposadr[joints].astype(np.int64),
             arm_dof_adr=model.jnt_dofadr[joints].astype(np.int64),
             arm_actuator_ids=acts,
+            arm_act_adr=model.actuator_actadr[acts].astype(np.int64),
             arm_kp=model.actuator_gainprm[acts, 0].copy(),
             arm_kv=-model.actuator_biasprm[acts, 2].copy(),
             gripper_actuator_id=_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "gripper/fingers"),
@@ -108,11 +114,21 @@ class CellHandles:
 
     # --- arm and gripper -------------------------------------------------------------------
     def set_arm(self, data: mujoco.MjData, q_ref: FloatArray, qd_ref: FloatArray | None = None) -> None:
-        """Command the arm to follow q_ref (rad), with velocity feed-forward if qd_ref (rad/s) is given."""
+        """Put the arm's set-point at q_ref (rad), with velocity feed-forward if qd_ref (rad/s) is given;
+        the set-point then holds (rate 0) until the next call."""
+        data.ctrl[self.arm_actuator_ids] = 0.0
         if qd_ref is None:
-            data.ctrl[self.arm_actuator_ids] = q_ref
+            data.act[self.arm_act_adr] = q_ref
         else:
-            data.ctrl[self.arm_actuator_ids] = q_ref + self.arm_kv / self.arm_kp * qd_ref
+            data.act[self.arm_act_adr] = q_ref + self.arm_kv / self.arm_kp * qd_ref
+
+    def set_arm_rate(self, data: mujoco.MjData, rate: FloatArray) -> None:
+        """Move the arm's set-point at `rate` (rad/s) from now on (MuJoCo integrates it every physics step)."""
+        data.ctrl[self.arm_actuator_ids] = rate
+
+    def arm_setpoint(self, data: mujoco.MjData) -> FloatArray:
+        """The arm's current servo set-point (rad; a copy)."""
+        return data.act[self.arm_act_adr].copy()
 
     def arm_q(self, data: mujoco.MjData) -> FloatArray:
         """Current joint angles of the arm (a copy)."""

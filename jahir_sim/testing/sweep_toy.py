@@ -74,6 +74,11 @@ def run_one(scenario: dict[str, Any], seed: int, mode: str) -> dict[str, Any]:
         "physics_steps": 0 if mode == "timing" else steps * 1000,
         "wall_time": wall,
         "real_time_factor": makespan / wall if wall > 0 else None,
+        "planned_limit_ratio_velocity": 0.5,
+        "planned_limit_ratio_acceleration": 0.5,
+        "planned_limit_ratio_jerk": 0.5,
+        "tracking_error_max": 0.001 if mode == "physics" else None,
+        "barrier_blocked_by_robot_steps": 0 if mode == "physics" else None,
     }
     assert tuple(summary) == SUMMARY_FIELDS
     return summary
