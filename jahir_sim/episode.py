@@ -71,6 +71,10 @@ DISTANCE_EVERY = 5
 NEAR = 0.35
 EXACT = 0.02
 SHELF_Y = 0.48
+#: The hand takes a cube (its weld switches on) only with its fingers within this distance (m) of the
+#: cube's faces, measured with mj_geomDistance in the simulated state.
+GRASP_REACH = 0.002
+FINGERS = ("index", "middle", "ring", "little", "thumb")
 
 
 
@@ -557,7 +561,22 @@ def run_cell_episode(
     tick = 0
     # bound once: the loop below runs ~10⁵ times
     ctrl, mocap_pos, mocap_quat, mj_step, clock, read_barrier = data.ctrl, data.mocap_pos, data.mocap_quat, \
-        mujoco.mj_step, time.perf_counter, barrier.blocked
+        mujoco.mj_step, time.perf_counter, barrier.last_blocked
+    foreign_steps = barrier.foreign_steps
+    if n_sub > barrier.samples:
+        raise ValueError(f"a control tick of {n_sub} physics steps is longer than the light barrier's history "
+                         f"({barrier.samples} steps); use a shorter physics.control_dt")
+    cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box") for c in range(len(cube_body))]
+    held_geom = -1  # the cube the hand holds (welded), which may be in the beam
+    fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
+               and (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").removeprefix("hand/").startswith(FINGERS)]
+    grasp_gaps: list[float] = []
+
+    def finger_gap(cube: int) -> float:
+        """The fingers' distance to the cube's faces now (m; < 0: inside it)."""
+        return min(mujoco.mj_geomDistance(m, data, f, cube_geom[cube], 0.05, None) for f in fingers)
+
+    robot_steps = 0  # physics steps with something else than the hand or its cube in the beam
     while True:
         if tick >= ticks_max:
             raise RuntimeError(f"episode did not finish within {ticks_max * dt:.0f} s of simulated time")
@@ -582,12 +601,14 @@ def run_cell_episode(
         if step_plan is not None:
             if tick == step_plan.release_tick:
                 h.hand_release(data, cube_in_hand)
+                held_geom = -1
             elif tick in step_plan.bolt_ticks:
                 n_bolt = step_plan.bolt_ticks.index(tick)
                 holes = hole_ids[base_of[k // joins] + k % joins]
                 if n_bolt < len(holes):
                     m.geom_matid[holes[n_bolt]] = bolt_mat
         blocked = read_barrier(data)
+        robot_steps += foreign_steps(data, n_sub, held_geom)
         if gate.update(blocked):
             t_fire = t
             if k >= 0:
@@ -619,8 +640,10 @@ def run_cell_episode(
             if k >= 0:
                 ev["t_robot_start"][0, k] = t
                 ev["late"][0, k] = max(0.0, t - min(robot.scheduled, t_fire))
-        if robot.state == robot.AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9:
-            # 5. the human takes the cube: step k + 1 starts
+        if (robot.state == robot.AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9
+                and (gap := finger_gap(deliver_order[cube_next])) <= GRASP_REACH):
+            # 5. the human takes the cube (its fingers are on it): step k + 1 starts
+            grasp_gaps.append(gap)
             if k >= 0:
                 ev["human_wait"][0, k] = max(0.0, robot.t_arrive - ev["t_finish"][0, k])
                 ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - robot.t_arrive)
@@ -629,6 +652,7 @@ def run_cell_episode(
             cube_in_hand = deliver_order[cube_next]
             cube_next += 1
             h.hand_grasp(m, data, cube_in_hand)
+            held_geom = cube_geom[cube_in_hand]
             t_pick = t
             fc = policy.forecast(u[k : k + 1], known[k : k + 1])
             robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.deliver))[0]))
@@ -679,6 +703,8 @@ def run_cell_episode(
         planned_limit_ratio_acceleration=par,
         planned_limit_ratio_jerk=pjr,
         tracking_error_max=tracking,
+        barrier_blocked_by_robot_steps=robot_steps,
+        hand_grasp_gap_max=max(grasp_gaps) if grasp_gaps else None,
         min_robot_hand_distance=None if distance.minimum == math.inf else float(distance.minimum),
         robot_hand_contacts=distance.contacts,
         mujoco_warnings=warnings,

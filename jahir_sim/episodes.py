@@ -77,7 +77,7 @@ def check_cell(scenario: Scenario, mode: str = "timing") -> None:
             _check_chute(scenario)
         return
     given = [f"cell.{k}" for k in scenario.cell.options()]
-    if scenario.barrier.height_offset != 0.0:
+    if "height_offset" in scenario.barrier.model_fields_set:
         given.append("barrier.height_offset")
     raise InputError(
         f"cell: this cell layout does not work: {reason}; change the layout keys "

@@ -9,11 +9,14 @@
              limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,
              mujoco_warnings, physics_steps, wall_time, real_time_factor,
              planned_limit_ratio_velocity, planned_limit_ratio_acceleration, planned_limit_ratio_jerk,
-             tracking_error_max, barrier_blocked_by_robot_steps}}
+             tracking_error_max, barrier_blocked_by_robot_steps, hand_grasp_gap_max}}
 ```
 `limit_ratio_*` are of the *simulated* arm (physics mode only; README "Robot motion" says how they
 are measured), `planned_limit_ratio_*` of the planned motions (both modes), `tracking_error_max`
-the worst |simulated − planned| joint angle (rad). Times are seconds of simulated time from the
+the worst |simulated − planned| joint angle (rad), `barrier_blocked_by_robot_steps` the physics steps
+in which something else than the hand (or the cube in it) was in the light barrier's beam,
+`hand_grasp_gap_max` the largest distance of the fingers from the cube's faces when the hand took
+a cube (m). Times are seconds of simulated time from the
 episode start, distances metres. Values that do not
 exist for a policy or mode (a reactive policy's prediction, the robot–hand distance without
 physics) are JSON `null`. Everything but `wall_time` and `real_time_factor` is identical for the
@@ -56,7 +59,7 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "limit_ratio_acceleration", "limit_ratio_jerk", "min_robot_hand_distance", "robot_hand_contacts",
     "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor",
     "planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk",
-    "tracking_error_max", "barrier_blocked_by_robot_steps",
+    "tracking_error_max", "barrier_blocked_by_robot_steps", "hand_grasp_gap_max",
 )
 # The paper's adaptation phase: predictions are scored "after adaptation" from step 3 on.
 ADAPTATION_STEPS = 2
@@ -80,6 +83,7 @@ class PhysicsStats:
     planned_limit_ratio_jerk: float = math.nan
     tracking_error_max: float | None = None
     barrier_blocked_by_robot_steps: int | None = None
+    hand_grasp_gap_max: float | None = None
 
 
 def _rms(err: FloatArray, axis: int = -1) -> FloatArray:

@@ -395,10 +395,11 @@ class BarrierSection(StrictModel):
     """
 
     height_offset: float = Field(
-        default=0.0,
-        ge=-0.02,
-        le=0.05,
-        description="beam height above the hand-over position (m); the hand's final reach must cross it",
+        default=0.053,
+        ge=0.045,
+        le=0.07,
+        description="beam height above the hand-over position (m): above the robot and its cube (they never "
+        "cross it), through the hand's fingers at the hand-over position",
     )
     debounce_ticks: int = Field(
         default=2, ge=1, le=100, description="control ticks the beam must stay broken before it fires (≥ 1)"

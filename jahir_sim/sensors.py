@@ -1,32 +1,58 @@
-"""Sensors of the cell. The light barrier: a ray from emitter to receiver that only the hand breaks."""
+"""Sensors of the cell. The light barrier: a beam from emitter to receiver that anything visible breaks.
+
+The barrier is a real one: it cannot tell who broke it. Its beam is blocked by any geom between the
+emitter and the receiver — the hand's visible palm and fingers, a cube, the robot — except the
+barrier's own housings and posts. The cell places it (`CellConfig.barrier_*`) where the human's
+hand crosses it on its final reach to the hand-over position and the robot and the cubes it carries
+never do (checked on the robot's whole planned swept trajectory, tests/test_cell_barrier.py); the
+physics runner counts every physics step in which something other than the hand (or the cube in
+it) is in the beam (`barrier_blocked_by_robot_steps`, README "The cell").
+
+Two MuJoCo `rangefinder` sensors look along the beam, one from each end (`barrier_beam` from the
+emitter, `barrier_beam_back` from the receiver); MuJoCo evaluates them at every physics step and
+keeps the last `BARRIER_SAMPLES` readings in its sensor history buffer, so the runner sees every
+physics step without stepping MuJoCo one step at a time.
+"""
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["LightBarrier"]
+__all__ = ["BARRIER_SAMPLES", "HAND_GROUP", "LightBarrier"]
+
+#: Physics steps of history the barrier's sensors keep (≥ the physics steps of a control tick).
+BARRIER_SAMPLES = 5
+#: Geom group of the hand's visible geoms (no other geom of the cell uses it).
+HAND_GROUP = 1
+#: Two beam readings closer than this (m) are the same object.
+SAME_HIT = 2e-3
+
+FloatArray = NDArray[np.float64]
 
 
 class LightBarrier:
-    """Infrared light barrier across the hand-over position, read with `mujoco.mj_ray`.
+    """Infrared light barrier between the `barrier_emitter` and `barrier_receiver` sites.
 
-    The ray sees only geoms in `group` (the cell puts exactly one geom there: the hand's
-    `hand/sensor` box), so the robot's gripper and a cube held in it never interrupt it; this
-    models a barrier that is mounted/tuned so that only the human's hand reaches into the beam.
+    `blocked(data)` is the barrier's output for the poses in `data` (an `mj_ray` over every geom
+    but the barrier's own body); `last_blocked(data)` reads the forward sensor as MuJoCo computed it
+    in the last physics step; `foreign_steps(data, n, held_geom)` counts, over the last n physics
+    steps, those in which something other than the hand (and the geom `held_geom`, the cube in the
+    hand) was in the beam.
 
-    Ids, the group mask and the output buffers are set up once here; `blocked` allocates no
-    arrays, so it is cheap enough to call every physics step.
+    Ids, masks and buffers are set up once here; the per-tick calls allocate next to nothing.
 
     Args:
         model: the compiled cell.
         emitter: name of the site the beam starts at.
         receiver: name of the site the beam ends at.
-        group: geom group the beam sees (0..5).
 
     Raises:
         KeyError: a site does not exist (the message lists the available sites).
-        ValueError: group is not 0..5, or emitter and receiver coincide.
+        ValueError: emitter and receiver coincide, or the cell has no barrier sensors.
     """
 
     def __init__(
@@ -34,10 +60,7 @@ class LightBarrier:
         model: mujoco.MjModel,
         emitter: str = "barrier_emitter",
         receiver: str = "barrier_receiver",
-        group: int = 5,
     ) -> None:
-        if not 0 <= group < mujoco.mjNGROUP:
-            raise ValueError(f"group must be 0..{mujoco.mjNGROUP - 1} (got {group})")
         ids = []
         for name in (emitter, receiver):
             i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
@@ -47,29 +70,97 @@ class LightBarrier:
             ids.append(int(i))
         self._model = model
         self._emitter, self._receiver = ids
-        self._groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
-        self._groups[group] = 1
+        self._body = int(model.site_bodyid[self._emitter])
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        e, r = data.site_xpos[self._emitter].copy(), data.site_xpos[self._receiver].copy()
+        self.span = float(np.linalg.norm(r - e))
+        if self.span < 1e-6:
+            raise ValueError(f"emitter {emitter!r} and receiver {receiver!r} coincide")
+        self._start, self._end = e, r
+        self._dir = (r - e) / self.span
+        self._back = -self._dir
         self._vec = np.zeros(3)
         self._geomid = np.full(1, -1, dtype=np.int32)
-        self.group = group
+        self._all = np.ones(mujoco.mjNGROUP, dtype=np.uint8)
+        self._hand = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
+        self._hand[HAND_GROUP] = 1
+        self._hist: list[tuple[int, int, int]] = []
+        for name in ("barrier_beam", "barrier_beam_back"):
+            s = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+            if s < 0:
+                raise ValueError(f"the cell has no {name!r} rangefinder sensor; build the cell with "
+                                 "jahir_sim.cell.build_cell")
+            n = int(model.sensor_history[s, 0])
+            adr = int(model.sensor_historyadr[s])
+            self._hist.append((int(model.sensor_adr[s]), adr + 2, n))  # history: [2 words, n times, n values]
+        self.samples = self._hist[0][2]
 
+    # --- the barrier's output --------------------------------------------------------------------
     def distance(self, data: mujoco.MjData) -> float:
-        """Fraction of the emitter→receiver distance at which the beam hits a sensed geom (-1: none).
+        """Fraction of the emitter→receiver distance at which the beam hits something (-1: nothing).
 
         Uses the geom and site poses in `data` (valid after mj_kinematics/mj_forward/mj_step).
         """
         start = data.site_xpos[self._emitter]
         np.subtract(data.site_xpos[self._receiver], start, out=self._vec)
-        return float(
-            mujoco.mj_ray(self._model, data, start, self._vec, self._groups, 1, -1, self._geomid)
-        )
+        return float(mujoco.mj_ray(self._model, data, start, self._vec, self._all, 1, self._body, self._geomid))
 
     def blocked(self, data: mujoco.MjData) -> bool:
-        """True if something the barrier senses (the hand) is between emitter and receiver."""
+        """True if something is between emitter and receiver (for the poses in `data`)."""
         x = self.distance(data)
         return 0.0 <= x <= 1.0
 
+    def last_blocked(self, data: mujoco.MjData) -> bool:
+        """The forward sensor as MuJoCo computed it in the last physics step (no ray cast here)."""
+        x = float(data.sensordata[self._hist[0][0]])
+        return 0.0 <= x <= self.span
+
     @property
     def last_geom(self) -> int:
-        """Id of the geom the last reading hit (-1 if none)."""
+        """Id of the geom the last `distance`/`blocked` call hit (-1 if none)."""
         return int(self._geomid[0])
+
+    # --- who broke it ----------------------------------------------------------------------------
+    def _human(self, data: mujoco.MjData, pnt: FloatArray, vec: FloatArray, held_geom: int) -> float:
+        """Distance (m) from `pnt` along `vec` to the hand's visible geoms or the held cube (inf: none)."""
+        x = mujoco.mj_ray(self._model, data, pnt, vec, self._hand, 0, -1, self._geomid)
+        best = x if x >= 0.0 else math.inf
+        if held_geom >= 0:
+            y = mujoco.mju_rayGeom(data.geom_xpos[held_geom], data.geom_xmat[held_geom],
+                                   self._model.geom_size[held_geom], pnt, vec,
+                                   int(self._model.geom_type[held_geom]))
+            if 0.0 <= y < best:
+                best = y
+        return float(best)
+
+    def foreign_steps(self, data: mujoco.MjData, n_steps: int, held_geom: int = -1) -> int:
+        """How many of the last `n_steps` physics steps had something other than the hand (or the
+        geom `held_geom`) in the beam.
+
+        The hand is a mocap body, posed once per control tick, so within a tick its reach into the
+        beam from either end is fixed: a reading nearer than the hand (from the emitter or from the
+        receiver) is something else. An object that stays inside the hand's extent along the beam,
+        hidden from both ends, is not seen (the hand crosses the beam over ~5 cm; nothing of the
+        robot comes within 19 mm of it, see tests).
+        """
+        hist = data.history
+        span = self.span
+        counted: NDArray[np.bool_] | None = None
+        human: list[float] | None = None
+        for k, (_, adr, n) in enumerate(self._hist):
+            if n_steps > n:
+                raise ValueError(f"the barrier keeps {n} physics steps of history; a tick of {n_steps} is too long")
+            vals = hist[adr + n : adr + 2 * n]
+            if n_steps < n:  # the newest n_steps samples, by their times
+                times = hist[adr : adr + n]
+                vals = vals[np.argsort(times)[-n_steps:]]
+            hit = (vals >= 0.0) & (vals <= span)
+            if not hit.any():
+                continue
+            if human is None:
+                human = [self._human(data, self._start, self._dir, held_geom),
+                         self._human(data, self._end, self._back, held_geom)]
+            foreign = hit & (vals < human[k] - SAME_HIT)
+            counted = foreign if counted is None else counted | foreign
+        return 0 if counted is None else int(counted.sum())

@@ -128,6 +128,10 @@ def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(n
     assert 0.9 < summary["limit_ratio_acceleration"] <= 1.05
     assert 0 < summary["tracking_error_max"] <= 5e-3
     assert summary["physics_steps"] == round(summary["makespan"] / 0.002)
+    # the light barrier: nothing but the hand (and the cube in it) ever in the beam, at any physics step;
+    # the hand takes each cube with its fingers on it
+    assert summary["barrier_blocked_by_robot_steps"] == 0
+    assert 0 <= summary["hand_grasp_gap_max"] <= 0.002
 
 
 @pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 5.3 (contact "

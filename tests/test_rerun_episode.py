@@ -55,7 +55,8 @@ def episode(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, list[An
     assert status == 0
     (frames,) = written
     (obs,) = observers
-    assert obs.recorder is not None and len(frames) == len(obs.recorder) + 1  # + the last moment
+    # + the last moment, unless the episode ended on a recording tick
+    assert obs.recorder is not None and len(frames) in (len(obs.recorder), len(obs.recorder) + 1)
     result = json.loads((out / "ep.json").read_text())
     assert frames.time[-1] == pytest.approx(result["steps"][-1]["t_finish"], abs=1e-6)
     assert frames.time[-2] < frames.time[-1]

@@ -263,7 +263,7 @@ def test_cell_options_are_cell_config_fields() -> None:
     assert opts == {
         "table_height": 0.8,
         "handover": (-0.2, 0.0, 0.3),
-        "barrier_height_offset": 0.0,
+        "barrier_height_offset": 0.053,
         "timestep": 0.001,
     }
     from jahir_sim.scenario import CellSection
@@ -271,7 +271,7 @@ def test_cell_options_are_cell_config_fields() -> None:
     assert set(CellSection.model_fields) <= set(cell.CellConfig.model_fields)
     cell.CellConfig.from_dict(opts)
     # the beam height comes from [barrier], the one place for it
-    assert scenario_from_dict({"barrier": {"height_offset": 0.03}}).cell_options()["barrier_height_offset"] == 0.03
+    assert scenario_from_dict({"barrier": {"height_offset": 0.06}}).cell_options()["barrier_height_offset"] == 0.06
 
 
 def test_explicit_subject_takes_the_population_keys_it_does_not_give() -> None:

@@ -324,12 +324,10 @@ def test_cli_validate_without_a_file_is_one_line(capsys: pytest.CaptureFixture[s
     [
         (["cell.handover=[1.0, 1.0, 0.3]"], "jahir-sim run: error: cell: this cell layout does not work: flange at",
          "is out of reach"),
-        (["cell.barrier_span=0.1"], "jahir-sim run: error: cell: this cell layout does not work: the hand's final "
-         "reach must start outside the light barrier and end in it", "(given: cell.barrier_span)"),
         (["cell.slide_length=0.2"], "jahir-sim run: error: cell: this cell layout does not work: 6 cubes do not fit "
          "on a 0.2 m slide (room for 4); increase slide_length", "(given: cell.slide_length)"),
     ],
-    ids=["unreachable", "beam-missed", "chute-too-short"],
+    ids=["unreachable", "chute-too-short"],
 )
 def test_a_cell_layout_that_does_not_work_is_an_input_error_in_run_and_validate(
     overrides: list[str], start: str, reason: str, capsys: pytest.CaptureFixture[str]
@@ -370,7 +368,7 @@ def test_gripper_time_and_beam_height_reach_the_planned_motions() -> None:
     assert slow.fetch - base.fetch == pytest.approx(0.4, abs=dt + 1e-9)
     assert (slow.deliver, slow.take) == (base.deliver, base.take)
     # a higher beam is crossed earlier in the hand's final reach: longer from the barrier to the cube
-    high = cell_timing(scenario_from_dict({"barrier": {"height_offset": 0.04}}))
+    high = cell_timing(scenario_from_dict({"barrier": {"height_offset": 0.065}}))
     assert high.take > base.take and (high.deliver, high.fetch) == (base.deliver, base.fetch)
 
 

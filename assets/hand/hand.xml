@@ -4,19 +4,20 @@
 
   Frame: origin at the palm centre; x points from the wrist to the finger tips, z out of the back of
   the hand (palm faces -z, i.e. down when the hand is level). Site `grasp` is where a grasped cube's
-  centre sits (under the palm, between fingers and thumb).
+  centre sits.
 
-  Visual geoms (group 2) never collide. The hand is seen by the light barrier only through
-  `sensor`, a box around palm and fingers in geom group 5 (the group no other geom uses): the
-  barrier's mj_ray filters on that group, so the robot's gripper and a held cube never trip it.
-  Grasping is done by a weld equality per cube (switched with eq_active), see jahir_sim.cell.
+  Visual geoms (group 1, the group no other geom of the cell uses) never collide. The light barrier
+  sees these geoms themselves (palm, fingers); group 1 lets it tell the hand from anything else in
+  its beam. `grasp` is where the centre of a held cube sits: under the finger tips, which rest on
+  the cube's top face (the middle finger 1 mm above it). Grasping is done by a weld equality per cube
+  (switched with eq_active), see jahir_sim.cell.
 -->
 <mujoco model="hand">
   <compiler angle="radian" autolimits="true"/>
 
   <default>
     <default class="hand">
-      <geom contype="0" conaffinity="0" group="2" density="0" material="hand/skin"/>
+      <geom contype="0" conaffinity="0" group="1" density="0" material="hand/skin"/>
       <site group="4" rgba="0.9 0.2 0.9 1" size="0.006"/>
       <default class="hand_finger">
         <geom type="capsule" size="0.0085"/>
@@ -27,7 +28,6 @@
   <asset>
     <material name="hand/skin" rgba="0.87 0.69 0.56 1" specular="0.1"/>
     <material name="hand/sleeve" rgba="0.2 0.3 0.5 1"/>
-    <material name="hand/sensor" rgba="1 0 1 0.15"/>
   </asset>
 
   <worldbody>
@@ -45,9 +45,7 @@
       <geom name="little_2" class="hand_finger" size="0.0075" fromto="0.07 -0.033 -0.006 0.083 -0.035 -0.026"/>
       <geom name="thumb_1" class="hand_finger" size="0.01" fromto="-0.015 0.04 0.0 0.01 0.06 -0.015"/>
       <geom name="thumb_2" class="hand_finger" size="0.0095" fromto="0.01 0.06 -0.015 0.03 0.065 -0.035"/>
-      <geom name="sensor" type="box" size="0.07 0.055 0.05" pos="0.03 0.01 -0.03" group="5"
-            material="hand/sensor"/>
-      <site name="grasp" pos="0.045 0.01 -0.045"/>
+      <site name="grasp" pos="0.085 0.0 -0.064"/>
     </body>
   </worldbody>
 </mujoco>

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from jahir_sim.cell.builder import BARRIER_GROUP, Cell, build_cell, build_spec
+from jahir_sim.cell.builder import Cell, build_cell, build_spec
 from jahir_sim.cell.config import DEFAULT_BOLTS, CellConfig, CubeConfig
 from jahir_sim.cell.handles import GRIPPER_CLOSED, GRIPPER_OPEN, CellHandles
 
 __all__ = [
-    "BARRIER_GROUP",
     "DEFAULT_BOLTS",
     "GRIPPER_CLOSED",
     "GRIPPER_OPEN",

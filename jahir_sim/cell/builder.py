@@ -16,7 +16,8 @@ Collision bits (contype / conaffinity), chosen so only pairs that can physically
     cubes                                                          2 / 3   (cube–static, cube–cube)
     gripper pads and palm                                          4 / 2   (only with cubes)
     arm links, hand, bolts, barrier, decoration                    0 / 0   (never)
-The hand reaches the light barrier only through its group-5 `hand/sensor` geom.
+The light barrier (`jahir_sim.sensors.LightBarrier`) sees every geom but its own housings and posts;
+the hand's visible geoms are in group 1 (`sensors.HAND_GROUP`), the only members of that group.
 """
 
 from __future__ import annotations
@@ -31,12 +32,11 @@ from numpy.typing import NDArray
 
 from jahir_sim.cell.config import CellConfig
 from jahir_sim.cell.handles import GRIPPER_OPEN, CellHandles
+from jahir_sim.sensors import BARRIER_SAMPLES
 
-__all__ = ["ASSETS", "BARRIER_GROUP", "Cell", "build_cell", "build_spec", "hole_layout", "load_part"]
+__all__ = ["ASSETS", "Cell", "build_cell", "build_spec", "hole_layout", "load_part"]
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
-#: Geom group seen only by the light barrier (the hand's sensor geom is its only member).
-BARRIER_GROUP = 5
 
 _STATIC = (1, 0)
 _CUBE = (2, 3)
@@ -256,11 +256,15 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
     h = cfg.table_height
     yaw = math.radians(cfg.barrier_yaw_deg)
     u = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    centre = handover + np.array([0, 0, cfg.barrier_height_offset])
+    centre = handover + np.array([cfg.barrier_shift_xy[0], cfg.barrier_shift_xy[1], cfg.barrier_height_offset])
     ends = {"barrier_emitter": centre - u * cfg.barrier_span / 2, "barrier_receiver": centre + u * cfg.barrier_span / 2}
     body = spec.worldbody.add_body(name="light_barrier")
     for name, p in ends.items():
-        body.add_site(name=name, pos=p.tolist(), size=[0.006, 0, 0], group=4)
+        # the site's z axis points along the beam, towards the other end (the rangefinders look along it)
+        z = u if name == "barrier_emitter" else -u
+        quat = np.empty(4)
+        mujoco.mju_quatZ2Vec(quat, z)
+        body.add_site(name=name, pos=p.tolist(), quat=quat.tolist(), size=[0.006, 0, 0], group=4)
         _geom(body, f"{name}_post", _CYL, [0.008, (p[2] - h) / 2], "barrier_post", pos=[p[0], p[1], (p[2] + h) / 2])
         _geom(body, f"{name}_foot", _CYL, [0.03, 0.004], "barrier_post", pos=[p[0], p[1], h + 0.004])
         back = p - u * 0.012 * (1 if name == "barrier_emitter" else -1)
@@ -268,6 +272,11 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
               quat=_quat_axis((0, 0, 1), yaw))
     _geom(body, "barrier_beam", _CAPSULE, [0.0018], "beam",
           fromto=np.concatenate([ends["barrier_emitter"], ends["barrier_receiver"]]))
+    # the beam as MuJoCo sees it at every physics step, from both ends, with BARRIER_SAMPLES steps of
+    # history (jahir_sim.sensors.LightBarrier); the barrier's own body is invisible to them
+    for sensor, site in (("barrier_beam", "barrier_emitter"), ("barrier_beam_back", "barrier_receiver")):
+        spec.add_sensor(name=sensor, type=mujoco.mjtSensor.mjSENS_RANGEFINDER, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                        objname=site, nsample=BARRIER_SAMPLES, intprm=[1, 0, 0])  # data: the distance only
 
 
 def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:

@@ -74,6 +74,7 @@ class CellConfig(BaseModel):
         barrier_span: distance emitter–receiver, centred on `handover`.
         barrier_yaw_deg: direction of the beam in the table plane, from +x (90: across, along y).
         barrier_height_offset: beam height relative to `handover`.
+        barrier_shift_xy: horizontal offset (x, y) of the beam's centre from `handover`.
         robot_base_xy: x, y of the robot's mounting point on the table (robot faces −x).
         hand_rest: where the hand starts: x, y and height above the table.
         timestep: physics timestep.
@@ -94,9 +95,10 @@ class CellConfig(BaseModel):
     tower_xy: tuple[float, float] = (-0.36, 0.0)
     tray_xy: tuple[float, float] = (-0.36, 0.30)
     handover: tuple[float, float, float] = (-0.20, 0.0, 0.30)
-    barrier_span: float = Field(default=0.30, ge=0.1, le=0.8)
-    barrier_yaw_deg: float = 90.0
-    barrier_height_offset: float = Field(default=0.0, ge=-0.2, le=0.2)
+    barrier_span: float = Field(default=0.40, ge=0.1, le=0.8)
+    barrier_yaw_deg: float = 45.0
+    barrier_height_offset: float = Field(default=0.053, ge=-0.2, le=0.2)
+    barrier_shift_xy: tuple[float, float] = (0.0, 0.0)
     robot_base_xy: tuple[float, float] = (0.50, 0.0)
     hand_rest: tuple[float, float, float] = (-0.50, -0.20, 0.06)
     timestep: float = Field(default=0.002, gt=0.0, le=0.005)

@@ -4,7 +4,9 @@ step's sampled duration is over.
 One step (cube k, `bolts` bolts, sampled duration d; times from the pick t_p):
 
     hold      the hand holds the cube at the hand-over position while the gripper opens
-    lift      6 cm straight up (the cube leaves the open pads)
+    slide     8 cm along +y: the cube leaves the open gripper through its front (the tool axis),
+              below the light barrier's beam, and the fingers leave the beam
+    lift      6 cm straight up
     carry     over to the tower at that height, then lower to 4 cm above the tower top
     bolts     per bolt: a reach to the tray and back; back at the tower, the bolt shows in the
               top face of the tower's top cube (its hole geom takes the bolt material)
@@ -20,7 +22,7 @@ Every reach is a Flash & Hogan quintic in position (the hand's orientation is co
 fingers towards the robot). Reach durations follow T = 0.25 s + 1.0 s/m · distance. If d is shorter
 than the motions need, carry, bolts, place and return are compressed by one common factor (down to
 `MIN_COMPRESSION` of their nominal durations); if even that is too long, the barrier fires late
-(the step's measured duration is longer than d). hold, lift and approach are never compressed, so
+(the step's measured duration is longer than d). hold, slide, lift and approach are never compressed, so
 the geometry of the beam crossing (and `CellTiming.take`) stays fixed.
 
 The plan of a step is sampled once, at its start, on the control grid (one array per step); the
@@ -43,6 +45,11 @@ __all__ = ["MIN_COMPRESSION", "HandGeometry", "HumanAgent", "StepPlan", "reach_t
 FloatArray = NDArray[np.float64]
 
 HOLD_TIME = 0.35
+#: After the hold the hand draws the cube out of the open gripper through its front (+y, along the
+#: tool axis) before lifting it, so that neither the cube nor the hand crosses the light barrier's
+#: beam (3 cm above the cube's top) on the way to the tower: the barrier cannot tell a cube from a hand.
+SLIDE_OUT = 0.08
+SLIDE_TIME = 0.35
 LIFT = 0.06
 LIFT_TIME = 0.35
 APPROACH_HEIGHT = 0.08
@@ -51,7 +58,7 @@ PLACE_TIME = 0.3
 HOVER = 0.04
 DROP = 0.001
 #: The grasp site sits this far above the cube centre (the palm clears the gripper's jaws).
-GRASP_ABOVE = 0.01
+GRASP_ABOVE = 0.0
 TRAY_HEIGHT = 0.10
 MIN_COMPRESSION = 0.25
 #: Experiment mode: the hand's yaw at the chute (about its normal) and while carrying (about z).
@@ -229,7 +236,8 @@ class HumanAgent:
         """The robot-mode step as (name, from, to, nominal duration, compressible) reaches."""
         g, s = self.g, self.g.cube_size
         start = g.handover
-        lifted = start + np.array([0.0, 0.0, LIFT])
+        out = start + np.array([0.0, SLIDE_OUT, 0.0])
+        lifted = out + np.array([0.0, 0.0, LIFT])
         top = g.tower_top + tower_cubes * s
         # grasp site when the cube's bottom is `clearance` above the tower top
         def over_tower(clearance: float) -> FloatArray:
@@ -244,7 +252,8 @@ class HumanAgent:
         # (name, from, to, nominal duration, compressible)
         segs: list[tuple[str, FloatArray, FloatArray, float, bool]] = [
             ("hold", start, start, HOLD_TIME, False),
-            ("lift", start, lifted, LIFT_TIME, False),
+            ("slide", start, out, SLIDE_TIME, False),
+            ("lift", out, lifted, LIFT_TIME, False),
             ("carry", lifted, across, reach_time(_dist(lifted, across)), True),
             ("lower", across, hover, reach_time(_dist(across, hover)), True),
         ]

@@ -79,6 +79,7 @@ def run_one(scenario: dict[str, Any], seed: int, mode: str) -> dict[str, Any]:
         "planned_limit_ratio_jerk": 0.5,
         "tracking_error_max": 0.001 if mode == "physics" else None,
         "barrier_blocked_by_robot_steps": 0 if mode == "physics" else None,
+        "hand_grasp_gap_max": 0.001 if mode == "physics" else None,
     }
     assert tuple(summary) == SUMMARY_FIELDS
     return summary
