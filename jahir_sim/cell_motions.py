@@ -68,6 +68,12 @@ SERVO_VELOCITY_MARGIN = 0.995
 #: Fraction of a gripper wait over which its command ramps (smoothstep) to the new opening.
 GRIP_RAMP = 1.0
 PICK_LIFT = 0.12
+#: A delivery is seen to start when the gripper's TCP has left the ready pose by START_TOL (m), and to
+#: arrive when the TCP is within ARRIVE_TOL (m) of the hand-over site: the physics runner measures
+#: both on the simulated arm, the timing-only mode takes them from the plan (`CellTiming.start_seen`,
+#: `.arrive_seen`).
+START_TOL = 1e-4
+ARRIVE_TOL = 1e-3
 #: The lift from the chute ends this far up the chute from straight above pick_at (pose `pick_lift`),
 #: so that it draws the cube away from the end stop instead of scraping it along the stop (which
 #: jolted the arm: 2× its acceleration limit); the descent comes straight down the chute's normal.
@@ -294,8 +300,10 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
 
     hand = HandGeometry.from_cell(cell, data, ho)
     take = math.ceil((hand.approach_time - hand.crossing_time) / dt - 1e-9) * dt
+    start_seen, arrive_seen = _seen(deliver, inv_base, base, tool, dt)
     timing = CellTiming(
-        deliver=deliver.duration, fetch=fetch.duration, control_dt=dt, first_ready=first.duration, take=take
+        deliver=deliver.duration, fetch=fetch.duration, control_dt=dt, first_ready=first.duration, take=take,
+        start_seen=start_seen, arrive_seen=arrive_seen,
     )
     ratios = _ratios([first, deliver, fetch, deliver, fetch], joints["pick_above"], dt, s.limits)
     return CellPlan(
@@ -309,6 +317,22 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
         timing=timing,
         limit_ratios=(float(ratios[0]), float(ratios[1]), float(ratios[2])),
     )
+
+
+def _seen(deliver: RobotSchedule, inv_base: FloatArray, base: FloatArray, tool: FloatArray,
+          dt: float) -> tuple[float, float]:
+    """When into the planned delivery its TCP has left the ready pose by START_TOL, and when it is
+    within ARRIVE_TOL of its end (s, on the tick grid: the end of the first such tick)."""
+    from jahir_sim.robot.kinematics import forward_kinematics
+
+    def tcp(q: FloatArray) -> FloatArray:
+        return np.asarray((base @ forward_kinematics(q) @ tool)[:3, 3])
+
+    x0, x1 = tcp(deliver.start), tcp(deliver.q[-1])
+    xs = np.array([tcp(q) for q in deliver.q])
+    left = np.linalg.norm(xs - x0, axis=1) > START_TOL
+    near = np.linalg.norm(xs - x1, axis=1) <= ARRIVE_TOL
+    return float((np.argmax(left) + 1) * dt), float((np.argmax(near) + 1) * dt)
 
 
 def scenario_settings(scenario: Any) -> MotionSettings:

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
-from jahir_sim.cell_motions import CellPlan, RobotSchedule
+from jahir_sim.cell_motions import ARRIVE_TOL, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
@@ -340,6 +340,11 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
     )
 
 
+def _dist2(a: FloatArray, b: FloatArray) -> float:
+    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return float(dx * dx + dy * dy + dz * dz)
+
+
 def simulated_limit_ratios(qvel: FloatArray, dt: float, limits: Any) -> tuple[float, float, float]:
     """Worst |value| / limit of the simulated arm, from its joint velocities (`qvel`) sampled every
     `dt` (the control tick): velocity as sampled, acceleration as the first difference of qvel over
@@ -577,6 +582,13 @@ def run_cell_episode(
         return min(mujoco.mj_geomDistance(m, data, f, cube_geom[cube], 0.05, None) for f in fingers)
 
     robot_steps = 0  # physics steps with something else than the hand or its cube in the beam
+    # delivery events as the simulation sees them (the gripper's TCP): start = it has left the ready
+    # pose by START_TOL, arrival = it is within ARRIVE_TOL of the hand-over site
+    tcp_xpos = data.site_xpos[tcp_site]
+    handover_xpos = data.site_xpos[h.site["handover"]].copy()
+    ready_tcp = np.zeros(3)
+    leaving = arriving = False
+    t_arrived = math.nan
     while True:
         if tick >= ticks_max:
             raise RuntimeError(f"episode did not finish within {ticks_max * dt:.0f} s of simulated time")
@@ -631,22 +643,30 @@ def run_cell_episode(
                 cubes.on_slide(deliver_order[slide_next], SLIDE_QUEUE)
                 slide_next += 1
             what = robot.advance(t)  # a delivery due at once starts at this tick
-        if what == "arrival":
-            event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
+        if what == "delivery_start":  # commanded now; seen when the gripper has left the ready pose
+            ready_tcp[:] = tcp_xpos
+            leaving, arriving = True, True
             if k >= 0:
-                ev["t_robot_arrive"][0, k] = t
-        elif what == "delivery_start":
+                ev["late"][0, k] = max(0.0, t - min(robot.scheduled, t_fire))
+        if leaving and _dist2(tcp_xpos, ready_tcp) > START_TOL * START_TOL:
+            leaving = False
             event(t, "delivery_start", f"cube {cube_next + 1}")
             if k >= 0:
                 ev["t_robot_start"][0, k] = t
-                ev["late"][0, k] = max(0.0, t - min(robot.scheduled, t_fire))
+        if arriving and not leaving and _dist2(tcp_xpos, handover_xpos) <= ARRIVE_TOL * ARRIVE_TOL:
+            arriving = False
+            t_arrived = t
+            event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
+            if k >= 0:
+                ev["t_robot_arrive"][0, k] = t
         if (robot.state == robot.AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9
                 and (gap := finger_gap(deliver_order[cube_next])) <= GRASP_REACH):
             # 5. the human takes the cube (its fingers are on it): step k + 1 starts
             grasp_gaps.append(gap)
             if k >= 0:
-                ev["human_wait"][0, k] = max(0.0, robot.t_arrive - ev["t_finish"][0, k])
-                ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - robot.t_arrive)
+                arrived = t_arrived if not arriving else math.nan  # NaN: never within ARRIVE_TOL
+                ev["human_wait"][0, k] = max(0.0, arrived - ev["t_finish"][0, k])
+                ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - arrived)
                 _emit_step(step_hooks, ev, k, u, dur, joins, n_steps)
             k += 1
             cube_in_hand = deliver_order[cube_next]
@@ -655,7 +675,7 @@ def run_cell_episode(
             held_geom = cube_geom[cube_in_hand]
             t_pick = t
             fc = policy.forecast(u[k : k + 1], known[k : k + 1])
-            robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.deliver))[0]))
+            robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.arrival))[0]))
             ev["t_pick"][0, k] = t
             ev["predicted"][0, k] = fc.predicted[0]
             ev["sigma"][0, k] = fc.sigma[0]
@@ -676,17 +696,11 @@ def run_cell_episode(
         if k == n_steps - 1 and t_fire < math.inf and robot.t_ready < math.inf:
             break
 
-    # the last step: its delivery (of a cube that does not exist) is arithmetic on known times
+    # the last step: no delivery follows it (there is no next cube), so its delivery fields stay
+    # NaN (JSON null), in both modes (`result.without_last_delivery`)
     last = n_steps - 1
-    if np.isnan(ev["t_robot_start"][0, last]):
-        start = float(delivery_start(robot.scheduled, t_fire, robot.t_ready))
-        ev["t_robot_start"][0, last] = start
-        ev["late"][0, last] = max(0.0, start - min(robot.scheduled, t_fire))
-    if np.isnan(ev["t_robot_arrive"][0, last]):
-        ev["t_robot_arrive"][0, last] = ev["t_robot_start"][0, last] + timing.deliver
-    arrive = ev["t_robot_arrive"][0, last]
-    ev["human_wait"][0, last] = max(0.0, arrive - t_fire)
-    ev["robot_hold"][0, last] = max(0.0, t_fire - arrive)
+    for name in ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "late"):
+        ev[name][0, last] = math.nan
     _emit_step(step_hooks, ev, last, u, dur, joins, n_steps)
 
     pvr, par, pjr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)

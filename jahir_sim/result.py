@@ -39,6 +39,7 @@ from jahir_sim.timing.schedule import StepEvents
 
 __all__ = [
     "ADAPTATION_STEPS",
+    "DELIVERY_FIELDS",
     "STEP_FIELDS",
     "SUMMARY_FIELDS",
     "EpisodeResult",
@@ -46,6 +47,7 @@ __all__ = [
     "episode_summary",
     "summarize",
     "summary_columns",
+    "without_last_delivery",
     "write_json",
 ]
 
@@ -95,14 +97,47 @@ def _rms(err: FloatArray, axis: int = -1) -> FloatArray:
         return np.asarray(np.sqrt(sq.sum(axis=axis) / n), dtype=np.float64)
 
 
+#: A step's delivery fields: those of the NEXT cube's delivery, which the last step does not have.
+DELIVERY_FIELDS = ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "late")
+
+
+def without_last_delivery(events: StepEvents) -> StepEvents:
+    """The events with the last step's delivery fields NaN (JSON null): after the last step there is
+    no next cube, so that delivery never happens (both modes report it so)."""
+    if events.t_pick.shape[1] == 0:
+        return events
+    fields = dict(events.__dict__)
+    for name in DELIVERY_FIELDS:
+        col = np.array(fields[name], dtype=np.float64)
+        col[:, -1] = np.nan
+        fields[name] = col
+    return StepEvents(**fields)
+
+
+def _nanmean(x: FloatArray) -> FloatArray:
+    """Mean over the finite entries of each row (NaN where there are none), without warnings."""
+    ok = np.isfinite(x)
+    n = ok.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.where(ok, x, 0.0).sum(axis=1) / n, dtype=np.float64)
+
+
+def _nansum(x: FloatArray) -> FloatArray:
+    """Sum over the finite entries of each row (NaN where there are none)."""
+    ok = np.isfinite(x)
+    return np.asarray(np.where(ok.any(axis=1), np.where(ok, x, 0.0).sum(axis=1), np.nan), dtype=np.float64)
+
+
 def summarize(events: StepEvents, adaptation_steps: int = ADAPTATION_STEPS) -> dict[str, FloatArray]:
-    """The event-derived summary metrics for each of B episodes (arrays of shape (B,))."""
+    """The event-derived summary metrics for each of B episodes (arrays of shape (B,)). Wait and hold
+    are over the steps that have a delivery (all but the last, `without_last_delivery`)."""
     err = events.predicted - events.measured_duration
+    events = without_last_delivery(events)
     return {
-        "human_wait_mean": events.human_wait.mean(axis=1),
-        "human_wait_total": events.human_wait.sum(axis=1),
-        "robot_hold_mean": events.robot_hold.mean(axis=1),
-        "robot_hold_total": events.robot_hold.sum(axis=1),
+        "human_wait_mean": _nanmean(events.human_wait),
+        "human_wait_total": _nansum(events.human_wait),
+        "robot_hold_mean": _nanmean(events.robot_hold),
+        "robot_hold_total": _nansum(events.robot_hold),
         "rms_all": _rms(err),
         "rms_after_adaptation": _rms(err[:, adaptation_steps:]),
         "makespan": events.t_finish[:, -1],
@@ -206,6 +241,8 @@ class EpisodeResult:
                 "human_wait": _clean(events.human_wait[i, k]),
                 "robot_hold": _clean(events.robot_hold[i, k]),
             })
+        if steps:  # the last step has no delivery after it (`without_last_delivery`)
+            steps[-1].update({name: None for name in DELIVERY_FIELDS if name in steps[-1]})
         summary = episode_summary(events, i, physics, wall_time, summaries)
         return cls(scenario, seed, mode, steps, summary)
 

@@ -93,8 +93,11 @@ def test_measured_duration_is_pick_to_barrier_and_the_sampled_duration_plus_debo
     np.testing.assert_allclose(measured, _col(physics, "t_finish") - _col(physics, "t_pick"), atol=1e-9)
     extra = measured - _col(physics, "true_duration")
     assert np.all(extra >= delay - 1e-9) and np.all(extra < delay + dt + 1e-9)
-    np.testing.assert_allclose(_col(physics, "t_robot_arrive") - _col(physics, "t_robot_start"),
-                               s.motion.delivery_time, atol=1e-9)
+    # start and arrival as the simulation sees them: the gripper has left the ready pose by 0.1 mm, is
+    # within 1 mm of the hand-over site (a little after the commanded start, before the motion's end)
+    seen = (_col(physics, "t_robot_arrive") - _col(physics, "t_robot_start"))[:-1]
+    assert np.all(seen > s.motion.delivery_time - 0.1) and np.all(seen < s.motion.delivery_time)
+    assert np.isnan(_col(physics, "t_robot_arrive")[-1])  # no delivery after the last step
 
 
 def test_six_towers_of_six_cubes_stand_at_the_end(nominal: Any) -> None:
@@ -173,10 +176,11 @@ def test_light_barrier_override_starts_the_robot_within_a_tick() -> None:
     dt = timing.control_dt
     triggered = [st for st in r.steps if st["barrier_triggered"]]
     assert len(triggered) == len(r.steps)  # every step ends before the planned 15 s
-    for st in triggered:
+    for st in triggered[:-1]:  # the last step has no delivery after it
         ready = st["t_pick"] + timing.fetch
         assert ready <= st["t_finish"]  # the robot waited at its ready pose
-        assert 0 <= st["t_robot_start"] - st["t_finish"] <= dt + 1e-9
+        # commanded within a tick of the barrier; seen (the gripper has moved 0.1 mm) start_seen later
+        assert timing.start_seen <= st["t_robot_start"] - st["t_finish"] <= dt + timing.start_seen + 1e-9
         assert st["human_wait"] <= timing.deliver + dt + 1e-9
 
 
@@ -186,11 +190,13 @@ def test_oracle_policy_has_near_zero_wait_and_hold_when_the_robot_can_be_on_time
     timing = scenario_cell_plan(s).timing
     dt = timing.control_dt
     delay = (s.barrier.debounce_ticks - 1) * dt
-    on_time = [st for st in r.steps if st["true_duration"] >= timing.fetch + timing.deliver]
+    on_time = [st for st in r.steps[:-1] if st["true_duration"] >= timing.fetch + timing.deliver]
     assert len(on_time) >= 3
+    # arrival is seen when the cube is within 1 mm of the site, `deliver − arrive_seen` before the motion ends
+    early = timing.deliver - (timing.arrive_seen or timing.deliver)
     for st in on_time:
         assert st["human_wait"] <= dt + 1e-9
-        assert st["robot_hold"] <= delay + dt + 1e-9
+        assert st["robot_hold"] <= delay + dt + early + 1e-9
 
 
 def test_minjerk_motions_run_the_loop_within_limits() -> None:
@@ -284,6 +290,7 @@ def test_rerun_observer_records_the_physics_episode(tmp_path: Path) -> None:
 
 def test_steps_shorter_than_the_hand_can_do_take_its_floor_in_both_modes() -> None:
     from jahir_sim.human.agent import HumanAgent
+    from jahir_sim.result import without_last_delivery
     from jahir_sim.timing.schedule import simulate_steps
 
     s = _scenario("nominal", "task.towers=1")
@@ -294,8 +301,8 @@ def test_steps_shorter_than_the_hand_can_do_take_its_floor_in_both_modes() -> No
     assert floors[0] > durations[0] and floors[2] > durations[2] and np.all(floors[[1, 3, 4]] < durations[[1, 3, 4]])
     params = s.timer_params()
     r = run_cell_episode(cell_config_for(bolts, 5), bolts, durations, 5, make_policy("kalman", params, 1), plan)
-    expected = simulate_steps(bolts[None], np.maximum(durations, floors)[None], make_policy("kalman", params, 1),
-                              plan.timing)
+    expected = without_last_delivery(simulate_steps(bolts[None], np.maximum(durations, floors)[None],
+                                                    make_policy("kalman", params, 1), plan.timing))
     for key in EVENT_TIMES:
         np.testing.assert_allclose(_col(r, key), getattr(expected, key)[0], atol=0.011, rtol=0, err_msg=key)
     measured = _col(r, "measured_duration")

@@ -107,8 +107,9 @@ def test_plots_equal_the_episode_json(episode: tuple) -> None:
     for entity, key in (("duration/measured", "measured_duration"), ("duration/predicted", "predicted"),
                         ("handover/human_wait", "human_wait"), ("handover/robot_hold", "robot_hold")):
         t, v = _rows(chunks[f"/plots/{entity}"], "Scalars:scalars")
-        np.testing.assert_allclose(t, [s["t_finish"] for s in steps], atol=1e-9, err_msg=entity)
-        np.testing.assert_array_equal(v, [s[key] for s in steps], err_msg=entity)
+        have = [s for s in steps if s[key] is not None]  # the last step has no wait or hold (no delivery)
+        np.testing.assert_allclose(t, [s["t_finish"] for s in have], atol=1e-9, err_msg=entity)
+        np.testing.assert_array_equal(v, [s[key] for s in have], err_msg=entity)
     for sign, word in ((1, "plus"), (-1, "minus")):
         for key in ("sigma", "sigma_total"):
             _, v = _rows(chunks[f"/plots/duration/predicted_{word}_{key}"], "Scalars:scalars")
@@ -138,7 +139,7 @@ def test_events_at_the_json_times_and_the_beam_turns_red(episode: tuple) -> None
     np.testing.assert_allclose(by_kind["barrier"], [s["t_finish"] for s in steps], atol=1e-9)
     for kind, key in (("delivery_start", "t_robot_start"), ("arrival", "t_robot_arrive")):
         times = np.asarray(by_kind[kind])
-        for s in steps[:-1]:  # the last step's delivery is arithmetic: no robot moves
+        for s in steps[:-1]:  # the last step has no delivery after it
             assert np.min(np.abs(times - s[key])) < 1e-9, (kind, s["step"])
     picks = [x for x in texts if x.startswith("pick")]
     assert picks[0] == f"pick: step 1: cube 1 taken, {int(steps[0]['bolts'])} bolts"  # cube 0 is the base

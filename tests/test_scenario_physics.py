@@ -49,7 +49,14 @@ def test_every_shipped_scenario_runs_in_physics_and_agrees_with_the_timing_mode(
     if s.experiment:
         assert all(st["t_robot_start"] is None for st in physics.steps)
     else:
-        assert not np.isnan(_col(physics, "t_robot_arrive")).any()
+        # every delivery seen in the simulation; the last step has none after it (null in both modes)
+        arrive = _col(physics, "t_robot_arrive")
+        assert not np.isnan(arrive[:-1]).any() and np.isnan(arrive[-1])
+        summary = physics.summary
+        assert summary["barrier_blocked_by_robot_steps"] == 0  # only the hand ever in the beam
+        assert 0 <= summary["hand_grasp_gap_max"] <= 0.002  # fingers on the cube when it is taken
+        assert summary["limit_ratio_velocity"] <= 1.0 and summary["limit_ratio_acceleration"] <= 1.05
+        assert summary["tracking_error_max"] <= 5e-3
     assert physics.summary["mujoco_warnings"] == 0
     assert physics.summary["robot_hand_contacts"] == 0
     # the cubes stand on the tower plate, stacked

@@ -17,6 +17,7 @@ import pytest
 
 from jahir_sim.cli import main
 from jahir_sim.scenario import load_scenario
+from jahir_sim.timing_mode import cell_timing
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,13 +56,15 @@ def test_oracle_waits_and_holds_least(timing_summary: dict[tuple[str, ...], dict
 
 
 def test_reactive_wait_is_the_delivery_time(timing_summary: dict[tuple[str, ...], dict[str, float]]) -> None:
-    deliver = load_scenario(ROOT / "scenarios/policy_kalman.toml").motion.delivery_time
+    # the delivery motion until its cube is seen at the hand-over position (within 1 mm of the site;
+    # a few ticks before the 1.5 s motion ends)
+    deliver = cell_timing(load_scenario(ROOT / "scenarios/policy_kalman.toml")).arrival
     for noise in NOISE:
         wait = timing_summary[(noise, "reactive")]["human_wait_mean_mean"]
         hold = timing_summary[(noise, "reactive")]["robot_hold_mean_mean"]
         # Never less than one delivery motion; more only when a very short step finishes before the
         # robot is back at its ready pose with the next cube (more often the noisier the human).
-        assert wait >= deliver and hold == 0.0, noise
+        assert wait >= deliver - 1e-9 and hold == 0.0, noise
         if noise in ("0.5", "1.0"):
             assert wait == pytest.approx(deliver, abs=0.02), noise
 

@@ -62,13 +62,20 @@ def test_every_shipped_scenario_runs_in_timing_mode(path: Path) -> None:
     assert np.all(done >= draw.durations) and np.all((done == draw.durations) | (done < 3.5))
     assert np.all(measured - done >= delay - 1e-9)
     assert np.all(measured - done < delay + dt + 1e-9)
-    arrive = _col(r, "t_robot_arrive")
-    np.testing.assert_allclose(arrive - _col(r, "t_robot_start"), s.motion.delivery_time, atol=1e-9)
-    np.testing.assert_allclose(_col(r, "human_wait"), np.maximum(0, arrive - t_finish), atol=1e-9)
-    np.testing.assert_allclose(_col(r, "robot_hold"), np.maximum(0, t_finish - arrive), atol=1e-9)
-    # the human takes the next cube when it is there and the hand has reached it (`take` after the barrier)
-    take = cell_timing(s).take
-    np.testing.assert_allclose(t_pick[1:], np.maximum(arrive, t_finish + take)[:-1], atol=1e-9)
+    # start and arrival as seen (the gripper has left the ready pose, is within 1 mm of the site); the
+    # last step has no delivery after it
+    ct = cell_timing(s)
+    arrive, start = _col(r, "t_robot_arrive"), _col(r, "t_robot_start")
+    assert np.isnan(arrive[-1]) and np.isnan(start[-1]) and r.steps[-1]["human_wait"] is None
+    arrive, start, t_fin = arrive[:-1], start[:-1], t_finish[:-1]
+    assert ct.arrive_seen is not None
+    np.testing.assert_allclose(arrive - start, ct.arrive_seen - ct.start_seen, atol=1e-9)
+    np.testing.assert_allclose(_col(r, "human_wait")[:-1], np.maximum(0, arrive - t_fin), atol=1e-9)
+    np.testing.assert_allclose(_col(r, "robot_hold")[:-1], np.maximum(0, t_fin - arrive), atol=1e-9)
+    # the human takes the next cube when the delivery has ended and the hand has reached it (`take`
+    # after the barrier)
+    done = start - ct.start_seen + ct.deliver
+    np.testing.assert_allclose(t_pick[1:], np.maximum(done, t_fin + ct.take), atol=1e-9)
     np.testing.assert_allclose(r.summary["makespan"], t_finish[-1])
 
 
@@ -155,6 +162,7 @@ def test_oracle_waits_and_holds_at_most_a_tick_when_the_robot_is_ready() -> None
     for r in results:
         d = _col(r, "measured_duration")
         ok = d >= timing.fetch + timing.deliver  # the robot could be ready in time
+        ok[-1] = False  # no delivery after the last step
         ready += int(ok.sum())
         assert np.all(_col(r, "human_wait")[ok] <= timing.control_dt + 1e-9)
         assert np.all(_col(r, "robot_hold")[ok] <= timing.control_dt + 1e-9)
@@ -169,11 +177,14 @@ def test_oracle_waits_and_holds_at_most_a_tick_when_the_robot_is_ready() -> None
 def test_reactive_wait_is_the_delivery_time() -> None:
     s = scenario_from_dict({"policy": "reactive", "motion": {"delivery_time": 1.2}})
     timing = cell_timing(s)
+    seen = timing.arrival  # the 1.2 s motion until its cube is within 1 mm of the site
+    assert 1.1 < seen < 1.2
     for r in run_timing_batch(s, list(range(10))):
-        d = _col(r, "measured_duration")
+        d = _col(r, "measured_duration")[:-1]  # no delivery after the last step
+        wait = _col(r, "human_wait")[:-1]
         ready = d >= timing.fetch
-        np.testing.assert_allclose(_col(r, "human_wait")[ready], 1.2, atol=1e-9)
-        assert np.all(_col(r, "human_wait")[~ready] > 1.2)  # the robot was still fetching
+        np.testing.assert_allclose(wait[ready], seen, atol=1e-9)
+        assert np.all(wait[~ready] > seen)  # the robot was still fetching
         assert r.summary["barrier_deliveries"] == 30
         assert r.summary["rms_all"] is None and r.summary["robot_hold_total"] == 0
 
@@ -193,14 +204,16 @@ def test_barrier_override_is_counted_and_starts_the_robot_at_once() -> None:
     s = load_scenario(ROOT / "scenarios" / "early_finisher.toml")
     r = run_episode(s, s.seed, "timing")
     dt, deliver = s.physics.control_dt, s.motion.delivery_time
+    ct = cell_timing(s)
     t_pick, t_finish, start = _col(r, "t_pick"), _col(r, "t_finish"), _col(r, "t_robot_start")
-    scheduled = np.ceil((t_pick + s.fixed_duration - deliver) / dt - 1e-9) * dt
+    scheduled = np.ceil((t_pick + s.fixed_duration - ct.arrival) / dt - 1e-9) * dt
     fired = t_finish < scheduled  # independent of the runner: the hand came back before the planned start
     assert fired.all()
     assert r.summary["barrier_deliveries"] == int(fired.sum()) == 30
     assert all(step["barrier_triggered"] for step in r.steps)
-    assert np.all(np.abs(start - t_finish) <= dt + 1e-9)
-    assert np.all(_col(r, "human_wait") <= deliver + dt + 1e-9)
+    # commanded at once; seen (the gripper has left the ready pose) start_seen later; none after the last step
+    assert np.all(np.abs(start[:-1] - ct.start_seen - t_finish[:-1]) <= dt + 1e-9)
+    assert np.all(_col(r, "human_wait")[:-1] <= deliver + dt + 1e-9)
     # a policy planning shorter than the subject never needs the barrier
     slow = run_episode(scenario_from_dict({**s.to_dict(), "fixed_duration": 3.0}), s.seed, "timing")
     assert slow.summary["barrier_deliveries"] == 0
@@ -443,4 +456,5 @@ def test_timing_mode_rerun_recording_plots_the_episode(tmp_path: Path, capsys: p
     measured = [row[0] for row in values["/plots/duration/measured"]]
     assert measured == [step["measured_duration"] for step in result["steps"]]
     waits = [row[0] for row in values["/plots/handover/human_wait"]]
-    assert waits == [step["human_wait"] for step in result["steps"]]
+    # the last step has no delivery after it (null), so no point
+    assert waits == [step["human_wait"] for step in result["steps"] if step["human_wait"] is not None]

@@ -9,9 +9,10 @@ One step k of an episode (times in s from the episode start):
     t_ready     the robot waits at its ready pose with cube k+1 (t_pick + fetch, or later)
     t_finish    the human's hand breaks the light barrier: step k is done (t_pick + duration)
     planned     the policy's planned step duration (inf = reactive: wait for the barrier)
-    t_start     delivery of cube k+1 starts: at t_pick + planned − deliver, or at once when the
+    t_start     delivery of cube k+1 starts: at t_pick + planned − arrival, or at once when the
                 barrier fires first (the override), but never before the robot is ready
-    t_arrive    t_start + deliver: cube k+1 is at the hand-over position
+    t_arrive    t_start + deliver: cube k+1 is at the hand-over position (reported as seen:
+                t_start + arrive_seen, within a tolerance of the site, a little earlier)
     next t_pick max(t_arrive, t_finish + take): the human takes the cube when both are there (`take`:
                 the hand's last bit of motion from breaking the beam to the cube, 0 by default)
     human_wait  max(0, t_arrive − t_finish);   robot_hold  max(0, t_finish − t_arrive)
@@ -46,6 +47,11 @@ class CellTiming:
         control_dt: the control tick; events are detected once a tick.
         take: from the light barrier firing until the hand is at the hand-over position, ready to
             take a cube that is there (the rest of its reach after breaking the beam); 0 = at once.
+        start_seen: from the commanded start of a delivery until the gripper is seen to have left
+            the ready pose (the reported `t_robot_start`); 0 = at once.
+        arrive_seen: from the commanded start until the gripper is seen at the hand-over position
+            (the reported `t_robot_arrive`; within a tolerance, so a little before the motion ends
+            at `deliver`); None = `deliver`. The human takes the cube when the motion has ended.
     """
 
     deliver: float
@@ -53,15 +59,23 @@ class CellTiming:
     control_dt: float
     first_ready: float = 0.0
     take: float = 0.0
+    start_seen: float = 0.0
+    arrive_seen: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("deliver", "fetch", "control_dt"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"CellTiming.{name} must be a finite number > 0 s (got {value})")
-        for name in ("first_ready", "take"):
+        for name in ("first_ready", "take", "start_seen"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"CellTiming.{name} must be ≥ 0 s (got {getattr(self, name)})")
+
+    @property
+    def arrival(self) -> float:
+        """From the commanded start of a delivery until its cube is seen at the hand-over position (s):
+        what a policy schedules against its forecast (`arrive_seen`, or `deliver`)."""
+        return self.deliver if self.arrive_seen is None else self.arrive_seen
 
     def to_tick(self, t: ArrayLike) -> FloatArray:
         """Round event times up to the control-tick grid (tolerant of float noise)."""
@@ -121,16 +135,18 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
         fc = policy.forecast(u[:, k], d[:, k])
         t_finish = timing.to_tick(t_pick + d[:, k])
         t_ready = timing.to_tick(t_pick + timing.fetch)
-        scheduled = timing.to_tick(scheduled_start(t_pick, fc.planned, timing.deliver))
+        scheduled = timing.to_tick(scheduled_start(t_pick, fc.planned, timing.arrival))
         t_start = delivery_start(scheduled, t_finish, t_ready)
         # on the tick grid like every event (the motion ends at a tick): t_start + deliver as a float
         # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none
-        t_arrive = timing.to_tick(t_start + timing.deliver)
+        t_done = timing.to_tick(t_start + timing.deliver)
+        seen = timing.arrival
+        t_arrive = timing.to_tick(t_start + seen) if seen != timing.deliver else t_done
         measured = t_finish - t_pick
         policy.observe(u[:, k], measured)
         out["t_pick"][:, k] = t_pick
         out["t_finish"][:, k] = t_finish
-        out["t_robot_start"][:, k] = t_start
+        out["t_robot_start"][:, k] = timing.to_tick(t_start + timing.start_seen) if timing.start_seen else t_start
         out["t_robot_arrive"][:, k] = t_arrive
         out["measured_duration"][:, k] = measured
         out["predicted"][:, k] = fc.predicted
@@ -140,5 +156,5 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
         out["human_wait"][:, k] = np.maximum(0.0, t_arrive - t_finish)
         out["robot_hold"][:, k] = np.maximum(0.0, t_finish - t_arrive)
         out["late"][:, k] = np.maximum(0.0, t_start - np.minimum(scheduled, t_finish))
-        t_pick = np.maximum(t_arrive, t_finish + timing.take)
+        t_pick = np.maximum(t_done, t_finish + timing.take)
     return StepEvents(**out)
