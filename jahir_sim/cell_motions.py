@@ -300,7 +300,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
 
     hand = HandGeometry.from_cell(cell, data, ho)
     take = math.ceil((hand.approach_time - hand.crossing_time) / dt - 1e-9) * dt
-    start_seen, arrive_seen = _seen(deliver, inv_base, base, tool, dt)
+    start_seen, arrive_seen = _seen(deliver, base, tool, dt)
     timing = CellTiming(
         deliver=deliver.duration, fetch=fetch.duration, control_dt=dt, first_ready=first.duration, take=take,
         start_seen=start_seen, arrive_seen=arrive_seen,
@@ -319,8 +319,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     )
 
 
-def _seen(deliver: RobotSchedule, inv_base: FloatArray, base: FloatArray, tool: FloatArray,
-          dt: float) -> tuple[float, float]:
+def _seen(deliver: RobotSchedule, base: FloatArray, tool: FloatArray, dt: float) -> tuple[float, float]:
     """When into the planned delivery its TCP has left the ready pose by START_TOL, and when it is
     within ARRIVE_TOL of its end (s, on the tick grid: the end of the first such tick)."""
     from jahir_sim.robot.kinematics import forward_kinematics

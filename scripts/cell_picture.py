@@ -2,8 +2,10 @@
 
     MUJOCO_GL=egl PYTHONPATH=. python scripts/cell_picture.py docs/cell.png [--size 960x720]
 
-Three cubes already stand in the tower, the robot holds the next one at `handover` (tool towards the
-human), the human's hand reaches for it; the others wait on the slide.
+Three cubes already stand in the tower, the robot holds the next one at `handover` in the pose of
+the episode's deliveries (`cell_motions.plan_cell`: tool along +y, pads on the cube's ±x faces), the
+human's hand comes down for it and is about to break the light barrier's beam (the thin red line
+between the two yellow housings); the others wait on the slide.
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ import argparse
 import mujoco
 import numpy as np
 
-from jahir_sim.cell import CellConfig, build_cell
+from jahir_sim.cell import GRIPPER_CLOSED, CellConfig, build_cell
 from jahir_sim.cell.render import render_image, save_png
+from jahir_sim.cell_motions import MotionSettings, plan_cell
 
 
 def main() -> None:
@@ -27,10 +30,21 @@ def main() -> None:
     cell = build_cell(CellConfig(tower_cubes=3))
     m, h = cell.model, cell.handles
     data = cell.make_data()
-    ho = h.hold_at_handover(m, data, 3, cell.config.cube_size)
-    # the hand approaches from the human's side, palm down, 9 cm short of the cube
-    data.mocap_pos[h.hand_mocap_id] = ho + np.array([-0.16, -0.02, 0.06])
-    data.mocap_quat[h.hand_mocap_id] = [np.cos(-0.15), 0, np.sin(-0.15), 0]
+    plan = plan_cell(cell.config, MotionSettings())
+    q = plan.joints["handover"]
+    data.qpos[h.arm_qpos_adr] = q
+    h.set_arm(data, q)
+    data.qpos[h.finger_qpos_adr] = cell.config.cube_size / 2
+    h.set_gripper(data, GRIPPER_CLOSED)
+    mujoco.mj_forward(m, data)
+    tcp = h.site["gripper/tcp"]
+    adr = h.cube_qpos_adr[3]
+    data.qpos[adr : adr + 3] = data.site_xpos[tcp]
+    mujoco.mju_mat2Quat(data.qpos[adr + 3 : adr + 7], data.site_xmat[tcp])
+    # the hand on its final reach, palm down, 1 cm above where its fingers break the beam
+    ho = data.site_xpos[h.site["handover"]].copy()
+    data.mocap_pos[h.hand_mocap_id] = ho + np.array([0.0, 0.0, 0.035]) - m.site_pos[h.site["hand/grasp"]]
+    data.mocap_quat[h.hand_mocap_id] = [1.0, 0.0, 0.0, 0.0]
     mujoco.mj_forward(m, data)
     for _ in range(50):
         mujoco.mj_step(m, data)

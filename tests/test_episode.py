@@ -137,7 +137,7 @@ def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(n
     assert 0 <= summary["hand_grasp_gap_max"] <= 0.002
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 5.3 (contact "
+@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 5.1 (contact "
                    "jolts when the gripper takes and lifts a cube at the chute; README 'Robot motion')")
 def test_nominal_simulated_jerk_is_within_1_5_of_the_limit(nominal: Any) -> None:
     _, physics, _, _ = nominal
