@@ -571,6 +571,7 @@ def run_cell_episode(
     if n_sub > barrier.samples:
         raise ValueError(f"a control tick of {n_sub} physics steps is longer than the light barrier's history "
                          f"({barrier.samples} steps); use a shorter physics.control_dt")
+    barrier.bind(data, n_sub)
     cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box") for c in range(len(cube_body))]
     held_geom = -1  # the cube the hand holds (welded), which may be in the beam
     fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id

@@ -95,6 +95,21 @@ class LightBarrier:
             adr = int(model.sensor_historyadr[s])
             self._hist.append((int(model.sensor_adr[s]), adr + 2, n))  # history: [2 words, n times, n values]
         self.samples = self._hist[0][2]
+        self._bound: mujoco.MjData | None = None
+
+    def bind(self, data: mujoco.MjData, n_steps: int) -> None:
+        """Prepare `last_blocked` and `foreign_steps` for `data` and ticks of `n_steps` physics steps:
+        views of its sensor buffers and scratch arrays, set up once (the physics loop calls these
+        every tick)."""
+        for _, _, n in self._hist:
+            if n_steps > n:
+                raise ValueError(f"the barrier keeps {n} physics steps of history; a tick of {n_steps} is too long")
+        self._bound, self._n_steps = data, n_steps
+        self._sensordata, self._history = data.sensordata, data.history
+        n = self._hist[0][2]
+        self._idx = np.concatenate([np.arange(adr + n, adr + 2 * n) for _, adr, n in self._hist])
+        self._vals = np.empty(len(self._idx))
+        self._tmp = np.empty(len(self._idx))
 
     # --- the barrier's output --------------------------------------------------------------------
     def distance(self, data: mujoco.MjData) -> float:
@@ -113,7 +128,8 @@ class LightBarrier:
 
     def last_blocked(self, data: mujoco.MjData) -> bool:
         """The forward sensor as MuJoCo computed it in the last physics step (no ray cast here)."""
-        x = float(data.sensordata[self._hist[0][0]])
+        sd = self._sensordata if data is self._bound else data.sensordata
+        x = float(sd[self._hist[0][0]])
         return 0.0 <= x <= self.span
 
     @property
@@ -144,6 +160,14 @@ class LightBarrier:
         hidden from both ends, is not seen (the hand crosses the beam over ~5 cm; nothing of the
         robot comes within 19 mm of it, see tests).
         """
+        if data is self._bound and n_steps == self._n_steps == self.samples:
+            # the fast path of every tick: any reading of either sensor in the beam at all?
+            vals, tmp = self._vals, self._tmp
+            self._history.take(self._idx, out=vals)
+            np.subtract(self.span, vals, out=tmp)
+            np.minimum(vals, tmp, out=tmp)
+            if tmp.max() < 0.0:
+                return 0
         hist = data.history
         span = self.span
         counted: NDArray[np.bool_] | None = None

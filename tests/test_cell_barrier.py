@@ -56,13 +56,17 @@ def test_hand_beside_or_above_the_beam_does_not_block(cell: Cell) -> None:
     assert not barrier.blocked(data)
 
 
-def test_anything_in_the_beam_blocks_it_and_is_counted_unless_it_is_the_hand_or_its_cube(cell: Cell) -> None:
+@pytest.mark.parametrize("bound", [False, True], ids=["unbound", "bound"])
+def test_anything_in_the_beam_blocks_it_and_is_counted_unless_it_is_the_hand_or_its_cube(cell: Cell,
+                                                                                        bound: bool) -> None:
     """A cube put into the beam blocks it at every physics step (the barrier cannot tell who broke it);
     `foreign_steps` counts those steps, also with the hand in the beam behind it, but not when it is
     the cube the hand holds."""
     m, h = cell.model, cell.handles
     data = cell.make_data()
     barrier = LightBarrier(m)
+    if bound:  # the physics loop's fast path
+        barrier.bind(data, 5)
     e = data.site_xpos[h.site["barrier_emitter"]].copy()
     r = data.site_xpos[h.site["barrier_receiver"]].copy()
     cube = 0
