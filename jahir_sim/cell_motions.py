@@ -8,7 +8,7 @@ timing-only mode uses their durations. Poses (TCP = the gripper's grasp centre, 
     pick_at      the front cube on the chute (`slide_pick`), tool along the chute's normal
                  (pointing into the chute), pads across the chute
     pick_above   12 cm up the chute's normal from pick_at (the descent comes straight down)
-    pick_lift    pick_above moved 1 cm up the chute (the lift draws the cube off the end stop)
+    pick_lift    pick_above moved 5 mm up the chute (the lift draws the cube off the end stop)
     handover     the hand-over site; tool horizontal along +y (towards the human's left, never
                  at the human), pads on the cube's ±x faces, so the human's palm-down hand takes
                  the cube from above with its fingers on the +x face (README "The closed loop")
@@ -68,6 +68,10 @@ SERVO_VELOCITY_MARGIN = 0.995
 #: Fraction of a gripper wait over which its command ramps (smoothstep) to the new opening.
 GRIP_RAMP = 1.0
 PICK_LIFT = 0.12
+#: The gripper takes a cube this far (m) from its centre towards the flange: the pads on the upper part
+#: of its faces, so that the jaws' tips stay above the chute's guide rails (8 mm) and floor at the
+#: pick. Every pose is planned so that the cube's centre (not the TCP) is at `handover`.
+GRIP_DEPTH = 0.016
 #: A delivery is seen to start when the gripper's TCP has left the ready pose by START_TOL (m), and to
 #: arrive when the TCP is within ARRIVE_TOL (m) of the hand-over site: the physics runner measures
 #: both on the simulated arm, the timing-only mode takes them from the plan (`CellTiming.start_seen`,
@@ -77,7 +81,7 @@ ARRIVE_TOL = 1e-3
 #: The lift from the chute ends this far up the chute from straight above pick_at (pose `pick_lift`),
 #: so that it draws the cube away from the end stop instead of scraping it along the stop (which
 #: jolted the arm: 2× its acceleration limit); the descent comes straight down the chute's normal.
-PICK_BACK = 0.01
+PICK_BACK = 0.005
 READY_OFFSET = (0.05, 0.0, -0.12)
 RETREAT_OFFSET = (0.0, -0.07, 0.0)
 
@@ -247,13 +251,15 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     normal, across, up_chute = pick[:3, 2], pick[:3, 1], pick[:3, 0]
     ho = data.site_xpos[h.site["handover"]].copy()
     z_side, y_side = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    at = pick[:3, 3] + GRIP_DEPTH * normal  # the TCP when the cube's centre is at slide_pick
+    tcp_ho = ho - GRIP_DEPTH * z_side  # the TCP when the cube's centre is at the hand-over site
     poses = {
-        "pick_at": _tcp_pose(pick[:3, 3], -normal, across),
-        "pick_above": _tcp_pose(pick[:3, 3] + PICK_LIFT * normal, -normal, across),
-        "pick_lift": _tcp_pose(pick[:3, 3] + PICK_LIFT * normal + PICK_BACK * up_chute, -normal, across),
-        "ready": _tcp_pose(ho + np.array(READY_OFFSET), z_side, y_side),
-        "handover": _tcp_pose(ho, z_side, y_side),
-        "retreat": _tcp_pose(ho + np.array(RETREAT_OFFSET), z_side, y_side),
+        "pick_at": _tcp_pose(at, -normal, across),
+        "pick_above": _tcp_pose(at + PICK_LIFT * normal, -normal, across),
+        "pick_lift": _tcp_pose(at + PICK_LIFT * normal + PICK_BACK * up_chute, -normal, across),
+        "ready": _tcp_pose(tcp_ho + np.array(READY_OFFSET), z_side, y_side),
+        "handover": _tcp_pose(tcp_ho, z_side, y_side),
+        "retreat": _tcp_pose(tcp_ho + np.array(RETREAT_OFFSET), z_side, y_side),
     }
     q_home = h.arm_q(data)
     joints: dict[str, FloatArray] = {}

@@ -41,11 +41,11 @@ from numpy.typing import NDArray
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
-from jahir_sim.cell_motions import ARRIVE_TOL, START_TOL, CellPlan, RobotSchedule
+from jahir_sim.cell_motions import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
-from jahir_sim.sensors import LightBarrier
+from jahir_sim.sensors import LightBarrier, SceneryContacts
 from jahir_sim.timing.policies import Policy
 from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_start
 
@@ -308,6 +308,50 @@ class _Distance:
                 self.contacts += 1
 
 
+class _HandClearance:
+    """The hand's deepest penetration into the scenery: the static parts (table, chute, tower stand,
+    light barrier, bolt tray) and the human's own body, sampled with the hand's poses in `data`.
+
+    Pairs are screened by bounding spheres; those within EXACT get `mj_geomDistance`. The cubes are
+    not in it (the hand carries and places them).
+    """
+
+    def __init__(self, m: mujoco.MjModel, hand_body: int) -> None:
+        from jahir_sim.cell.builder import SCENERY_BODIES
+
+        bodies = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in (*SCENERY_BODIES, "human")}
+        hand = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == hand_body]
+        other = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in bodies
+                 and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
+                 and mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) != "barrier_beam"]
+        self.m = m
+        self.hand_ids, self.other_ids = np.array(hand), np.array(other)
+        self.rsum = m.geom_rbound[self.hand_ids][:, None] + m.geom_rbound[self.other_ids][None, :]
+        self.hand_xyz, self.other_xyz = np.empty((len(hand), 3)), np.empty((len(other), 3))
+        self.diff = np.empty((len(hand), len(other), 3))
+        self.gap = np.empty((len(hand), len(other)))
+        self.minimum = math.inf
+
+    def update(self, data: mujoco.MjData) -> None:
+        diff, gap = self.diff, self.gap
+        data.geom_xpos.take(self.hand_ids, 0, self.hand_xyz)
+        data.geom_xpos.take(self.other_ids, 0, self.other_xyz)
+        np.subtract(self.hand_xyz[:, None, :], self.other_xyz[None, :, :], out=diff)
+        np.multiply(diff, diff, out=diff)
+        np.add.reduce(diff, axis=2, out=gap)
+        np.sqrt(gap, out=gap)
+        np.subtract(gap, self.rsum, out=gap)
+        if float(gap.min()) >= EXACT:
+            return
+        for ia, ib in zip(*np.nonzero(gap < EXACT), strict=True):
+            d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), int(self.other_ids[ib]), EXACT, None)
+            self.minimum = min(self.minimum, d)
+
+    @property
+    def penetration(self) -> float:
+        return 0.0 if self.minimum >= 0.0 else -self.minimum
+
+
 def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ()) -> EpisodeResult:
     """One physics episode of `scenario` with `seed`: the human from `draw.draw_episode` (the same
     draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
@@ -511,6 +555,7 @@ def run_cell_episode(
     cube_body = h.cube_body_ids
     grasp_site, tcp_site = h.site["hand/grasp"], h.site["gripper/tcp"]
     distance = _Distance(m, h.hand_body_id, grasp_site, tcp_site)
+    hand_clearance = _HandClearance(m, h.hand_body_id)
     step_time = 0.0
 
     ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (timing.deliver + timing.fetch
@@ -572,6 +617,7 @@ def run_cell_episode(
         raise ValueError(f"a control tick of {n_sub} physics steps is longer than the light barrier's history "
                          f"({barrier.samples} steps); use a shorter physics.control_dt")
     barrier.bind(data, n_sub)
+    scenery = SceneryContacts(m, data, n_sub)  # the robot against the table, chute, posts, ... every physics step
     cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box") for c in range(len(cube_body))]
     held_geom = -1  # the cube the hand holds (welded), which may be in the beam
     fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
@@ -583,10 +629,20 @@ def run_cell_episode(
         return min(mujoco.mj_geomDistance(m, data, f, cube_geom[cube], 0.05, None) for f in fingers)
 
     robot_steps = 0  # physics steps with something else than the hand or its cube in the beam
-    # delivery events as the simulation sees them (the gripper's TCP): start = it has left the ready
-    # pose by START_TOL, arrival = it is within ARRIVE_TOL of the hand-over site
+    # delivery events as the simulation sees them: start = the gripper's TCP has left the ready pose by
+    # START_TOL, arrival = its grasp point (where it holds the cube's centre) is within ARRIVE_TOL of the
+    # hand-over site
     tcp_xpos = data.site_xpos[tcp_site]
+    tcp_xmat = data.site_xmat[tcp_site]
     handover_xpos = data.site_xpos[h.site["handover"]].copy()
+    grasp_buf = np.zeros(3)
+
+    def grasp_point() -> FloatArray:
+        """Where the gripper holds a cube's centre: GRIP_DEPTH beyond the TCP along the tool axis."""
+        grasp_buf[0] = tcp_xpos[0] + GRIP_DEPTH * tcp_xmat[2]
+        grasp_buf[1] = tcp_xpos[1] + GRIP_DEPTH * tcp_xmat[5]
+        grasp_buf[2] = tcp_xpos[2] + GRIP_DEPTH * tcp_xmat[8]
+        return grasp_buf
     ready_tcp = np.zeros(3)
     leaving = arriving = False
     t_arrived = math.nan
@@ -622,6 +678,7 @@ def run_cell_episode(
                     m.geom_matid[holes[n_bolt]] = bolt_mat
         blocked = read_barrier(data)
         robot_steps += foreign_steps(data, n_sub, held_geom)
+        scenery.update()
         if gate.update(blocked):
             t_fire = t
             if k >= 0:
@@ -654,7 +711,7 @@ def run_cell_episode(
             event(t, "delivery_start", f"cube {cube_next + 1}")
             if k >= 0:
                 ev["t_robot_start"][0, k] = t
-        if arriving and not leaving and _dist2(tcp_xpos, handover_xpos) <= ARRIVE_TOL * ARRIVE_TOL:
+        if arriving and not leaving and _dist2(grasp_point(), handover_xpos) <= ARRIVE_TOL * ARRIVE_TOL:
             arriving = False
             t_arrived = t
             event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
@@ -694,6 +751,7 @@ def run_cell_episode(
                 fn(t, data, blocked)
         if tick % DISTANCE_EVERY == 0:
             distance.update(data)
+            hand_clearance.update(data)
         if k == n_steps - 1 and t_fire < math.inf and robot.t_ready < math.inf:
             break
 
@@ -720,6 +778,9 @@ def run_cell_episode(
         tracking_error_max=tracking,
         barrier_blocked_by_robot_steps=robot_steps,
         hand_grasp_gap_max=max(grasp_gaps) if grasp_gaps else None,
+        robot_scenery_contact_steps=scenery.steps,
+        robot_scenery_penetration_max=scenery.penetration,
+        hand_scenery_penetration_max=hand_clearance.penetration,
         min_robot_hand_distance=None if distance.minimum == math.inf else float(distance.minimum),
         robot_hand_contacts=distance.contacts,
         mujoco_warnings=warnings,

@@ -9,14 +9,18 @@
              limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,
              mujoco_warnings, physics_steps, wall_time, real_time_factor,
              planned_limit_ratio_velocity, planned_limit_ratio_acceleration, planned_limit_ratio_jerk,
-             tracking_error_max, barrier_blocked_by_robot_steps, hand_grasp_gap_max}}
+             tracking_error_max, barrier_blocked_by_robot_steps, hand_grasp_gap_max,
+             robot_scenery_contact_steps, robot_scenery_penetration_max, hand_scenery_penetration_max}}
 ```
 `limit_ratio_*` are of the *simulated* arm (physics mode only; README "Robot motion" says how they
 are measured), `planned_limit_ratio_*` of the planned motions (both modes), `tracking_error_max`
 the worst |simulated − planned| joint angle (rad), `barrier_blocked_by_robot_steps` the physics steps
 in which something else than the hand (or the cube in it) was in the light barrier's beam,
 `hand_grasp_gap_max` the largest distance of the fingers from the cube's faces when the hand took
-a cube (m). Times are seconds of simulated time from the
+a cube (m), `robot_scenery_contact_steps` the physics steps with any contact of the robot and the
+static scenery, `robot_scenery_penetration_max` the deepest of those contacts (m),
+`hand_scenery_penetration_max` the hand's deepest overlap with the scenery or the human's own body
+(m, sampled every 5th tick). Times are seconds of simulated time from the
 episode start, distances metres. Values that do not
 exist for a policy or mode (a reactive policy's prediction, the robot–hand distance without
 physics) are JSON `null`. Everything but `wall_time` and `real_time_factor` is identical for the
@@ -61,7 +65,8 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "limit_ratio_acceleration", "limit_ratio_jerk", "min_robot_hand_distance", "robot_hand_contacts",
     "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor",
     "planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk",
-    "tracking_error_max", "barrier_blocked_by_robot_steps", "hand_grasp_gap_max",
+    "tracking_error_max", "barrier_blocked_by_robot_steps", "hand_grasp_gap_max", "robot_scenery_contact_steps",
+    "robot_scenery_penetration_max", "hand_scenery_penetration_max",
 )
 # The paper's adaptation phase: predictions are scored "after adaptation" from step 3 on.
 ADAPTATION_STEPS = 2
@@ -86,6 +91,9 @@ class PhysicsStats:
     tracking_error_max: float | None = None
     barrier_blocked_by_robot_steps: int | None = None
     hand_grasp_gap_max: float | None = None
+    robot_scenery_contact_steps: int | None = None
+    robot_scenery_penetration_max: float | None = None
+    hand_scenery_penetration_max: float | None = None
 
 
 def _rms(err: FloatArray, axis: int = -1) -> FloatArray:

@@ -595,6 +595,7 @@ class Scenario(StrictModel):
             **self.cell.options(),
             "barrier_height_offset": self.barrier.height_offset,
             "timestep": self.physics.timestep,
+            "sensor_history": self.physics.substeps,
         }
 
     def to_dict(self) -> dict[str, Any]:

@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BARRIER_SAMPLES", "HAND_GROUP", "LightBarrier"]
+__all__ = ["BARRIER_SAMPLES", "HAND_GROUP", "LightBarrier", "SceneryContacts"]
 
 #: Physics steps of history the barrier's sensors keep (≥ the physics steps of a control tick).
 BARRIER_SAMPLES = 5
@@ -188,3 +188,44 @@ class LightBarrier:
             foreign = hit & (vals < human[k] - SAME_HIT)
             counted = foreign if counted is None else counted | foreign
         return 0 if counted is None else int(counted.sum())
+
+
+class SceneryContacts:
+    """The robot's contacts with the static scenery at every physics step, from the cell's
+    `robot_contact_<body>` contact sensors (found, min distance; `BARRIER_SAMPLES` steps of history).
+
+    `update(data)` after each control tick of `n_steps` physics steps adds those steps to `steps`
+    (physics steps with any robot–scenery contact) and `penetration` (the deepest, m, ≥ 0).
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, n_steps: int) -> None:
+        sensors = [i for i in range(model.nsensor)
+                   if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or "").startswith("robot_contact_")]
+        if not sensors:
+            raise ValueError("the cell has no robot_contact_* sensors; build the cell with jahir_sim.cell.build_cell")
+        found, dist = [], []
+        for s in sensors:
+            n = int(model.sensor_history[s, 0])
+            if n_steps != n:
+                raise ValueError(f"the contact sensors keep {n} physics steps of history, a control tick has "
+                                 f"{n_steps}: they must match (physics.control_dt = {n} × physics.timestep)")
+            adr = int(model.sensor_historyadr[s]) + 2 + n  # the values: n samples × (found, dist)
+            found.append(adr + 2 * np.arange(n))
+            dist.append(adr + 2 * np.arange(n) + 1)
+        self._history = data.history
+        self._found = np.stack(found)  # (sensors, steps)
+        self._dist = np.stack(dist)
+        self._buf = np.empty(self._found.shape)
+        self.steps = 0
+        self.penetration = 0.0
+
+    def update(self) -> None:
+        buf = self._buf
+        self._history.take(self._found, out=buf)
+        if buf.max() <= 0.0:
+            return
+        touching = buf.max(axis=0) > 0.0
+        self.steps += int(touching.sum())
+        dist = self._history.take(self._dist)
+        deepest = float(-np.where(buf > 0.0, dist, np.inf).min())
+        self.penetration = max(self.penetration, deepest)

@@ -118,7 +118,8 @@ SHARDS = "shards"
 FORMAT_VERSION = 1
 KEY_COLUMNS: tuple[str, ...] = ("cell", "seed_index", "seed", "mode")
 INT_SUMMARY_FIELDS: frozenset[str] = frozenset(
-    {"barrier_deliveries", "robot_hand_contacts", "mujoco_warnings", "physics_steps", "barrier_blocked_by_robot_steps"}
+    {"barrier_deliveries", "robot_hand_contacts", "mujoco_warnings", "physics_steps", "barrier_blocked_by_robot_steps",
+     "robot_scenery_contact_steps"}
 )
 RESERVED = frozenset({*KEY_COLUMNS, *SUMMARY_FIELDS, "error"})
 DEFAULT_BATCH = {"timing": 5000, "physics": 1}

@@ -135,6 +135,17 @@ def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(n
     # the hand takes each cube with its fingers on it
     assert summary["barrier_blocked_by_robot_steps"] == 0
     assert 0 <= summary["hand_grasp_gap_max"] <= 0.002
+    # no silent interpenetration of the robot: it collides with the scenery and never touches it
+    assert summary["robot_scenery_contact_steps"] == 0
+    assert summary["robot_scenery_penetration_max"] < 0.0005
+
+
+@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the hand's forearm (a rigid mocap capsule) passes "
+                   "through the human's own body (left arm, torso, head) by up to 77 mm while carrying and "
+                   "turning the cube")
+def test_nominal_hand_keeps_out_of_the_scenery_and_its_own_body(nominal: Any) -> None:
+    _, physics, _, _ = nominal
+    assert physics.summary["hand_scenery_penetration_max"] < 0.002
 
 
 @pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 5.1 (contact "

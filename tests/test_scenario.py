@@ -265,6 +265,7 @@ def test_cell_options_are_cell_config_fields() -> None:
         "handover": (-0.2, 0.0, 0.3),
         "barrier_height_offset": 0.053,
         "timestep": 0.001,
+        "sensor_history": 10,
     }
     from jahir_sim.scenario import CellSection
 

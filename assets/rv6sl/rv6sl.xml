@@ -9,9 +9,12 @@
   Site robot_base is DH frame 0 (mounting surface, z up), site flange is DH frame 6.
   Masses, inertias, armatures, gains and force limits are ESTIMATES (see README.md).
 
-  Stands alone (no floor, no light); scene.xml adds those. Collision: the arm's geoms are all visual
-  (contype = conaffinity = 0): in the cell only the gripper touches things, so arm-table and arm self
-  contacts are never checked.
+  Stands alone (no floor, no light); scene.xml adds those. Collision: the arm's geoms have
+  contype = conaffinity = 0 here (no self contacts); the cell (jahir_sim.cell.builder) makes them
+  collide with its static scenery (conaffinity 1), so that touching the table, chute or posts is a
+  contact that the episode reports, never a silent interpenetration.
+  Actuators: PD servos on an integrated set-point (dyntype integrator: the activation is the
+  set-point, ctrl its rate), so a set-point given as a rate moves smoothly at every physics step.
 -->
 <mujoco model="rv6sl">
   <compiler angle="radian" autolimits="true"/>

@@ -12,10 +12,15 @@ The contract names (see README "The cell") are bare where the issue names them: 
 `tower_base`, bodies `cube_<n>` and `hand`; joints keep their prefix (`robot/j1` … `robot/j6`).
 
 Collision bits (contype / conaffinity), chosen so only pairs that can physically touch are checked:
-    static cell parts (floor, table top, chute, tray, tower base)   1 / 0
+    static cell parts (floor, table, chute, tray, tower base,
+        the light barrier's posts and housings)                    1 / 0
     cubes                                                          2 / 3   (cube–static, cube–cube)
-    gripper pads and palm                                          4 / 2   (only with cubes)
-    arm links, hand, bolts, barrier, decoration                    0 / 0   (never)
+    gripper pads and palm                                          4 / 3   (cubes and the static parts)
+    arm links, other gripper parts                                 0 / 1   (the static parts; the robot's
+                                                                            base is excluded from the table)
+    hand, bolts, beam, decoration                                  0 / 0   (never)
+The robot's contacts with the static parts are reported at every physics step by contact sensors
+(`sensors.SceneryContacts`); its planned motions keep ≥ 5 mm from them (tests/test_cell_collisions.py).
 The light barrier (`jahir_sim.sensors.LightBarrier`) sees every geom but its own housings and posts;
 the hand's visible geoms are in group 1 (`sensors.HAND_GROUP`), the only members of that group.
 """
@@ -32,13 +37,14 @@ from numpy.typing import NDArray
 
 from jahir_sim.cell.config import CellConfig
 from jahir_sim.cell.handles import GRIPPER_OPEN, CellHandles
-from jahir_sim.sensors import BARRIER_SAMPLES
 
 __all__ = ["ASSETS", "Cell", "build_cell", "build_spec", "hole_layout", "load_part"]
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
 
 _STATIC = (1, 0)
+#: Half the height of the chute's guide rails: from the floor's underside (4 mm) to 8 mm above its top.
+RAIL_HALF_HEIGHT = 0.006
 _CUBE = (2, 3)
 _NONE = (0, 0)
 
@@ -200,8 +206,9 @@ def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray
     _geom(slide, "chute_floor", _BOX, [length / 2 + 0.004, w_in + 0.006, 0.004], "chute", _STATIC,
           pos=[length / 2 - 0.004, 0, -0.004], friction=fr)
     for side, name in ((1, "left"), (-1, "right")):
-        _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, 0.014], "chute_rail", _STATIC,
-              pos=[length / 2, side * (w_in + 0.003), 0.010], friction=fr)
+        # 8 mm high guide rails: the gripper's jaws close on the cube above them (cell_motions.GRIP_DEPTH)
+        _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, RAIL_HALF_HEIGHT], "chute_rail", _STATIC,
+              pos=[length / 2, side * (w_in + 0.003), RAIL_HALF_HEIGHT - 0.004], friction=fr)
     _geom(slide, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC,
           pos=[-0.004, 0, 0.018], friction=fr)
     # Legs: vertical posts from the table to the chute's underside (decoration, no collision).
@@ -272,11 +279,11 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
               quat=_quat_axis((0, 0, 1), yaw))
     _geom(body, "barrier_beam", _CAPSULE, [0.0018], "beam",
           fromto=np.concatenate([ends["barrier_emitter"], ends["barrier_receiver"]]))
-    # the beam as MuJoCo sees it at every physics step, from both ends, with BARRIER_SAMPLES steps of
-    # history (jahir_sim.sensors.LightBarrier); the barrier's own body is invisible to them
+    # the beam as MuJoCo sees it at every physics step, from both ends, with a control tick's physics
+    # steps of history (jahir_sim.sensors.LightBarrier); the barrier's own body is invisible to them
     for sensor, site in (("barrier_beam", "barrier_emitter"), ("barrier_beam_back", "barrier_receiver")):
         spec.add_sensor(name=sensor, type=mujoco.mjtSensor.mjSENS_RANGEFINDER, objtype=mujoco.mjtObj.mjOBJ_SITE,
-                        objname=site, nsample=BARRIER_SAMPLES, intprm=[1, 0, 0])  # data: the distance only
+                        objname=site, nsample=cfg.sensor_history, intprm=[1, 0, 0])  # data: the distance only
 
 
 def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
@@ -364,8 +371,32 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
         spec.add_equality(name=f"hand_grasp_{n}", type=mujoco.mjtEq.mjEQ_WELD, name1="hand", name2=f"cube_{n}",
                           objtype=mujoco.mjtObj.mjOBJ_BODY, active=0, solref=[0.01, 1.0],
                           data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0])
+    _robot_collides_with_scenery(spec, cfg.sensor_history)
     _add_home_key(spec, cfg)
     return spec
+
+
+#: The static bodies the robot could reach (the table with its plate, the chute, the tower's stand,
+#: the light barrier's posts and housings, the bolt tray, the floor): the robot collides with them,
+#: and one contact sensor per body reports its contacts with the robot at every physics step.
+SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray")
+
+
+def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:
+    """Every arm and gripper geom collides with the static scenery (contype 1), except the robot's base
+    with the table it stands on; the contact sensors `robot_contact_<body>` (found, min distance, with
+    `sensor_history` physics steps of history) see every such contact (`sensors.SceneryContacts`)."""
+    for g in spec.geoms:
+        if g.name.startswith(("robot/", "gripper/")):
+            g.conaffinity |= _STATIC[0]
+        elif g.name.startswith(("barrier_emitter", "barrier_receiver")):  # posts, feet, housings: solid
+            g.contype, g.conaffinity = _STATIC
+    spec.add_exclude(bodyname1="robot/base", bodyname2="table")
+    spec.add_exclude(bodyname1="robot/base", bodyname2="world")
+    for body in SCENERY_BODIES:
+        spec.add_sensor(name=f"robot_contact_{body}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="robot/base", reftype=mujoco.mjtObj.mjOBJ_BODY,
+                        refname=body, intprm=[9, 1, 1], nsample=samples)  # found + dist, min dist
 
 
 def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:

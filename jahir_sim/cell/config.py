@@ -78,6 +78,8 @@ class CellConfig(BaseModel):
         robot_base_xy: x, y of the robot's mounting point on the table (robot faces −x).
         hand_rest: where the hand starts: x, y and height above the table.
         timestep: physics timestep.
+        sensor_history: physics steps of history the light barrier's and the robot's contact sensors
+            keep: the physics steps of one control tick (the runner reads them once a tick).
         sleep: let cubes that have come to rest sleep (cheaper contacts; woken by a touch or weld).
     """
 
@@ -102,6 +104,7 @@ class CellConfig(BaseModel):
     robot_base_xy: tuple[float, float] = (0.50, 0.0)
     hand_rest: tuple[float, float, float] = (-0.50, -0.20, 0.06)
     timestep: float = Field(default=0.002, gt=0.0, le=0.005)
+    sensor_history: int = Field(default=5, ge=1, le=1000)
     sleep: bool = True
 
     @model_validator(mode="after")

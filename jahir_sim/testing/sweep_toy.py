@@ -80,6 +80,9 @@ def run_one(scenario: dict[str, Any], seed: int, mode: str) -> dict[str, Any]:
         "tracking_error_max": 0.001 if mode == "physics" else None,
         "barrier_blocked_by_robot_steps": 0 if mode == "physics" else None,
         "hand_grasp_gap_max": 0.001 if mode == "physics" else None,
+        "robot_scenery_contact_steps": 0 if mode == "physics" else None,
+        "robot_scenery_penetration_max": 0.0 if mode == "physics" else None,
+        "hand_scenery_penetration_max": 0.0 if mode == "physics" else None,
     }
     assert tuple(summary) == SUMMARY_FIELDS
     return summary
