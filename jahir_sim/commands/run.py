@@ -110,6 +110,14 @@ def _num(v: Any, digits: int = 2) -> str:
     return f"{v:.{digits}f}"
 
 
+def _int(v: Any) -> str:
+    return "–" if v is None else str(v)
+
+
+def _mm(v: Any) -> str:
+    return "–" if v is None else f"{1000 * v:.1f} mm"
+
+
 def format_summary(result: Any) -> str:
     """The short human-readable summary of an `EpisodeResult`."""
     s = result.summary
@@ -123,9 +131,15 @@ def format_summary(result: Any) -> str:
         f"after adaptation {_num(s['rms_after_adaptation'], 3)} s",
         f"  barrier deliveries  {s['barrier_deliveries']} of {n}",
         f"  worst limit ratio   velocity {_num(s['limit_ratio_velocity'], 3)}   acceleration "
-        f"{_num(s['limit_ratio_acceleration'], 3)}   jerk {_num(s['limit_ratio_jerk'], 3)}",
+        f"{_num(s['limit_ratio_acceleration'], 3)}   jerk {_num(s['limit_ratio_jerk'], 3)}   (simulated arm)",
+        f"                      velocity {_num(s.get('planned_limit_ratio_velocity'), 3)}   acceleration "
+        f"{_num(s.get('planned_limit_ratio_acceleration'), 3)}   jerk {_num(s.get('planned_limit_ratio_jerk'), 3)}"
+        "   (planned)",
         f"  robot–hand          min distance {_num(s['min_robot_hand_distance'], 3)} m   contacts "
         f"{s['robot_hand_contacts']}   MuJoCo warnings {s['mujoco_warnings']}",
+        f"  physics checks      barrier blocked by robot {_int(s.get('barrier_blocked_by_robot_steps'))} steps   "
+        f"robot–scenery contact {_int(s.get('robot_scenery_contact_steps'))} steps, deepest "
+        f"{_mm(s.get('robot_scenery_penetration_max'))}   hand–scenery {_mm(s.get('hand_scenery_penetration_max'))}",
         f"  wall time           {s['wall_time']:.3g} s   real-time factor "
         + ("–" if rtf is None else f"{rtf:.3g}×"),
     ]
