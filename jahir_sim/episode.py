@@ -70,6 +70,8 @@ SLIDE_QUEUE = 5
 DISTANCE_EVERY = 5
 NEAR = 0.35
 EXACT = 0.02
+#: The hand's clearance from the scenery and the human's body is sampled every this many ticks.
+HAND_EVERY = 10
 SHELF_Y = 0.48
 #: The hand takes a cube (its weld switches on) only with its fingers within this distance (m) of the
 #: cube's faces, measured with mj_geomDistance in the simulated state.
@@ -309,8 +311,9 @@ class _Distance:
 
 
 class _HandClearance:
-    """The hand's deepest penetration into the scenery: the static parts (table, chute, tower stand,
-    light barrier, bolt tray) and the human's own body, sampled with the hand's poses in `data`.
+    """The hand's deepest penetration into the scenery: the static parts (table, tower stand, light
+    barrier, bolt tray) and the human's own body, sampled (every HAND_EVERY ticks) with the hand's
+    poses in `data`.
 
     Pairs are screened by bounding spheres; those within EXACT get `mj_geomDistance`. The cubes are
     not in it (the hand carries and places them).
@@ -321,11 +324,21 @@ class _HandClearance:
 
         bodies = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in (*SCENERY_BODIES, "human")}
         hand = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == hand_body]
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+        # not the floor (a plane), the beam (light) or the bolts (the hand takes them from the tray)
         other = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in bodies
                  and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
-                 and mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) != "barrier_beam"]
+                 and names[g] != "barrier_beam" and not names[g].startswith("bolt_")]
+        # the large boxes (table top and its mat, legs, chute, chair): the hand stays above the table
+        # top, which is checked as a height (`table_z`); the others are out of its reach
+        big = [g for g in other if m.geom_rbound[g] > 0.2]
+        other = [g for g in other if g not in big]
+        top = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
+        mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "human_mat")
+        self.table = [g for g in (top, mat) if g >= 0]
         self.m = m
         self.hand_ids, self.other_ids = np.array(hand), np.array(other)
+        self.hand_r = m.geom_rbound[self.hand_ids]
         self.rsum = m.geom_rbound[self.hand_ids][:, None] + m.geom_rbound[self.other_ids][None, :]
         self.hand_xyz, self.other_xyz = np.empty((len(hand), 3)), np.empty((len(other), 3))
         self.diff = np.empty((len(hand), len(other), 3))
@@ -341,6 +354,11 @@ class _HandClearance:
         np.add.reduce(diff, axis=2, out=gap)
         np.sqrt(gap, out=gap)
         np.subtract(gap, self.rsum, out=gap)
+        for g in self.table:  # the hand geoms' lowest points against the (level) table top and mat
+            top = data.geom_xpos[g][2] + self.m.geom_size[g][2]
+            for ia in np.nonzero(self.hand_xyz[:, 2] - self.hand_r - top < EXACT)[0]:
+                d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), g, EXACT, None)
+                self.minimum = min(self.minimum, d)
         if float(gap.min()) >= EXACT:
             return
         for ia, ib in zip(*np.nonzero(gap < EXACT), strict=True):
@@ -751,6 +769,7 @@ def run_cell_episode(
                 fn(t, data, blocked)
         if tick % DISTANCE_EVERY == 0:
             distance.update(data)
+        if tick % HAND_EVERY == 0:
             hand_clearance.update(data)
         if k == n_steps - 1 and t_fire < math.inf and robot.t_ready < math.inf:
             break

@@ -17,7 +17,7 @@ import numpy as np
 
 from jahir_sim.cell import GRIPPER_CLOSED, CellConfig, build_cell
 from jahir_sim.cell.render import render_image, save_png
-from jahir_sim.cell_motions import MotionSettings, plan_cell
+from jahir_sim.cell_motions import GRIP_DEPTH, MotionSettings, plan_cell
 
 
 def main() -> None:
@@ -39,7 +39,7 @@ def main() -> None:
     mujoco.mj_forward(m, data)
     tcp = h.site["gripper/tcp"]
     adr = h.cube_qpos_adr[3]
-    data.qpos[adr : adr + 3] = data.site_xpos[tcp]
+    data.qpos[adr : adr + 3] = data.site_xpos[tcp] + GRIP_DEPTH * data.site_xmat[tcp].reshape(3, 3)[:, 2]
     mujoco.mju_mat2Quat(data.qpos[adr + 3 : adr + 7], data.site_xmat[tcp])
     # the hand on its final reach, palm down, 1 cm above where its fingers break the beam
     ho = data.site_xpos[h.site["handover"]].copy()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jahir_sim.cell import Cell, CellConfig, build_cell
-from jahir_sim.cell_motions import MotionSettings, plan_cell
+from jahir_sim.cell_motions import GRIP_DEPTH, MotionSettings, plan_cell
 from jahir_sim.sensors import HAND_GROUP, LightBarrier
 
 
@@ -118,8 +118,9 @@ def test_the_robot_and_its_cube_never_come_near_the_beam_on_their_whole_swept_tr
                 data.qpos[h.finger_qpos_adr] = max(float(table.gripper[j]), size / 2)
                 data.qpos[adr : adr + 3] = [2.0, 2.0, 0.1]
                 mujoco.mj_kinematics(m, data)
-                if carried:
-                    data.qpos[adr : adr + 3] = data.site_xpos[tcp]
+                if carried:  # held GRIP_DEPTH beyond the TCP along the tool axis
+                    axis = data.site_xmat[tcp].reshape(3, 3)[:, 2]
+                    data.qpos[adr : adr + 3] = data.site_xpos[tcp] + GRIP_DEPTH * axis
                     mujoco.mju_mat2Quat(data.qpos[adr + 3 : adr + 7], data.site_xmat[tcp])
                     mujoco.mj_kinematics(m, data)
                 for g in [*robot, box]:

@@ -8,6 +8,7 @@ import pytest
 from cell_support import jerk_limited, sample, warnings_of
 
 from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, Cell, CellConfig, build_cell
+from jahir_sim.cell_motions import GRIP_DEPTH
 from jahir_sim.sensors import LightBarrier
 
 
@@ -51,8 +52,10 @@ def pick_from_slide(cell: Cell, data: mujoco.MjData) -> None:
     pick = h.site_pose(data, "slide_pick")
     normal, across = pick[:3, 2], pick[:3, 1]
     q = h.arm_q(data)
-    above = h.ik_tcp(m, data, _tcp_target(pick[:3, 3] + 0.08 * normal, -normal, across), q)
-    at = h.ik_tcp(m, data, _tcp_target(pick[:3, 3], -normal, across), above)
+    # the pads on the upper part of the cube, the jaws above the chute's rails (cell_motions.GRIP_DEPTH)
+    grip = pick[:3, 3] + GRIP_DEPTH * normal
+    above = h.ik_tcp(m, data, _tcp_target(grip + 0.08 * normal, -normal, across), q)
+    at = h.ik_tcp(m, data, _tcp_target(grip, -normal, across), above)
     h.set_gripper(data, GRIPPER_OPEN)
     _move(cell, data, above, 1.0)
     _move(cell, data, at, 0.6, 0.3)
@@ -66,12 +69,14 @@ def test_gripper_picks_from_slide_and_holds_cube_through_delivery(cell: Cell) ->
     data = cell.make_data()
     pick_from_slide(cell, data)
     lifted = _cube_in_tcp(cell, data, 0)
-    assert np.linalg.norm(lifted) < 3e-3  # the cube is centred between the pads
+    # the cube is centred between the pads, GRIP_DEPTH beyond the TCP along the tool axis
+    assert np.linalg.norm(lifted - [0.0, 0.0, GRIP_DEPTH]) < 3e-3
     assert h.cube_pos(data, 0)[2] > data.site_xpos[h.site["slide_pick"]][2] + 0.05
 
     # 1.5 s jerk-limited delivery to the hand-over pose (tool towards the human, fingers left/right)
     ho = data.site_xpos[h.site["handover"]].copy()
-    q_ho = h.ik_tcp(m, data, _tcp_target(ho, np.array([-1.0, 0, 0]), np.array([0, 1.0, 0])), h.arm_q(data))
+    q_ho = h.ik_tcp(m, data, _tcp_target(ho + np.array([GRIP_DEPTH, 0, 0]), np.array([-1.0, 0, 0]),
+                                         np.array([0, 1.0, 0])), h.arm_q(data))
     drift: list[float] = []
     speeds: list[float] = []
 
@@ -97,7 +102,8 @@ def test_hand_takes_cube_from_gripper_with_weld(cell: Cell) -> None:
     data = cell.make_data()
     pick_from_slide(cell, data)
     ho = data.site_xpos[h.site["handover"]].copy()
-    q_ho = h.ik_tcp(m, data, _tcp_target(ho, np.array([-1.0, 0, 0]), np.array([0, 1.0, 0])), h.arm_q(data))
+    q_ho = h.ik_tcp(m, data, _tcp_target(ho + np.array([GRIP_DEPTH, 0, 0]), np.array([-1.0, 0, 0]),
+                                         np.array([0, 1.0, 0])), h.arm_q(data))
     _move(cell, data, q_ho, 1.5)
 
     # hand comes over the cube (palm down, grasp site on the cube centre), grasps, gripper opens
