@@ -71,7 +71,7 @@ DISTANCE_EVERY = 5
 NEAR = 0.35
 EXACT = 0.02
 #: The hand's clearance from the scenery and the human's body is sampled every this many ticks.
-HAND_EVERY = 10
+HAND_EVERY = 20
 SHELF_Y = 0.48
 #: The hand takes a cube (its weld switches on) only with its fingers within this distance (m) of the
 #: cube's faces, measured with mj_geomDistance in the simulated state.
@@ -315,8 +315,9 @@ class _HandClearance:
     barrier, bolt tray) and the human's own body, sampled (every HAND_EVERY ticks) with the hand's
     poses in `data`.
 
-    Pairs are screened by bounding spheres; those within EXACT get `mj_geomDistance`. The cubes are
-    not in it (the hand carries and places them).
+    Pairs are screened by bounding spheres; those that overlap get `mj_geomDistance` (only a
+    penetration counts, so the figure is 0 m while nothing overlaps). The cubes are not in it (the
+    hand carries and places them).
     """
 
     def __init__(self, m: mujoco.MjModel, hand_body: int) -> None:
@@ -343,7 +344,7 @@ class _HandClearance:
         self.hand_xyz, self.other_xyz = np.empty((len(hand), 3)), np.empty((len(other), 3))
         self.diff = np.empty((len(hand), len(other), 3))
         self.gap = np.empty((len(hand), len(other)))
-        self.minimum = math.inf
+        self.minimum = 0.0
 
     def update(self, data: mujoco.MjData) -> None:
         diff, gap = self.diff, self.gap
@@ -354,14 +355,15 @@ class _HandClearance:
         np.add.reduce(diff, axis=2, out=gap)
         np.sqrt(gap, out=gap)
         np.subtract(gap, self.rsum, out=gap)
+        # only penetration counts: pairs whose bounds overlap get the exact distance
         for g in self.table:  # the hand geoms' lowest points against the (level) table top and mat
             top = data.geom_xpos[g][2] + self.m.geom_size[g][2]
-            for ia in np.nonzero(self.hand_xyz[:, 2] - self.hand_r - top < EXACT)[0]:
+            for ia in np.nonzero(self.hand_xyz[:, 2] - self.hand_r - top < 0.0)[0]:
                 d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), g, EXACT, None)
                 self.minimum = min(self.minimum, d)
-        if float(gap.min()) >= EXACT:
+        if float(gap.min()) >= 0.0:
             return
-        for ia, ib in zip(*np.nonzero(gap < EXACT), strict=True):
+        for ia, ib in zip(*np.nonzero(gap < 0.0), strict=True):
             d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), int(self.other_ids[ib]), EXACT, None)
             self.minimum = min(self.minimum, d)
 
