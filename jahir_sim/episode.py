@@ -2,10 +2,13 @@
 
 The runner owns the clock. Each control tick (control_dt, a whole number of physics steps) it
 
-1. writes the robot's command (a row of the current precomputed motion table, `cell_motions`)
-   and the hand's mocap position (a row of the current step's plan, `human.agent`),
-2. steps MuJoCo n_sub times (`mj_step(m, d, n_sub)`),
-3. reads the light barrier (`sensors.LightBarrier`, debounced over `debounce_ticks` ticks),
+1. writes the robot's command (a row of the current precomputed motion table, `cell_motions`: the
+   servos' set-point rates, which MuJoCo integrates at every physics step) and the hand's mocap
+   position (a row of the current step's plan, `human.agent`),
+2. steps MuJoCo n_sub times (`mj_step(m, d, n_sub)`) and records the simulated joints,
+3. reads the light barrier (`sensors.LightBarrier`, debounced over `debounce_ticks` ticks) and
+   counts, from the sensors' history, the physics steps in which something else than the hand was in
+   its beam or the robot touched the scenery (`sensors.SceneryContacts`),
 4. advances the robot's state machine — first pick → ready → deliver → hold at the hand-over →
    (the human takes the cube) → fetch (release, retreat, pick the next cube) → ready … — starting
    each delivery at `timing.schedule.delivery_start(scheduled, t_barrier, t_ready)`, the rule the

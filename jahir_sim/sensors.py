@@ -10,8 +10,8 @@ it) is in the beam (`barrier_blocked_by_robot_steps`, README "The cell").
 
 Two MuJoCo `rangefinder` sensors look along the beam, one from each end (`barrier_beam` from the
 emitter, `barrier_beam_back` from the receiver); MuJoCo evaluates them at every physics step and
-keeps the last `BARRIER_SAMPLES` readings in its sensor history buffer, so the runner sees every
-physics step without stepping MuJoCo one step at a time.
+keeps the last readings (a control tick's physics steps, `CellConfig.sensor_history`) in its sensor
+history buffer, so the runner sees every physics step without stepping MuJoCo one step at a time.
 """
 
 from __future__ import annotations
@@ -22,10 +22,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BARRIER_SAMPLES", "HAND_GROUP", "LightBarrier", "SceneryContacts"]
+__all__ = ["HAND_GROUP", "LightBarrier", "SceneryContacts"]
 
-#: Physics steps of history the barrier's sensors keep (≥ the physics steps of a control tick).
-BARRIER_SAMPLES = 5
 #: Geom group of the hand's visible geoms (no other geom of the cell uses it).
 HAND_GROUP = 1
 #: Two beam readings closer than this (m) are the same object.
@@ -192,7 +190,7 @@ class LightBarrier:
 
 class SceneryContacts:
     """The robot's contacts with the static scenery at every physics step, from the cell's
-    `robot_contact_<body>` contact sensors (found, min distance; `BARRIER_SAMPLES` steps of history).
+    `robot_contact_<body>` contact sensors (found, min distance; `CellConfig.sensor_history` steps of history).
 
     `update(data)` after each control tick of `n_steps` physics steps adds those steps to `steps`
     (physics steps with any robot–scenery contact) and `penetration` (the deepest, m, ≥ 0).

@@ -141,7 +141,7 @@ def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(n
 
 
 @pytest.mark.xfail(strict=True, reason="issue 11 target not met: the hand's forearm (a rigid mocap capsule) passes "
-                   "through the human's own body (left arm, torso, head) by up to 70 mm while carrying and "
+                   "through the human's own body (left arm, torso, head) by up to 77 mm while carrying and "
                    "turning the cube")
 def test_nominal_hand_keeps_out_of_the_scenery_and_its_own_body(nominal: Any) -> None:
     _, physics, _, _ = nominal
