@@ -140,12 +140,12 @@ def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(n
     assert summary["robot_scenery_penetration_max"] < 0.0005
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the hand's forearm (a rigid mocap capsule) passes "
-                   "through the human's own body (left arm, torso, head) by up to 77 mm while carrying and "
-                   "turning the cube")
 def test_nominal_hand_keeps_out_of_the_scenery_and_its_own_body(nominal: Any) -> None:
+    """The kinematic hand (its visible geoms) against the table, the tower stand, the barrier, the bolt
+    tray and the human's own body, on the simulated state (measured: 1.6 mm, the thumb into the tray's
+    front wall when it takes a bolt)."""
     _, physics, _, _ = nominal
-    assert physics.summary["hand_scenery_penetration_max"] < 0.002
+    assert 0 <= physics.summary["hand_scenery_penetration_max"] < 0.002
 
 
 @pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 5.0 (contact "

@@ -1,6 +1,7 @@
 <!--
-  The human's right hand: a mocap body (palm + four fingers + thumb + wrist stub), moved by the human
-  agent through data.mocap_pos / data.mocap_quat.
+  The human's right hand: a mocap body (palm + four fingers + thumb + wrist and a 12 cm forearm stub:
+  the rest of the arm, which would bend at the elbow, is not modelled, so a rigid forearm cannot
+  pass through the seated figure), moved by the human agent through data.mocap_pos / data.mocap_quat.
 
   Frame: origin at the palm centre; x points from the wrist to the finger tips, z out of the back of
   the hand (palm faces -z, i.e. down when the hand is level). Site `grasp` is where a grasped cube's
@@ -34,7 +35,7 @@
     <body name="hand" mocap="true" childclass="hand">
       <geom name="palm" type="box" size="0.045 0.042 0.013" pos="0 0 0.006"/>
       <geom name="wrist" type="capsule" size="0.03" fromto="-0.05 0 0.008 -0.09 0 0.012"/>
-      <geom name="forearm" type="capsule" size="0.036" fromto="-0.09 0 0.012 -0.30 0 0.06" material="hand/sleeve"/>
+      <geom name="forearm" type="capsule" size="0.036" fromto="-0.09 0 0.012 -0.21 0 0.04" material="hand/sleeve"/>
       <geom name="index_1" class="hand_finger" fromto="0.045 0.03 0.004 0.078 0.032 -0.006"/>
       <geom name="index_2" class="hand_finger" fromto="0.078 0.032 -0.006 0.095 0.033 -0.03"/>
       <geom name="middle_1" class="hand_finger" fromto="0.045 0.01 0.004 0.083 0.01 -0.006"/>
