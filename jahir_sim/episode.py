@@ -315,8 +315,8 @@ class _Distance:
 
 class _HandClearance:
     """The hand's deepest penetration into the scenery: the static parts (table, tower stand, light
-    barrier, bolt tray) and the human's own body, sampled (every HAND_EVERY ticks) with the hand's
-    poses in `data`.
+    barrier, bolt tray), the human's own body and every cube but the one it holds, sampled (every
+    HAND_EVERY ticks) with the poses in `data`.
 
     Pairs are screened by bounding spheres; those that overlap get `mj_geomDistance` (only a
     penetration counts, so the figure is 0 m while nothing overlaps). The cubes are not in it (the
@@ -337,6 +337,11 @@ class _HandClearance:
         # top, which is checked as a height (`table_z`); the others are out of its reach
         big = [g for g in other if m.geom_rbound[g] > 0.2]
         other = [g for g in other if g not in big]
+        # the cubes (the tower's, the shelf's, the chute's, the one in the gripper): all but the one in
+        # the hand, which `update` is told
+        cubes = [g for g in range(m.ngeom) if names[g].startswith("cube_") and names[g].endswith("_box")]
+        self.cube_col = {g: len(other) + i for i, g in enumerate(cubes)}
+        other = other + cubes
         top = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
         mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "human_mat")
         self.table = [g for g in (top, mat) if g >= 0]
@@ -349,7 +354,7 @@ class _HandClearance:
         self.gap = np.empty((len(hand), len(other)))
         self.minimum = 0.0
 
-    def update(self, data: mujoco.MjData) -> None:
+    def update(self, data: mujoco.MjData, held_geom: int = -1) -> None:
         diff, gap = self.diff, self.gap
         data.geom_xpos.take(self.hand_ids, 0, self.hand_xyz)
         data.geom_xpos.take(self.other_ids, 0, self.other_xyz)
@@ -358,6 +363,8 @@ class _HandClearance:
         np.add.reduce(diff, axis=2, out=gap)
         np.sqrt(gap, out=gap)
         np.subtract(gap, self.rsum, out=gap)
+        if held_geom in self.cube_col:
+            gap[:, self.cube_col[held_geom]] = math.inf
         # only penetration counts: pairs whose bounds overlap get the exact distance
         for g in self.table:  # the hand geoms' lowest points against the (level) table top and mat
             top = data.geom_xpos[g][2] + self.m.geom_size[g][2]
@@ -775,7 +782,7 @@ def run_cell_episode(
         if tick % DISTANCE_EVERY == 0:
             distance.update(data)
         if tick % HAND_EVERY == 0:
-            hand_clearance.update(data)
+            hand_clearance.update(data, held_geom)
         if k == n_steps - 1 and t_fire < math.inf and robot.t_ready < math.inf:
             break
 

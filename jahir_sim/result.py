@@ -19,8 +19,8 @@ in which something else than the hand (or the cube in it) was in the light barri
 `hand_grasp_gap_max` the largest distance of the fingers from the cube's faces when the hand took
 a cube (m), `robot_scenery_contact_steps` the physics steps with any contact of the robot and the
 static scenery, `robot_scenery_penetration_max` the deepest of those contacts (m),
-`hand_scenery_penetration_max` the hand's deepest overlap with the scenery or the human's own body
-(m, sampled every 20th tick). Times are seconds of simulated time from the
+`hand_scenery_penetration_max` the hand's deepest overlap with the scenery, the human's own body or
+a cube other than the one it holds (m, sampled every 20th tick). Times are seconds of simulated time from the
 episode start, distances metres. Values that do not
 exist for a policy or mode (a reactive policy's prediction, the robot–hand distance without
 physics) are JSON `null`. Everything but `wall_time` and `real_time_factor` is identical for the
