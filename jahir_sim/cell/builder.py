@@ -12,11 +12,17 @@ The contract names (see README "The cell") are bare where the issue names them: 
 `tower_base`, bodies `cube_<n>` and `hand`; joints keep their prefix (`robot/j1` … `robot/j6`).
 
 Collision bits (contype / conaffinity), chosen so only pairs that can physically touch are checked:
-    static cell parts (floor, table top, chute, tray, tower base)   1 / 0
+    static cell parts (floor, table, chute, tray, tower base,
+        the light barrier's posts and housings)                    1 / 0
     cubes                                                          2 / 3   (cube–static, cube–cube)
-    gripper pads and palm                                          4 / 2   (only with cubes)
-    arm links, hand, bolts, barrier, decoration                    0 / 0   (never)
-The hand reaches the light barrier only through its group-5 `hand/sensor` geom.
+    gripper pads and palm                                          4 / 3   (cubes and the static parts)
+    arm links, other gripper parts                                 0 / 1   (the static parts; the robot's
+                                                                            base is excluded from the table)
+    hand, bolts, beam, decoration                                  0 / 0   (never)
+The robot's contacts with the static parts are reported at every physics step by contact sensors
+(`sensors.SceneryContacts`); its planned motions keep ≥ 5 mm from them (tests/test_cell_collisions.py).
+The light barrier (`jahir_sim.sensors.LightBarrier`) sees every geom but its own housings and posts;
+the hand's visible geoms are in group 1 (`sensors.HAND_GROUP`), the only members of that group.
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ from numpy.typing import NDArray
 from jahir_sim.cell.config import CellConfig
 from jahir_sim.cell.handles import GRIPPER_OPEN, CellHandles
 
-__all__ = ["ASSETS", "BARRIER_GROUP", "Cell", "build_cell", "build_spec", "hole_layout", "load_part"]
+__all__ = ["ASSETS", "Cell", "build_cell", "build_spec", "hole_layout", "load_part"]
 
 
 
@@ -48,10 +54,10 @@ def _assets_folder() -> Path:
 
 
 ASSETS = _assets_folder()
-#: Geom group seen only by the light barrier (the hand's sensor geom is its only member).
-BARRIER_GROUP = 5
 
 _STATIC = (1, 0)
+#: Half the height of the chute's guide rails: from the floor's underside (4 mm) to 8 mm above its top.
+RAIL_HALF_HEIGHT = 0.006
 _CUBE = (2, 3)
 _NONE = (0, 0)
 
@@ -191,10 +197,11 @@ def _table(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
     _geom(human, "shoulders", _CAPSULE, [0.07], "human_shirt",
           fromto=[0.03, -0.19, seat + 0.58, 0.03, 0.19, seat + 0.58])
     _geom(human, "head", mujoco.mjtGeom.mjGEOM_SPHERE, [0.1], "human_skin", pos=[0.06, 0, seat + 0.79])
+    # the left arm rests on the table beyond the bolt tray, out of the right hand's way
     _geom(human, "left_upper_arm", _CAPSULE, [0.045], "human_shirt",
-          fromto=[0.04, 0.2, seat + 0.56, 0.16, 0.24, seat + 0.33])
+          fromto=[0.04, 0.2, seat + 0.56, 0.08, 0.34, seat + 0.33])
     _geom(human, "left_forearm", _CAPSULE, [0.04], "human_shirt",
-          fromto=[0.16, 0.24, seat + 0.33, 0.42, 0.28, h + 0.05])
+          fromto=[0.08, 0.34, seat + 0.33, 0.36, 0.62, h + 0.05])
     _geom(human, "thighs", _CAPSULE, [0.08], "human_trousers", fromto=[0, 0, seat + 0.1, 0.38, 0, seat + 0.12])
     _geom(human, "shins", _CAPSULE, [0.06], "human_trousers", fromto=[0.4, 0, seat + 0.1, 0.42, 0, 0.06])
     rx, ry = cfg.robot_base_xy
@@ -213,8 +220,9 @@ def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray
     _geom(slide, "chute_floor", _BOX, [length / 2 + 0.004, w_in + 0.006, 0.004], "chute", _STATIC,
           pos=[length / 2 - 0.004, 0, -0.004], friction=fr)
     for side, name in ((1, "left"), (-1, "right")):
-        _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, 0.014], "chute_rail", _STATIC,
-              pos=[length / 2, side * (w_in + 0.003), 0.010], friction=fr)
+        # 8 mm high guide rails: the gripper's jaws close on the cube above them (cell_motions.GRIP_DEPTH)
+        _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, RAIL_HALF_HEIGHT], "chute_rail", _STATIC,
+              pos=[length / 2, side * (w_in + 0.003), RAIL_HALF_HEIGHT - 0.004], friction=fr)
     _geom(slide, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC,
           pos=[-0.004, 0, 0.018], friction=fr)
     # Legs: vertical posts from the table to the chute's underside (decoration, no collision).
@@ -269,11 +277,15 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
     h = cfg.table_height
     yaw = math.radians(cfg.barrier_yaw_deg)
     u = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    centre = handover + np.array([0, 0, cfg.barrier_height_offset])
+    centre = handover + np.array([cfg.barrier_shift_xy[0], cfg.barrier_shift_xy[1], cfg.barrier_height_offset])
     ends = {"barrier_emitter": centre - u * cfg.barrier_span / 2, "barrier_receiver": centre + u * cfg.barrier_span / 2}
     body = spec.worldbody.add_body(name="light_barrier")
     for name, p in ends.items():
-        body.add_site(name=name, pos=p.tolist(), size=[0.006, 0, 0], group=4)
+        # the site's z axis points along the beam, towards the other end (the rangefinders look along it)
+        z = u if name == "barrier_emitter" else -u
+        quat = np.empty(4)
+        mujoco.mju_quatZ2Vec(quat, z)
+        body.add_site(name=name, pos=p.tolist(), quat=quat.tolist(), size=[0.006, 0, 0], group=4)
         _geom(body, f"{name}_post", _CYL, [0.008, (p[2] - h) / 2], "barrier_post", pos=[p[0], p[1], (p[2] + h) / 2])
         _geom(body, f"{name}_foot", _CYL, [0.03, 0.004], "barrier_post", pos=[p[0], p[1], h + 0.004])
         back = p - u * 0.012 * (1 if name == "barrier_emitter" else -1)
@@ -281,6 +293,11 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
               quat=_quat_axis((0, 0, 1), yaw))
     _geom(body, "barrier_beam", _CAPSULE, [0.0018], "beam",
           fromto=np.concatenate([ends["barrier_emitter"], ends["barrier_receiver"]]))
+    # the beam as MuJoCo sees it at every physics step, from both ends, with a control tick's physics
+    # steps of history (jahir_sim.sensors.LightBarrier); the barrier's own body is invisible to them
+    for sensor, site in (("barrier_beam", "barrier_emitter"), ("barrier_beam_back", "barrier_receiver")):
+        spec.add_sensor(name=sensor, type=mujoco.mjtSensor.mjSENS_RANGEFINDER, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                        objname=site, nsample=cfg.sensor_history, intprm=[1, 0, 0])  # data: the distance only
 
 
 def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
@@ -368,8 +385,32 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
         spec.add_equality(name=f"hand_grasp_{n}", type=mujoco.mjtEq.mjEQ_WELD, name1="hand", name2=f"cube_{n}",
                           objtype=mujoco.mjtObj.mjOBJ_BODY, active=0, solref=[0.01, 1.0],
                           data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0])
+    _robot_collides_with_scenery(spec, cfg.sensor_history)
     _add_home_key(spec, cfg)
     return spec
+
+
+#: The static bodies the robot could reach (the table with its plate, the chute, the tower's stand,
+#: the light barrier's posts and housings, the bolt tray, the floor): the robot collides with them,
+#: and one contact sensor per body reports its contacts with the robot at every physics step.
+SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray")
+
+
+def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:
+    """Every arm and gripper geom collides with the static scenery (contype 1), except the robot's base
+    with the table it stands on; the contact sensors `robot_contact_<body>` (found, min distance, with
+    `sensor_history` physics steps of history) see every such contact (`sensors.SceneryContacts`)."""
+    for g in spec.geoms:
+        if g.name.startswith(("robot/", "gripper/")):
+            g.conaffinity |= _STATIC[0]
+        elif g.name.startswith(("barrier_emitter", "barrier_receiver")):  # posts, feet, housings: solid
+            g.contype, g.conaffinity = _STATIC
+    spec.add_exclude(bodyname1="robot/base", bodyname2="table")
+    spec.add_exclude(bodyname1="robot/base", bodyname2="world")
+    for body in SCENERY_BODIES:
+        spec.add_sensor(name=f"robot_contact_{body}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="robot/base", reftype=mujoco.mjtObj.mjOBJ_BODY,
+                        refname=body, intprm=[9, 1, 1], nsample=samples)  # found + dist, min dist
 
 
 def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
@@ -383,9 +424,10 @@ def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
     qpos[handles.arm_qpos_adr] = q
     qpos[handles.finger_qpos_adr] = GRIPPER_OPEN
     ctrl = np.zeros(model.nu)
-    ctrl[handles.arm_actuator_ids] = q
     ctrl[handles.gripper_actuator_id] = GRIPPER_OPEN
-    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist(),
+    act = np.zeros(model.na)
+    act[handles.arm_act_adr] = q  # the arm's servo set-points (their rates, ctrl, are 0)
+    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist(), act=act.tolist(),
                  mpos=data.mocap_pos.ravel().tolist(), mquat=data.mocap_quat.ravel().tolist())
 
 
