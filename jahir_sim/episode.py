@@ -43,7 +43,7 @@ from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell_motions import CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
-from jahir_sim.result import EpisodeResult, PhysicsStats
+from jahir_sim.result import DEFAULT_COSTS, EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
 from jahir_sim.sensors import LightBarrier
 from jahir_sim.timing.policies import Policy
@@ -318,6 +318,9 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         seed=seed,
         observers=observers,
         record_hz=scenario.physics.record_hz,
+        costs=scenario.costs,
+        lines=draw.components["base"],
+        pause_fraction=scenario.human.pause_fraction,
     )
 
 
@@ -425,6 +428,9 @@ def run_cell_episode(
     observers: Sequence[Any] = (),
     record_hz: float = 30.0,
     raise_on_warnings: bool = False,
+    costs: tuple[float, float] = DEFAULT_COSTS,
+    lines: Sequence[float] | FloatArray | None = None,
+    pause_fraction: float = 1.0,
 ) -> EpisodeResult:
     """Run one episode on an explicit cell, human and policy (what `run_physics_episode` wraps).
 
@@ -439,6 +445,9 @@ def run_cell_episode(
         record_hz: rate of `on_tick` calls to observers.
         raise_on_warnings: raise `PhysicsError` at the end if MuJoCo raised any warning (by default
             they are counted in `summary.mujoco_warnings`).
+        costs: (cost.wait, cost.hold) per second, for the summary's cost_total and cost_mean.
+        lines, pause_fraction: the subject's line a + b·u per step and the share of each step's
+            deviation from it that the hand spends pausing (`HumanAgent.plan_step`); None: all paused.
 
     Raises:
         PhysicsError: MuJoCo warnings, with raise_on_warnings.
@@ -596,7 +605,8 @@ def run_cell_episode(
             ev["sigma_total"][0, k] = fc.sigma_total[0]
             offset = data.xpos[cube_body[cube_in_hand]] - data.site_xpos[grasp_site]
             turn = upright_turn(data.xquat[cube_body[cube_in_hand]])
-            step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset, turn)
+            line = None if lines is None else float(lines[k])
+            step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset, turn, line, pause_fraction)
             tower_cubes += 1
             gate.rearm()
             t_fire = math.inf
@@ -648,6 +658,7 @@ def run_cell_episode(
         steps_per_trial=joins,
         physics=stats,
         wall_time=time.perf_counter() - wall0,
+        costs=costs,
     )
     return _finish(result, su, step_time, observers)
 

@@ -7,8 +7,11 @@
  "summary": {human_wait_mean, human_wait_total, robot_hold_mean, robot_hold_total, rms_all,
              rms_after_adaptation, makespan, barrier_deliveries, limit_ratio_velocity,
              limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,
-             mujoco_warnings, physics_steps, wall_time, real_time_factor}}
+             mujoco_warnings, physics_steps, wall_time, real_time_factor, cost_total, cost_mean}}
 ```
+`cost_total` = cost.wait · human_wait_total + cost.hold · robot_hold_total (the scenario's `[cost]`
+weights, per second; defaults 1.0 and 0.25), `cost_mean` = cost_total / steps: what the `quantile`
+and `online` policies minimise.
 Times are seconds of simulated time from the episode start, distances metres. Values that do not
 exist for a policy or mode (a reactive policy's prediction, the robot–hand distance without
 physics) are JSON `null`. Everything but `wall_time` and `real_time_factor` is identical for the
@@ -31,6 +34,7 @@ from jahir_sim.timing.schedule import StepEvents
 
 __all__ = [
     "ADAPTATION_STEPS",
+    "DEFAULT_COSTS",
     "STEP_FIELDS",
     "SUMMARY_FIELDS",
     "EpisodeResult",
@@ -49,8 +53,10 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "human_wait_mean", "human_wait_total", "robot_hold_mean", "robot_hold_total", "rms_all",
     "rms_after_adaptation", "makespan", "barrier_deliveries", "limit_ratio_velocity",
     "limit_ratio_acceleration", "limit_ratio_jerk", "min_robot_hand_distance", "robot_hand_contacts",
-    "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor",
+    "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor", "cost_total", "cost_mean",
 )
+#: The default cost weights (per second of human wait, per second of robot hold): `[cost]` in a scenario.
+DEFAULT_COSTS: tuple[float, float] = (1.0, 0.25)
 # The paper's adaptation phase: predictions are scored "after adaptation" from step 3 on.
 ADAPTATION_STEPS = 2
 
@@ -79,9 +85,13 @@ def _rms(err: FloatArray, axis: int = -1) -> FloatArray:
         return np.asarray(np.sqrt(sq.sum(axis=axis) / n), dtype=np.float64)
 
 
-def summarize(events: StepEvents, adaptation_steps: int = ADAPTATION_STEPS) -> dict[str, FloatArray]:
-    """The event-derived summary metrics for each of B episodes (arrays of shape (B,))."""
+def summarize(
+    events: StepEvents, adaptation_steps: int = ADAPTATION_STEPS, costs: tuple[float, float] = DEFAULT_COSTS
+) -> dict[str, FloatArray]:
+    """The event-derived summary metrics for each of B episodes (arrays of shape (B,)); `costs` =
+    (cost.wait, cost.hold) per second."""
     err = events.predicted - events.measured_duration
+    cost = costs[0] * events.human_wait.sum(axis=1) + costs[1] * events.robot_hold.sum(axis=1)
     return {
         "human_wait_mean": events.human_wait.mean(axis=1),
         "human_wait_total": events.human_wait.sum(axis=1),
@@ -91,6 +101,8 @@ def summarize(events: StepEvents, adaptation_steps: int = ADAPTATION_STEPS) -> d
         "rms_after_adaptation": _rms(err[:, adaptation_steps:]),
         "makespan": events.t_finish[:, -1],
         "barrier_deliveries": events.barrier_triggered.sum(axis=1).astype(np.float64),
+        "cost_total": cost,
+        "cost_mean": cost / events.human_wait.shape[1],
     }
 
 
@@ -100,10 +112,11 @@ def episode_summary(
     physics: PhysicsStats,
     wall_time: float,
     summaries: dict[str, FloatArray] | None = None,
+    costs: tuple[float, float] = DEFAULT_COSTS,
 ) -> dict[str, Any]:
     """The JSON summary of episode `index` of a batch (`summaries` = `summarize(events)`, if at hand)."""
     i = index
-    values = summarize(events) if summaries is None else summaries
+    values = summarize(events, costs=costs) if summaries is None else summaries
     summary = {name: _clean(v[i]) for name, v in values.items()}
     summary["barrier_deliveries"] = int(summary["barrier_deliveries"])
     summary.update({k: _clean(v) for k, v in physics.__dict__.items()})
@@ -118,10 +131,11 @@ def summary_columns(
     physics: PhysicsStats,
     wall_time: float,
     summaries: dict[str, FloatArray] | None = None,
+    costs: tuple[float, float] = DEFAULT_COSTS,
 ) -> dict[str, FloatArray]:
     """The summaries of a whole batch column-wise: each SUMMARY_FIELDS name → a float64 array (B,),
     NaN where `episode_summary` has None; otherwise the same numbers (`wall_time` is per episode)."""
-    values = summarize(events) if summaries is None else summaries
+    values = summarize(events, costs=costs) if summaries is None else summaries
     n = events.t_finish.shape[0]
     columns = {name: np.asarray(v, dtype=np.float64) for name, v in values.items()}
     for name, v in physics.__dict__.items():
@@ -165,6 +179,7 @@ class EpisodeResult:
         physics: PhysicsStats,
         wall_time: float,
         summaries: dict[str, FloatArray] | None = None,
+        costs: tuple[float, float] = DEFAULT_COSTS,
     ) -> EpisodeResult:
         """Episode `index` of a batch of events (timing-only mode), or the single physics episode.
 
@@ -190,7 +205,7 @@ class EpisodeResult:
                 "human_wait": _clean(events.human_wait[i, k]),
                 "robot_hold": _clean(events.robot_hold[i, k]),
             })
-        summary = episode_summary(events, i, physics, wall_time, summaries)
+        summary = episode_summary(events, i, physics, wall_time, summaries, costs)
         return cls(scenario, seed, mode, steps, summary)
 
     def to_dict(self) -> dict[str, Any]:

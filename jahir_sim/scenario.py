@@ -33,7 +33,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, Field, ValidationInfo, field_validator
+from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_validator
 
 from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
 from jahir_sim.errors import InputError
@@ -45,6 +45,7 @@ __all__ = [
     "PATH_KEYS",
     "BarrierSection",
     "CellSection",
+    "CostSection",
     "DisturbanceSection",
     "HumanSection",
     "MotionSection",
@@ -54,6 +55,7 @@ __all__ = [
     "SubjectParams",
     "TaskSection",
     "TimerSection",
+    "TrackerSection",
     "load_scenario",
     "load_scenario_data",
     "reference_table",
@@ -145,10 +147,17 @@ class HumanSection(StrictModel):
     subject: SubjectParams | None = Field(
         default=None, description="`{offset, slope, noise_sd, learning_amplitude}`: this subject instead of a drawn one"
     )
+    pause_fraction: float = Field(
+        default=0.5,
+        ge=0,
+        le=1,
+        description="share of a step's deviation from the subject's line spent in motionless pauses (the rest "
+        "slows or speeds the visible sub-actions); the step durations do not depend on it",
+    )
 
     def population_overrides(self) -> dict[str, Any]:
         """The population fields set in this table (not None)."""
-        skip = {"preset", "subject"}
+        skip = {"preset", "subject", "pause_fraction"}
         return {k: v for k, v in self.model_dump().items() if k not in skip and v is not None}
 
 
@@ -405,6 +414,30 @@ class BarrierSection(StrictModel):
     )
 
 
+class CostSection(StrictModel):
+    """What a hand-over costs: the `quantile` and `online` policies minimise it, every summary reports it."""
+
+    wait: float = Field(default=1.0, ge=0, le=1e6, description="cost per second the human waits for the cube")
+    hold: float = Field(
+        default=0.25, ge=0, le=1e6, description="cost per second the robot holds at the hand-over position"
+    )
+
+    @model_validator(mode="after")
+    def _not_both_zero(self) -> CostSection:
+        if self.wait + self.hold <= 0:
+            raise ValueError("cost.wait and cost.hold are both 0: nothing to minimise; make one of them > 0")
+        return self
+
+
+class TrackerSection(StrictModel):
+    """The hand tracker (the paper's infrared tracker): the hand's position, sampled, noisy, late."""
+
+    rate_hz: float = Field(default=100.0, gt=0, le=1000, description="samples per second")
+    noise: float = Field(default=0.005, ge=0, le=100, description="Gaussian position noise per axis (m, sd)")
+    latency: float = Field(default=0.02, ge=0, le=1.0, description="delay from a sample to the robot seeing it (s)")
+    dropout: float = Field(default=0.0, ge=0, lt=1, description="probability that a sample is lost")
+
+
 class CellSection(StrictModel):
     """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default."""
 
@@ -481,9 +514,10 @@ class Scenario(StrictModel):
     mode: Literal["physics", "timing"] = Field(
         default="physics", description="`physics` (MuJoCo) or `timing` (discrete events, batched); `--mode` overrides"
     )
-    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle"] = Field(
+    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle", "quantile", "online"] = Field(
         default="kalman",
-        description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`",
+        description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`, "
+        "`quantile` (cost-optimal quantile of the Kalman forecast), `online` (Kalman prior + hand tracker)",
     )
     fixed_duration: float = Field(
         default=PAPER_MEAN_DURATION, gt=0, le=600, description="planned step duration of the `fixed` policy (s)"
@@ -497,8 +531,15 @@ class Scenario(StrictModel):
     barrier: BarrierSection = Field(default_factory=lambda: BarrierSection(), description="light barrier")
     cell: CellSection = Field(default_factory=lambda: CellSection(), description="cell builder options")
     physics: PhysicsSection = Field(default_factory=lambda: PhysicsSection(), description="physics timing")
+    cost: CostSection = Field(default_factory=lambda: CostSection(), description="cost of waiting and holding")
+    tracker: TrackerSection = Field(default_factory=lambda: TrackerSection(), description="the hand tracker")
 
     # ---- derived objects -------------------------------------------------------------------------
+
+    @property
+    def costs(self) -> tuple[float, float]:
+        """(cost.wait, cost.hold) per second."""
+        return (float(self.cost.wait), float(self.cost.hold))
 
     @property
     def experiment(self) -> bool:

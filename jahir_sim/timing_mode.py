@@ -89,9 +89,11 @@ def timing_stats(scenario: Scenario) -> PhysicsStats:
 
 def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
     """The scenario's policy for `batch` episodes (the timer's parameters only where needed)."""
-    needs_params = scenario.policy in ("kalman", "pooled")
+    needs_params = scenario.policy in ("kalman", "pooled", "quantile", "online")
     params = scenario.timer_params() if needs_params else _UNUSED_PARAMS
-    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration)
+    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration,
+                       deliver=cell_timing(scenario).deliver if scenario.policy == "quantile" else 1.5,
+                       costs=scenario.costs)
 
 
 _UNUSED_PARAMS = KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0)  # fixed/reactive/oracle ignore the timer
@@ -133,7 +135,7 @@ def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeRe
     if not seeds:
         return []
     draws, events = _batch_events(scenario, seeds)
-    summaries = summarize(events)
+    summaries = summarize(events, costs=scenario.costs)
     stats = timing_stats(scenario)
     wall = (time.perf_counter() - start) / len(seeds)
     name = scenario.name or "scenario"
@@ -162,7 +164,7 @@ def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str,
     if not seeds:
         return []
     _, events = _batch_events(scenario, seeds)
-    summaries = summarize(events)
+    summaries = summarize(events, costs=scenario.costs)
     wall = (time.perf_counter() - start) / len(seeds)
     stats = timing_stats(scenario)
     return [episode_summary(events, i, stats, wall, summaries) for i in range(len(seeds))]
@@ -177,7 +179,7 @@ def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str
         return {k: np.zeros(0) for k in SUMMARY_FIELDS}
     _, events = _batch_events(scenario, seeds)
     wall = (time.perf_counter() - start) / len(seeds)
-    return summary_columns(events, timing_stats(scenario), wall)
+    return summary_columns(events, timing_stats(scenario), wall, costs=scenario.costs)
 
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:

@@ -10,7 +10,7 @@ One step (cube k, `bolts` bolts, sampled duration d; times from the pick t_p):
               top face of the tower's top cube (its hole geom takes the bolt material)
     place     down until the cube is 1 mm above the tower top; the weld is switched off, the cube
               settles on the tower; then 6 cm up
-    dwell     the hand stays above the tower for the rest of the time
+    dwell     the hand pauses, motionless, above the tower (see "Where the time goes")
     return    up to the approach height, then over to the approach point 8 cm above the hand-over
               position (L-shaped transfers keep the hand out of the beam until the final reach)
     approach  straight down to the hand-over position; it breaks the beam `crossing_time` into
@@ -22,6 +22,20 @@ than the motions need, carry, bolts, place and return are compressed by one comm
 `MIN_COMPRESSION` of their nominal durations); if even that is too long, the barrier fires late
 (the step's measured duration is longer than d). hold, lift and approach are never compressed, so
 the geometry of the beam crossing (and `CellTiming.take`) stays fixed.
+
+Where the time goes (`pause_fraction` p ∈ [0, 1], the scenario's `human.pause_fraction`). The step's
+duration D (pick → beam) is fixed by the duration model; only its split inside the step is the
+hand's. With the subject's line ℓ = a + b·u (`base`), the step deviates from it by δ = D − ℓ
+(learning, noise, disturbance). The visible sub-actions (carry, lower, the bolt reaches, down, up,
+return, over: nominal total N) take
+
+    V = clip(N + (1 − p)·δ,  MIN_COMPRESSION·N,  D − fixed)
+
+(all of them stretched by the common factor V / N: a slower or quicker person), and the rest,
+D − fixed − V, is one motionless pause above the tower before the return reach (the time a tracker
+cannot tell from waiting). p = 1 (or no line given) is the hand of old: nominal speed, all slack
+paused; p = 0 shows the whole deviation in the hand's pace. D — and with it every duration, the
+replication table, the barrier times — does not depend on p.
 
 The plan of a step is sampled once, at its start, on the control grid (one array per step); the
 runner copies one row per tick into `data.mocap_pos`.
@@ -38,7 +52,7 @@ from numpy.typing import NDArray
 
 from jahir_sim.robot.motion import quintic
 
-__all__ = ["MIN_COMPRESSION", "HandGeometry", "HumanAgent", "StepPlan", "reach_time"]
+__all__ = ["MIN_COMPRESSION", "HandGeometry", "HumanAgent", "StepOutline", "StepPlan", "reach_time", "visible_factor"]
 
 FloatArray = NDArray[np.float64]
 
@@ -267,6 +281,38 @@ class HumanAgent:
         fixed = sum(d for *_, d, c in segs if not c) + self.g.crossing_time
         return float(fixed + MIN_COMPRESSION * sum(d for *_, d, c in segs if c))
 
+    def outline(self, bolts: int, tower_cubes: int) -> StepOutline:
+        """The step's plan as the robot's second module sees it (`StepOutline`), for the nominal grasp
+        and no wrist turn (hand-body positions: grasp site − grasp offset)."""
+        segs = self._segments(bolts, tower_cubes, np.array([0.0, 0.0, -GRASP_ABOVE]))
+        off = self.g.grasp_offset
+        names = [s[0] for s in segs]
+        pre = float(sum(s[3] for s in segs if not s[4]))
+        flex = [s for s in segs if s[4]]
+        starts = np.cumsum([0.0] + [s[3] for s in flex])
+        at = {s[0]: float(t) for s, t in zip(flex, starts[:-1], strict=True)}
+        ret, over = segs[names.index("return")], segs[names.index("over")]
+        up, rise, approach = ret[1], ret[2], over[2]
+        t_ret, t_over = ret[3], over[3]
+        tt = np.linspace(0.0, t_ret + t_over, 401)
+        s1 = quintic(np.clip(tt / t_ret, 0.0, 1.0))[0]
+        s2 = quintic(np.clip((tt - t_ret) / t_over, 0.0, 1.0))[0]
+        path = up + (rise - up) * s1[:, None] + (approach - rise) * s2[:, None]
+        tray_reach = segs[names.index("bolt0_out")] if bolts > 0 else None
+        return StepOutline(
+            pre=pre,
+            visible=float(starts[-1]),
+            tray=np.asarray(self.g.tray - off),
+            up=np.asarray(up - off),
+            tray_out_starts=np.array([at[f"bolt{i}_out"] for i in range(bolts)]),
+            tray_out_time=float(tray_reach[3]) if tray_reach else 0.0,
+            tray_distance=_dist(tray_reach[1], tray_reach[2]) if tray_reach else 0.0,
+            return_nominal=float(t_ret + t_over),
+            return_t=tt,
+            return_dist=np.linalg.norm(path - up, axis=1),
+            final=float(self.g.crossing_time),
+        )
+
     def floor_table(self, max_bolts: int, joins: int, experiment: bool = False) -> FloatArray:
         """`minimum_duration` (or `experiment_minimum_duration`) for bolts 0..max_bolts (rows) and the
         joins 1..joins of a tower (columns): index it with (bolts, k % joins) for step k."""
@@ -276,6 +322,8 @@ class HumanAgent:
     def plan_step(
         self, tick0: int, duration: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray,
         turn: FloatArray | None = None,
+        line: float | None = None,
+        pause_fraction: float = 1.0,
     ) -> StepPlan:
         """The hand's path for a step picked at tick `tick0` (time tick0·dt).
 
@@ -289,6 +337,8 @@ class HumanAgent:
                 hole faces upright: the hand turns it during the carry, holds it through the bolts and
                 the placing, and turns back on the way up (so the return reach is the usual one).
                 None: no turn (the cube is upright in the gripper already).
+            line: the subject's line a + b·u for this step (s); None: the whole slack is paused.
+            pause_fraction: the share of the deviation D − line spent pausing (module docstring).
         """
         g = self.g
         t0 = tick0 * self.dt
@@ -298,8 +348,9 @@ class HumanAgent:
         flexible = sum(d for *_, d, c in segs if c)
         # below the hand's floor the step takes the floor (in both modes; computed for the nominal grasp,
         # so the factor may differ from MIN_COMPRESSION by the grasp's sub-millimetre offset)
-        room = max(duration, self.minimum_duration(bolts, tower_cubes)) - fixed
-        f = 1.0 if flexible <= room else max(0.05, room / flexible)
+        total_d = max(duration, self.minimum_duration(bolts, tower_cubes))
+        room = total_d - fixed
+        f = visible_factor(flexible, room, total_d, line, pause_fraction)
         dwell = max(0.0, room - f * flexible)
         # the dwell goes before "return"
         times: list[tuple[str, FloatArray, FloatArray, float]] = []
@@ -443,6 +494,51 @@ class HumanAgent:
 
 
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def visible_factor(flexible: float, room: float, duration: float, line: float | None, pause_fraction: float) -> float:
+    """The common stretch factor f of the visible sub-actions (nominal total `flexible`) of a step of
+    `duration` (s) that leaves `room` s after the fixed motions: V = f·flexible (module docstring)."""
+    if not 0.0 <= pause_fraction <= 1.0:
+        raise ValueError(f"pause_fraction must be in [0, 1] (got {pause_fraction})")
+    if line is None or pause_fraction == 1.0:
+        visible = flexible
+    else:
+        visible = max(MIN_COMPRESSION * flexible, flexible + (1.0 - pause_fraction) * (duration - line))
+    if visible <= room:
+        return visible / flexible
+    return max(0.05, room / flexible)
+
+
+@dataclass(frozen=True)
+class StepOutline:
+    """What the robot's second module knows of a step's plan (hand-body positions, nominal seconds):
+    the fixed start (hold + lift), the visible sub-actions' nominal total, when each tray visit and the
+    return reach begin in nominal time, and the return path's distance from its start over nominal time.
+
+    Attributes:
+        pre: hold + lift (s): never stretched.
+        visible: N, the nominal total of the visible (stretchable) sub-actions (s).
+        tray: the hand body's position at the tray; up: at the start of the return reach.
+        tray_out_starts: nominal time (after `pre`) at which the reach to the tray for bolt i starts.
+        tray_out_time: nominal duration of a reach to the tray.
+        tray_distance: the tray reach's length (m).
+        return_nominal: nominal duration of the return + over reaches (s), stretched by f.
+        return_t, return_dist: the hand's distance from `up` against nominal time into the return.
+        final: approach start → beam (s): never stretched.
+    """
+
+    pre: float
+    visible: float
+    tray: FloatArray
+    up: FloatArray
+    tray_out_starts: FloatArray
+    tray_out_time: float
+    tray_distance: float
+    return_nominal: float
+    return_t: FloatArray
+    return_dist: FloatArray
+    final: float
 
 
 def upright_turn(cube_quat: FloatArray) -> FloatArray | None:

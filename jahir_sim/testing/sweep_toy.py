@@ -74,6 +74,8 @@ def run_one(scenario: dict[str, Any], seed: int, mode: str) -> dict[str, Any]:
         "physics_steps": 0 if mode == "timing" else steps * 1000,
         "wall_time": wall,
         "real_time_factor": makespan / wall if wall > 0 else None,
+        "cost_total": float(wait.sum() + 0.25 * hold.sum()),
+        "cost_mean": float(wait.mean() + 0.25 * hold.mean()),
     }
     assert tuple(summary) == SUMMARY_FIELDS
     return summary

@@ -18,6 +18,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import ndtr
 
 from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
 
@@ -29,13 +30,15 @@ __all__ = [
     "OraclePolicy",
     "Policy",
     "PooledPolicy",
+    "QuantilePolicy",
     "ReactivePolicy",
+    "cost_optimal_arrival",
     "make_policy",
 ]
 
 FloatArray = NDArray[np.float64]
-PolicyName = Literal["kalman", "pooled", "fixed", "reactive", "oracle"]
-POLICY_NAMES: tuple[str, ...] = ("kalman", "pooled", "fixed", "reactive", "oracle")
+PolicyName = Literal["kalman", "pooled", "fixed", "reactive", "oracle", "quantile", "online"]
+POLICY_NAMES: tuple[str, ...] = ("kalman", "pooled", "fixed", "reactive", "oracle", "quantile")
 
 
 @dataclass(frozen=True)
@@ -149,10 +152,72 @@ class OraclePolicy:
         return None
 
 
-def make_policy(name: str, params: KalmanParams, batch: int, fixed_duration: float = 11.445) -> Policy:
-    """Build a policy by name; `fixed_duration` defaults to the paper's mean step duration."""
+def cost_optimal_arrival(
+    mean: FloatArray, sd: FloatArray, deliver: float, cost_wait: float, cost_hold: float
+) -> FloatArray:
+    """The arrival time a (s after the pick) minimising the expected cost of a step whose duration is
+    D ~ N(mean, sd²), when the light barrier caps the human's wait at one delivery:
+
+        C(a) = cost_wait·E[min(a − D, deliver)⁺] + cost_hold·E[(D − a)⁺]
+        C'(a) = cost_wait·(F(a) − F(a − deliver)) − cost_hold·(1 − F(a)) = 0
+
+    (F the normal CDF; C' goes from −cost_hold to > 0 once, the normal's hazard rising). Solved by
+    bisection on [mean − 8 sd, mean + 8 sd], batched; +inf where cost_wait = 0 (never come early).
+    Without the cap it would be the cost_hold / (cost_wait + cost_hold) quantile of D."""
+    m = np.asarray(mean, dtype=np.float64)
+    s = np.maximum(np.asarray(sd, dtype=np.float64), 1e-9)
+    if cost_wait <= 0:
+        return np.full(m.shape, np.inf)
+    lo, hi = m - 8.0 * s, m + 8.0 * s
+
+    def slope(a: FloatArray) -> FloatArray:
+        f = ndtr((a - m) / s)
+        return np.asarray(cost_wait * (f - ndtr((a - deliver - m) / s)) - cost_hold * (1.0 - f), dtype=np.float64)
+
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        neg = slope(mid) < 0
+        lo = np.where(neg, mid, lo)
+        hi = np.where(neg, hi, mid)
+    return np.asarray(0.5 * (lo + hi), dtype=np.float64)
+
+
+class QuantilePolicy:
+    """Arrive at the cost-optimal point of the Kalman predictive N(ẑ, σ_total²), the barrier's cap on
+    waiting included (`cost_optimal_arrival`); no tracker. `predicted` reports ẑ, as `kalman` does."""
+
+    name = "quantile"
+
+    def __init__(self, params: KalmanParams, batch: int, deliver: float, costs: tuple[float, float]) -> None:
+        self.timer = KalmanTimer(params, batch)
+        self.deliver = float(deliver)
+        self.costs = (float(costs[0]), float(costs[1]))
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        z_hat, sigma, sigma_total = self.timer.forecast(bolts)
+        planned = cost_optimal_arrival(z_hat, sigma_total, self.deliver, *self.costs)
+        return Forecast(planned, z_hat, sigma, sigma_total)
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        self.timer.update(bolts, measured)
+
+
+def make_policy(
+    name: str,
+    params: KalmanParams,
+    batch: int,
+    fixed_duration: float = 11.445,
+    *,
+    deliver: float = 1.5,
+    costs: tuple[float, float] = (1.0, 0.25),
+) -> Policy:
+    """Build a policy by name; `fixed_duration` defaults to the paper's mean step duration; `deliver`
+    (the delivery motion, s) and `costs` (cost.wait, cost.hold) are what `quantile` optimises.
+    `online` needs the tracker and the hand: build it with `timing.online.OnlinePolicy`."""
     if name == "kalman":
         return KalmanPolicy(params, batch)
+    if name == "quantile":
+        return QuantilePolicy(params, batch, deliver, costs)
     if name == "pooled":
         return PooledPolicy(params, batch)
     if name == "fixed":
