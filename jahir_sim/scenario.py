@@ -49,6 +49,7 @@ __all__ = [
     "DisturbanceSection",
     "HumanSection",
     "MotionSection",
+    "OnlineSection",
     "PhysicsSection",
     "Scenario",
     "StrategySection",
@@ -438,6 +439,14 @@ class TrackerSection(StrictModel):
     dropout: float = Field(default=0.0, ge=0, lt=1, description="probability that a sample is lost")
 
 
+class OnlineSection(StrictModel):
+    """The `online` policy's safety margin: it starts only when the second module's probability that
+    the robot would hold longer than `max_hold` at the hand-over position is at most `hold_risk`."""
+
+    max_hold: float = Field(default=3.0, gt=0, description="hold the robot should not exceed (s); inf: no cap")
+    hold_risk: float = Field(default=0.01, gt=0, lt=1, description="accepted probability of holding longer")
+
+
 class CellSection(StrictModel):
     """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default."""
 
@@ -533,6 +542,7 @@ class Scenario(StrictModel):
     physics: PhysicsSection = Field(default_factory=lambda: PhysicsSection(), description="physics timing")
     cost: CostSection = Field(default_factory=lambda: CostSection(), description="cost of waiting and holding")
     tracker: TrackerSection = Field(default_factory=lambda: TrackerSection(), description="the hand tracker")
+    online: OnlineSection = Field(default_factory=lambda: OnlineSection(), description="the `online` policy")
 
     # ---- derived objects -------------------------------------------------------------------------
 

@@ -38,8 +38,10 @@ from jahir_sim.result import (
 )
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.kalman import KalmanParams
-from jahir_sim.timing.policies import Policy, make_policy
+from jahir_sim.timing.online import OnlinePolicy, OnlineSettings
+from jahir_sim.timing.policies import Forecast, Policy, make_policy
 from jahir_sim.timing.schedule import CellTiming, StepEvents, simulate_steps
+from jahir_sim.timing.tracker import TrackerSpec, TrackerStream, sample_range, sample_ticks
 
 __all__ = [
     "TIMING_STATS",
@@ -87,10 +89,96 @@ def timing_stats(scenario: Scenario) -> PhysicsStats:
     return PhysicsStats(limit_ratio_velocity=v, limit_ratio_acceleration=a, limit_ratio_jerk=j)
 
 
+def online_settings(scenario: Scenario) -> OnlineSettings:
+    """The `online` policy's settings from the scenario: tracker, delivery, debounce, costs, and the
+    pause fraction the module assumes (the human's)."""
+    timing = cell_timing(scenario)
+    t = scenario.tracker
+    return OnlineSettings(
+        tracker=TrackerSpec(rate_hz=t.rate_hz, noise=t.noise, latency=t.latency, dropout=t.dropout),
+        deliver=timing.deliver,
+        delay=(scenario.barrier.debounce_ticks - 1) * timing.control_dt,
+        control_dt=timing.control_dt,
+        costs=scenario.costs,
+        assumed_pause_fraction=scenario.human.pause_fraction,
+        max_hold=scenario.online.max_hold,
+        hold_risk=scenario.online.hold_risk,
+    )
+
+
+class TimingOnline:
+    """The `online` policy for B timing-mode episodes: the tracker samples the hand plan the physics
+    runner would play (`HumanAgent.plan_step` with the nominal grasp) through each episode's
+    `TrackerStream` (seeded from the episode's seed), and `OnlinePolicy.start_time` decides."""
+
+    name = "online"
+
+    def __init__(self, scenario: Scenario, draws: EpisodeDraws, seeds: Sequence[int]) -> None:
+        from jahir_sim.cell_motions import scenario_cell_plan
+        from jahir_sim.human.agent import GRASP_ABOVE, HumanAgent
+
+        plan = scenario_cell_plan(scenario)
+        self.settings = online_settings(scenario)
+        self.policy = OnlinePolicy(scenario.timer_params(), len(seeds), self.settings)
+        self.agent = HumanAgent(plan.hand, plan.timing.control_dt)
+        self.grasp = np.array([0.0, 0.0, -GRASP_ABOVE])
+        self.draws = draws
+        self.joins = scenario.task.joins
+        self.pause = scenario.human.pause_fraction
+        self.streams = [TrackerStream(self.settings.tracker, int(s)) for s in seeds]
+        self._outlines: dict[tuple[int, int], Any] = {}
+        self.decisions: list[list[Any]] = [[] for _ in seeds]  # per episode, per step: (start, features)
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        return self.policy.forecast(bolts, true_duration)
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        self.policy.observe(bolts, measured)
+
+    def outline(self, bolts: int, tower_cubes: int) -> Any:
+        key = (bolts, tower_cubes)
+        if key not in self._outlines:
+            self._outlines[key] = self.agent.outline(bolts, tower_cubes)
+        return self._outlines[key]
+
+    def step_samples(self, b: int, k: int, t_pick: float, t_end: float) -> tuple[FloatArray, FloatArray]:
+        """Episode b, step k picked at t_pick: the tracker's samples taken in [t_pick, t_end] (sample
+        times since the pick, samples) of the hand plan the physics runner plays."""
+        st, dt = self.settings, self.settings.control_dt
+        tick0 = round(t_pick / dt)
+        bolts, tower_cubes = int(self.draws.bolts[b, k]), 1 + k % self.joins
+        plan = self.agent.plan_step(tick0, float(self.draws.durations[b, k]), bolts, tower_cubes, self.grasp,
+                                    None, float(self.draws.components["base"][b, k]), self.pause)
+        i0, i1 = sample_range(t_pick, t_end, st.tracker.rate_hz)
+        rows = sample_ticks(i0, i1, st.tracker.rate_hz, dt) - tick0 - 1
+        mocap = plan.mocap
+        rest = self.agent.rest_mocap()
+        pos = np.where((rows < 0)[:, None], rest, mocap[np.clip(rows, 0, mocap.shape[0] - 1)])
+        samples = self.streams[b].observe(i0, pos)
+        return np.arange(i0, i1) / st.tracker.rate_hz - t_pick, samples
+
+    def online_starts(self, k: int, t_pick: FloatArray, t_ready: FloatArray, t_finish: FloatArray) -> FloatArray:
+        out = np.full(t_pick.shape, np.inf)
+        for b in range(t_pick.shape[0]):
+            tp = float(t_pick[b])
+            t_s, samples = self.step_samples(b, k, tp, float(t_finish[b]))
+            bolts = int(self.draws.bolts[b, k])
+            start, feats = self.policy.start_time(
+                self.policy.prior(b), t_s, samples, self.outline(bolts, 1 + k % self.joins), bolts,
+                float(t_ready[b]) - tp, float(t_finish[b]) - tp,
+            )
+            out[b] = tp + start
+            self.decisions[b].append((start, feats))
+            self.policy.learn_pace(b, feats, self.outline(bolts, 1 + k % self.joins))
+        return out
+
+
 def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
     """The scenario's policy for `batch` episodes (the timer's parameters only where needed)."""
     needs_params = scenario.policy in ("kalman", "pooled", "quantile", "online")
     params = scenario.timer_params() if needs_params else _UNUSED_PARAMS
+    if scenario.policy == "online":  # its forecast (ẑ); the start is decided during the step
+        return OnlinePolicy(params, batch, online_settings(scenario))
     return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration,
                        deliver=cell_timing(scenario).deliver if scenario.policy == "quantile" else 1.5,
                        costs=scenario.costs)
@@ -105,7 +193,8 @@ def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, S
         return draws, experiment_events(scenario, draws)
     timing = cell_timing(scenario)
     delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
-    policy = make_scenario_policy(scenario, len(seeds))
+    policy: Policy = (TimingOnline(scenario, draws, seeds) if scenario.policy == "online"
+                      else make_scenario_policy(scenario, len(seeds)))
     return draws, simulate_steps(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing)
 
 

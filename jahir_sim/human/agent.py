@@ -309,7 +309,7 @@ class HumanAgent:
             tray_distance=_dist(tray_reach[1], tray_reach[2]) if tray_reach else 0.0,
             return_nominal=float(t_ret + t_over),
             return_t=tt,
-            return_dist=np.linalg.norm(path - up, axis=1),
+            return_dist=np.maximum.accumulate(np.linalg.norm(path - up, axis=1)),
             final=float(self.g.crossing_time),
         )
 
@@ -524,7 +524,8 @@ class StepOutline:
         tray_out_time: nominal duration of a reach to the tray.
         tray_distance: the tray reach's length (m).
         return_nominal: nominal duration of the return + over reaches (s), stretched by f.
-        return_t, return_dist: the hand's distance from `up` against nominal time into the return.
+        return_t, return_dist: the hand's distance from `up` (running maximum) against nominal time
+            into the return reach.
         final: approach start → beam (s): never stretched.
     """
 

@@ -8,7 +8,8 @@ One step k of an episode (times in s from the episode start):
     t_pick      the human takes cube k from the gripper at the hand-over position
     t_ready     the robot waits at its ready pose with cube k+1 (t_pick + fetch, or later)
     t_finish    the human's hand breaks the light barrier: step k is done (t_pick + duration)
-    planned     the policy's planned step duration (inf = reactive: wait for the barrier)
+    planned     the policy's planned step duration (inf = reactive: wait for the barrier); a policy
+                with `online_starts(k, t_pick, t_ready, t_finish)` (`online`) decides during the step
     t_start     delivery of cube k+1 starts: at t_pick + planned − deliver, or at once when the
                 barrier fires first (the override), but never before the robot is ready
     t_arrive    t_start + deliver: cube k+1 is at the hand-over position
@@ -117,11 +118,14 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
     out: dict[str, NDArray[Any]] = {name: np.empty((n_ep, n_steps)) for name in StepEvents.__dataclass_fields__}
     out["barrier_triggered"] = np.empty((n_ep, n_steps), dtype=bool)
     t_pick = timing.to_tick(np.full(n_ep, timing.first_ready + timing.deliver))
+    online = getattr(policy, "online_starts", None)  # a policy that decides during the step (`online`)
     for k in range(n_steps):
         fc = policy.forecast(u[:, k], d[:, k])
         t_finish = timing.to_tick(t_pick + d[:, k])
         t_ready = timing.to_tick(t_pick + timing.fetch)
         scheduled = timing.to_tick(scheduled_start(t_pick, fc.planned, timing.deliver))
+        if online is not None:  # its start: the first tick in [t_ready, t_finish) it decides on, else inf
+            scheduled = np.minimum(scheduled, online(k, t_pick, t_ready, t_finish))
         t_start = delivery_start(scheduled, t_finish, t_ready)
         # on the tick grid like every event (the motion ends at a tick): t_start + deliver as a float
         # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none

@@ -1,0 +1,343 @@
+"""The paper's second module: the online probability that the hand reaches the hand-over position
+within Δ, from the Kalman prior and the tracked hand; and the `online` policy built on it (numpy).
+
+Per step (times r in s since the pick; D = the step's duration as the light barrier measures it):
+
+1. **Prior** — the Kalman timer's forecast: D ~ N(ẑ, σ_total²).
+2. **Pace** (tray visits) — the hand's visible sub-actions take V = f·N (N their nominal total,
+   `human.agent.StepOutline.visible`), and the human spends the share (1 − p) of the step's deviation
+   from the line in them: V − N = (1 − p)·δ, with D = ℓ + δ, ℓ the subject's line. With the Kalman
+   split (ℓ − ẑ ~ N(0, σ²), δ ~ N(0, r), r = σ_total² − σ²), an observed y = V̂ − N updates the
+   prior as a linear-Gaussian measurement:
+
+       K = (1 − p)·r / ((1 − p)²·r + σ_y²),   m = ẑ + K·y,   s² = σ_total² − K·(1 − p)·r
+
+   V̂ comes from the j-th tray visit: the hand enters a `TRAY_RADIUS` ball about the tray at
+   r_j = pre + f·n_j (n_j its nominal time), so f̂ = (r_j − pre) / n_j, V̂ = f̂·N, σ_y = σ_t·N / n_j.
+   The latest visit seen is used (the longest baseline). p is the pause fraction the module assumes
+   (`assumed_pause_fraction`; the human's by default); p = 1 makes the pace worthless (K = 0).
+3. **Return reach** — after the last tray visit, the hand's distance from `up` (the start of the
+   return reach; samples more than BELOW_UP below it, placing the cube, do not count) passes
+   RETURN_A and RETURN_B at r_a, r_b. Fitting the
+   reach's minimum-jerk profile g(u) (nominal time u, `StepOutline.return_dist`) through both,
+   g(u_a) = RETURN_A, g(u_b) = RETURN_B:  f_r = (r_b − r_a) / (u_b − u_a),  r_0 = r_a − f_r·u_a, and the
+   beam breaks at r_c = r_0 + f_r·(return + over, nominal) + final + debounce: D ~ N(r_c, σ_c²).
+4. **Survival** — at r the barrier has not fired, so D > r:
+
+       P(r, Δ) = P(D ≤ r + Δ | D > r) = 1 − S(r + Δ) / S(r),   S(x) = Φ((m − x) / s)
+
+The positions are smoothed by a causal mean over the last w samples (NaN = lost samples skipped; at
+least half of the window present), w = ⌈(4·noise / NEAR_RADIUS)²⌉ so the smoothed noise is a quarter
+of the smallest radius; each smoothed sample stands for the time (w − 1)/2 samples back; it is seen
+`latency` s after it was taken. When w would exceed MAX_WINDOW (noise > 25 mm at the defaults) the
+module uses no tracker feature: it is the prior with survival only, i.e. the `quantile` policy.
+
+**Decision** (`online` policy). Starting the delivery at r makes the cube arrive at r + Δ (Δ the
+delivery motion). Waiting one more tick dr instead saves cost.hold·dr if the human is not back by
+then and costs cost.wait·dr if he is, so start at the first control tick at which the robot is ready
+and P(r, Δ) ≥ q* = cost.hold / (cost.wait + cost.hold); the light barrier still starts it at once if
+it fires first. With the tracker blind this is exactly `quantile`'s condition (the module docstring
+of `policies.cost_optimal_arrival`, with F conditioned on D > r). A chance constraint keeps the robot
+from coming absurdly early: it also waits until P(r, Δ + max_hold) ≥ 1 − hold_risk (the module's
+probability that the robot holds longer than `online.max_hold`, default 3 s, is at most
+`online.hold_risk`, default 1 %) wherever the module can know more than the prior (a usable
+tracker and p < 1: the whole step; p = 1: once the return reach is seen); `max_hold = inf` turns it
+off. Knowing only the prior (a blind tracker) the rule is `quantile`'s.
+
+Every feature is a first crossing in sample order computed from the samples up to it, so the same
+function on a prefix of a step's samples (the physics runner, tick by tick) and on the whole step
+(the timing-only mode) gives the same answers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import log_ndtr
+
+from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
+from jahir_sim.timing.policies import Forecast
+from jahir_sim.timing.tracker import TrackerSpec
+
+__all__ = [
+    "MAX_WINDOW",
+    "Features",
+    "OnlineSettings",
+    "StepPrior",
+    "decision_threshold",
+    "features",
+    "probability",
+    "smoothing_window",
+]
+
+FloatArray = NDArray[np.float64]
+
+TRAY_RADIUS = 0.03  # m: "at the tray"
+TRAY_EXIT = 0.06  # m: left the tray again (hysteresis)
+NEAR_RADIUS = 0.02  # m: "at the start of the return reach"
+RETURN_A = 0.03  # m from `up`: the return reach has begun
+RETURN_B = 0.10  # m from `up`: second point of the fit
+BELOW_UP = 0.015  # m: samples lower than this below `up` are not on the return reach
+MAX_WINDOW = 25
+SIGMA_T = 0.05  # s: timing error of a detected tray visit
+SIGMA_C = 0.06  # s: sd of the beam crossing predicted from the return reach
+LINE_R = 0.25  # s²: measurement noise of the line the pace reveals (D − δ̂), for the line timer
+#: The line timer's process noise, a share of the paper's Q: the fitted Q is the spread of per-trial
+#: lines fitted to noisy durations (mostly that noise); the drift of a line seen directly is far smaller.
+LINE_Q_SCALE = 0.01
+
+
+def smoothing_window(noise: float) -> int | None:
+    """Samples averaged so that the smoothed noise is NEAR_RADIUS / 4; None: too noisy to use."""
+    w = max(1, math.ceil((4.0 * noise / NEAR_RADIUS) ** 2 - 1e-9))
+    return None if w > MAX_WINDOW else w
+
+
+def decision_threshold(cost_wait: float, cost_hold: float) -> float:
+    """q* = cost.hold / (cost.wait + cost.hold): start when P(back within Δ) reaches it."""
+    return cost_hold / (cost_wait + cost_hold)
+
+
+@dataclass(frozen=True)
+class OnlineSettings:
+    """What the module knows besides the step: tracker, delivery, costs, the assumed pause fraction."""
+
+    tracker: TrackerSpec
+    deliver: float
+    delay: float  # the light barrier's debounce: beam broken → barrier fires (s)
+    control_dt: float
+    costs: tuple[float, float] = (1.0, 0.25)
+    assumed_pause_fraction: float = 0.5
+    max_hold: float = 3.0  # s: ... and start only if P(robot holds longer than this) ≤ hold_risk
+    hold_risk: float = 0.01
+
+    @property
+    def threshold(self) -> float:
+        return decision_threshold(*self.costs)
+
+    @property
+    def window(self) -> int | None:
+        return smoothing_window(self.tracker.noise)
+
+
+@dataclass(frozen=True)
+class StepPrior:
+    """The prior of a step's duration D = ℓ + δ: the line ℓ ~ N(z_hat, sigma²) and the deviation
+    δ ~ N(dev_mean, sigma_total² − sigma²); the paper's timer gives z_hat = ẑ, sigma = σ,
+    sigma_total = σ_total, dev_mean = 0, i.e. D ~ N(ẑ, σ_total²)."""
+
+    z_hat: float
+    sigma: float
+    sigma_total: float
+    dev_mean: float = 0.0
+
+    @property
+    def mean(self) -> float:
+        return self.z_hat + self.dev_mean
+
+
+@dataclass
+class Features:
+    """What the module has detected in a step's samples (times in s since the pick, lag-corrected),
+    with the time each became known to the robot (`*_seen`, s since the pick)."""
+
+    tray: list[float] = field(default_factory=list)
+    tray_seen: list[float] = field(default_factory=list)
+    return_a: float = math.nan
+    return_b: float = math.nan
+    return_seen: float = math.inf
+
+
+def _smooth(pos: FloatArray, w: int) -> FloatArray:
+    ok = np.isfinite(pos[:, 0])
+    x = np.where(ok[:, None], pos, 0.0)
+    c = np.concatenate([np.zeros((1, 3)), np.cumsum(x, axis=0)])
+    n = np.concatenate([[0], np.cumsum(ok)])
+    j = np.arange(pos.shape[0])
+    lo = np.maximum(j - w + 1, 0)
+    count = n[j + 1] - n[lo]
+    out = (c[j + 1] - c[lo]) / np.maximum(count, 1)[:, None]
+    out[count < max(1, w // 2)] = np.nan
+    return np.asarray(out, dtype=np.float64)
+
+
+def features(t: FloatArray, pos: FloatArray, outline: Any, settings: OnlineSettings, bolts: int) -> Features:
+    """Detect tray visits and the return reach in a step's samples: `t` (S,) sample times since the
+    pick, `pos` (S, 3) samples (NaN rows lost), `outline` the step's `human.agent.StepOutline`."""
+    feats = Features()
+    w = settings.window
+    if w is None or t.size == 0:
+        return feats
+    lag = (w - 1) / (2.0 * settings.tracker.rate_hz)
+    seen = t + settings.tracker.latency
+    sm = _smooth(pos, w)
+    with np.errstate(invalid="ignore"):
+        d_tray = np.linalg.norm(sm - outline.tray, axis=1)
+        # distance from `up`, counted only at or above it (not the dip down to place the cube)
+        along = np.where(sm[:, 2] >= outline.up[2] - BELOW_UP, np.linalg.norm(sm - outline.up, axis=1), 0.0)
+    # tray visits: entering TRAY_RADIUS after having been beyond TRAY_EXIT (hysteresis)
+    label = np.where(d_tray < TRAY_RADIUS, 1, np.where(d_tray > TRAY_EXIT, -1, 0))
+    idx = np.where(label != 0, np.arange(label.size), -1)
+    last = np.maximum.accumulate(idx)
+    state = np.where(last >= 0, label[np.maximum(last, 0)], -1)
+    prev = np.concatenate([[-1], state[:-1]])
+    entries = np.flatnonzero((state == 1) & (prev != 1))[:bolts]
+    feats.tray = [float(t[e] - lag) for e in entries]
+    feats.tray_seen = [float(seen[e]) for e in entries]
+    if bolts > 0 and entries.size < bolts:
+        return feats
+    j0 = int(entries[-1]) + 1 if bolts > 0 else 0
+    with np.errstate(invalid="ignore"):
+        a = np.flatnonzero(along[j0:] >= RETURN_A)
+    if a.size == 0:
+        return feats
+    ja = j0 + int(a[0])
+    with np.errstate(invalid="ignore"):
+        b = np.flatnonzero(along[ja:] >= RETURN_B)
+    if b.size == 0:
+        return feats
+    jb = ja + int(b[0])
+    feats.return_a, feats.return_b = float(t[ja] - lag), float(t[jb] - lag)
+    feats.return_seen = float(seen[jb])
+    return feats
+
+
+def _entry_nominal(outline: Any, i: int) -> float:
+    """Nominal time (after `pre`) at which the hand enters TRAY_RADIUS on its reach for bolt i."""
+    frac = max(0.0, 1.0 - TRAY_RADIUS / max(outline.tray_distance, 1e-9))
+    # minimum jerk: s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ = frac, by bisection
+    lo, hi = 0.0, 1.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if 10 * mid**3 - 15 * mid**4 + 6 * mid**5 < frac:
+            lo = mid
+        else:
+            hi = mid
+    return float(outline.tray_out_starts[i] + 0.5 * (lo + hi) * outline.tray_out_time)
+
+
+def pace(feats: Features, outline: Any, i: int) -> tuple[float, float]:
+    """y = V̂ − N from tray visit i (the visible sub-actions' time beyond nominal, s) and its sd σ_y."""
+    n_i = _entry_nominal(outline, i)
+    f_hat = (feats.tray[i] - outline.pre) / n_i
+    return (f_hat - 1.0) * outline.visible, SIGMA_T * outline.visible / n_i
+
+
+def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
+               r: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The module's N(m, s²) of D at times r (s since the pick), from the features seen by then."""
+    m = np.full(r.shape, prior.mean)
+    s = np.full(r.shape, prior.sigma_total)
+    c = 1.0 - settings.assumed_pause_fraction
+    var_dev = max(prior.sigma_total**2 - prior.sigma**2, 1e-9)
+    if c > 0:
+        for i, si in enumerate(feats.tray_seen):
+            y, sy = pace(feats, outline, i)
+            gain = c * var_dev / (c * c * var_dev + sy * sy)
+            now = r >= si - 1e-9
+            m[now] = prior.mean + gain * (y - c * prior.dev_mean)
+            s[now] = math.sqrt(max(prior.sigma_total**2 - gain * c * var_dev, 1e-6))
+    if math.isfinite(feats.return_seen):
+        ua = float(np.interp(RETURN_A, outline.return_dist, outline.return_t))
+        ub = float(np.interp(RETURN_B, outline.return_dist, outline.return_t))
+        f_r = (feats.return_b - feats.return_a) / (ub - ua)
+        if 0.05 < f_r < 20.0:
+            r0 = feats.return_a - f_r * ua
+            cross = r0 + f_r * outline.return_nominal + outline.final + settings.delay
+            now = r >= feats.return_seen - 1e-9
+            m[now] = cross
+            s[now] = SIGMA_C
+    return m, s
+
+
+def probability(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
+                r: FloatArray, horizon: float) -> FloatArray:
+    """P(D ≤ r + horizon | D > r, what was seen by r) at times r (s since the pick)."""
+    r = np.asarray(r, dtype=np.float64)
+    m, s = _posterior(prior, feats, outline, settings, r)
+    log_s_now = log_ndtr((m - r) / s)
+    log_s_then = log_ndtr((m - r - horizon) / s)
+    return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
+
+
+def informed(feats: Features, settings: OnlineSettings, r: FloatArray) -> NDArray[np.bool_]:
+    """Where (times r since the pick) the module can know more than the prior: throughout the step
+    when the tracker is usable and the pace tells (pause fraction < 1); else once the return is seen."""
+    if settings.window is not None and settings.assumed_pause_fraction < 1.0:
+        return np.ones(r.shape, dtype=bool)
+    return np.asarray(r >= feats.return_seen - 1e-9)
+
+
+class OnlinePolicy:
+    """`online`: the Kalman timer gives the prior; the start is decided during the step from the
+    tracker (`start_time`, `decide`); `forecast` reports ẑ and plans no start (+inf)."""
+
+    name = "online"
+
+    def __init__(self, params: KalmanParams, batch: int, settings: OnlineSettings) -> None:
+        self.timer = KalmanTimer(params, batch)
+        self.line_timer = KalmanTimer(KalmanParams(x0=params.x0, Q=params.Q * LINE_Q_SCALE, r=LINE_R, P0=params.p0),
+                                      batch)
+        self.r = float(params.r)
+        self.settings = settings
+        self.batch = batch
+        nan = np.full(batch, np.nan)
+        self.last = Forecast(nan, nan, nan, nan)
+        self.line = (nan, nan)
+        self.dev_hat = nan.copy()  # this step's deviation seen in the pace (NaN: none)
+        self.dev_sum = np.zeros(batch)
+        self.dev_n = np.zeros(batch)
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        z_hat, sigma, sigma_total = self.timer.forecast(bolts)
+        line, line_sd, _ = self.line_timer.forecast(bolts)
+        self.line = (line, line_sd)
+        self.last = Forecast(np.full(self.batch, np.inf), z_hat, sigma, sigma_total)
+        self.dev_hat = np.full(self.batch, np.nan)
+        return self.last
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        self.timer.update(bolts, measured)
+        seen = np.isfinite(self.dev_hat)
+        self.line_timer.update(bolts, np.where(seen, measured - self.dev_hat, np.nan))
+        self.dev_sum += np.where(seen, self.dev_hat, 0.0)
+        self.dev_n += seen
+
+    def prior(self, b: int) -> StepPrior:
+        """The prior of episode b's current step (after `forecast`): the paper's timer until the
+        tracker has shown a step's deviation, then the line timer (the line the pace revealed)."""
+        if self.dev_n[b] == 0:
+            return StepPrior(float(self.last.predicted[b]), float(self.last.sigma[b]), float(self.last.sigma_total[b]))
+        sd = float(self.line[1][b])
+        dev_mean = float(self.dev_sum[b] / self.dev_n[b])
+        return StepPrior(float(self.line[0][b]), sd, math.sqrt(sd * sd + self.r), dev_mean)
+
+    def learn_pace(self, b: int, feats: Features, outline: Any) -> None:
+        """Remember the deviation δ̂ = y / (1 − p) the pace of this step showed (the latest tray visit)."""
+        c = 1.0 - self.settings.assumed_pause_fraction
+        if c > 0 and feats.tray:
+            self.dev_hat[b] = pace(feats, outline, len(feats.tray) - 1)[0] / c
+
+    def start_time(self, prior: StepPrior, t_s: FloatArray, pos: FloatArray, outline: Any, bolts: int,
+                   r_ready: float, r_finish: float) -> tuple[float, Features]:
+        """The first control tick r (s since the pick) with r_ready ≤ r < r_finish at which
+        P(r, Δ) ≥ q*, from the step's samples (`t_s` since the pick, all taken before r_finish);
+        +inf if none (the barrier decides)."""
+        st = self.settings
+        feats = features(t_s, pos, outline, st, bolts)
+        dt = st.control_dt
+        n0, n1 = math.ceil(r_ready / dt - 1e-9), math.ceil(r_finish / dt - 1e-9)
+        if n1 <= n0:
+            return math.inf, feats
+        r = np.asarray(np.arange(n0, n1) * dt, dtype=np.float64)
+        p = probability(prior, feats, outline, st, r, st.deliver)
+        ok = p >= st.threshold
+        if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
+            capped = probability(prior, feats, outline, st, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
+            ok &= capped | ~informed(feats, st, r)
+        hit = np.flatnonzero(ok)
+        return (float(r[hit[0]]) if hit.size else math.inf), feats

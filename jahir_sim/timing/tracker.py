@@ -1,0 +1,92 @@
+"""The hand tracker (the paper's infrared tracker), numpy only: which samples exist, and their noise.
+
+Sample i of an episode is taken at t_i = i / rate_hz (s from the episode start) and is the hand
+body's position at the latest control tick at or before t_i (`sample_ticks`); it reaches the robot
+`latency` s later. Each sample gets Gaussian noise (sd `noise` per axis) and is lost with
+probability `dropout` (a lost sample is a row of NaN). The noise and the losses of sample i come
+from `TrackerStream`, a function of (episode seed, i) alone — blocks of `CHUNK` samples, block c
+drawn from `SeedSequence(seed, spawn_key=(TRACKER_STREAM, c))` — so the physics runner (one tick at
+a time) and the timing-only mode (whole steps at once) see the very same samples for the same seed,
+and the human's stream (`draw.draw_episode`) is untouched.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["CHUNK", "TRACKER_STREAM", "TrackerSpec", "TrackerStream", "sample_range", "sample_ticks"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: The tracker's random stream (spawn key) beside the human's: see `draw.aux_rng`.
+TRACKER_STREAM = 12
+CHUNK = 4096
+
+
+@dataclass(frozen=True)
+class TrackerSpec:
+    """The tracker's rate (Hz), position noise (m, sd per axis), latency (s) and dropout probability."""
+
+    rate_hz: float = 100.0
+    noise: float = 0.005
+    latency: float = 0.02
+    dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ValueError(f"tracker.rate_hz must be > 0 (got {self.rate_hz})")
+        if not (self.noise >= 0 and self.latency >= 0 and 0 <= self.dropout < 1):
+            raise ValueError(f"tracker: noise, latency must be ≥ 0 and dropout in [0, 1) (got {self})")
+
+
+def sample_range(t0: float, t1: float, rate_hz: float) -> tuple[int, int]:
+    """Indices [i0, i1) of the samples taken at t0 ≤ t_i ≤ t1."""
+    return math.ceil(t0 * rate_hz - 1e-9), math.floor(t1 * rate_hz + 1e-9) + 1
+
+
+def sample_ticks(i0: int, i1: int, rate_hz: float, control_dt: float) -> IntArray:
+    """The control tick whose hand position samples i0..i1−1 read (the latest tick at or before t_i)."""
+    t = np.arange(i0, i1) / rate_hz
+    return np.floor(t / control_dt + 1e-9).astype(np.int64)
+
+
+class TrackerStream:
+    """One episode's tracker noise and dropouts, by global sample index (module docstring)."""
+
+    def __init__(self, spec: TrackerSpec, seed: int) -> None:
+        self.spec = spec
+        self.seed = int(seed)
+        self._chunks: dict[int, tuple[FloatArray, NDArray[np.bool_]]] = {}
+
+    def _chunk(self, c: int) -> tuple[FloatArray, NDArray[np.bool_]]:
+        got = self._chunks.get(c)
+        if got is None:
+            rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(TRACKER_STREAM, c)))
+            noise = rng.standard_normal((CHUNK, 3)) * self.spec.noise
+            lost = rng.random(CHUNK) < self.spec.dropout
+            got = (noise, lost)
+            self._chunks[c] = got
+            if len(self._chunks) > 4:  # a step needs at most two blocks; keep memory flat
+                del self._chunks[min(self._chunks)]
+        return got
+
+    def observe(self, i0: int, positions: FloatArray) -> FloatArray:
+        """The samples i0, i0+1, … of the true positions (n, 3): noisy, NaN rows where lost."""
+        pos = np.asarray(positions, dtype=np.float64)
+        n = pos.shape[0]
+        out = np.empty((n, 3))
+        i = i0
+        while i < i0 + n:
+            c, j = divmod(i, CHUNK)
+            take = min(CHUNK - j, i0 + n - i)
+            noise, lost = self._chunk(c)
+            sl = slice(i - i0, i - i0 + take)
+            out[sl] = pos[sl] + noise[j : j + take]
+            out[sl][lost[j : j + take]] = np.nan
+            i += take
+        return out
