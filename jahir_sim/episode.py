@@ -306,12 +306,21 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
             scenario_name=scenario.name or "scenario", seed=seed, observers=observers,
             record_hz=scenario.physics.record_hz,
         )
+    policy = make_scenario_policy(scenario, 1)
+    tracker = None
+    if scenario.policy == "online":
+        from jahir_sim.timing.online import OnlinePolicy, StepTracker
+        from jahir_sim.timing.tracker import TrackerStream
+
+        assert isinstance(policy, OnlinePolicy)
+        agent = HumanAgent(plan.hand, plan.timing.control_dt)
+        tracker = StepTracker(policy, TrackerStream(policy.settings.tracker, seed), agent.outline)
     return run_cell_episode(
         cfg,
         draw.bolts,
         draw.durations,
         joins,
-        make_scenario_policy(scenario, 1),
+        policy,
         plan,
         debounce_ticks=scenario.barrier.debounce_ticks,
         scenario_name=scenario.name or "scenario",
@@ -321,7 +330,22 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         costs=scenario.costs,
         lines=draw.components["base"],
         pause_fraction=scenario.human.pause_fraction,
+        tracker=tracker,
     )
+
+
+def _online_decide(tracker: Any, robot: RobotController, t: float, event: Any) -> None:
+    """The `online` policy at a control tick: while the robot waits ready with nothing scheduled, ask
+    the second module whether to start now; if so, schedule the delivery at this tick."""
+    if robot.state == robot.READY and robot.scheduled == math.inf and tracker.decide(t):
+        robot.scheduled = t
+        robot._reschedule()
+        event(t, "decision", f"online: start, P(back within the delivery) = {tracker.curve[-1][1]:.2f}")
+
+
+def _tracker_note(tracker: Any, feats: Any) -> str:
+    ret = "not seen" if feats.return_seen == math.inf else f"at {feats.return_a:.2f} s"
+    return f"tracker: {len(feats.tray)} tray visit(s), return reach {ret} (s since the pick)"
 
 
 def _hooks(observers: Sequence[Any], name: str) -> list[Any]:
@@ -431,6 +455,7 @@ def run_cell_episode(
     costs: tuple[float, float] = DEFAULT_COSTS,
     lines: Sequence[float] | FloatArray | None = None,
     pause_fraction: float = 1.0,
+    tracker: Any = None,
 ) -> EpisodeResult:
     """Run one episode on an explicit cell, human and policy (what `run_physics_episode` wraps).
 
@@ -448,6 +473,8 @@ def run_cell_episode(
         costs: (cost.wait, cost.hold) per second, for the summary's cost_total and cost_mean.
         lines, pause_fraction: the subject's line a + b·u per step and the share of each step's
             deviation from it that the hand spends pausing (`HumanAgent.plan_step`); None: all paused.
+        tracker: the `online` policy's `timing.online.StepTracker` (it reads the hand body at every
+            control tick and decides, while the robot is ready, when to start); None for the others.
 
     Raises:
         PhysicsError: MuJoCo warnings, with raise_on_warnings.
@@ -554,11 +581,15 @@ def run_cell_episode(
                 holes = hole_ids[base_of[k // joins] + k % joins]
                 if n_bolt < len(holes):
                     m.geom_matid[holes[n_bolt]] = bolt_mat
+        if tracker is not None:
+            tracker.take(tick, data.site_xpos[grasp_site])
         blocked = read_barrier(data)
         if gate.update(blocked):
             t_fire = t
             if k >= 0:
                 measured = t - t_pick
+                if tracker is not None:
+                    event(t, "tracker", _tracker_note(tracker, tracker.finish(t)))
                 policy.observe(u[k : k + 1], np.array([measured]))
                 ev["t_finish"][0, k] = t
                 ev["measured_duration"][0, k] = measured
@@ -571,11 +602,15 @@ def run_cell_episode(
                     tower_cubes = 1
             robot.barrier_fired(t)
         # 4. the robot
+        if tracker is not None and k >= 0 and t_fire == math.inf:
+            _online_decide(tracker, robot, t, event)
         what = robot.advance(t)
         if what == "ready":
             if slide_next < n_steps:
                 cubes.on_slide(deliver_order[slide_next], SLIDE_QUEUE)
                 slide_next += 1
+            if tracker is not None and k >= 0 and t_fire == math.inf:
+                _online_decide(tracker, robot, t, event)
             what = robot.advance(t)  # a delivery due at once starts at this tick
         if what == "arrival":
             event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
@@ -605,6 +640,9 @@ def run_cell_episode(
             ev["sigma_total"][0, k] = fc.sigma_total[0]
             offset = data.xpos[cube_body[cube_in_hand]] - data.site_xpos[grasp_site]
             turn = upright_turn(data.xquat[cube_body[cube_in_hand]])
+            if tracker is not None:  # the step's samples start with the pick tick's
+                tracker.begin(t, int(u[k]), tower_cubes)
+                tracker.take(tick, data.site_xpos[grasp_site])
             line = None if lines is None else float(lines[k])
             step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset, turn, line, pause_fraction)
             tower_cubes += 1

@@ -445,6 +445,9 @@ class OnlineSection(StrictModel):
 
     max_hold: float = Field(default=3.0, gt=0, description="hold the robot should not exceed (s); inf: no cap")
     hold_risk: float = Field(default=0.01, gt=0, lt=1, description="accepted probability of holding longer")
+    update_hz: float = Field(
+        default=10.0, gt=0, le=1000, description="how often the second module takes in new tracker samples (Hz)"
+    )
 
 
 class CellSection(StrictModel):

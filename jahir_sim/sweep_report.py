@@ -5,9 +5,10 @@ episodes of a cell that have a finite value of the metric (failed episodes and n
 the reactive policy's prediction RMS — are left out; `<metric>_n` counts what went in). With
 n < 2 the interval is empty.
 
-Plots `plots/<metric>_vs_<axis>.png`: for each metric and each numeric axis with ≥ 2 values, one
-line per value of the paired axes (the policy), mean and its t-interval as a band, pooling the
-episodes of all other axes' values at each point (a marginal mean; the title says what is pooled).
+Plots `plots/<metric>_vs_<axis>.png` (a log x axis where the values span ≥ 100×): for each metric
+and each numeric axis with ≥ 2 values, one line per value of the paired axes (the policy), mean and
+its t-interval as a band, pooling the episodes of all other axes' values at each point (a marginal
+mean; the title says what is pooled).
 """
 
 from __future__ import annotations
@@ -25,7 +26,9 @@ from numpy.typing import NDArray
 
 __all__ = ["REPORT_METRICS", "Curve", "cell_summary", "curves", "mean_interval", "plot_metrics", "write_report"]
 
-REPORT_METRICS: tuple[str, ...] = ("human_wait_mean", "robot_hold_mean", "rms_after_adaptation", "makespan")
+REPORT_METRICS: tuple[str, ...] = (
+    "human_wait_mean", "robot_hold_mean", "rms_after_adaptation", "makespan", "cost_mean",
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -180,6 +183,9 @@ def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: 
         for label, stats in c.lines.items():
             (h,) = ax.plot(c.xs, stats[:, 1], marker="o", label=label)
             ax.fill_between(c.xs, stats[:, 2], stats[:, 3], color=h.get_color(), alpha=0.2, linewidth=0)
+        xs = np.asarray(c.xs, dtype=np.float64)
+        if xs.size and xs.min() > 0 and xs.max() / xs.min() >= 100:  # e.g. tracker noise 2 mm … 10 m
+            ax.set_xscale("log")
         ax.set_xlabel(c.axis)
         ax.set_ylabel(c.metric)
         note = f"; pooled over {', '.join(c.pooled)}" if c.pooled else ""

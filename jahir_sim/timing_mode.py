@@ -103,12 +103,13 @@ def online_settings(scenario: Scenario) -> OnlineSettings:
         assumed_pause_fraction=scenario.human.pause_fraction,
         max_hold=scenario.online.max_hold,
         hold_risk=scenario.online.hold_risk,
+        update_ticks=max(1, round(1.0 / (scenario.online.update_hz * timing.control_dt))),
     )
 
 
 class TimingOnline:
     """The `online` policy for B timing-mode episodes: the tracker samples the hand plan the physics
-    runner would play (`HumanAgent.plan_step` with the nominal grasp) through each episode's
+    runner would play (`HumanAgent.plan_step` with the nominal grasp; the grasp site) through each episode's
     `TrackerStream` (seeded from the episode's seed), and `OnlinePolicy.start_time` decides."""
 
     name = "online"
@@ -151,9 +152,9 @@ class TimingOnline:
                                     None, float(self.draws.components["base"][b, k]), self.pause)
         i0, i1 = sample_range(t_pick, t_end, st.tracker.rate_hz)
         rows = sample_ticks(i0, i1, st.tracker.rate_hz, dt) - tick0 - 1
-        mocap = plan.mocap
-        rest = self.agent.rest_mocap()
-        pos = np.where((rows < 0)[:, None], rest, mocap[np.clip(rows, 0, mocap.shape[0] - 1)])
+        grasp = plan.mocap + self.agent.g.grasp_offset  # the grasp site (no wrist turn: identity)
+        rest = self.agent.g.handover
+        pos = np.where((rows < 0)[:, None], rest, grasp[np.clip(rows, 0, grasp.shape[0] - 1)])
         samples = self.streams[b].observe(i0, pos)
         return np.arange(i0, i1) / st.tracker.rate_hz - t_pick, samples
 
@@ -165,7 +166,7 @@ class TimingOnline:
             bolts = int(self.draws.bolts[b, k])
             start, feats = self.policy.start_time(
                 self.policy.prior(b), t_s, samples, self.outline(bolts, 1 + k % self.joins), bolts,
-                float(t_ready[b]) - tp, float(t_finish[b]) - tp,
+                float(t_ready[b]) - tp, float(t_finish[b]) - tp, tp,
             )
             out[b] = tp + start
             self.decisions[b].append((start, feats))

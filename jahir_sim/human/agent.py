@@ -283,9 +283,8 @@ class HumanAgent:
 
     def outline(self, bolts: int, tower_cubes: int) -> StepOutline:
         """The step's plan as the robot's second module sees it (`StepOutline`), for the nominal grasp
-        and no wrist turn (hand-body positions: grasp site − grasp offset)."""
+        (positions of the hand's grasp site, the point the tracker follows)."""
         segs = self._segments(bolts, tower_cubes, np.array([0.0, 0.0, -GRASP_ABOVE]))
-        off = self.g.grasp_offset
         names = [s[0] for s in segs]
         pre = float(sum(s[3] for s in segs if not s[4]))
         flex = [s for s in segs if s[4]]
@@ -302,8 +301,8 @@ class HumanAgent:
         return StepOutline(
             pre=pre,
             visible=float(starts[-1]),
-            tray=np.asarray(self.g.tray - off),
-            up=np.asarray(up - off),
+            tray=np.asarray(self.g.tray, dtype=np.float64),
+            up=np.asarray(up, dtype=np.float64),
             tray_out_starts=np.array([at[f"bolt{i}_out"] for i in range(bolts)]),
             tray_out_time=float(tray_reach[3]) if tray_reach else 0.0,
             tray_distance=_dist(tray_reach[1], tray_reach[2]) if tray_reach else 0.0,
@@ -512,14 +511,14 @@ def visible_factor(flexible: float, room: float, duration: float, line: float | 
 
 @dataclass(frozen=True)
 class StepOutline:
-    """What the robot's second module knows of a step's plan (hand-body positions, nominal seconds):
+    """What the robot's second module knows of a step's plan (grasp-site positions, nominal seconds):
     the fixed start (hold + lift), the visible sub-actions' nominal total, when each tray visit and the
     return reach begin in nominal time, and the return path's distance from its start over nominal time.
 
     Attributes:
         pre: hold + lift (s): never stretched.
         visible: N, the nominal total of the visible (stretchable) sub-actions (s).
-        tray: the hand body's position at the tray; up: at the start of the return reach.
+        tray: the grasp site at the tray; up: at the start of the return reach.
         tray_out_starts: nominal time (after `pre`) at which the reach to the tray for bolt i starts.
         tray_out_time: nominal duration of a reach to the tray.
         tray_distance: the tray reach's length (m).

@@ -16,12 +16,14 @@ Per step (times r in s since the pick; D = the step's duration as the light barr
    r_j = pre + f·n_j (n_j its nominal time), so f̂ = (r_j − pre) / n_j, V̂ = f̂·N, σ_y = σ_t·N / n_j.
    The latest visit seen is used (the longest baseline). p is the pause fraction the module assumes
    (`assumed_pause_fraction`; the human's by default); p = 1 makes the pace worthless (K = 0).
-3. **Return reach** — after the last tray visit, the hand's distance from `up` (the start of the
-   return reach; samples more than BELOW_UP below it, placing the cube, do not count) passes
-   RETURN_A and RETURN_B at r_a, r_b. Fitting the
-   reach's minimum-jerk profile g(u) (nominal time u, `StepOutline.return_dist`) through both,
-   g(u_a) = RETURN_A, g(u_b) = RETURN_B:  f_r = (r_b − r_a) / (u_b − u_a),  r_0 = r_a − f_r·u_a, and the
-   beam breaks at r_c = r_0 + f_r·(return + over, nominal) + final + debounce: D ~ N(r_c, σ_c²).
+3. **Return reach** — after the last tray visit, the hand rises RETURN_A above `up` (the start of
+   the return reach, whose first leg is straight up; hover, place and up itself are all lower) for
+   SUSTAIN samples from r_a on. Its minimum-jerk profile g(u) (distance from `up` over nominal
+   time u, `StepOutline.return_dist`), stretched by the pace f, puts the reach's start at
+   r_0 = r_a − f·u_a with g(u_a) = RETURN_A, and the beam break at
+   r_c = r_0 + f·(return + over, nominal) + final + debounce: D ~ N(r_c, σ_c²). Without a tray visit
+   to give f (no bolts, or none detected), f is fitted from a second point, g(u_b) = RETURN_B passed
+   at r_b: f = (r_b − r_a) / (u_b − u_a).
 4. **Survival** — at r the barrier has not fired, so D > r:
 
        P(r, Δ) = P(D ≤ r + Δ | D > r) = 1 − S(r + Δ) / S(r),   S(x) = Φ((m − x) / s)
@@ -31,6 +33,10 @@ least half of the window present), w = ⌈(4·noise / NEAR_RADIUS)²⌉ so the s
 of the smallest radius; each smoothed sample stands for the time (w − 1)/2 samples back; it is seen
 `latency` s after it was taken. When w would exceed MAX_WINDOW (noise > 25 mm at the defaults) the
 module uses no tracker feature: it is the prior with survival only, i.e. the `quantile` policy.
+
+**Updates.** The module takes in the samples at the absolute control ticks that are multiples of
+`update_ticks` (`online.update_hz`, default 10 Hz); a feature counts from the first update after the
+robot has seen it (`on_update_grid`), and in between the decision uses what the last update knew.
 
 **Decision** (`online` policy). Starting the delivery at r makes the cube arrive at r + Δ (Δ the
 delivery motion). Waiting one more tick dr instead saves cost.hold·dr if the human is not back by
@@ -51,6 +57,7 @@ function on a prefix of a step's samples (the physics runner, tick by tick) and 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -81,8 +88,8 @@ TRAY_EXIT = 0.06  # m: left the tray again (hysteresis)
 NEAR_RADIUS = 0.02  # m: "at the start of the return reach"
 RETURN_A = 0.03  # m from `up`: the return reach has begun
 RETURN_B = 0.10  # m from `up`: second point of the fit
-BELOW_UP = 0.015  # m: samples lower than this below `up` are not on the return reach
 MAX_WINDOW = 25
+SUSTAIN = 3  # samples the hand must stay RETURN_A above `up` to count as the return reach
 SIGMA_T = 0.05  # s: timing error of a detected tray visit
 SIGMA_C = 0.06  # s: sd of the beam crossing predicted from the return reach
 LINE_R = 0.25  # s²: measurement noise of the line the pace reveals (D − δ̂), for the line timer
@@ -114,6 +121,7 @@ class OnlineSettings:
     assumed_pause_fraction: float = 0.5
     max_hold: float = 3.0  # s: ... and start only if P(robot holds longer than this) ≤ hold_risk
     hold_risk: float = 0.01
+    update_ticks: int = 10  # the module takes in new samples every this many control ticks (absolute)
 
     @property
     def threshold(self) -> float:
@@ -177,8 +185,9 @@ def features(t: FloatArray, pos: FloatArray, outline: Any, settings: OnlineSetti
     sm = _smooth(pos, w)
     with np.errstate(invalid="ignore"):
         d_tray = np.linalg.norm(sm - outline.tray, axis=1)
-        # distance from `up`, counted only at or above it (not the dip down to place the cube)
-        along = np.where(sm[:, 2] >= outline.up[2] - BELOW_UP, np.linalg.norm(sm - outline.up, axis=1), 0.0)
+        # after the last bolt only the return reach rises above `up` (hover, place and up are below)
+        rise = sm[:, 2] - outline.up[2]
+        away = np.where(rise >= RETURN_A, np.linalg.norm(sm - outline.up, axis=1), 0.0)
     # tray visits: entering TRAY_RADIUS after having been beyond TRAY_EXIT (hysteresis)
     label = np.where(d_tray < TRAY_RADIUS, 1, np.where(d_tray > TRAY_EXIT, -1, 0))
     idx = np.where(label != 0, np.arange(label.size), -1)
@@ -192,32 +201,45 @@ def features(t: FloatArray, pos: FloatArray, outline: Any, settings: OnlineSetti
         return feats
     j0 = int(entries[-1]) + 1 if bolts > 0 else 0
     with np.errstate(invalid="ignore"):
-        a = np.flatnonzero(along[j0:] >= RETURN_A)
+        up = rise[j0:] >= RETURN_A
+    run = up[: max(up.size - SUSTAIN + 1, 0)].copy()
+    for i in range(1, SUSTAIN):  # RETURN_A held for SUSTAIN samples: noise alone rarely does that
+        run &= up[i : up.size - SUSTAIN + 1 + i]
+    a = np.flatnonzero(run)
     if a.size == 0:
         return feats
     ja = j0 + int(a[0])
+    feats.return_a = float(t[ja] - lag)
+    if feats.tray:  # the pace is known: the reach's start is all that is needed
+        feats.return_seen = float(seen[ja + SUSTAIN - 1])
+        return feats
     with np.errstate(invalid="ignore"):
-        b = np.flatnonzero(along[ja:] >= RETURN_B)
+        b = np.flatnonzero(away[ja:] >= RETURN_B)
     if b.size == 0:
         return feats
     jb = ja + int(b[0])
-    feats.return_a, feats.return_b = float(t[ja] - lag), float(t[jb] - lag)
-    feats.return_seen = float(seen[jb])
+    feats.return_b = float(t[jb] - lag)
+    feats.return_seen = float(seen[max(jb, ja + SUSTAIN - 1)])
     return feats
 
 
-def _entry_nominal(outline: Any, i: int) -> float:
-    """Nominal time (after `pre`) at which the hand enters TRAY_RADIUS on its reach for bolt i."""
-    frac = max(0.0, 1.0 - TRAY_RADIUS / max(outline.tray_distance, 1e-9))
-    # minimum jerk: s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ = frac, by bisection
-    lo, hi = 0.0, 1.0
+@functools.lru_cache(maxsize=256)
+def _entry_fraction(distance: float) -> float:
+    """Share of a minimum-jerk reach of `distance` m after which it is within TRAY_RADIUS of its end."""
+    frac = max(0.0, 1.0 - TRAY_RADIUS / max(distance, 1e-9))
+    lo, hi = 0.0, 1.0  # s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ = frac, by bisection
     for _ in range(50):
         mid = 0.5 * (lo + hi)
         if 10 * mid**3 - 15 * mid**4 + 6 * mid**5 < frac:
             lo = mid
         else:
             hi = mid
-    return float(outline.tray_out_starts[i] + 0.5 * (lo + hi) * outline.tray_out_time)
+    return 0.5 * (lo + hi)
+
+
+def _entry_nominal(outline: Any, i: int) -> float:
+    """Nominal time (after `pre`) at which the hand enters TRAY_RADIUS on its reach for bolt i."""
+    return float(outline.tray_out_starts[i] + _entry_fraction(float(outline.tray_distance)) * outline.tray_out_time)
 
 
 def pace(feats: Features, outline: Any, i: int) -> tuple[float, float]:
@@ -243,8 +265,11 @@ def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: Online
             s[now] = math.sqrt(max(prior.sigma_total**2 - gain * c * var_dev, 1e-6))
     if math.isfinite(feats.return_seen):
         ua = float(np.interp(RETURN_A, outline.return_dist, outline.return_t))
-        ub = float(np.interp(RETURN_B, outline.return_dist, outline.return_t))
-        f_r = (feats.return_b - feats.return_a) / (ub - ua)
+        if feats.tray:  # every visible sub-action is stretched by the same f: the pace's
+            f_r = (feats.tray[-1] - outline.pre) / _entry_nominal(outline, len(feats.tray) - 1)
+        else:
+            ub = float(np.interp(RETURN_B, outline.return_dist, outline.return_t))
+            f_r = (feats.return_b - feats.return_a) / (ub - ua)
         if 0.05 < f_r < 20.0:
             r0 = feats.return_a - f_r * ua
             cross = r0 + f_r * outline.return_nominal + outline.final + settings.delay
@@ -262,6 +287,31 @@ def probability(prior: StepPrior, feats: Features, outline: Any, settings: Onlin
     log_s_now = log_ndtr((m - r) / s)
     log_s_then = log_ndtr((m - r - horizon) / s)
     return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
+
+
+def start_ok(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings, r: FloatArray) -> NDArray[np.bool_]:
+    """The decision rule at times r since the pick: P(r, Δ) ≥ q*, and the hold cap where it applies."""
+    st = settings
+    ok = probability(prior, feats, outline, st, r, st.deliver) >= st.threshold
+    if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
+        capped = probability(prior, feats, outline, st, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
+        ok &= capped | ~informed(feats, st, r)
+    return np.asarray(ok, dtype=bool)
+
+
+def on_update_grid(feats: Features, t_pick: float, settings: OnlineSettings) -> Features:
+    """`feats` with each seen time moved to the module's first update at or after it: updates run at
+    the absolute control ticks that are multiples of `update_ticks` (times since the pick t_pick)."""
+    dt, m = settings.control_dt, settings.update_ticks
+
+    def grid(seen: float) -> float:
+        if not math.isfinite(seen):
+            return seen
+        tick = math.ceil((t_pick + seen) / dt - 1e-9)
+        return (-(-tick // m) * m) * dt - t_pick
+
+    return Features(list(feats.tray), [grid(x) for x in feats.tray_seen], feats.return_a, feats.return_b,
+                    grid(feats.return_seen))
 
 
 def informed(feats: Features, settings: OnlineSettings, r: FloatArray) -> NDArray[np.bool_]:
@@ -323,10 +373,11 @@ class OnlinePolicy:
             self.dev_hat[b] = pace(feats, outline, len(feats.tray) - 1)[0] / c
 
     def start_time(self, prior: StepPrior, t_s: FloatArray, pos: FloatArray, outline: Any, bolts: int,
-                   r_ready: float, r_finish: float) -> tuple[float, Features]:
-        """The first control tick r (s since the pick) with r_ready ≤ r < r_finish at which
-        P(r, Δ) ≥ q*, from the step's samples (`t_s` since the pick, all taken before r_finish);
-        +inf if none (the barrier decides)."""
+                   r_ready: float, r_finish: float, t_pick: float = 0.0) -> tuple[float, Features]:
+        """The first control tick r (s since the pick at t_pick) with r_ready ≤ r < r_finish at which
+        the robot starts (`start_ok`), from the step's samples (`t_s` since the pick, all taken before
+        r_finish), each feature used from the module's first update after it was seen
+        (`on_update_grid`); +inf if none (the barrier decides)."""
         st = self.settings
         feats = features(t_s, pos, outline, st, bolts)
         dt = st.control_dt
@@ -334,10 +385,86 @@ class OnlinePolicy:
         if n1 <= n0:
             return math.inf, feats
         r = np.asarray(np.arange(n0, n1) * dt, dtype=np.float64)
-        p = probability(prior, feats, outline, st, r, st.deliver)
-        ok = p >= st.threshold
-        if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
-            capped = probability(prior, feats, outline, st, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
-            ok &= capped | ~informed(feats, st, r)
+        ok = start_ok(prior, on_update_grid(feats, t_pick, st), outline, st, r)
         hit = np.flatnonzero(ok)
         return (float(r[hit[0]]) if hit.size else math.inf), feats
+
+
+class StepTracker:
+    """The `online` policy in a loop that runs tick by tick (the physics runner): collects the tracker
+    samples of the current step from the hand body's position at each control tick, and decides at
+    a tick whether to start the delivery now — the same functions, on the samples seen so far, as
+    `OnlinePolicy.start_time` on a whole step (so both modes decide alike on the same samples)."""
+
+    def __init__(self, policy: OnlinePolicy, stream: Any, outline: Any) -> None:
+        self.policy = policy
+        self.stream = stream
+        self.outline_of = outline  # (bolts, tower_cubes) -> StepOutline
+        st = policy.settings
+        self.rate, self.dt = st.tracker.rate_hz, st.control_dt
+        self.t_pick = math.nan
+        self.bolts = 0
+        self.outline: Any = None
+        self.next_i = 0
+        self.n = 0
+        self.t_s = np.empty(0)
+        self.pos = np.empty((0, 3))
+        self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
+        self._until = None
+        self._from = 0
+        self._ok = np.zeros(0, dtype=bool)
+        self._p = np.zeros(0)
+
+    def begin(self, t_pick: float, bolts: int, tower_cubes: int) -> None:
+        """A step starts (the pick at t_pick): its samples are those taken from t_pick on."""
+        self.t_pick, self.bolts = t_pick, bolts
+        self.outline = self.outline_of(bolts, tower_cubes)
+        self.next_i = math.ceil(t_pick * self.rate - 1e-9)
+        self.n = 0
+        self.curve = []
+        self._until: int | None = None
+
+    def take(self, tick: int, hand_pos: FloatArray) -> None:
+        """After control tick `tick` (the pick tick included): the samples taken at it (`hand_pos`:
+        the tracked point of the hand, its grasp site)."""
+        if self.outline is None:
+            return
+        while math.floor(self.next_i / self.rate / self.dt + 1e-9) <= tick:
+            if self.n == self.t_s.size:  # grow by blocks: no per-tick allocation
+                self.t_s = np.concatenate([self.t_s, np.empty(1024)])
+                self.pos = np.concatenate([self.pos, np.empty((1024, 3))])
+            self.t_s[self.n] = self.next_i / self.rate - self.t_pick
+            self.stream.observe_one(self.next_i, hand_pos, self.pos[self.n])
+            self.n += 1
+            self.next_i += 1
+
+    def _features(self, r: float) -> Features:
+        t_s = self.t_s[: self.n]
+        n = int(np.searchsorted(t_s, r - self.policy.settings.tracker.latency + 1e-9, side="right"))
+        return features(t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts)
+
+    def decide(self, t: float) -> bool:
+        """Start the delivery at tick time t? (the robot is ready, the barrier has not fired). The
+        module takes in the samples seen by its last update (a multiple of `update_ticks`); from it,
+        the answers for the ticks up to the next update are computed at once."""
+        st = self.policy.settings
+        tick, m = round(t / self.dt), st.update_ticks
+        if self._until is None or tick >= self._until or tick < self._from:
+            update = (tick // m) * m
+            r_update = update * self.dt - self.t_pick
+            feats = on_update_grid(self._features(r_update), self.t_pick, st)
+            self._from, self._until = tick, update + m
+            r = np.asarray((np.arange(tick, update + m) * self.dt) - self.t_pick, dtype=np.float64)
+            r = np.round(r / self.dt) * self.dt
+            self._ok = start_ok(self.policy.prior(0), feats, self.outline, st, r)
+            self._p = probability(self.policy.prior(0), feats, self.outline, st, r, st.deliver)
+        i = tick - self._from
+        self.curve.append((t, float(self._p[i])))
+        return bool(self._ok[i])
+
+    def finish(self, t: float) -> Features:
+        """The barrier fired at t: what the step's samples showed (the pace is remembered)."""
+        feats = self._features(t - self.t_pick + 1e9)  # every sample of the step
+        self.policy.learn_pace(0, feats, self.outline)
+        self.outline = None
+        return feats

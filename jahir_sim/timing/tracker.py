@@ -75,6 +75,15 @@ class TrackerStream:
                 del self._chunks[min(self._chunks)]
         return got
 
+    def observe_one(self, i: int, position: FloatArray, out: FloatArray) -> None:
+        """Sample i of the true position (3,) into `out` (3,): what `observe` gives, without arrays."""
+        c, j = divmod(i, CHUNK)
+        noise, lost = self._chunks.get(c) or self._chunk(c)
+        if lost[j]:
+            out[:] = np.nan
+        else:
+            np.add(position, noise[j], out=out)
+
     def observe(self, i0: int, positions: FloatArray) -> FloatArray:
         """The samples i0, i0+1, … of the true positions (n, 3): noisy, NaN rows where lost."""
         pos = np.asarray(positions, dtype=np.float64)
