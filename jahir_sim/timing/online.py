@@ -289,7 +289,9 @@ def probability(prior: StepPrior, feats: Features, outline: Any, settings: Onlin
     return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
 
 
-def start_ok(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings, r: FloatArray) -> NDArray[np.bool_]:
+def start_ok(
+    prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings, r: FloatArray
+) -> NDArray[np.bool_]:
     """The decision rule at times r since the pick: P(r, Δ) ≥ q*, and the hold cap where it applies."""
     st = settings
     ok = probability(prior, feats, outline, st, r, st.deliver) >= st.threshold
@@ -410,7 +412,7 @@ class StepTracker:
         self.t_s = np.empty(0)
         self.pos = np.empty((0, 3))
         self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
-        self._until = None
+        self._until: int | None = None
         self._from = 0
         self._ok = np.zeros(0, dtype=bool)
         self._p = np.zeros(0)
@@ -422,7 +424,7 @@ class StepTracker:
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
         self.n = 0
         self.curve = []
-        self._until: int | None = None
+        self._until = None
 
     def take(self, tick: int, hand_pos: FloatArray) -> None:
         """After control tick `tick` (the pick tick included): the samples taken at it (`hand_pos`:
