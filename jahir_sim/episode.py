@@ -313,8 +313,11 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         from jahir_sim.timing.tracker import TrackerStream
 
         assert isinstance(policy, OnlinePolicy)
-        agent = HumanAgent(plan.hand, plan.timing.control_dt)
-        tracker = StepTracker(policy, TrackerStream(policy.settings.tracker, seed), agent.outline)
+        from jahir_sim.timing_mode import presented_turn
+
+        agent, turn = HumanAgent(plan.hand, plan.timing.control_dt), presented_turn(plan)
+        tracker = StepTracker(policy, TrackerStream(policy.settings.tracker, seed),
+                              lambda bolts, cubes: agent.outline(bolts, cubes, turn))
     return run_cell_episode(
         cfg,
         draw.bolts,

@@ -107,6 +107,15 @@ def online_settings(scenario: Scenario) -> OnlineSettings:
     )
 
 
+def presented_turn(plan: Any) -> FloatArray | None:
+    """The wrist turn that brings a delivered cube upright (`human.agent.upright_turn`), from the cell
+    plan: the cube is picked with the tool along −(its hole axis) and presented with the tool as at
+    `handover`, so its hole axis is −z of the tool there. What the physics hand does at every pick."""
+    from jahir_sim.human.agent import upright_turn_of_axis
+
+    return upright_turn_of_axis(-np.asarray(plan.tcp_poses["handover"])[:3, 2])
+
+
 class TimingOnline:
     """The `online` policy for B timing-mode episodes: the tracker samples the hand plan the physics
     runner would play (`HumanAgent.plan_step` with the nominal grasp; the grasp site) through each episode's
@@ -119,6 +128,10 @@ class TimingOnline:
         from jahir_sim.human.agent import GRASP_ABOVE, HumanAgent
 
         plan = scenario_cell_plan(scenario)
+        # the cube comes as the gripper holds it: picked with the tool along −(chute normal), the
+        # cube's hole axis, and presented with the tool at `handover`, so its hole axis is −z of the
+        # tool there; the hand turns it upright as in physics (`episode.run_cell_episode`)
+        self.turn = presented_turn(plan)
         self.settings = online_settings(scenario)
         self.policy = OnlinePolicy(scenario.timer_params(), len(seeds), self.settings)
         self.agent = HumanAgent(plan.hand, plan.timing.control_dt)
@@ -139,7 +152,7 @@ class TimingOnline:
     def outline(self, bolts: int, tower_cubes: int) -> Any:
         key = (bolts, tower_cubes)
         if key not in self._outlines:
-            self._outlines[key] = self.agent.outline(bolts, tower_cubes)
+            self._outlines[key] = self.agent.outline(bolts, tower_cubes, self.turn)
         return self._outlines[key]
 
     def step_samples(self, b: int, k: int, t_pick: float, t_end: float) -> tuple[FloatArray, FloatArray]:
@@ -149,10 +162,13 @@ class TimingOnline:
         tick0 = round(t_pick / dt)
         bolts, tower_cubes = int(self.draws.bolts[b, k]), 1 + k % self.joins
         plan = self.agent.plan_step(tick0, float(self.draws.durations[b, k]), bolts, tower_cubes, self.grasp,
-                                    None, float(self.draws.components["base"][b, k]), self.pause)
+                                    self.turn, float(self.draws.components["base"][b, k]), self.pause)
         i0, i1 = sample_range(t_pick, t_end, st.tracker.rate_hz)
         rows = sample_ticks(i0, i1, st.tracker.rate_hz, dt) - tick0 - 1
-        grasp = plan.mocap + self.agent.g.grasp_offset  # the grasp site (no wrist turn: identity)
+        from jahir_sim.human.agent import rotate_many
+
+        quat = plan.quat if plan.quat is not None else np.tile([1.0, 0.0, 0.0, 0.0], (plan.mocap.shape[0], 1))
+        grasp = plan.mocap + rotate_many(quat, self.agent.g.grasp_offset)  # the grasp site
         rest = self.agent.g.handover
         pos = np.where((rows < 0)[:, None], rest, grasp[np.clip(rows, 0, grasp.shape[0] - 1)])
         samples = self.streams[b].observe(i0, pos)

@@ -216,7 +216,7 @@ class HumanAgent:
                    crossing: float, compression: float, keep_quat: bool) -> StepPlan:
         """A StepPlan from the sampled grasp-point path and hand orientation (read-only arrays);
         `ends` holds each reach's end time, from which the release and bolt ticks follow."""
-        mocap = pos - _rotate_many(quat, self.g.grasp_offset)
+        mocap = pos - rotate_many(quat, self.g.grasp_offset)
         for arr in (mocap, quat):
             arr.setflags(write=False)
 
@@ -281,10 +281,12 @@ class HumanAgent:
         fixed = sum(d for *_, d, c in segs if not c) + self.g.crossing_time
         return float(fixed + MIN_COMPRESSION * sum(d for *_, d, c in segs if c))
 
-    def outline(self, bolts: int, tower_cubes: int) -> StepOutline:
+    def outline(self, bolts: int, tower_cubes: int, turn: FloatArray | None = None) -> StepOutline:
         """The step's plan as the robot's second module sees it (`StepOutline`), for the nominal grasp
-        (positions of the hand's grasp site, the point the tracker follows)."""
-        segs = self._segments(bolts, tower_cubes, np.array([0.0, 0.0, -GRASP_ABOVE]))
+        and the wrist `turn` of `plan_step` (positions of the hand's grasp site, the point the
+        tracker follows)."""
+        q_turn = _IDENTITY if turn is None else np.asarray(turn, dtype=np.float64)
+        segs = self._segments(bolts, tower_cubes, _rotate(q_turn, np.array([0.0, 0.0, -GRASP_ABOVE])))
         names = [s[0] for s in segs]
         pre = float(sum(s[3] for s in segs if not s[4]))
         flex = [s for s in segs if s[4]]
@@ -555,6 +557,19 @@ def upright_turn(cube_quat: FloatArray) -> FloatArray | None:
     return np.concatenate([[math.cos(half)], math.sin(half) * axis])
 
 
+def upright_turn_of_axis(z_axis: FloatArray) -> FloatArray | None:
+    """`upright_turn` for a cube whose hole axis (body z) points along `z_axis` (world frame)."""
+    z = np.asarray(z_axis, dtype=np.float64) / float(np.linalg.norm(z_axis))
+    cos = float(np.clip(z[2], -1.0, 1.0))
+    if cos > math.cos(math.radians(0.5)):
+        return None
+    axis = np.cross(z, [0.0, 0.0, 1.0])
+    norm = float(np.linalg.norm(axis))
+    axis = np.array([1.0, 0.0, 0.0]) if norm < 1e-9 else axis / norm
+    half = 0.5 * math.acos(cos)
+    return np.concatenate([[math.cos(half)], math.sin(half) * axis])
+
+
 def _slerp(q0: FloatArray, q1: FloatArray, s: FloatArray) -> FloatArray:
     """Spherical interpolation between unit quaternions (w, x, y, z) at fractions s (n,) → (n, 4)."""
     q0, q1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
@@ -584,7 +599,8 @@ def _rotate(q: FloatArray, v: FloatArray) -> FloatArray:
     return np.asarray(_quat_matrix(np.asarray(q, dtype=np.float64)) @ v, dtype=np.float64)
 
 
-def _rotate_many(q: FloatArray, v: FloatArray) -> FloatArray:
+def rotate_many(q: FloatArray, v: FloatArray) -> FloatArray:
+    """Rotate v (3,) by each of the unit quaternions q (n, 4) (w, x, y, z) → (n, 3)."""
     return np.asarray(np.einsum("nij,j->ni", _quat_matrix(q), v), dtype=np.float64)
 
 

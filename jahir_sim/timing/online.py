@@ -12,9 +12,9 @@ Per step (times r in s since the pick; D = the step's duration as the light barr
 
        K = (1 − p)·r / ((1 − p)²·r + σ_y²),   m = ẑ + K·y,   s² = σ_total² − K·(1 − p)·r
 
-   V̂ comes from the j-th tray visit: the hand enters a `TRAY_RADIUS` ball about the tray at
-   r_j = pre + f·n_j (n_j its nominal time), so f̂ = (r_j − pre) / n_j, V̂ = f̂·N, σ_y = σ_t·N / n_j.
-   The latest visit seen is used (the longest baseline). p is the pause fraction the module assumes
+   V̂ comes from the tray visits seen: the hand enters a `TRAY_RADIUS` ball about the tray at
+   r_j = pre + f·n_j (n_j its nominal time), so by least squares f̂ = Σ n_j (r_j − pre) / Σ n_j²,
+   V̂ = f̂·N, σ_y = σ_t·N / √(Σ n_j²). p is the pause fraction the module assumes
    (`assumed_pause_fraction`; the human's by default); p = 1 makes the pace worthless (K = 0).
 3. **Return reach** — after the last tray visit, the hand rises RETURN_A above `up` (the start of
    the return reach, whose first leg is straight up; hover, place and up itself are all lower) for
@@ -243,10 +243,13 @@ def _entry_nominal(outline: Any, i: int) -> float:
 
 
 def pace(feats: Features, outline: Any, i: int) -> tuple[float, float]:
-    """y = V̂ − N from tray visit i (the visible sub-actions' time beyond nominal, s) and its sd σ_y."""
-    n_i = _entry_nominal(outline, i)
-    f_hat = (feats.tray[i] - outline.pre) / n_i
-    return (f_hat - 1.0) * outline.visible, SIGMA_T * outline.visible / n_i
+    """y = V̂ − N from tray visits 0..i (the visible sub-actions' time beyond nominal, s) and its sd
+    σ_y: the least-squares stretch f̂ of r_j = pre + f·n_j over the visits, sd σ_t / √(Σ n_j²)."""
+    n = np.array([_entry_nominal(outline, j) for j in range(i + 1)])
+    r = np.asarray(feats.tray[: i + 1]) - outline.pre
+    ss = float(n @ n)
+    f_hat = float(n @ r) / ss
+    return (f_hat - 1.0) * outline.visible, SIGMA_T * outline.visible / math.sqrt(ss)
 
 
 def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
@@ -266,7 +269,7 @@ def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: Online
     if math.isfinite(feats.return_seen):
         ua = float(np.interp(RETURN_A, outline.return_dist, outline.return_t))
         if feats.tray:  # every visible sub-action is stretched by the same f: the pace's
-            f_r = (feats.tray[-1] - outline.pre) / _entry_nominal(outline, len(feats.tray) - 1)
+            f_r = 1.0 + pace(feats, outline, len(feats.tray) - 1)[0] / outline.visible
         else:
             ub = float(np.interp(RETURN_B, outline.return_dist, outline.return_t))
             f_r = (feats.return_b - feats.return_a) / (ub - ua)

@@ -1,0 +1,62 @@
+"""The `online` policy in physics (issue 12), one tower per episode: the tracker reads the simulated
+hand and sees the samples the timing-only mode draws from the same hand plan, and both modes agree
+on every event within 50 ms for each shipped scenario with a robot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from jahir_sim.draw import draw_episodes
+from jahir_sim.episodes import run_episode
+from jahir_sim.scenario import load_scenario
+from jahir_sim.timing import online as onl
+from jahir_sim.timing_mode import TimingOnline
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT_SCENARIOS = [p for p in sorted((ROOT / "scenarios").glob("*.toml")) if p.stem != "experiment"]
+MOVED = {"dropped_bolt": ["disturbance.steps=[4]"], "strategy_change": ["strategy.step=3"]}
+EVENTS = ("t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "human_wait", "robot_hold")
+
+
+def _col(r: Any, key: str) -> np.ndarray:
+    return np.array([np.nan if s[key] is None else s[key] for s in r.steps], dtype=float)
+
+
+def test_physics_tracker_sees_the_timing_modes_samples(monkeypatch: pytest.MonkeyPatch) -> None:
+    sc = load_scenario(ROOT / "scenarios/policy_kalman.toml", ["policy=online", "task.towers=1", "tracker.dropout=0.1"])
+    seen: list[tuple[float, np.ndarray, np.ndarray]] = []
+    finish = onl.StepTracker.finish
+
+    def record(self: onl.StepTracker, t: float) -> onl.Features:
+        seen.append((self.t_pick, self.t_s[: self.n].copy(), self.pos[: self.n].copy()))
+        return finish(self, t)
+
+    monkeypatch.setattr(onl.StepTracker, "finish", record)
+    physics = run_episode(sc, 5, "physics")
+    timing = TimingOnline(sc, draw_episodes(sc, [5]), [5])
+    assert len(seen) == len(physics.steps)
+    for k, (t_pick, t_s, pos) in enumerate(seen):
+        assert t_pick == physics.steps[k]["t_pick"]
+        t_ref, pos_ref = timing.step_samples(0, k, t_pick, physics.steps[k]["t_finish"])
+        np.testing.assert_array_equal(t_s, t_ref)  # the same samples (times) ...
+        lost = np.isnan(pos[:, 0])
+        np.testing.assert_array_equal(lost, np.isnan(pos_ref[:, 0]))  # ... the same ones lost ...
+        assert 0.03 < lost.mean() < 0.2
+        # ... and the same noise on the same hand: the plans differ only by how the cube sits in the
+        # hand (the physics grasp vs the nominal one), sub-millimetre
+        assert np.abs(pos[~lost] - pos_ref[~lost]).max() < 2e-3
+
+
+@pytest.mark.parametrize("path", ROBOT_SCENARIOS, ids=lambda p: p.stem)
+def test_online_agrees_between_physics_and_timing(path: Path) -> None:
+    s = load_scenario(path, ["policy=online", "task.towers=1", *MOVED.get(path.stem, [])])
+    physics = run_episode(s, s.seed, "physics")
+    timing = run_episode(s, s.seed, "timing")
+    for key in EVENTS:
+        np.testing.assert_allclose(_col(physics, key), _col(timing, key), atol=0.05 + 1e-9, rtol=0, err_msg=key)
+    assert physics.summary["cost_mean"] == pytest.approx(timing.summary["cost_mean"], abs=0.05)
+    assert physics.summary["robot_hand_contacts"] == 0
