@@ -43,7 +43,7 @@ from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell_motions import CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
-from jahir_sim.result import DEFAULT_COSTS, EpisodeResult, PhysicsStats
+from jahir_sim.result import DEFAULT_COSTS, STEP_FIELDS, EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
 from jahir_sim.sensors import LightBarrier
 from jahir_sim.timing.policies import Policy
@@ -701,6 +701,9 @@ def run_cell_episode(
         wall_time=time.perf_counter() - wall0,
         costs=costs,
     )
+    if tracker is not None:
+        for fn in _hooks(observers, "on_online"):
+            fn(tracker.record())
     return _finish(result, su, step_time, observers)
 
 
@@ -861,6 +864,7 @@ def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur:
                                                   "robot_hold")},
         "barrier_triggered": bool(ev["barrier_triggered"][0, k]),
     }
+    step = {name: step[name] for name in STEP_FIELDS if name in step}  # in the contract's order
     for fn in hooks:
         fn(step, n_steps)
 

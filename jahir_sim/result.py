@@ -3,7 +3,8 @@
 ```
 {"scenario", "seed", "mode",
  "steps": [{step, trial, bolts, true_duration, measured_duration, predicted, sigma, sigma_total,
-            t_pick, t_finish, t_robot_start, t_robot_arrive, barrier_triggered, human_wait, robot_hold}],
+            t_pick, t_finish, t_robot_start, t_robot_arrive, barrier_triggered, human_wait, robot_hold,
+            cost}],
  "summary": {human_wait_mean, human_wait_total, robot_hold_mean, robot_hold_total, rms_all,
              rms_after_adaptation, makespan, barrier_deliveries, limit_ratio_velocity,
              limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,
@@ -47,7 +48,7 @@ __all__ = [
 
 STEP_FIELDS: tuple[str, ...] = (
     "step", "trial", "bolts", "true_duration", "measured_duration", "predicted", "sigma", "sigma_total",
-    "t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "barrier_triggered", "human_wait", "robot_hold",
+    "t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "barrier_triggered", "human_wait", "robot_hold", "cost",
 )
 SUMMARY_FIELDS: tuple[str, ...] = (
     "human_wait_mean", "human_wait_total", "robot_hold_mean", "robot_hold_total", "rms_all",
@@ -204,6 +205,7 @@ class EpisodeResult:
                 "barrier_triggered": bool(events.barrier_triggered[i, k]),
                 "human_wait": _clean(events.human_wait[i, k]),
                 "robot_hold": _clean(events.robot_hold[i, k]),
+                "cost": _clean(costs[0] * events.human_wait[i, k] + costs[1] * events.robot_hold[i, k]),
             })
         summary = episode_summary(events, i, physics, wall_time, summaries, costs)
         return cls(scenario, seed, mode, steps, summary)

@@ -60,3 +60,29 @@ def test_online_agrees_between_physics_and_timing(path: Path) -> None:
         np.testing.assert_allclose(_col(physics, key), _col(timing, key), atol=0.05 + 1e-9, rtol=0, err_msg=key)
     assert physics.summary["cost_mean"] == pytest.approx(timing.summary["cost_mean"], abs=0.05)
     assert physics.summary["robot_hand_contacts"] == 0
+
+
+def test_rerun_recording_has_the_tracker_the_probability_and_the_decisions(tmp_path: Path) -> None:
+    pytest.importorskip("rerun", reason="rerun-sdk is an optional extra")
+    from rerun.chunk import RrdReader
+
+    from jahir_sim.cli import main
+
+    out = tmp_path / "ep.rrd"
+    assert main(["run", str(ROOT / "scenarios/nominal.toml"), "--set", "task.towers=1", "--set", "policy=online",
+                 "--rerun", str(out), "--json", str(tmp_path / "ep.json")]) == 0
+    rows: dict[str, int] = {}
+    texts: list[str] = []
+    for chunk in RrdReader(out).stream():
+        batch = chunk.to_record_batch()
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + batch.num_rows
+        if chunk.entity_path == "/events":
+            texts += [str(v) for name in batch.schema.names if name.endswith("TextLog:text")
+                      for v in batch.column(name).to_pylist()]
+    # the tracker at 100 Hz over the whole episode (points, one per sample), the probability curve
+    # with its threshold at every tick the robot considered, and one decision event per delivery
+    assert rows["/world/tracker/samples"] > 100 * 60
+    assert rows["/plots/online/probability"] == rows["/plots/online/threshold"] > 100
+    assert rows["/plots/handover/cost"] == 5 + 1  # + its static style row
+    decisions = [t for t in texts if "online: start" in t]
+    assert 1 <= len(decisions) <= 5

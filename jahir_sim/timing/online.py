@@ -417,6 +417,11 @@ class StepTracker:
         self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
         self._until: int | None = None
         self._from = 0
+        # the whole episode, for a recording: samples (t, x, y, z), the probability curve (t, P)
+        # and the decisions (t, P)
+        self.history_samples: list[tuple[float, float, float, float]] = []
+        self.history_curve: list[tuple[float, float]] = []
+        self.decisions: list[tuple[float, float]] = []
         self._ok = np.zeros(0, dtype=bool)
         self._p = np.zeros(0)
 
@@ -440,6 +445,8 @@ class StepTracker:
                 self.pos = np.concatenate([self.pos, np.empty((1024, 3))])
             self.t_s[self.n] = self.next_i / self.rate - self.t_pick
             self.stream.observe_one(self.next_i, hand_pos, self.pos[self.n])
+            x, y, z = self.pos[self.n]
+            self.history_samples.append((self.next_i / self.rate, float(x), float(y), float(z)))
             self.n += 1
             self.next_i += 1
 
@@ -465,7 +472,15 @@ class StepTracker:
             self._p = probability(self.policy.prior(0), feats, self.outline, st, r, st.deliver)
         i = tick - self._from
         self.curve.append((t, float(self._p[i])))
+        self.history_curve.append((t, float(self._p[i])))
+        if self._ok[i]:
+            self.decisions.append((t, float(self._p[i])))
         return bool(self._ok[i])
+
+    def record(self) -> dict[str, Any]:
+        """The episode's tracker samples, probability curve, threshold and decisions (for Rerun)."""
+        return {"samples": self.history_samples, "curve": self.history_curve,
+                "threshold": self.policy.settings.threshold, "decisions": self.decisions}
 
     def finish(self, t: float) -> Features:
         """The barrier fired at t: what the step's samples showed (the pace is remembered)."""

@@ -38,7 +38,7 @@ IntArray = NDArray[np.int32]
 DEFAULT_RATE = 30.0
 """Frames per second of simulated time: smooth playback, ~1/17 of a 2 ms physics step's rate."""
 
-EVENT_KINDS: tuple[str, ...] = ("pick", "delivery_start", "arrival", "barrier", "disturbance")
+EVENT_KINDS: tuple[str, ...] = ("pick", "delivery_start", "arrival", "barrier", "disturbance", "decision", "tracker")
 """pick: the human takes a cube from the gripper; delivery_start / arrival: the robot's delivery
 motion of the next cube starts / reaches the hand-over position; barrier: the light barrier reports
 the hand back (a step is done); disturbance: the subject is disturbed (e.g. a dropped bolt)."""

@@ -42,6 +42,7 @@ class RerunObserver:
         self.model: Any = None
         self.data: Any = None
         self.written: Path | None = None
+        self.online: dict[str, Any] | None = None
 
     def on_start(self, cell: Any, data: Any) -> None:
         self.model = cell.model
@@ -61,6 +62,10 @@ class RerunObserver:
         if self.recorder is not None:
             self.recorder.event(t, kind, text)
 
+    def on_online(self, record: dict[str, Any]) -> None:
+        """The `online` policy's tracker samples, probability curve and decisions (`StepTracker.record`)."""
+        self.online = record
+
     def on_end(self, result: Any) -> None:
         from jahir_sim.viz.rerun_recorder import write_rrd
 
@@ -72,4 +77,4 @@ class RerunObserver:
         t_end = float(self.data.time)
         rec = self.recorder
         frames = rec.frames_with(t_end, self.data, True) if t_end > rec.frames_end() + 1e-9 else rec.frames()
-        self.written = write_rrd(self.path, self.model, frames, record)
+        self.written = write_rrd(self.path, self.model, frames, record, online=self.online)

@@ -95,6 +95,8 @@ SIGMA_RGBA = (255, 150, 30, 150)
 SIGMA_TOTAL_RGBA = (200, 110, 255, 140)
 WAIT_RGBA = (240, 70, 60, 255)
 HOLD_RGBA = (70, 160, 255, 255)
+TRACKER_RGBA = (60, 220, 120, 255)
+COST_RGBA = (200, 200, 200, 255)
 LIMIT_RGBA = (240, 60, 60, 200)
 JOINT_RGBA = [(230, 230, 230, 255), (255, 150, 30, 255), (90, 200, 255, 255),
               (120, 230, 120, 255), (230, 120, 230, 255), (255, 230, 90, 255)]
@@ -409,6 +411,29 @@ def _log_steps(rr: Any, rec: Any, steps: Sequence[Mapping[str, Any]]) -> None:
             lines(colors=[WAIT_RGBA], names=["human wait"], widths=[2.0]))
     _series(rr, rec, "plots/handover/robot_hold", t, k, col("robot_hold"),
             lines(colors=[HOLD_RGBA], names=["robot hold"], widths=[2.0]))
+    _series(rr, rec, "plots/handover/cost", t, k, col("cost"),
+            lines(colors=[COST_RGBA], names=["cost (cost.wait·wait + cost.hold·hold)"], widths=[2.0]))
+
+
+def _log_online(rr: Any, rec: Any, online: Mapping[str, Any]) -> None:
+    """The tracker's samples (one point each, at its time; lost samples left out) and the second
+    module's probability curve with its threshold, as columns."""
+    samples = np.asarray(online.get("samples") or [], dtype=np.float64).reshape(-1, 4)
+    samples = samples[np.isfinite(samples).all(axis=1)]
+    rec.log("world/tracker/samples", rr.Points3D.from_fields(colors=[TRACKER_RGBA], radii=[0.004]), static=True)
+    if samples.size:
+        rec.send_columns("world/tracker/samples", indexes=[rr.TimeColumn(TIMELINE, duration=samples[:, 0])],
+                         columns=rr.Points3D.columns(positions=samples[:, 1:]))
+    curve = np.asarray(online.get("curve") or [], dtype=np.float64).reshape(-1, 2)
+    rec.log("plots/online/probability", rr.SeriesLines(colors=[PREDICTED_RGBA], names=["P(back within Δ)"],
+                                                       widths=[1.5]), static=True)
+    rec.log("plots/online/threshold", rr.SeriesLines(colors=[HOLD_RGBA], names=["threshold q*"], widths=[1.0]),
+            static=True)
+    if curve.size:
+        rec.send_columns("plots/online/probability", indexes=[rr.TimeColumn(TIMELINE, duration=curve[:, 0])],
+                         columns=rr.Scalars.columns(scalars=curve[:, 1]))
+        rec.send_columns("plots/online/threshold", indexes=[rr.TimeColumn(TIMELINE, duration=curve[:, 0])],
+                         columns=rr.Scalars.columns(scalars=np.full(len(curve), float(online["threshold"]))))
 
 
 def _log_joints(rr: Any, rec: Any, frames: EpisodeFrames) -> None:
@@ -492,7 +517,7 @@ view and the gripper, which reaches the hand-over position from −y, does not h
 
 
 def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | FloatArray | None = None,
-              scene_extent: float = 1.5, t_end: float | None = None) -> Any:
+              scene_extent: float = 1.5, t_end: float | None = None, online: bool = False) -> Any:
     """The default layout: the 3-D cell large on the left above the event log, plots on the right.
 
     Args:
@@ -500,6 +525,7 @@ def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | Floa
         scene_center: the camera's target (world, m); None leaves the viewer's default camera.
         scene_extent: the camera's distance from the target, m.
         t_end: the episode's last sim time: the per-step plots show 0…t_end.
+        online: add the second module's probability plot (the `online` policy).
     """
     rr = require_rerun()
     rrb = rr.blueprint
@@ -529,10 +555,16 @@ def blueprint(frames: EpisodeFrames | None, scene_center: Sequence[float] | Floa
         origin="plots/duration",
         name="Duration [s]: ● measured, ẑ ± σ, ± σ_total",
         axis_x=whole, plot_legend=rrb.PlotLegend(visible=False))
-    handover = rrb.TimeSeriesView(origin="plots/handover", name="Per step: human wait (red) / robot hold (blue) [s]",
+    handover = rrb.TimeSeriesView(origin="plots/handover",
+                                  name="Per step: human wait (red) / robot hold (blue) [s], cost (grey)",
                                   axis_x=whole, plot_legend=legend)
     right: list[Any] = [durations, handover]
     shares = [3.0, 2.0]
+    if online:
+        right.append(rrb.TimeSeriesView(
+            origin="plots/online", name="Online: P(hand back within the delivery), threshold", axis_x=window,
+            axis_y=rrb.ScalarAxis(range=[-0.05, 1.05]), plot_legend=legend))
+        shares.append(2.0)
     if frames is not None and frames.joint_names:
         unit_axis = rrb.ScalarAxis(range=[-1.15, 1.15], zoom_lock=False)
 
@@ -599,6 +631,7 @@ def write_rrd(
     *,
     geom_groups: Sequence[int] = DEFAULT_GEOM_GROUPS,
     application_id: str = "jahir_sim",
+    online: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write one episode as a Rerun recording with its default blueprint.
 
@@ -611,6 +644,9 @@ def write_rrd(
         result: the episode JSON (`jahir_sim.result.EpisodeResult.to_dict()`).
         geom_groups: which geom groups are drawn.
         application_id: Rerun's application id (the blueprint is stored per application).
+        online: the `online` policy's `timing.online.StepTracker.record()`: the tracker samples
+            (points at `world/tracker/samples`), the second module's probability with its threshold
+            (`plots/online/{probability,threshold}`); its decisions are `decision` events.
 
     Events: `frames.events` if the runner noted any, else those implied by the steps
     (`events_from_steps`).
@@ -626,7 +662,7 @@ def write_rrd(
     center, extent = _camera(scene, geom_groups)
     t_end = max([float(frames.time[-1])] if frames is not None and len(frames) else [0.0]
                 + [t for t in (_finite(st.get("t_finish")) for st in steps) if t is not None])
-    bp = blueprint(frames, scene_center=center, scene_extent=extent, t_end=t_end)
+    bp = blueprint(frames, scene_center=center, scene_extent=extent, t_end=t_end, online=online is not None)
 
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
@@ -642,6 +678,8 @@ def write_rrd(
         _log_bodies(rr, rec, scene)
         _log_barrier(rr, rec, scene)
         _log_steps(rr, rec, steps)
+        if online is not None:
+            _log_online(rr, rec, online)
         if frames is not None and len(frames) > 0:
             _log_joints(rr, rec, frames)
             _log_joint_ratios(rr, rec, frames)
