@@ -214,3 +214,30 @@ def test_probability_is_a_conditional_probability() -> None:
     direct = (norm.cdf(r + 1.5, 10.0, 2.0) - norm.cdf(r, 10.0, 2.0)) / norm.sf(r, 10.0, 2.0)
     np.testing.assert_allclose(p, direct, rtol=1e-9, atol=1e-12)
     assert onl.decision_threshold(1.0, 0.25) == pytest.approx(0.2)
+
+
+def test_the_runners_running_smoothing_equals_the_batched_one() -> None:
+    """StepTracker keeps `_smooth` up to date one sample at a time: the same numbers, bit for bit."""
+    pol = _online("tracker.noise=0.02", "tracker.dropout=0.3")
+    k = 3
+    t_s, samples = pol.step_samples(0, k, 40.0, 40.0 + float(pol.draws.durations[0, k]))
+    tracker = onl.StepTracker(pol.policy, pol.streams[0], lambda b, c: pol.outline(b, c))
+
+    class Replay:  # hands back the samples already drawn, in order
+        def __init__(self) -> None:
+            self.i = 0
+
+        def observe_one(self, i: int, position: np.ndarray, out: np.ndarray) -> None:
+            out[:] = samples[self.i]
+            self.i += 1
+
+    tracker.stream = Replay()
+    tracker.begin(40.0, int(pol.draws.bolts[0, k]), 1 + k % 5)
+    for tick in range(4000, 4000 + t_s.size):
+        tracker.take(tick, np.zeros(3))
+    assert tracker.n == t_s.size
+    w = pol.settings.window
+    assert w is not None and w > 1
+    ref = onl._smooth(samples, w)
+    np.testing.assert_array_equal(np.isnan(tracker.sm[: tracker.n]), np.isnan(ref))
+    np.testing.assert_array_equal(np.nan_to_num(tracker.sm[: tracker.n]), np.nan_to_num(ref))

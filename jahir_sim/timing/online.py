@@ -158,6 +158,7 @@ class Features:
     return_a: float = math.nan
     return_b: float = math.nan
     return_seen: float = math.inf
+    pace_cache: dict[tuple[int, int], tuple[float, float]] = field(default_factory=dict, repr=False, compare=False)
 
 
 def _smooth(pos: FloatArray, w: int) -> FloatArray:
@@ -173,16 +174,18 @@ def _smooth(pos: FloatArray, w: int) -> FloatArray:
     return np.asarray(out, dtype=np.float64)
 
 
-def features(t: FloatArray, pos: FloatArray, outline: Any, settings: OnlineSettings, bolts: int) -> Features:
+def features(t: FloatArray, pos: FloatArray, outline: Any, settings: OnlineSettings, bolts: int,
+             smoothed: FloatArray | None = None) -> Features:
     """Detect tray visits and the return reach in a step's samples: `t` (S,) sample times since the
-    pick, `pos` (S, 3) samples (NaN rows lost), `outline` the step's `human.agent.StepOutline`."""
+    pick, `pos` (S, 3) samples (NaN rows lost), `outline` the step's `human.agent.StepOutline`;
+    `smoothed`: `_smooth(pos, window)` if already at hand (the physics runner keeps it up to date)."""
     feats = Features()
     w = settings.window
     if w is None or t.size == 0:
         return feats
     lag = (w - 1) / (2.0 * settings.tracker.rate_hz)
     seen = t + settings.tracker.latency
-    sm = _smooth(pos, w)
+    sm = _smooth(pos, w) if smoothed is None else smoothed
     with np.errstate(invalid="ignore"):
         d_tray = np.linalg.norm(sm - outline.tray, axis=1)
         # after the last bolt only the return reach rises above `up` (hover, place and up are below)
@@ -245,11 +248,16 @@ def _entry_nominal(outline: Any, i: int) -> float:
 def pace(feats: Features, outline: Any, i: int) -> tuple[float, float]:
     """y = V̂ − N from tray visits 0..i (the visible sub-actions' time beyond nominal, s) and its sd
     σ_y: the least-squares stretch f̂ of r_j = pre + f·n_j over the visits, sd σ_t / √(Σ n_j²)."""
-    n = np.array([_entry_nominal(outline, j) for j in range(i + 1)])
-    r = np.asarray(feats.tray[: i + 1]) - outline.pre
-    ss = float(n @ n)
-    f_hat = float(n @ r) / ss
-    return (f_hat - 1.0) * outline.visible, SIGMA_T * outline.visible / math.sqrt(ss)
+    key = (id(outline), i)
+    got = feats.pace_cache.get(key)
+    if got is None:
+        n = np.array([_entry_nominal(outline, j) for j in range(i + 1)])
+        r = np.asarray(feats.tray[: i + 1]) - outline.pre
+        ss = float(n @ n)
+        f_hat = float(n @ r) / ss
+        got = ((f_hat - 1.0) * outline.visible, SIGMA_T * outline.visible / math.sqrt(ss))
+        feats.pace_cache[key] = got
+    return got
 
 
 def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
@@ -296,12 +304,19 @@ def start_ok(
     prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings, r: FloatArray
 ) -> NDArray[np.bool_]:
     """The decision rule at times r since the pick: P(r, Δ) ≥ q*, and the hold cap where it applies."""
+    return start_rule(prior, feats, outline, settings, r)[0]
+
+
+def start_rule(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
+               r: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+    """`start_ok` and P(r, Δ) at times r since the pick."""
     st = settings
-    ok = probability(prior, feats, outline, st, r, st.deliver) >= st.threshold
+    p = probability(prior, feats, outline, st, r, st.deliver)
+    ok = p >= st.threshold
     if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
         capped = probability(prior, feats, outline, st, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
         ok &= capped | ~informed(feats, st, r)
-    return np.asarray(ok, dtype=bool)
+    return np.asarray(ok, dtype=bool), p
 
 
 def on_update_grid(feats: Features, t_pick: float, settings: OnlineSettings) -> Features:
@@ -412,8 +427,12 @@ class StepTracker:
         self.outline: Any = None
         self.next_i = 0
         self.n = 0
+        self.w = policy.settings.window
         self.t_s = np.empty(0)
         self.pos = np.empty((0, 3))
+        self.sm = np.empty((0, 3))
+        self.csum = np.zeros((1, 3))  # running sums of the step's samples (lost ones as 0) and counts
+        self.cnt = np.zeros(1, dtype=np.int64)
         self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
         self._until: int | None = None
         self._from = 0
@@ -431,6 +450,8 @@ class StepTracker:
         self.outline = self.outline_of(bolts, tower_cubes)
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
         self.n = 0
+        self.csum[0] = 0.0
+        self.cnt[0] = 0
         self.curve = []
         self._until = None
 
@@ -440,20 +461,34 @@ class StepTracker:
         if self.outline is None:
             return
         while math.floor(self.next_i / self.rate / self.dt + 1e-9) <= tick:
-            if self.n == self.t_s.size:  # grow by blocks: no per-tick allocation
+            j = self.n
+            if j == self.t_s.size:  # grow by blocks: no per-tick allocation
                 self.t_s = np.concatenate([self.t_s, np.empty(1024)])
                 self.pos = np.concatenate([self.pos, np.empty((1024, 3))])
-            self.t_s[self.n] = self.next_i / self.rate - self.t_pick
-            self.stream.observe_one(self.next_i, hand_pos, self.pos[self.n])
-            x, y, z = self.pos[self.n]
-            self.history_samples.append((self.next_i / self.rate, float(x), float(y), float(z)))
+                self.sm = np.concatenate([self.sm, np.empty((1024, 3))])
+                self.csum = np.concatenate([self.csum, np.empty((1024, 3))])
+                self.cnt = np.concatenate([self.cnt, np.empty(1024, dtype=np.int64)])
+            self.t_s[j] = self.next_i / self.rate - self.t_pick
+            p = self.pos[j]
+            self.stream.observe_one(self.next_i, hand_pos, p)
+            # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window)
+            ok = not math.isnan(p[0])
+            np.add(self.csum[j], p if ok else 0.0, out=self.csum[j + 1])
+            self.cnt[j + 1] = self.cnt[j] + ok
+            if self.w is not None:
+                lo = max(j - self.w + 1, 0)
+                count = int(self.cnt[j + 1] - self.cnt[lo])
+                if count < max(1, self.w // 2):
+                    self.sm[j] = np.nan
+                else:
+                    np.divide(self.csum[j + 1] - self.csum[lo], max(count, 1), out=self.sm[j])
             self.n += 1
             self.next_i += 1
 
     def _features(self, r: float) -> Features:
         t_s = self.t_s[: self.n]
         n = int(np.searchsorted(t_s, r - self.policy.settings.tracker.latency + 1e-9, side="right"))
-        return features(t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts)
+        return features(t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
 
     def decide(self, t: float) -> bool:
         """Start the delivery at tick time t? (the robot is ready, the barrier has not fired). The
@@ -468,8 +503,7 @@ class StepTracker:
             self._from, self._until = tick, update + m
             r = np.asarray((np.arange(tick, update + m) * self.dt) - self.t_pick, dtype=np.float64)
             r = np.round(r / self.dt) * self.dt
-            self._ok = start_ok(self.policy.prior(0), feats, self.outline, st, r)
-            self._p = probability(self.policy.prior(0), feats, self.outline, st, r, st.deliver)
+            self._ok, self._p = start_rule(self.policy.prior(0), feats, self.outline, st, r)
         i = tick - self._from
         self.curve.append((t, float(self._p[i])))
         self.history_curve.append((t, float(self._p[i])))
@@ -485,6 +519,8 @@ class StepTracker:
     def finish(self, t: float) -> Features:
         """The barrier fired at t: what the step's samples showed (the pace is remembered)."""
         feats = self._features(t - self.t_pick + 1e9)  # every sample of the step
+        n = self.n
+        self.history_samples.extend(zip((self.t_s[:n] + self.t_pick).tolist(), *self.pos[:n].T.tolist(), strict=True))
         self.policy.learn_pace(0, feats, self.outline)
         self.outline = None
         return feats
