@@ -119,6 +119,7 @@ def format_summary(result: Any) -> str:
         f"{result.scenario} (seed {result.seed}, {result.mode} mode): {n} steps, makespan {_num(s['makespan'], 1)} s",
         f"  human wait          mean {_num(s['human_wait_mean'], 3)} s   total {_num(s['human_wait_total'])} s",
         f"  robot early hold    mean {_num(s['robot_hold_mean'], 3)} s   total {_num(s['robot_hold_total'])} s",
+        f"  cost                mean {_num(s['cost_mean'], 3)} per step   total {_num(s['cost_total'])}",
         f"  prediction RMS      all {_num(s['rms_all'], 3)} s   "
         f"after adaptation {_num(s['rms_after_adaptation'], 3)} s",
         f"  barrier deliveries  {s['barrier_deliveries']} of {n}",
