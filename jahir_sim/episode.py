@@ -629,7 +629,7 @@ def run_cell_episode(
             if k >= 0:
                 ev["human_wait"][0, k] = max(0.0, robot.t_arrive - ev["t_finish"][0, k])
                 ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - robot.t_arrive)
-                _emit_step(step_hooks, ev, k, u, dur, joins, n_steps)
+                _emit_step(step_hooks, ev, k, u, dur, joins, n_steps, costs)
             k += 1
             cube_in_hand = deliver_order[cube_next]
             cube_next += 1
@@ -672,7 +672,7 @@ def run_cell_episode(
     arrive = ev["t_robot_arrive"][0, last]
     ev["human_wait"][0, last] = max(0.0, arrive - t_fire)
     ev["robot_hold"][0, last] = max(0.0, t_fire - arrive)
-    _emit_step(step_hooks, ev, last, u, dur, joins, n_steps)
+    _emit_step(step_hooks, ev, last, u, dur, joins, n_steps, costs)
 
     vr, ar, jr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
     warnings = int(sum(w.number for w in data.warning))
@@ -854,7 +854,7 @@ def experiment_table_physics(scenario: Any, seed: int, result: EpisodeResult) ->
 
 
 def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur: FloatArray, joins: int,
-               n_steps: int) -> None:
+               n_steps: int, costs: tuple[float, float] | None = None) -> None:
     if not hooks:
         return
     step = {
@@ -864,6 +864,9 @@ def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur:
                                                   "robot_hold")},
         "barrier_triggered": bool(ev["barrier_triggered"][0, k]),
     }
+    wait, hold = step["human_wait"], step["robot_hold"]
+    ok = costs is not None and wait is not None and hold is not None
+    step["cost"] = costs[0] * wait + costs[1] * hold if ok else None  # type: ignore[index,operator]
     step = {name: step[name] for name in STEP_FIELDS if name in step}  # in the contract's order
     for fn in hooks:
         fn(step, n_steps)

@@ -26,8 +26,8 @@ the geometry of the beam crossing (and `CellTiming.take`) stays fixed.
 Where the time goes (`pause_fraction` p ∈ [0, 1], the scenario's `human.pause_fraction`). The step's
 duration D (pick → beam) is fixed by the duration model; only its split inside the step is the
 hand's. With the subject's line ℓ = a + b·u (`base`), the step deviates from it by δ = D − ℓ
-(learning, noise, disturbance). The visible sub-actions (carry, lower, the bolt reaches, down, up,
-return, over: nominal total N) take
+(learning, noise, disturbance). The visible sub-actions at the tower (carry, lower, the bolt
+reaches, down, up: nominal total N; the way back, `UNPACED`, keeps its nominal speed) take
 
     V = clip(N + (1 − p)·δ,  MIN_COMPRESSION·N,  D − fixed)
 
@@ -68,6 +68,9 @@ DROP = 0.001
 GRASP_ABOVE = 0.01
 TRAY_HEIGHT = 0.10
 MIN_COMPRESSION = 0.25
+#: Reaches the pace does not stretch: the way back to the hand-over position (at nominal speed, as
+#: before the pace existed, so the hand meets the robot's delivery as it always did).
+UNPACED = ("return", "over")
 #: Experiment mode: the hand's yaw at the chute (about its normal) and while carrying (about z).
 EXPERIMENT_YAW = -math.pi / 4
 
@@ -289,7 +292,7 @@ class HumanAgent:
         segs = self._segments(bolts, tower_cubes, _rotate(q_turn, np.array([0.0, 0.0, -GRASP_ABOVE])))
         names = [s[0] for s in segs]
         pre = float(sum(s[3] for s in segs if not s[4]))
-        flex = [s for s in segs if s[4]]
+        flex = [s for s in segs if s[4] and s[0] not in UNPACED]
         starts = np.cumsum([0.0] + [s[3] for s in flex])
         at = {s[0]: float(t) for s, t in zip(flex, starts[:-1], strict=True)}
         ret, over = segs[names.index("return")], segs[names.index("over")]
@@ -351,14 +354,16 @@ class HumanAgent:
         # so the factor may differ from MIN_COMPRESSION by the grasp's sub-millimetre offset)
         total_d = max(duration, self.minimum_duration(bolts, tower_cubes))
         room = total_d - fixed
-        f = visible_factor(flexible, room, total_d, line, pause_fraction)
-        dwell = max(0.0, room - f * flexible)
+        f = 1.0 if flexible <= room else max(0.05, room / flexible)  # a step too short: all compressed
+        paced = sum(d for name, *_, d, c in segs if c and name not in UNPACED)
+        f_paced = f if f < 1.0 else visible_factor(paced, room - (flexible - paced), total_d, line, pause_fraction)
+        dwell = max(0.0, room - f_paced * paced - f * (flexible - paced))
         # the dwell goes before "return"
         times: list[tuple[str, FloatArray, FloatArray, float]] = []
         for name, a, b, d, c in segs:
             if name == "return":
                 times.append(("dwell", a, a, dwell))
-            times.append((name, a, b, d * f if c else d))
+            times.append((name, a, b, d * (f if name in UNPACED else f_paced) if c else d))
         times.append(("approach", g.approach, g.handover, g.approach_time))
         starts = np.cumsum([0.0] + [d for *_, d in times])
         total = float(starts[-1])
@@ -384,7 +389,7 @@ class HumanAgent:
                     quat[sel] = q_turn
             turned = (turned or name == "carry") and name != "up"
         pos[tt >= starts[-1]] = g.handover
-        return self._step_plan(tick0, pos, quat, ends, bolts, t0 + float(starts[-2]) + g.crossing_time, f,
+        return self._step_plan(tick0, pos, quat, ends, bolts, t0 + float(starts[-2]) + g.crossing_time, f_paced,
                                keep_quat=turn is not None)
 
 
@@ -519,12 +524,12 @@ class StepOutline:
 
     Attributes:
         pre: hold + lift (s): never stretched.
-        visible: N, the nominal total of the visible (stretchable) sub-actions (s).
+        visible: N, the nominal total of the visible sub-actions the pace stretches (s).
         tray: the grasp site at the tray; up: at the start of the return reach.
         tray_out_starts: nominal time (after `pre`) at which the reach to the tray for bolt i starts.
         tray_out_time: nominal duration of a reach to the tray.
         tray_distance: the tray reach's length (m).
-        return_nominal: nominal duration of the return + over reaches (s), stretched by f.
+        return_nominal: nominal duration of the return + over reaches (s), not stretched by the pace.
         return_t, return_dist: the hand's distance from `up` (running maximum) against nominal time
             into the return reach.
         final: approach start → beam (s): never stretched.
@@ -546,15 +551,7 @@ class StepOutline:
 def upright_turn(cube_quat: FloatArray) -> FloatArray | None:
     """The smallest rotation (unit quaternion w, x, y, z, world frame) that turns a cube with world
     orientation `cube_quat` so that its hole axis (body z) points up; None if it already does (< 0.5°)."""
-    z = _rotate(np.asarray(cube_quat, dtype=np.float64), np.array([0.0, 0.0, 1.0]))
-    cos = float(np.clip(z[2], -1.0, 1.0))
-    if cos > math.cos(math.radians(0.5)):
-        return None
-    axis = np.cross(z, [0.0, 0.0, 1.0])
-    norm = float(np.linalg.norm(axis))
-    axis = np.array([1.0, 0.0, 0.0]) if norm < 1e-9 else axis / norm  # upside down: half a turn about x
-    half = 0.5 * math.acos(cos)
-    return np.concatenate([[math.cos(half)], math.sin(half) * axis])
+    return upright_turn_of_axis(_rotate(np.asarray(cube_quat, dtype=np.float64), np.array([0.0, 0.0, 1.0])))
 
 
 def upright_turn_of_axis(z_axis: FloatArray) -> FloatArray | None:
@@ -565,7 +562,7 @@ def upright_turn_of_axis(z_axis: FloatArray) -> FloatArray | None:
         return None
     axis = np.cross(z, [0.0, 0.0, 1.0])
     norm = float(np.linalg.norm(axis))
-    axis = np.array([1.0, 0.0, 0.0]) if norm < 1e-9 else axis / norm
+    axis = np.array([1.0, 0.0, 0.0]) if norm < 1e-9 else axis / norm  # upside down: half a turn about x
     half = 0.5 * math.acos(cos)
     return np.concatenate([[math.cos(half)], math.sin(half) * axis])
 

@@ -19,11 +19,11 @@ Per step (times r in s since the pick; D = the step's duration as the light barr
 3. **Return reach** — after the last tray visit, the hand rises RETURN_A above `up` (the start of
    the return reach, whose first leg is straight up; hover, place and up itself are all lower) for
    SUSTAIN samples from r_a on. Its minimum-jerk profile g(u) (distance from `up` over nominal
-   time u, `StepOutline.return_dist`), stretched by the pace f, puts the reach's start at
-   r_0 = r_a − f·u_a with g(u_a) = RETURN_A, and the beam break at
+   time u, `StepOutline.return_dist`; the pace does not stretch the way back, f = 1) puts the
+   reach's start at r_0 = r_a − f·u_a with g(u_a) = RETURN_A, and the beam break at
    r_c = r_0 + f·(return + over, nominal) + final + debounce: D ~ N(r_c, σ_c²). Without a tray visit
-   to give f (no bolts, or none detected), f is fitted from a second point, g(u_b) = RETURN_B passed
-   at r_b: f = (r_b − r_a) / (u_b − u_a).
+   (no bolts, or none detected) f is fitted from a second point, g(u_b) = RETURN_B passed at r_b:
+   f = (r_b − r_a) / (u_b − u_a) (a step compressed below its nominal time compresses it too).
 4. **Survival** — at r the barrier has not fired, so D > r:
 
        P(r, Δ) = P(D ≤ r + Δ | D > r) = 1 − S(r + Δ) / S(r),   S(x) = Φ((m − x) / s)
@@ -276,8 +276,8 @@ def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: Online
             s[now] = math.sqrt(max(prior.sigma_total**2 - gain * c * var_dev, 1e-6))
     if math.isfinite(feats.return_seen):
         ua = float(np.interp(RETURN_A, outline.return_dist, outline.return_t))
-        if feats.tray:  # every visible sub-action is stretched by the same f: the pace's
-            f_r = 1.0 + pace(feats, outline, len(feats.tray) - 1)[0] / outline.visible
+        if feats.tray:  # the pace does not stretch the way back (`human.agent.UNPACED`)
+            f_r = 1.0
         else:
             ub = float(np.interp(RETURN_B, outline.return_dist, outline.return_t))
             f_r = (feats.return_b - feats.return_a) / (ub - ua)
