@@ -12,6 +12,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,7 +27,7 @@ from jahir_sim.sweep import load_sweep, read_results, run_sweep, run_task
 
 distributed = pytest.importorskip("distributed")
 
-DASK = str(Path(os.environ.get("VIRTUAL_ENV", "/work/venv")) / "bin" / "dask")
+DASK = str(Path(sys.executable).parent / "dask")  # the venv running the tests, activated or not
 if not Path(DASK).exists():
     import shutil
 

@@ -3,7 +3,7 @@ within Δ, from the Kalman prior and the tracked hand; and the `online` policy b
 
 Per step (times r in s since the pick; D = the step's duration as the light barrier measures it):
 
-1. **Prior** — the Kalman timer's forecast: D ~ N(ẑ, σ_total²).
+1. **Prior** — the Kalman timer's forecast: D ~ N(ẑ, σ_total²) (see "The line timer" below).
 2. **Pace** (tray visits) — the hand's visible sub-actions take V = f·N (N their nominal total,
    `human.agent.StepOutline.visible`), and the human spends the share (1 − p) of the step's deviation
    from the line in them: V − N = (1 − p)·δ, with D = ℓ + δ, ℓ the subject's line. With the Kalman
@@ -49,6 +49,12 @@ probability that the robot holds longer than `online.max_hold`, default 3 s, is 
 `online.hold_risk`, default 1 %) wherever the module can know more than the prior (a usable
 tracker and p < 1: the whole step; p = 1: once the return reach is seen); `max_hold = inf` turns it
 off. Knowing only the prior (a blind tracker) the rule is `quantile`'s.
+
+**The line timer.** Across steps the module learns the subject's line from what the pace showed: a
+second Kalman filter (the paper's x0 and P0, Q·LINE_Q_SCALE, r = LINE_R) is fed ℓ̂ = D − δ̂ after each
+step whose pace was seen (δ̂ = y / (1 − p)); from the first such step on it gives the prior's line
+(z_hat, sigma) and the running mean of δ̂ the deviation's mean (`OnlinePolicy.prior`). ẑ, σ and
+σ_total reported per step stay the paper's timer's.
 
 Every feature is a first crossing in sample order computed from the samples up to it, so the same
 function on a prefix of a step's samples (the physics runner, tick by tick) and on the whole step
