@@ -3,8 +3,8 @@
     PYTHONPATH=$PWD python scripts/bench_online.py [--scenario scenarios/nominal.toml] [--towers 1] [--repeat 2]
 
 Runs the scenario's physics episode with `policy = kalman` and `policy = online`, interleaved, best
-of --repeat wall times each after one warm-up (imports, the cached motion plan), and prints the
-ratio (issue 12's target: ≤ 1.2). Then, for every shipped scenario with a robot and `online`, one
+of --repeat wall times (and process CPU times) each after one warm-up (imports, the cached motion
+plan), and prints the ratios (issue 12's target: ≤ 1.2). Then, for every shipped scenario with a robot and `online`, one
 tower, the largest difference between physics and timing mode of every event time (target: 50 ms).
 Measured figures only: the machine may be shared.
 """
@@ -36,13 +36,17 @@ def main() -> None:
     for s in scen.values():
         run_episode(s, s.seed, "physics")  # warm-up
     best = {p: float("inf") for p in scen}
+    cpu = {p: float("inf") for p in scen}
     for _ in range(args.repeat):
         for p, s in scen.items():
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             run_episode(s, s.seed, "physics")
             best[p] = min(best[p], time.perf_counter() - t)
+            cpu[p] = min(cpu[p], time.process_time() - c)
     print(f"{Path(args.scenario).stem}, {args.towers} tower(s): kalman {best['kalman']:.2f} s, online "
-          f"{best['online']:.2f} s → {best['online'] / best['kalman']:.3f}× (target ≤ 1.2)")
+          f"{best['online']:.2f} s → {best['online'] / best['kalman']:.3f}× wall (target ≤ 1.2); CPU time of "
+          f"this process (less sensitive to a shared machine) {cpu['kalman']:.2f} / {cpu['online']:.2f} s → "
+          f"{cpu['online'] / cpu['kalman']:.3f}×")
     worst_all = 0.0
     for path in sorted((ROOT / "scenarios").glob("*.toml")):
         if path.stem == "experiment":

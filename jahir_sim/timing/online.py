@@ -101,7 +101,9 @@ SIGMA_C = 0.06  # s: sd of the beam crossing predicted from the return reach
 LINE_R = 0.25  # s²: measurement noise of the line the pace reveals (D − δ̂), for the line timer
 #: The line timer's process noise, a share of the paper's Q: the fitted Q is the spread of per-trial
 #: lines fitted to noisy durations (mostly that noise); the drift of a line seen directly is far smaller.
-LINE_Q_SCALE = 0.01
+#: Chosen on 300 seeds outside the shipped sweep's (50000–50299; online cost per step at the defaults
+#: 0.154 with 0.01, 0.132 with 0.003, worse with 0.03 and 0.1).
+LINE_Q_SCALE = 0.003
 
 
 def smoothing_window(noise: float) -> int | None:
