@@ -46,7 +46,7 @@ from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell_motions import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
-from jahir_sim.result import EpisodeResult, PhysicsStats
+from jahir_sim.result import DEFAULT_COSTS, STEP_FIELDS, EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
 from jahir_sim.sensors import LightBarrier, SceneryContacts
 from jahir_sim.timing.policies import Policy, forecast_quantiles
@@ -399,18 +399,34 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
             scenario_name=scenario.name or "scenario", seed=seed, observers=observers,
             record_hz=scenario.physics.record_hz,
         )
+    policy = make_scenario_policy(scenario, 1)
+    tracker = None
+    if scenario.policy == "online":
+        from jahir_sim.timing.online import OnlinePolicy, StepTracker
+        from jahir_sim.timing.tracker import TrackerStream
+
+        assert isinstance(policy, OnlinePolicy)
+        from jahir_sim.timing_mode import presented_turn
+
+        agent, turn = HumanAgent(plan.hand, plan.timing.control_dt), presented_turn(plan)
+        tracker = StepTracker(policy, TrackerStream(policy.settings.tracker, seed),
+                              lambda bolts, cubes: agent.outline(bolts, cubes, turn))
     return run_cell_episode(
         cfg,
         draw.bolts,
         draw.durations,
         joins,
-        make_scenario_policy(scenario, 1),
+        policy,
         plan,
         debounce_ticks=scenario.barrier.debounce_ticks,
         scenario_name=scenario.name or "scenario",
         seed=seed,
         observers=observers,
         record_hz=scenario.physics.record_hz,
+        costs=scenario.costs,
+        lines=draw.components["base"],
+        pause_fraction=scenario.human.pause_fraction,
+        tracker=tracker,
     )
 
 
@@ -427,6 +443,20 @@ def simulated_limit_ratios(qvel: FloatArray, dt: float, limits: Any) -> tuple[fl
     d1 = np.diff(qvel, 1, axis=0) / dt
     d2 = np.diff(qvel, 2, axis=0) / dt**2
     return (float(np.max(np.abs(qvel) / v)), float(np.max(np.abs(d1) / a)), float(np.max(np.abs(d2) / j)))
+
+
+def _online_decide(tracker: Any, robot: RobotController, t: float, event: Any) -> None:
+    """The `online` policy at a control tick: while the robot waits ready with nothing scheduled, ask
+    the second module whether to start now; if so, schedule the delivery at this tick."""
+    if robot.state == robot.READY and robot.scheduled == math.inf and tracker.decide(t):
+        robot.scheduled = t
+        robot._reschedule()
+        event(t, "decision", f"online: start, P(back within the delivery) = {tracker.curve[-1][1]:.2f}")
+
+
+def _tracker_note(tracker: Any, feats: Any) -> str:
+    ret = "not seen" if feats.return_seen == math.inf else f"at {feats.return_a:.2f} s"
+    return f"tracker: {len(feats.tray)} tray visit(s), return reach {ret} (s since the pick)"
 
 
 def _hooks(observers: Sequence[Any], name: str) -> list[Any]:
@@ -533,6 +563,10 @@ def run_cell_episode(
     observers: Sequence[Any] = (),
     record_hz: float = 30.0,
     raise_on_warnings: bool = False,
+    costs: tuple[float, float] = DEFAULT_COSTS,
+    lines: Sequence[float] | FloatArray | None = None,
+    pause_fraction: float = 1.0,
+    tracker: Any = None,
 ) -> EpisodeResult:
     """Run one episode on an explicit cell, human and policy (what `run_physics_episode` wraps).
 
@@ -547,6 +581,11 @@ def run_cell_episode(
         record_hz: rate of `on_tick` calls to observers.
         raise_on_warnings: raise `PhysicsError` at the end if MuJoCo raised any warning (by default
             they are counted in `summary.mujoco_warnings`).
+        costs: (cost.wait, cost.hold) per second, for the summary's cost_total and cost_mean.
+        lines, pause_fraction: the subject's line a + b·u per step and the share of each step's
+            deviation from it that the hand spends pausing (`HumanAgent.plan_step`); None: all paused.
+        tracker: the `online` policy's `timing.online.StepTracker` (it reads the hand body at every
+            control tick and decides, while the robot is ready, when to start); None for the others.
 
     Raises:
         PhysicsError: MuJoCo warnings, with raise_on_warnings.
@@ -706,6 +745,8 @@ def run_cell_episode(
                 holes = hole_ids[base_of[k // joins] + k % joins]
                 if n_bolt < len(holes):
                     m.geom_matid[holes[n_bolt]] = bolt_mat
+        if tracker is not None:
+            tracker.take(tick, data.site_xpos[grasp_site])
         blocked = read_barrier(data)
         robot_steps += foreign_steps(data, n_sub, held_geom)
         scenery.update()
@@ -713,6 +754,8 @@ def run_cell_episode(
             t_fire = t
             if k >= 0:
                 measured = t - t_pick
+                if tracker is not None:
+                    event(t, "tracker", _tracker_note(tracker, tracker.finish(t)))
                 policy.observe(u[k : k + 1], np.array([measured]))
                 ev["t_finish"][0, k] = t
                 ev["measured_duration"][0, k] = measured
@@ -725,11 +768,15 @@ def run_cell_episode(
                     tower_cubes = 1
             robot.barrier_fired(t)
         # 4. the robot
+        if tracker is not None and k >= 0 and t_fire == math.inf:
+            _online_decide(tracker, robot, t, event)
         what = robot.advance(t)
         if what == "ready":
             if slide_next < n_steps:
                 cubes.on_slide(deliver_order[slide_next], SLIDE_QUEUE)
                 slide_next += 1
+            if tracker is not None and k >= 0 and t_fire == math.inf:
+                _online_decide(tracker, robot, t, event)
             what = robot.advance(t)  # a delivery due at once starts at this tick
         if what == "delivery_start":  # commanded now; seen when the gripper has left the ready pose
             ready_tcp[:] = tcp_xpos
@@ -755,7 +802,7 @@ def run_cell_episode(
                 arrived = t_arrived if not arriving else math.nan  # NaN: never within ARRIVE_TOL
                 ev["human_wait"][0, k] = max(0.0, arrived - ev["t_finish"][0, k])
                 ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - arrived)
-                _emit_step(step_hooks, ev, k, u, dur, joins, n_steps)
+                _emit_step(step_hooks, ev, k, u, dur, joins, n_steps, costs)
             k += 1
             cube_in_hand = deliver_order[cube_next]
             cube_next += 1
@@ -771,7 +818,11 @@ def run_cell_episode(
             ev["q05"][0, k], ev["q95"][0, k] = (q[0] for q in forecast_quantiles(fc))
             offset = data.xpos[cube_body[cube_in_hand]] - data.site_xpos[grasp_site]
             turn = upright_turn(data.xquat[cube_body[cube_in_hand]])
-            step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset, turn)
+            if tracker is not None:  # the step's samples start with the pick tick's
+                tracker.begin(t, int(u[k]), tower_cubes)
+                tracker.take(tick, data.site_xpos[grasp_site])
+            line = None if lines is None else float(lines[k])
+            step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset, turn, line, pause_fraction)
             tower_cubes += 1
             gate.rearm()
             t_fire = math.inf
@@ -792,7 +843,7 @@ def run_cell_episode(
     last = n_steps - 1
     for name in ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "late"):
         ev[name][0, last] = math.nan
-    _emit_step(step_hooks, ev, last, u, dur, joins, n_steps)
+    _emit_step(step_hooks, ev, last, u, dur, joins, n_steps, costs)
 
     pvr, par, pjr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
     vr, ar, jr = simulated_limit_ratios(vsim[: tick + 1], dt, plan.settings.limits)
@@ -830,7 +881,11 @@ def run_cell_episode(
         steps_per_trial=joins,
         physics=stats,
         wall_time=time.perf_counter() - wall0,
+        costs=costs,
     )
+    if tracker is not None:
+        for fn in _hooks(observers, "on_online"):
+            fn(tracker.record())
     return _finish(result, su, step_time, observers)
 
 
@@ -982,7 +1037,7 @@ def experiment_table_physics(scenario: Any, seed: int, result: EpisodeResult) ->
 
 
 def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur: FloatArray, joins: int,
-               n_steps: int) -> None:
+               n_steps: int, costs: tuple[float, float] | None = None) -> None:
     if not hooks:
         return
     step = {
@@ -994,6 +1049,10 @@ def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur:
         "q05": _py(ev["q05"][0, k]),
         "q95": _py(ev["q95"][0, k]),
     }
+    wait, hold = step["human_wait"], step["robot_hold"]
+    ok = costs is not None and wait is not None and hold is not None
+    step["cost"] = costs[0] * wait + costs[1] * hold if ok else None  # type: ignore[index,operator]
+    step = {name: step[name] for name in STEP_FIELDS if name in step}  # in the contract's order
     for fn in hooks:
         fn(step, n_steps)
 

@@ -35,7 +35,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, Field, ValidationInfo, field_validator
+from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_validator
 
 from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
 from jahir_sim.errors import InputError
@@ -47,15 +47,18 @@ __all__ = [
     "PATH_KEYS",
     "BarrierSection",
     "CellSection",
+    "CostSection",
     "DisturbanceSection",
     "HumanSection",
     "MotionSection",
+    "OnlineSection",
     "PhysicsSection",
     "Scenario",
     "StrategySection",
     "SubjectParams",
     "TaskSection",
     "TimerSection",
+    "TrackerSection",
     "load_scenario",
     "load_scenario_data",
     "reference_table",
@@ -155,10 +158,17 @@ class HumanSection(StrictModel):
     subject_id: str | None = Field(
         default=None, description="with `human.data`: the subject replayed; default: seed mod N in sorted order"
     )
+    pause_fraction: float = Field(
+        default=0.5,
+        ge=0,
+        le=1,
+        description="share of a step's deviation from the subject's line spent in motionless pauses (the rest "
+        "slows or speeds the visible sub-actions); the step durations do not depend on it",
+    )
 
     def population_overrides(self) -> dict[str, Any]:
         """The population fields set in this table (not None)."""
-        skip = {"preset", "subject", "data", "subject_id"}
+        skip = {"preset", "subject", "data", "subject_id", "pause_fraction"}
         return {k: v for k, v in self.model_dump().items() if k not in skip and v is not None}
 
 
@@ -431,6 +441,41 @@ class BarrierSection(StrictModel):
     )
 
 
+class CostSection(StrictModel):
+    """What a hand-over costs: the `quantile` and `online` policies minimise it, every summary reports it."""
+
+    wait: float = Field(default=1.0, ge=0, le=1e6, description="cost per second the human waits for the cube")
+    hold: float = Field(
+        default=0.25, ge=0, le=1e6, description="cost per second the robot holds at the hand-over position"
+    )
+
+    @model_validator(mode="after")
+    def _not_both_zero(self) -> CostSection:
+        if self.wait + self.hold <= 0:
+            raise ValueError("cost.wait and cost.hold are both 0: nothing to minimise; make one of them > 0")
+        return self
+
+
+class TrackerSection(StrictModel):
+    """The hand tracker (the paper's infrared tracker): the hand's position, sampled, noisy, late."""
+
+    rate_hz: float = Field(default=100.0, gt=0, le=1000, description="samples per second")
+    noise: float = Field(default=0.005, ge=0, le=100, description="Gaussian position noise per axis (m, sd)")
+    latency: float = Field(default=0.02, ge=0, le=1.0, description="delay from a sample to the robot seeing it (s)")
+    dropout: float = Field(default=0.0, ge=0, lt=1, description="probability that a sample is lost")
+
+
+class OnlineSection(StrictModel):
+    """The `online` policy's safety margin: it starts only when the second module's probability that
+    the robot would hold longer than `max_hold` at the hand-over position is at most `hold_risk`."""
+
+    max_hold: float = Field(default=3.0, gt=0, description="hold the robot should not exceed (s); inf: no cap")
+    hold_risk: float = Field(default=0.01, gt=0, lt=1, description="accepted probability of holding longer")
+    update_hz: float = Field(
+        default=10.0, gt=0, le=1000, description="how often the second module takes in new tracker samples (Hz)"
+    )
+
+
 class CellSection(StrictModel):
     """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default."""
 
@@ -512,10 +557,11 @@ class Scenario(StrictModel):
     mode: Literal["physics", "timing"] = Field(
         default="physics", description="`physics` (MuJoCo) or `timing` (discrete events, batched); `--mode` overrides"
     )
-    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle", "robust"] = Field(
+    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle", "robust", "quantile", "online"] = Field(
         default="kalman",
         description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`, "
-        "`robust` (outliers and strategy changes)",
+        "`robust` (outliers and strategy changes), `quantile` (cost-optimal quantile of the Kalman forecast), "
+        "`online` (Kalman prior + hand tracker)",
     )
     fixed_duration: float = Field(
         default=PAPER_MEAN_DURATION, gt=0, le=600, description="planned step duration of the `fixed` policy (s)"
@@ -529,8 +575,16 @@ class Scenario(StrictModel):
     barrier: BarrierSection = Field(default_factory=lambda: BarrierSection(), description="light barrier")
     cell: CellSection = Field(default_factory=lambda: CellSection(), description="cell builder options")
     physics: PhysicsSection = Field(default_factory=lambda: PhysicsSection(), description="physics timing")
+    cost: CostSection = Field(default_factory=lambda: CostSection(), description="cost of waiting and holding")
+    tracker: TrackerSection = Field(default_factory=lambda: TrackerSection(), description="the hand tracker")
+    online: OnlineSection = Field(default_factory=lambda: OnlineSection(), description="the `online` policy")
 
     # ---- derived objects -------------------------------------------------------------------------
+
+    @property
+    def costs(self) -> tuple[float, float]:
+        """(cost.wait, cost.hold) per second."""
+        return (float(self.cost.wait), float(self.cost.hold))
 
     @property
     def experiment(self) -> bool:

@@ -1,0 +1,534 @@
+"""The paper's second module: the online probability that the hand reaches the hand-over position
+within Δ, from the Kalman prior and the tracked hand; and the `online` policy built on it (numpy).
+
+Per step (times r in s since the pick; D = the step's duration as the light barrier measures it):
+
+1. **Prior** — the Kalman timer's forecast: D ~ N(ẑ, σ_total²) (see "The line timer" below).
+2. **Pace** (tray visits) — the hand's visible sub-actions take V = f·N (N their nominal total,
+   `human.agent.StepOutline.visible`), and the human spends the share (1 − p) of the step's deviation
+   from the line in them: V − N = (1 − p)·δ, with D = ℓ + δ, ℓ the subject's line. With the Kalman
+   split (ℓ − ẑ ~ N(0, σ²), δ ~ N(0, r), r = σ_total² − σ²), an observed y = V̂ − N updates the
+   prior as a linear-Gaussian measurement:
+
+       K = (1 − p)·r / ((1 − p)²·r + σ_y²),   m = ẑ + K·y,   s² = σ_total² − K·(1 − p)·r
+
+   V̂ comes from the tray visits seen: the hand enters a `TRAY_RADIUS` ball about the tray at
+   r_j = pre + f·n_j (n_j its nominal time), so by least squares f̂ = Σ n_j (r_j − pre) / Σ n_j²,
+   V̂ = f̂·N, σ_y = σ_t·N / √(Σ n_j²). p is the pause fraction the module assumes
+   (`assumed_pause_fraction`; the human's by default); p = 1 makes the pace worthless (K = 0).
+3. **Return reach** — after the last tray visit, the hand rises RETURN_A above `up` (the start of
+   the return reach, whose first leg is straight up; hover, place and up itself are all lower) for
+   SUSTAIN samples from r_a on. Its minimum-jerk profile g(u) (distance from `up` over nominal
+   time u, `StepOutline.return_dist`; the pace does not stretch the way back, f = 1) puts the
+   reach's start at r_0 = r_a − f·u_a with g(u_a) = RETURN_A, and the beam break at
+   r_c = r_0 + f·(return + over, nominal) + final + debounce: D ~ N(r_c, σ_c²). Without a tray visit
+   (no bolts, or none detected) f is fitted from a second point, g(u_b) = RETURN_B passed at r_b:
+   f = (r_b − r_a) / (u_b − u_a) (a step compressed below its nominal time compresses it too).
+4. **Survival** — at r the barrier has not fired, so D > r:
+
+       P(r, Δ) = P(D ≤ r + Δ | D > r) = 1 − S(r + Δ) / S(r),   S(x) = Φ((m − x) / s)
+
+The positions are smoothed by a causal mean over the last w samples (NaN = lost samples skipped; at
+least half of the window present), w = ⌈(4·noise / NEAR_RADIUS)²⌉ so the smoothed noise is a quarter
+of the smallest radius; each smoothed sample stands for the time (w − 1)/2 samples back; it is seen
+`latency` s after it was taken. When w would exceed MAX_WINDOW (noise > 25 mm at the defaults) the
+module uses no tracker feature: it is the prior with survival only, i.e. the `quantile` policy.
+
+**Updates.** The module takes in the samples at the absolute control ticks that are multiples of
+`update_ticks` (`online.update_hz`, default 10 Hz); a feature counts from the first update after the
+robot has seen it (`on_update_grid`), and in between the decision uses what the last update knew.
+
+**Decision** (`online` policy). Starting the delivery at r makes the cube arrive at r + Δ (Δ the
+delivery motion). Waiting one more tick dr instead saves cost.hold·dr if the human is not back by
+then and costs cost.wait·dr if he is, so start at the first control tick at which the robot is ready
+and P(r, Δ) ≥ q* = cost.hold / (cost.wait + cost.hold); the light barrier still starts it at once if
+it fires first. With the tracker blind this is exactly `quantile`'s condition (the module docstring
+of `policies.cost_optimal_arrival`, with F conditioned on D > r). A chance constraint keeps the robot
+from coming absurdly early: it also waits until P(r, Δ + max_hold) ≥ 1 − hold_risk (the module's
+probability that the robot holds longer than `online.max_hold`, default 3 s, is at most
+`online.hold_risk`, default 1 %) wherever the module can know more than the prior (a usable
+tracker and p < 1: the whole step; p = 1: once the return reach is seen); `max_hold = inf` turns it
+off. Knowing only the prior (a blind tracker) the rule is `quantile`'s.
+
+**The line timer.** Across steps the module learns the subject's line from what the pace showed: a
+second Kalman filter (the paper's x0 and P0, Q·LINE_Q_SCALE, r = LINE_R) is fed ℓ̂ = D − δ̂ after each
+step whose pace was seen (δ̂ = y / (1 − p)); from the first such step on it gives the prior's line
+(z_hat, sigma) and the running mean of δ̂ the deviation's mean (`OnlinePolicy.prior`). ẑ, σ and
+σ_total reported per step stay the paper's timer's.
+
+Every feature is a first crossing in sample order computed from the samples up to it, so the same
+function on a prefix of a step's samples (the physics runner, tick by tick) and on the whole step
+(the timing-only mode) gives the same answers.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import log_ndtr
+
+from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
+from jahir_sim.timing.policies import Forecast
+from jahir_sim.timing.tracker import TrackerSpec
+
+__all__ = [
+    "MAX_WINDOW",
+    "Features",
+    "OnlineSettings",
+    "StepPrior",
+    "decision_threshold",
+    "features",
+    "probability",
+    "smoothing_window",
+]
+
+FloatArray = NDArray[np.float64]
+
+TRAY_RADIUS = 0.03  # m: "at the tray"
+TRAY_EXIT = 0.06  # m: left the tray again (hysteresis)
+NEAR_RADIUS = 0.02  # m: "at the start of the return reach"
+RETURN_A = 0.03  # m from `up`: the return reach has begun
+RETURN_B = 0.10  # m from `up`: second point of the fit
+MAX_WINDOW = 25
+SUSTAIN = 3  # samples the hand must stay RETURN_A above `up` to count as the return reach
+SIGMA_T = 0.05  # s: timing error of a detected tray visit
+SIGMA_C = 0.06  # s: sd of the beam crossing predicted from the return reach
+LINE_R = 0.25  # s²: measurement noise of the line the pace reveals (D − δ̂), for the line timer
+#: The line timer's process noise, a share of the paper's Q: the fitted Q is the spread of per-trial
+#: lines fitted to noisy durations (mostly that noise); the drift of a line seen directly is far smaller.
+#: Chosen on 300 seeds outside the shipped sweep's (50000–50299; online cost per step at the defaults
+#: 0.154 with 0.01, 0.132 with 0.003, worse with 0.03 and 0.1).
+LINE_Q_SCALE = 0.003
+
+
+def smoothing_window(noise: float) -> int | None:
+    """Samples averaged so that the smoothed noise is NEAR_RADIUS / 4; None: too noisy to use."""
+    w = max(1, math.ceil((4.0 * noise / NEAR_RADIUS) ** 2 - 1e-9))
+    return None if w > MAX_WINDOW else w
+
+
+def decision_threshold(cost_wait: float, cost_hold: float) -> float:
+    """q* = cost.hold / (cost.wait + cost.hold): start when P(back within Δ) reaches it."""
+    return cost_hold / (cost_wait + cost_hold)
+
+
+@dataclass(frozen=True)
+class OnlineSettings:
+    """What the module knows besides the step: tracker, delivery, costs, the assumed pause fraction."""
+
+    tracker: TrackerSpec
+    deliver: float
+    delay: float  # the light barrier's debounce: beam broken → barrier fires (s)
+    control_dt: float
+    costs: tuple[float, float] = (1.0, 0.25)
+    assumed_pause_fraction: float = 0.5
+    max_hold: float = 3.0  # s: ... and start only if P(robot holds longer than this) ≤ hold_risk
+    hold_risk: float = 0.01
+    update_ticks: int = 10  # the module takes in new samples every this many control ticks (absolute)
+
+    @property
+    def threshold(self) -> float:
+        return decision_threshold(*self.costs)
+
+    @property
+    def window(self) -> int | None:
+        return smoothing_window(self.tracker.noise)
+
+
+@dataclass(frozen=True)
+class StepPrior:
+    """The prior of a step's duration D = ℓ + δ: the line ℓ ~ N(z_hat, sigma²) and the deviation
+    δ ~ N(dev_mean, sigma_total² − sigma²); the paper's timer gives z_hat = ẑ, sigma = σ,
+    sigma_total = σ_total, dev_mean = 0, i.e. D ~ N(ẑ, σ_total²)."""
+
+    z_hat: float
+    sigma: float
+    sigma_total: float
+    dev_mean: float = 0.0
+
+    @property
+    def mean(self) -> float:
+        return self.z_hat + self.dev_mean
+
+
+@dataclass
+class Features:
+    """What the module has detected in a step's samples (times in s since the pick, lag-corrected),
+    with the time each became known to the robot (`*_seen`, s since the pick)."""
+
+    tray: list[float] = field(default_factory=list)
+    tray_seen: list[float] = field(default_factory=list)
+    return_a: float = math.nan
+    return_b: float = math.nan
+    return_seen: float = math.inf
+    pace_cache: dict[tuple[int, int], tuple[float, float]] = field(default_factory=dict, repr=False, compare=False)
+
+
+def _smooth(pos: FloatArray, w: int) -> FloatArray:
+    ok = np.isfinite(pos[:, 0])
+    x = np.where(ok[:, None], pos, 0.0)
+    c = np.concatenate([np.zeros((1, 3)), np.cumsum(x, axis=0)])
+    n = np.concatenate([[0], np.cumsum(ok)])
+    j = np.arange(pos.shape[0])
+    lo = np.maximum(j - w + 1, 0)
+    count = n[j + 1] - n[lo]
+    out = (c[j + 1] - c[lo]) / np.maximum(count, 1)[:, None]
+    out[count < max(1, w // 2)] = np.nan
+    return np.asarray(out, dtype=np.float64)
+
+
+def features(t: FloatArray, pos: FloatArray, outline: Any, settings: OnlineSettings, bolts: int,
+             smoothed: FloatArray | None = None) -> Features:
+    """Detect tray visits and the return reach in a step's samples: `t` (S,) sample times since the
+    pick, `pos` (S, 3) samples (NaN rows lost), `outline` the step's `human.agent.StepOutline`;
+    `smoothed`: `_smooth(pos, window)` if already at hand (the physics runner keeps it up to date)."""
+    feats = Features()
+    w = settings.window
+    if w is None or t.size == 0:
+        return feats
+    lag = (w - 1) / (2.0 * settings.tracker.rate_hz)
+    seen = t + settings.tracker.latency
+    sm = _smooth(pos, w) if smoothed is None else smoothed
+    with np.errstate(invalid="ignore"):
+        d_tray = np.linalg.norm(sm - outline.tray, axis=1)
+        # after the last bolt only the return reach rises above `up` (hover, place and up are below)
+        rise = sm[:, 2] - outline.up[2]
+        away = np.where(rise >= RETURN_A, np.linalg.norm(sm - outline.up, axis=1), 0.0)
+    # tray visits: entering TRAY_RADIUS after having been beyond TRAY_EXIT (hysteresis)
+    label = np.where(d_tray < TRAY_RADIUS, 1, np.where(d_tray > TRAY_EXIT, -1, 0))
+    idx = np.where(label != 0, np.arange(label.size), -1)
+    last = np.maximum.accumulate(idx)
+    state = np.where(last >= 0, label[np.maximum(last, 0)], -1)
+    prev = np.concatenate([[-1], state[:-1]])
+    entries = np.flatnonzero((state == 1) & (prev != 1))[:bolts]
+    feats.tray = [float(t[e] - lag) for e in entries]
+    feats.tray_seen = [float(seen[e]) for e in entries]
+    if bolts > 0 and entries.size < bolts:
+        return feats
+    j0 = int(entries[-1]) + 1 if bolts > 0 else 0
+    with np.errstate(invalid="ignore"):
+        up = rise[j0:] >= RETURN_A
+    run = up[: max(up.size - SUSTAIN + 1, 0)].copy()
+    for i in range(1, SUSTAIN):  # RETURN_A held for SUSTAIN samples: noise alone rarely does that
+        run &= up[i : up.size - SUSTAIN + 1 + i]
+    a = np.flatnonzero(run)
+    if a.size == 0:
+        return feats
+    ja = j0 + int(a[0])
+    feats.return_a = float(t[ja] - lag)
+    if feats.tray:  # the pace is known: the reach's start is all that is needed
+        feats.return_seen = float(seen[ja + SUSTAIN - 1])
+        return feats
+    with np.errstate(invalid="ignore"):
+        b = np.flatnonzero(away[ja:] >= RETURN_B)
+    if b.size == 0:
+        return feats
+    jb = ja + int(b[0])
+    feats.return_b = float(t[jb] - lag)
+    feats.return_seen = float(seen[max(jb, ja + SUSTAIN - 1)])
+    return feats
+
+
+@functools.lru_cache(maxsize=256)
+def _entry_fraction(distance: float) -> float:
+    """Share of a minimum-jerk reach of `distance` m after which it is within TRAY_RADIUS of its end."""
+    frac = max(0.0, 1.0 - TRAY_RADIUS / max(distance, 1e-9))
+    lo, hi = 0.0, 1.0  # s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ = frac, by bisection
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if 10 * mid**3 - 15 * mid**4 + 6 * mid**5 < frac:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _entry_nominal(outline: Any, i: int) -> float:
+    """Nominal time (after `pre`) at which the hand enters TRAY_RADIUS on its reach for bolt i."""
+    return float(outline.tray_out_starts[i] + _entry_fraction(float(outline.tray_distance)) * outline.tray_out_time)
+
+
+def pace(feats: Features, outline: Any, i: int) -> tuple[float, float]:
+    """y = V̂ − N from tray visits 0..i (the visible sub-actions' time beyond nominal, s) and its sd
+    σ_y: the least-squares stretch f̂ of r_j = pre + f·n_j over the visits, sd σ_t / √(Σ n_j²)."""
+    key = (id(outline), i)
+    got = feats.pace_cache.get(key)
+    if got is None:
+        n = np.array([_entry_nominal(outline, j) for j in range(i + 1)])
+        r = np.asarray(feats.tray[: i + 1]) - outline.pre
+        ss = float(n @ n)
+        f_hat = float(n @ r) / ss
+        got = ((f_hat - 1.0) * outline.visible, SIGMA_T * outline.visible / math.sqrt(ss))
+        feats.pace_cache[key] = got
+    return got
+
+
+def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
+               r: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The module's N(m, s²) of D at times r (s since the pick), from the features seen by then."""
+    m = np.full(r.shape, prior.mean)
+    s = np.full(r.shape, prior.sigma_total)
+    c = 1.0 - settings.assumed_pause_fraction
+    var_dev = max(prior.sigma_total**2 - prior.sigma**2, 1e-9)
+    if c > 0:
+        for i, si in enumerate(feats.tray_seen):
+            y, sy = pace(feats, outline, i)
+            gain = c * var_dev / (c * c * var_dev + sy * sy)
+            now = r >= si - 1e-9
+            m[now] = prior.mean + gain * (y - c * prior.dev_mean)
+            s[now] = math.sqrt(max(prior.sigma_total**2 - gain * c * var_dev, 1e-6))
+    if math.isfinite(feats.return_seen):
+        ua = float(np.interp(RETURN_A, outline.return_dist, outline.return_t))
+        if feats.tray:  # the pace does not stretch the way back (`human.agent.UNPACED`)
+            f_r = 1.0
+        else:
+            ub = float(np.interp(RETURN_B, outline.return_dist, outline.return_t))
+            f_r = (feats.return_b - feats.return_a) / (ub - ua)
+        if 0.05 < f_r < 20.0:
+            r0 = feats.return_a - f_r * ua
+            cross = r0 + f_r * outline.return_nominal + outline.final + settings.delay
+            now = r >= feats.return_seen - 1e-9
+            m[now] = cross
+            s[now] = SIGMA_C
+    return m, s
+
+
+def probability(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
+                r: FloatArray, horizon: float) -> FloatArray:
+    """P(D ≤ r + horizon | D > r, what was seen by r) at times r (s since the pick)."""
+    r = np.asarray(r, dtype=np.float64)
+    m, s = _posterior(prior, feats, outline, settings, r)
+    log_s_now = log_ndtr((m - r) / s)
+    log_s_then = log_ndtr((m - r - horizon) / s)
+    return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
+
+
+def start_ok(
+    prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings, r: FloatArray
+) -> NDArray[np.bool_]:
+    """The decision rule at times r since the pick: P(r, Δ) ≥ q*, and the hold cap where it applies."""
+    return start_rule(prior, feats, outline, settings, r)[0]
+
+
+def start_rule(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
+               r: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+    """`start_ok` and P(r, Δ) at times r since the pick."""
+    st = settings
+    p = probability(prior, feats, outline, st, r, st.deliver)
+    ok = p >= st.threshold
+    if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
+        capped = probability(prior, feats, outline, st, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
+        ok &= capped | ~informed(feats, st, r)
+    return np.asarray(ok, dtype=bool), p
+
+
+def on_update_grid(feats: Features, t_pick: float, settings: OnlineSettings) -> Features:
+    """`feats` with each seen time moved to the module's first update at or after it: updates run at
+    the absolute control ticks that are multiples of `update_ticks` (times since the pick t_pick)."""
+    dt, m = settings.control_dt, settings.update_ticks
+
+    def grid(seen: float) -> float:
+        if not math.isfinite(seen):
+            return seen
+        tick = math.ceil((t_pick + seen) / dt - 1e-9)
+        return (-(-tick // m) * m) * dt - t_pick
+
+    return Features(list(feats.tray), [grid(x) for x in feats.tray_seen], feats.return_a, feats.return_b,
+                    grid(feats.return_seen))
+
+
+def informed(feats: Features, settings: OnlineSettings, r: FloatArray) -> NDArray[np.bool_]:
+    """Where (times r since the pick) the module can know more than the prior: throughout the step
+    when the tracker is usable and the pace tells (pause fraction < 1); else once the return is seen."""
+    if settings.window is not None and settings.assumed_pause_fraction < 1.0:
+        return np.ones(r.shape, dtype=bool)
+    return np.asarray(r >= feats.return_seen - 1e-9)
+
+
+class OnlinePolicy:
+    """`online`: the Kalman timer gives the prior; the start is decided during the step from the
+    tracker (`start_time`, `decide`); `forecast` reports ẑ and plans no start (+inf)."""
+
+    name = "online"
+
+    def __init__(self, params: KalmanParams, batch: int, settings: OnlineSettings) -> None:
+        self.timer = KalmanTimer(params, batch)
+        self.line_timer = KalmanTimer(KalmanParams(x0=params.x0, Q=params.Q * LINE_Q_SCALE, r=LINE_R, P0=params.p0),
+                                      batch)
+        self.r = float(params.r)
+        self.settings = settings
+        self.batch = batch
+        nan = np.full(batch, np.nan)
+        self.last = Forecast(nan, nan, nan, nan)
+        self.line = (nan, nan)
+        self.dev_hat = nan.copy()  # this step's deviation seen in the pace (NaN: none)
+        self.dev_sum = np.zeros(batch)
+        self.dev_n = np.zeros(batch)
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        z_hat, sigma, sigma_total = self.timer.forecast(bolts)
+        line, line_sd, _ = self.line_timer.forecast(bolts)
+        self.line = (line, line_sd)
+        self.last = Forecast(np.full(self.batch, np.inf), z_hat, sigma, sigma_total)
+        self.dev_hat = np.full(self.batch, np.nan)
+        return self.last
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        self.timer.update(bolts, measured)
+        seen = np.isfinite(self.dev_hat)
+        self.line_timer.update(bolts, np.where(seen, measured - self.dev_hat, np.nan))
+        self.dev_sum += np.where(seen, self.dev_hat, 0.0)
+        self.dev_n += seen
+
+    def prior(self, b: int) -> StepPrior:
+        """The prior of episode b's current step (after `forecast`): the paper's timer until the
+        tracker has shown a step's deviation, then the line timer (the line the pace revealed)."""
+        if self.dev_n[b] == 0:
+            return StepPrior(float(self.last.predicted[b]), float(self.last.sigma[b]), float(self.last.sigma_total[b]))
+        sd = float(self.line[1][b])
+        dev_mean = float(self.dev_sum[b] / self.dev_n[b])
+        return StepPrior(float(self.line[0][b]), sd, math.sqrt(sd * sd + self.r), dev_mean)
+
+    def learn_pace(self, b: int, feats: Features, outline: Any) -> None:
+        """Remember the deviation δ̂ = y / (1 − p) the pace of this step showed (the latest tray visit)."""
+        c = 1.0 - self.settings.assumed_pause_fraction
+        if c > 0 and feats.tray:
+            self.dev_hat[b] = pace(feats, outline, len(feats.tray) - 1)[0] / c
+
+    def start_time(self, prior: StepPrior, t_s: FloatArray, pos: FloatArray, outline: Any, bolts: int,
+                   r_ready: float, r_finish: float, t_pick: float = 0.0) -> tuple[float, Features]:
+        """The first control tick r (s since the pick at t_pick) with r_ready ≤ r < r_finish at which
+        the robot starts (`start_ok`), from the step's samples (`t_s` since the pick, all taken before
+        r_finish), each feature used from the module's first update after it was seen
+        (`on_update_grid`); +inf if none (the barrier decides)."""
+        st = self.settings
+        feats = features(t_s, pos, outline, st, bolts)
+        dt = st.control_dt
+        n0, n1 = math.ceil(r_ready / dt - 1e-9), math.ceil(r_finish / dt - 1e-9)
+        if n1 <= n0:
+            return math.inf, feats
+        r = np.asarray(np.arange(n0, n1) * dt, dtype=np.float64)
+        ok = start_ok(prior, on_update_grid(feats, t_pick, st), outline, st, r)
+        hit = np.flatnonzero(ok)
+        return (float(r[hit[0]]) if hit.size else math.inf), feats
+
+
+class StepTracker:
+    """The `online` policy in a loop that runs tick by tick (the physics runner): collects the tracker
+    samples of the current step from the hand body's position at each control tick, and decides at
+    a tick whether to start the delivery now — the same functions, on the samples seen so far, as
+    `OnlinePolicy.start_time` on a whole step (so both modes decide alike on the same samples)."""
+
+    def __init__(self, policy: OnlinePolicy, stream: Any, outline: Any) -> None:
+        self.policy = policy
+        self.stream = stream
+        self.outline_of = outline  # (bolts, tower_cubes) -> StepOutline
+        st = policy.settings
+        self.rate, self.dt = st.tracker.rate_hz, st.control_dt
+        self.t_pick = math.nan
+        self.bolts = 0
+        self.outline: Any = None
+        self.next_i = 0
+        self.n = 0
+        self.w = policy.settings.window
+        self.t_s = np.empty(0)
+        self.pos = np.empty((0, 3))
+        self.sm = np.empty((0, 3))
+        self.csum = np.zeros((1, 3))  # running sums of the step's samples (lost ones as 0) and counts
+        self.cnt = np.zeros(1, dtype=np.int64)
+        self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
+        self._until: int | None = None
+        self._from = 0
+        # the whole episode, for a recording: samples (t, x, y, z), the probability curve (t, P)
+        # and the decisions (t, P)
+        self.history_samples: list[tuple[float, float, float, float]] = []
+        self.history_curve: list[tuple[float, float]] = []
+        self.decisions: list[tuple[float, float]] = []
+        self._ok = np.zeros(0, dtype=bool)
+        self._p = np.zeros(0)
+
+    def begin(self, t_pick: float, bolts: int, tower_cubes: int) -> None:
+        """A step starts (the pick at t_pick): its samples are those taken from t_pick on."""
+        self.t_pick, self.bolts = t_pick, bolts
+        self.outline = self.outline_of(bolts, tower_cubes)
+        self.next_i = math.ceil(t_pick * self.rate - 1e-9)
+        self.n = 0
+        self.csum[0] = 0.0
+        self.cnt[0] = 0
+        self.curve = []
+        self._until = None
+
+    def take(self, tick: int, hand_pos: FloatArray) -> None:
+        """After control tick `tick` (the pick tick included): the samples taken at it (`hand_pos`:
+        the tracked point of the hand, its grasp site)."""
+        if self.outline is None:
+            return
+        while math.floor(self.next_i / self.rate / self.dt + 1e-9) <= tick:
+            j = self.n
+            if j == self.t_s.size:  # grow by blocks: no per-tick allocation
+                self.t_s = np.concatenate([self.t_s, np.empty(1024)])
+                self.pos = np.concatenate([self.pos, np.empty((1024, 3))])
+                self.sm = np.concatenate([self.sm, np.empty((1024, 3))])
+                self.csum = np.concatenate([self.csum, np.empty((1024, 3))])
+                self.cnt = np.concatenate([self.cnt, np.empty(1024, dtype=np.int64)])
+            self.t_s[j] = self.next_i / self.rate - self.t_pick
+            p = self.pos[j]
+            self.stream.observe_one(self.next_i, hand_pos, p)
+            # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window)
+            ok = not math.isnan(p[0])
+            np.add(self.csum[j], p if ok else 0.0, out=self.csum[j + 1])
+            self.cnt[j + 1] = self.cnt[j] + ok
+            if self.w is not None:
+                lo = max(j - self.w + 1, 0)
+                count = int(self.cnt[j + 1] - self.cnt[lo])
+                if count < max(1, self.w // 2):
+                    self.sm[j] = np.nan
+                else:
+                    np.divide(self.csum[j + 1] - self.csum[lo], max(count, 1), out=self.sm[j])
+            self.n += 1
+            self.next_i += 1
+
+    def _features(self, r: float) -> Features:
+        t_s = self.t_s[: self.n]
+        n = int(np.searchsorted(t_s, r - self.policy.settings.tracker.latency + 1e-9, side="right"))
+        return features(t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
+
+    def decide(self, t: float) -> bool:
+        """Start the delivery at tick time t? (the robot is ready, the barrier has not fired). The
+        module takes in the samples seen by its last update (a multiple of `update_ticks`); from it,
+        the answers for the ticks up to the next update are computed at once."""
+        st = self.policy.settings
+        tick, m = round(t / self.dt), st.update_ticks
+        if self._until is None or tick >= self._until or tick < self._from:
+            update = (tick // m) * m
+            r_update = update * self.dt - self.t_pick
+            feats = on_update_grid(self._features(r_update), self.t_pick, st)
+            self._from, self._until = tick, update + m
+            r = np.asarray((np.arange(tick, update + m) * self.dt) - self.t_pick, dtype=np.float64)
+            r = np.round(r / self.dt) * self.dt
+            self._ok, self._p = start_rule(self.policy.prior(0), feats, self.outline, st, r)
+        i = tick - self._from
+        self.curve.append((t, float(self._p[i])))
+        self.history_curve.append((t, float(self._p[i])))
+        if self._ok[i]:
+            self.decisions.append((t, float(self._p[i])))
+        return bool(self._ok[i])
+
+    def record(self) -> dict[str, Any]:
+        """The episode's tracker samples, probability curve, threshold and decisions (for Rerun)."""
+        return {"samples": self.history_samples, "curve": self.history_curve,
+                "threshold": self.policy.settings.threshold, "decisions": self.decisions}
+
+    def finish(self, t: float) -> Features:
+        """The barrier fired at t: what the step's samples showed (the pace is remembered)."""
+        feats = self._features(t - self.t_pick + 1e9)  # every sample of the step
+        n = self.n
+        self.history_samples.extend(zip((self.t_s[:n] + self.t_pick).tolist(), *self.pos[:n].T.tolist(), strict=True))
+        self.policy.learn_pace(0, feats, self.outline)
+        self.outline = None
+        return feats
