@@ -29,9 +29,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from jahir_sim.timing.policies import Policy, forecast_quantiles
+from jahir_sim.timing.policies import Forecast, Policy, forecast_quantiles
 
-__all__ = ["CellTiming", "StepEvents", "delivery_start", "scheduled_start", "simulate_steps"]
+__all__ = [
+    "CellTiming", "StepEvents", "StepSimulator", "StepStart", "delivery_start", "scheduled_start", "simulate_steps",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -126,22 +128,62 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
     delivered at once (the human waits at the hand-over position at t = 0, so the barrier is
     blocked), so step 1 starts at first_ready + deliver. Step k's delivery is that of cube k+1.
     """
-    u = np.atleast_2d(np.asarray(bolts, dtype=np.float64))
-    d = np.atleast_2d(np.asarray(durations, dtype=np.float64))
-    if u.shape != d.shape:
-        raise ValueError(f"bolts and durations must have the same shape (got {u.shape} and {d.shape})")
-    n_ep, n_steps = u.shape
-    out: dict[str, NDArray[Any]] = {name: np.empty((n_ep, n_steps)) for name in StepEvents.__dataclass_fields__}
-    out["barrier_triggered"] = np.empty((n_ep, n_steps), dtype=bool)
-    t_pick = timing.to_tick(np.full(n_ep, timing.first_ready + timing.deliver))
+    sim = StepSimulator(bolts, durations, policy, timing)
     online = getattr(policy, "online_starts", None)  # a policy that decides during the step (`online`)
-    for k in range(n_steps):
-        fc = policy.forecast(u[:, k], d[:, k])
-        t_finish = timing.to_tick(t_pick + d[:, k])
+    for k in range(sim.n_steps):
+        step = sim.begin(k)
+        scheduled = step.scheduled
+        if online is not None:  # its start: the first tick in [t_ready, t_finish) it decides on, else inf
+            scheduled = np.minimum(scheduled, online(k, step.t_pick, step.t_ready, step.t_finish))
+        sim.end(step, scheduled)
+    return sim.events()
+
+
+@dataclass(frozen=True)
+class StepStart:
+    """Step k of B episodes as it begins (`StepSimulator.begin`): arrays of shape (B,)."""
+
+    k: int
+    forecast: Forecast
+    t_pick: FloatArray
+    t_finish: FloatArray  # when the light barrier fires (on the tick grid)
+    t_ready: FloatArray  # when the robot waits at its ready pose with the next cube
+    scheduled: FloatArray  # the policy's own scheduled start (inf: none)
+
+
+class StepSimulator:
+    """`simulate_steps` one step at a time, for a caller that decides the start itself (the learning
+    environment, `jahir_sim.env`): `begin(k)` gives the step's pick, ready and barrier times and the
+    policy's forecast; `end(step, scheduled)` applies the hand-over rule to the start wanted
+    (`delivery_start`: the barrier override, never before the robot is ready), records the step and
+    tells the policy what was measured. `simulate_steps` is this loop with the policy's own starts."""
+
+    def __init__(self, bolts: ArrayLike, durations: ArrayLike, policy: Policy, timing: CellTiming) -> None:
+        u = np.atleast_2d(np.asarray(bolts, dtype=np.float64))
+        d = np.atleast_2d(np.asarray(durations, dtype=np.float64))
+        if u.shape != d.shape:
+            raise ValueError(f"bolts and durations must have the same shape (got {u.shape} and {d.shape})")
+        self.u, self.d, self.policy, self.timing = u, d, policy, timing
+        self.n_episodes, self.n_steps = u.shape
+        out: dict[str, NDArray[Any]] = {name: np.empty(u.shape) for name in StepEvents.__dataclass_fields__}
+        out["barrier_triggered"] = np.empty(u.shape, dtype=bool)
+        self.out = out
+        self.t_pick = timing.to_tick(np.full(self.n_episodes, timing.first_ready + timing.deliver))
+
+    def begin(self, k: int) -> StepStart:
+        """Step k begins at the current pick: the policy's forecast, the barrier and ready times."""
+        timing, t_pick = self.timing, self.t_pick
+        fc = self.policy.forecast(self.u[:, k], self.d[:, k])
+        t_finish = timing.to_tick(t_pick + self.d[:, k])
         t_ready = timing.to_tick(t_pick + timing.fetch)
         scheduled = timing.to_tick(scheduled_start(t_pick, fc.planned, timing.arrival))
-        if online is not None:  # its start: the first tick in [t_ready, t_finish) it decides on, else inf
-            scheduled = np.minimum(scheduled, online(k, t_pick, t_ready, t_finish))
+        return StepStart(k, fc, t_pick, t_finish, t_ready, scheduled)
+
+    def end(self, step: StepStart, scheduled: FloatArray) -> FloatArray:
+        """Step k with the delivery wanted at `scheduled` (tick times, inf = wait for the barrier):
+        record its events; returns the next pick times (B,)."""
+        timing, out, k = self.timing, self.out, step.k
+        fc, t_pick, t_finish, t_ready = step.forecast, step.t_pick, step.t_finish, step.t_ready
         t_start = delivery_start(scheduled, t_finish, t_ready)
         # on the tick grid like every event (the motion ends at a tick): t_start + deliver as a float
         # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none
@@ -149,7 +191,7 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
         seen = timing.arrival
         t_arrive = timing.to_tick(t_start + seen) if seen != timing.deliver else t_done
         measured = t_finish - t_pick
-        policy.observe(u[:, k], measured)
+        self.policy.observe(self.u[:, k], measured)
         out["t_pick"][:, k] = t_pick
         out["t_finish"][:, k] = t_finish
         out["t_robot_start"][:, k] = timing.to_tick(t_start + timing.start_seen) if timing.start_seen else t_start
@@ -163,5 +205,9 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
         out["human_wait"][:, k] = np.maximum(0.0, t_arrive - t_finish)
         out["robot_hold"][:, k] = np.maximum(0.0, t_finish - t_arrive)
         out["late"][:, k] = np.maximum(0.0, t_start - np.minimum(scheduled, t_finish))
-        t_pick = np.maximum(t_done, t_finish + timing.take)
-    return StepEvents(**out)
+        self.t_pick = np.maximum(t_done, t_finish + timing.take)
+        return self.t_pick
+
+    def events(self) -> StepEvents:
+        """The events of the steps run so far (all K after the last `end`)."""
+        return StepEvents(**self.out)

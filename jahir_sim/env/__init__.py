@@ -1,0 +1,72 @@
+"""Learning environments over the hand-over cell: when to start the next delivery.
+
+- `make(scenario, mode="timing", seed=None, decision_ticks=1, **overrides)` → a `dm_env.Environment`
+  (`timing.HandoverTimingEnv`) over the timing-mode event logic: the same draws, hand-over rule and
+  tracker as `jahir-sim run --mode timing`, no MuJoCo.
+- `make_gymnasium(...)` → the same as a `gymnasium.Env` (`gym.GymnasiumEnv`), also registered as
+  `jahir_sim/HandoverTiming-v0` for `gymnasium.make`.
+
+`scenario` is a path to a scenario file or a loaded `Scenario`; `overrides` are scenario settings by
+dotted name, `make("s.toml", **{"task.towers": 1})`, or with `__` for the dot, `task__towers=1`.
+Physics mode (a `dm_control.rl.control.Environment`) is not built yet: `mode="physics"` says so.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from jahir_sim.scenario import Scenario
+
+__all__ = ["MODES", "make", "make_gymnasium", "resolve_scenario"]
+
+MODES: tuple[str, ...] = ("timing",)
+
+
+def resolve_scenario(scenario: str | Path | Scenario, overrides: dict[str, Any] | None = None) -> Scenario:
+    """A scenario from a path or a `Scenario`, with `overrides` (dotted names, or `__` for the dot)."""
+    from jahir_sim.config import set_dotted
+    from jahir_sim.scenario import load_scenario, scenario_from_dict
+
+    loaded = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if not overrides:
+        return loaded
+    data = loaded.to_dict()
+    for key, value in overrides.items():
+        set_dotted(data, key.replace("__", "."), value)
+    return scenario_from_dict(data, source="make(...) overrides", name=loaded.name)
+
+
+def make(scenario: str | Path | Scenario, mode: str = "timing", seed: int | None = None, decision_ticks: int = 1,
+         **overrides: Any) -> Any:
+    """The learning environment of `scenario` (module docstring). `seed`: the first episode's seed
+    (episode n is seed + n; None: the scenario's `seed`); `decision_ticks`: control ticks between
+    decisions (`env.decision_dt`)."""
+    if mode == "physics":
+        raise NotImplementedError("mode='physics' is not built yet (issue 13, part 4); use mode='timing'")
+    if mode not in MODES:
+        raise ValueError(f"mode: must be one of {', '.join(MODES)} (got {mode!r})")
+    from jahir_sim.env.timing import HandoverTimingEnv
+
+    return HandoverTimingEnv(resolve_scenario(scenario, overrides), seed=seed, decision_ticks=decision_ticks)
+
+
+def make_gymnasium(scenario: str | Path | Scenario | None = None, mode: str = "timing", seed: int | None = None,
+                   decision_ticks: int = 1, render_mode: str | None = None, **overrides: Any) -> Any:
+    """`make(...)` as a `gymnasium.Env` (`jahir_sim.env.gym.GymnasiumEnv`); `scenario` None = the
+    shipped nominal scenario (`jahir_sim.env.gym.default_scenario`)."""
+    from jahir_sim.env.gym import GymnasiumEnv, default_scenario
+
+    env = make(default_scenario() if scenario is None else scenario, mode, seed, decision_ticks, **overrides)
+    return GymnasiumEnv(env, render_mode=render_mode)
+
+
+def _register() -> None:
+    try:
+        from jahir_sim.env.gym import register
+    except ImportError:  # gymnasium is optional (the `env` extra)
+        return
+    register()
+
+
+_register()

@@ -1,0 +1,278 @@
+"""The hand-over decision as a `dm_env.Environment` over the timing-mode event logic (no MuJoCo).
+
+One episode is the scenario's episode (towers × joins steps), drawn exactly as `jahir-sim run --mode
+timing` draws it (`draw.draw_episodes`, `timing_mode.hand_durations`, the light barrier's debounce
+delay) and run by the same hand-over rule (`timing.schedule.StepSimulator`, which `simulate_steps`
+is a loop over). The agent takes the place of the policy's start:
+
+- **Decision ticks.** Step k begins when the human takes cube k (t_pick). From that tick on, every
+  `decision_ticks` control ticks (`decision_dt`), while the light barrier has not fired, the agent
+  chooses `start` ∈ {0, 1}: 1 = start the delivery of cube k+1 now. A start asked for before the robot
+  is ready is kept and happens when it is (`delivery_start`); when the barrier fires first the
+  environment starts the delivery itself (the override). After a start (or the barrier) nothing is
+  left to decide in the step, so the next time step is the next step's pick: that transition covers
+  the ticks in between.
+- **Reward.** −(cost.wait · human wait + cost.hold · robot hold) accrued over the transition's ticks
+  (the scenario's `[cost]`). Wait and hold begin only after the start or the barrier, so a step's
+  whole cost arrives with the transition that leaves its last decision tick; the summed reward of an
+  episode is −`cost_total` of the same episode in `jahir-sim run` (tests/test_env.py checks this for
+  agents that start when `kalman` and `online` would). Discount 1.
+- **End.** The episode ends when the last delivery's outcome is known (the last step has no
+  delivery, as in `result.summarize`); the final observation is at the last step's pick.
+- **Seeds.** `make(..., seed=s)`: episode n after it is the episode `jahir-sim run --seed s+n` runs
+  (seed None: the scenario's `seed`). Every random draw (the human, the tracker's noise and losses)
+  comes from the episode seed through the project's own streams.
+
+Observations (float64, a dict; `observation_spec()` names and bounds them):
+
+    bolts           the current step's bolts
+    elapsed         s since the pick
+    z_hat, sigma_total   the paper's Kalman timer's forecast of the step's duration and its σ_total (s)
+    hand_position   the tracker's latest sample the robot has (taken `tracker.latency` s ago or
+                    earlier; lost samples skipped), m, world frame; the hand-over position before any
+    hand_velocity   (latest − the latest at least VELOCITY_SPAN s older) / their time apart, m/s
+    bolts_seen      tray visits the robot has seen in this step (the online module's detector,
+                    `timing.online.features`; the hand fetches one bolt to insert per visit)
+    return_seen     1 once the online module has seen the hand's return reach begin
+    robot_ready     1 while the robot waits at its ready pose with the next cube
+    robot_moving    1 while the arm moves (fetching: release, to the slide, grasp, to the ready pose)
+    robot_at_handover  1 while the robot is at the hand-over position (at the pick tick)
+    barrier         1 if the previous step's delivery was started by the light barrier
+
+The tracker samples are the ones `TimingOnline` (the `online` policy in timing mode) reads: the hand
+plan the physics runner would play, through the episode's `TrackerStream`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import dm_env
+import numpy as np
+from dm_env import specs
+from numpy.typing import NDArray
+
+from jahir_sim.draw import draw_episodes
+from jahir_sim.scenario import Scenario
+from jahir_sim.timing.online import features
+from jahir_sim.timing.policies import KalmanPolicy
+from jahir_sim.timing.schedule import StepSimulator, StepStart
+from jahir_sim.timing_mode import TimingOnline, cell_timing, hand_durations, online_settings
+
+__all__ = ["OBSERVATION_KEYS", "VELOCITY_SPAN", "HandoverTimingEnv"]
+
+FloatArray = NDArray[np.float64]
+
+#: s: the hand's velocity is a finite difference over at least this span of samples (noise / span).
+VELOCITY_SPAN = 0.1
+OBSERVATION_KEYS: tuple[str, ...] = (
+    "bolts", "elapsed", "z_hat", "sigma_total", "hand_position", "hand_velocity", "bolts_seen", "return_seen",
+    "robot_ready", "robot_moving", "robot_at_handover", "barrier",
+)
+_FLAGS = ("return_seen", "robot_ready", "robot_moving", "robot_at_handover", "barrier")
+
+
+class HandoverTimingEnv(dm_env.Environment):
+    """When to start the next delivery, decided tick by tick (module docstring). Build it with
+    `jahir_sim.env.make(scenario, mode="timing")`."""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None, decision_ticks: int = 1) -> None:
+        if scenario.experiment:
+            raise ValueError("the learning environment needs the robot: set task.robot = true (experiment mode "
+                             "has no delivery to decide)")
+        n_steps = scenario.task.towers * scenario.task.joins
+        if n_steps < 2:
+            raise ValueError(f"an episode needs at least 2 steps to have a delivery to decide (task.towers × "
+                             f"task.joins = {n_steps})")
+        if int(decision_ticks) != decision_ticks or decision_ticks < 1:
+            raise ValueError(f"decision_ticks must be a whole number ≥ 1 (got {decision_ticks!r})")
+        if seed is not None and (int(seed) != seed or seed < 0):
+            raise ValueError(f"seed must be a whole number ≥ 0 or None (got {seed!r})")
+        self.scenario = scenario
+        self.timing = cell_timing(scenario)
+        self.control_dt = self.timing.control_dt
+        self.decision_ticks = int(decision_ticks)
+        self.decision_dt = self.decision_ticks * self.control_dt
+        self.n_steps = n_steps
+        self.costs = scenario.costs
+        self.params = scenario.timer_params()
+        self.settings = online_settings(scenario)
+        self.delay = (scenario.barrier.debounce_ticks - 1) * self.control_dt
+        self.next_seed = int(scenario.seed if seed is None else seed)
+        self.episode_seed: int | None = None
+        self._sim: StepSimulator | None = None
+        self._tick = self._j = self._k = 0
+        self._reset_next_step = True
+
+    # -- dm_env API ---------------------------------------------------------------------------------
+
+    def reset(self) -> dm_env.TimeStep:
+        """A new episode: the one `jahir-sim run --mode timing --seed <next_seed>` runs."""
+        seed = self.next_seed
+        self.next_seed += 1
+        self.episode_seed = seed
+        draws = draw_episodes(self.scenario, [seed])
+        durations = hand_durations(self.scenario, draws) + self.delay
+        self._tracker = TimingOnline(self.scenario, draws, [seed])  # its tracker samples and step outlines
+        self._bolts = draws.bolts[0].astype(np.float64)
+        self._sim = StepSimulator(draws.bolts, durations, KalmanPolicy(self.params, 1), self.timing)
+        self._rest = np.asarray(self._tracker.agent.g.handover, dtype=np.float64).copy()
+        self._last_pos, self._last_vel = self._rest.copy(), np.zeros(3)
+        self._last_barrier = 0.0
+        self._k = 0
+        self._begin_step()
+        self._reset_next_step = False
+        return dm_env.restart(self._observation())
+
+    def step(self, action: Any) -> dm_env.TimeStep:
+        if self._reset_next_step:
+            return self.reset()
+        a = int(np.asarray(action).reshape(()))
+        if a not in (0, 1):
+            raise ValueError(f"action must be 0 (wait) or 1 (start the delivery now), got {action!r}")
+        tick = self._tick
+        if a == 0 and tick + self.decision_ticks < self._tick_finish:
+            self._tick = tick + self.decision_ticks
+            self._j += self.decision_ticks
+            return dm_env.transition(0.0, self._observation(), 1.0)
+        # the decision closes: the start now, or the barrier's (inf: the override at t_finish)
+        assert self._sim is not None
+        scheduled = np.array([tick * self.control_dt if a else math.inf])
+        self._sim.end(self._step, scheduled)
+        out, k = self._sim.out, self._k
+        cost = self.costs[0] * float(out["human_wait"][0, k]) + self.costs[1] * float(out["robot_hold"][0, k])
+        self._last_barrier = float(out["barrier_triggered"][0, k])
+        self._k += 1
+        if self._k >= self.n_steps - 1:  # the last delivery is done; the last step has none
+            self._reset_next_step = True
+            return dm_env.termination(-cost, self._final_observation())
+        self._begin_step()
+        return dm_env.transition(-cost, self._observation(), 1.0)
+
+    def observation_spec(self) -> dict[str, specs.Array]:
+        inf = np.inf
+        out: dict[str, specs.Array] = {
+            "bolts": specs.BoundedArray((), np.float64, 0.0, inf, "bolts"),
+            "elapsed": specs.BoundedArray((), np.float64, 0.0, inf, "elapsed"),
+            "z_hat": specs.Array((), np.float64, "z_hat"),
+            "sigma_total": specs.BoundedArray((), np.float64, 0.0, inf, "sigma_total"),
+            "hand_position": specs.Array((3,), np.float64, "hand_position"),
+            "hand_velocity": specs.Array((3,), np.float64, "hand_velocity"),
+            "bolts_seen": specs.BoundedArray((), np.float64, 0.0, inf, "bolts_seen"),
+        }
+        for name in _FLAGS:
+            out[name] = specs.BoundedArray((), np.float64, 0.0, 1.0, name)
+        return out
+
+    def action_spec(self) -> specs.DiscreteArray:
+        return specs.DiscreteArray(2, dtype=np.int64, name="start")
+
+    def reward_spec(self) -> specs.Array:
+        return specs.Array((), np.float64, "reward")
+
+    def discount_spec(self) -> specs.BoundedArray:
+        return specs.BoundedArray((), np.float64, 0.0, 1.0, "discount")
+
+    # -- what the agent may look at beside the observation ------------------------------------------
+
+    @property
+    def step_index(self) -> int:
+        """The current assembly step k (0-based)."""
+        return self._k
+
+    @property
+    def time(self) -> float:
+        """The current decision tick's time, s from the episode start."""
+        return self._tick * self.control_dt
+
+    def events(self) -> Any:
+        """The episode's per-step events so far (`timing.schedule.StepEvents`, B = 1; steps not yet
+        run are uninitialised)."""
+        assert self._sim is not None, "call reset() first"
+        return self._sim.events()
+
+    # -- internals ----------------------------------------------------------------------------------
+
+    def _begin_step(self) -> None:
+        """Step k begins (its pick): the forecast, the ready and barrier ticks, and the tracker's
+        samples of the step as the robot sees them at each decision tick (computed once a step)."""
+        assert self._sim is not None
+        k, dt = self._k, self.control_dt
+        step: StepStart = self._sim.begin(k)
+        self._step = step
+        t_pick, t_finish = float(step.t_pick[0]), float(step.t_finish[0])
+        self._tick_pick = round(t_pick / dt)
+        self._tick_finish = round(t_finish / dt)
+        self._tick_ready = round(float(step.t_ready[0]) / dt)
+        self._tick, self._j = self._tick_pick, 0
+        self._z_hat = np.float64(step.forecast.predicted[0])
+        self._sigma_total = np.float64(step.forecast.sigma_total[0])
+        self._bolts_k = np.float64(self._bolts[k])
+        self._barrier = np.float64(self._last_barrier)
+        n = max(self._tick_finish - self._tick_pick, 1)
+        r = np.arange(n) * dt  # elapsed at each tick of the step
+        self._elapsed = r
+        # the tracker: samples of [t_pick, t_finish], each seen `latency` s after it was taken
+        t_s, samples = self._tracker.step_samples(0, k, t_pick, t_finish)
+        bolts = int(self._bolts[k])
+        outline = self._tracker.outline(bolts, 1 + k % self.scenario.task.joins)
+        feats = features(t_s, samples, outline, self.settings, bolts)
+        ok = ~np.isnan(samples[:, 0])
+        t_ok, p_ok = t_s[ok], samples[ok]
+        seen = t_ok + self.settings.tracker.latency
+        idx = np.searchsorted(seen, r + 1e-9, side="right") - 1  # latest sample seen at each tick
+        old = np.searchsorted(t_ok, t_ok - VELOCITY_SPAN + 1e-9, side="right") - 1  # ≥ span older
+        pos = np.tile(self._last_pos, (n, 1))
+        vel = np.tile(self._last_vel, (n, 1))
+        has = idx >= 0
+        pos[has] = p_ok[idx[has]]
+        if t_ok.size:
+            j_old = old[np.maximum(idx, 0)]
+            has_v = has & (j_old >= 0)
+            i, i_old = idx[has_v], j_old[has_v]
+            vel[has_v] = (p_ok[i] - p_ok[i_old]) / (t_ok[i] - t_ok[i_old])[:, None]
+        self._pos, self._vel = pos, vel
+        self._last_pos, self._last_vel = pos[-1].copy(), vel[-1].copy()
+        self._bolts_seen = np.searchsorted(np.asarray(feats.tray_seen), r + 1e-9, side="right").astype(np.float64)
+        self._return_seen = (r >= feats.return_seen - 1e-9).astype(np.float64)
+        ticks = self._tick_pick + np.arange(n)
+        self._ready = (ticks >= self._tick_ready).astype(np.float64)
+        self._at_handover = (ticks == self._tick_pick).astype(np.float64)
+        self._moving = 1.0 - self._ready - self._at_handover
+
+    def _observation(self) -> dict[str, Any]:
+        j = self._j
+        return {
+            "bolts": self._bolts_k,
+            "elapsed": self._elapsed[j],
+            "z_hat": self._z_hat,
+            "sigma_total": self._sigma_total,
+            "hand_position": self._pos[j],
+            "hand_velocity": self._vel[j],
+            "bolts_seen": self._bolts_seen[j],
+            "return_seen": self._return_seen[j],
+            "robot_ready": self._ready[j],
+            "robot_moving": self._moving[j],
+            "robot_at_handover": self._at_handover[j],
+            "barrier": self._barrier,
+        }
+
+    def _final_observation(self) -> dict[str, Any]:
+        """At the last step's pick: the robot is at the hand-over position, the step has just begun."""
+        k = self._k
+        assert self._sim is not None
+        return {
+            "bolts": np.float64(self._bolts[k]),
+            "elapsed": np.float64(0.0),
+            "z_hat": self._z_hat,  # the last step's forecast is not needed: the one of the step before
+            "sigma_total": self._sigma_total,
+            "hand_position": self._last_pos.copy(),
+            "hand_velocity": self._last_vel.copy(),
+            "bolts_seen": np.float64(0.0),
+            "return_seen": np.float64(0.0),
+            "robot_ready": np.float64(0.0),
+            "robot_moving": np.float64(0.0),
+            "robot_at_handover": np.float64(1.0),
+            "barrier": np.float64(self._last_barrier),
+        }
