@@ -101,6 +101,12 @@ class HandoverTimingEnv(dm_env.Environment):
         self.delay = (scenario.barrier.debounce_ticks - 1) * self.control_dt
         self.next_seed = int(scenario.seed if seed is None else seed)
         self.episode_seed: int | None = None
+        from jahir_sim.cell_motions import scenario_cell_plan
+        from jahir_sim.human.agent import HumanAgent
+
+        plan = scenario_cell_plan(scenario)
+        #: the hand-over position (m, world): where the hand waits for a cube and takes it
+        self.hand_rest = np.array(HumanAgent(plan.hand, plan.timing.control_dt).g.handover, dtype=np.float64)
         self._sim: StepSimulator | None = None
         self._tick = self._j = self._k = 0
         self._reset_next_step = True
@@ -117,8 +123,7 @@ class HandoverTimingEnv(dm_env.Environment):
         self._tracker = TimingOnline(self.scenario, draws, [seed])  # its tracker samples and step outlines
         self._bolts = draws.bolts[0].astype(np.float64)
         self._sim = StepSimulator(draws.bolts, durations, KalmanPolicy(self.params, 1), self.timing)
-        self._rest = np.asarray(self._tracker.agent.g.handover, dtype=np.float64).copy()
-        self._last_pos, self._last_vel = self._rest.copy(), np.zeros(3)
+        self._last_pos, self._last_vel = self.hand_rest.copy(), np.zeros(3)
         self._last_barrier = 0.0
         self._k = 0
         self._begin_step()

@@ -1,0 +1,69 @@
+"""How fast the timing-mode learning environment steps (issue 13's target: ≥ 20,000 decision steps/s
+on one core).
+
+    PYTHONPATH=$PWD python scripts/bench_env.py [--scenario scenarios/nominal.toml] [--episodes 5]
+
+Runs whole episodes of `jahir_sim.env.make(scenario)` (a decision every control tick) with an agent
+that starts when `kalman` would (the cheapest agent that still ends every step by a start), and the
+same through the Gymnasium wrapper; prints decision steps per second of wall time and of process
+CPU time (best of the episodes after one warm-up), and `jahir-sim run --mode timing`'s own time for
+the same episode beside it. Measured figures only: the machine may be shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from jahir_sim.env import make, make_gymnasium
+from jahir_sim.scenario import load_scenario
+from jahir_sim.timing.schedule import scheduled_start
+from jahir_sim.timing_mode import cell_timing, run_timing_batch, run_timing_events
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios/nominal.toml"))
+    ap.add_argument("--episodes", type=int, default=5)
+    args = ap.parse_args()
+    scenario = load_scenario(args.scenario)
+    timing = cell_timing(scenario)
+    seeds = list(range(scenario.seed, scenario.seed + args.episodes + 1))
+    starts = {s: timing.to_tick(scheduled_start(ev.t_pick, ev.predicted, timing.arrival))[0]
+              for s in seeds for ev in [run_timing_events(scenario, [s])]}
+    env = make(scenario, seed=seeds[0])
+    gym = make_gymnasium(scenario, seed=seeds[0])
+    best: dict[str, tuple[float, float]] = {}
+    for name in ("dm_env", "gymnasium"):
+        rates, cpus = [], []
+        for seed in seeds:
+            at = starts[seed]
+            w0, c0 = time.perf_counter(), time.process_time()
+            n = 0
+            if name == "dm_env":
+                ts = env.reset()
+                while not ts.last():
+                    ts = env.step(int(env.time >= at[env.step_index] - 1e-9))
+                    n += 1
+            else:
+                gym.reset(seed=seed)
+                inner, done = gym.env, False
+                while not done:
+                    done = gym.step(int(inner.time >= at[inner.step_index] - 1e-9))[2]
+                    n += 1
+            rates.append(n / (time.perf_counter() - w0))
+            cpus.append(n / (time.process_time() - c0))
+        best[name] = (max(rates[1:]), max(cpus[1:]))  # the first is the warm-up
+        print(f"{name:9s}: {best[name][0]:9.0f} decision steps/s (wall), {best[name][1]:9.0f} (CPU); "
+              f"{n} steps an episode; target ≥ 20000: ratio {best[name][0] / 20000:.1f}")
+    w0 = time.perf_counter()
+    for s in seeds[1:]:
+        run_timing_batch(scenario, [s])
+    print(f"jahir-sim run --mode timing: {(time.perf_counter() - w0) / args.episodes * 1e3:.1f} ms an episode")
+
+
+if __name__ == "__main__":
+    main()
