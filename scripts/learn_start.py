@@ -7,7 +7,8 @@ learning environment (`jahir_sim.env.make`), numpy only.
 The policy starts the delivery at the first decision tick at which θ · φ(observation) > 0, with
 
     φ = (u, 1, bolts left unseen, last bolt (1 once every bolt's tray visit is seen), s since the
-         last tray visit was seen (on the last bolt, else 0), return seen, hand's distance from the
+         last tray visit was seen (on the last bolt, else 0), the step's pace then (s per bolt: when
+         the last visit was seen / bolts), return seen, hand's distance from the
          hand-over position (dm), its speed towards it (m/s), robot ready),
     u = (elapsed + arrival − ẑ) / σ_total,
 
@@ -39,8 +40,8 @@ from jahir_sim.errors import InputError
 from jahir_sim.scenario import load_scenario
 from jahir_sim.timing_mode import run_timing_batch
 
-FEATURES = ("u", "bias", "bolts_left", "last_bolt", "since_last_visit", "return_seen", "hand_distance", "hand_approach",
-            "robot_ready")
+FEATURES = ("u", "bias", "bolts_left", "last_bolt", "since_last_visit", "visit_pace", "return_seen", "hand_distance",
+            "hand_approach", "robot_ready")
 TRAIN_SEED0 = 1_000_000
 EVAL_SEED0 = 2_000_000
 BASELINES = ("kalman", "quantile", "online")
@@ -66,8 +67,9 @@ class Features:
         offset = self.rest - obs["hand_position"]
         dist = float(math.sqrt(offset @ offset))
         approach = float(obs["hand_velocity"] @ offset) / max(dist, 1e-6)
-        return np.array([u, 1.0, left, last, last * (elapsed - self.t_visit), float(obs["return_seen"]), 10 * dist,
-                         approach, float(obs["robot_ready"])])
+        pace = last * self.t_visit / max(bolts, 1.0)  # s per bolt this step, once every visit is seen
+        return np.array([u, 1.0, left, last, last * (elapsed - self.t_visit), pace, float(obs["return_seen"]),
+                         10 * dist, approach, float(obs["robot_ready"])])
 
 
 def episode_cost(env: Any, theta: np.ndarray) -> float:
