@@ -116,10 +116,10 @@ def paired(x: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios/nominal.toml"))
-    ap.add_argument("--iterations", type=int, default=12)
+    ap.add_argument("--iterations", type=int, default=15)
     ap.add_argument("--population", type=int, default=24)
     ap.add_argument("--elite", type=int, default=6)
-    ap.add_argument("--train-episodes", type=int, default=8)
+    ap.add_argument("--train-episodes", type=int, default=16)
     ap.add_argument("--eval-seeds", type=int, default=200)
     ap.add_argument("--decision-ticks", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0, help="the cross-entropy method's own random stream")

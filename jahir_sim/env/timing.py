@@ -33,7 +33,8 @@ Observations (float64, a dict; `observation_spec()` names and bounds them):
     hand_velocity   (latest − the latest at least VELOCITY_SPAN s older) / their time apart, m/s
     bolts_seen      tray visits the robot has seen in this step (the online module's detector,
                     `timing.online.features`; the hand fetches one bolt to insert per visit)
-    return_seen     1 once the online module has seen the hand's return reach begin
+    return_seen     1 once the online module has seen the hand's return reach begin (both stay 0
+                    where the tracker is too noisy for the module, `timing.online.MAX_WINDOW`)
     robot_ready     1 while the robot waits at its ready pose with the next cube
     robot_moving    1 while the arm moves (fetching: release, to the slide, grasp, to the ready pose)
     robot_at_handover  1 while the robot is at the hand-over position (at the pick tick)
