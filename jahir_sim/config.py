@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from jahir_sim.errors import MAX_ECHO, InputError, short_repr, shorten_line
+from jahir_sim.errors import MAX_ECHO, InputError, problems_message, short_repr, shorten_line
 from jahir_sim.fileio import read_text
 
 __all__ = [
@@ -174,13 +174,12 @@ def _describe(err: dict[str, Any], model: type[BaseModel]) -> str:
 
 
 def format_validation_error(err: ValidationError, model: type[BaseModel], source: str) -> str:
-    """One message listing every problem: `source: N problem(s)` then `  dotted.path: what`."""
+    """One message listing every problem (`errors.problems_message`): `dotted.path: what` each."""
     lines = []
     for e in err.errors():
         path = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        lines.append(shorten_line(f"  {path}: {_describe(dict(e), model)}"))
-    n = len(lines)
-    return f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(lines)
+        lines.append(shorten_line(f"{path}: {_describe(dict(e), model)}"))
+    return problems_message(source, lines)
 
 
 def validate(model: type[M], data: dict[str, Any], source: str) -> M:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["EXIT_INPUT", "MAX_ECHO", "InputError", "PhysicsError", "short_repr", "shorten_line"]
+__all__ = ["EXIT_INPUT", "MAX_ECHO", "InputError", "PhysicsError", "problems_message", "short_repr", "shorten_line"]
 
 EXIT_INPUT = 2
 
@@ -40,3 +40,12 @@ def shorten_line(line: str, limit: int = 1000) -> str:
     if len(line) <= limit:
         return line
     return f"{line[: limit // 2]} … [{len(line) - limit} characters left out] … {line[-limit // 4:]}"
+
+
+def problems_message(source: str, problems: list[str]) -> str:
+    """The message for a file's problems: one line `source: key: what` for a single problem, else
+    `source: N problems` and one indented `  key: what` line per problem (all of them at once)."""
+    items = [p.strip() for p in problems]
+    if len(items) == 1:
+        return f"{source}: {items[0]}"
+    return f"{source}: {len(items)} problems\n" + "\n".join(f"  {p}" for p in items)

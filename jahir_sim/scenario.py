@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_validator
 
 from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
-from jahir_sim.errors import InputError
+from jahir_sim.errors import InputError, problems_message
 from jahir_sim.timing.kalman import KalmanParams
 
 __all__ = [
@@ -958,8 +958,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "scenario", name: str
     scenario = validate(Scenario, data, source)
     problems = scenario.problems()
     if problems:
-        n = len(problems)
-        raise InputError(f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(f"  {p}" for p in problems))
+        raise InputError(problems_message(source, problems))
     if scenario.name is None and name is not None:
         scenario.name = name
     return scenario

@@ -78,7 +78,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError
 
 from jahir_sim.config import NotATableError, StrictModel, deep_copy, format_validation_error, load_toml, set_dotted
-from jahir_sim.errors import InputError, short_repr
+from jahir_sim.errors import InputError, problems_message, short_repr
 from jahir_sim.fileio import atomic_open, check_output_dir, read_json
 from jahir_sim.result import SUMMARY_FIELDS
 from jahir_sim.seeds import child_seed, child_seeds
@@ -417,8 +417,7 @@ def plan_from_data(data: dict[str, Any], source: str = "<sweep>", base_dir: Path
                 f"(got {top.seeds_per_cell})"
             )
     if problems:
-        n = len(problems)
-        raise InputError(f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(problems))
+        raise InputError(problems_message(source, problems))
     assert top is not None
     return SweepPlan(
         base=base,
@@ -449,7 +448,8 @@ def check_cells(plan: SweepPlan, max_lines: int = 10) -> None:
             scenario_from_dict(plan.scenario(cell), source="scenario")
         except InputError as err:
             bad_cells += 1
-            lines = [ln.strip() for ln in str(err).splitlines()[1:]] or [str(err)]
+            first, *rest = str(err).splitlines()  # `problems_message`: one line, or a count and the problems
+            lines = [ln.strip() for ln in rest] or [first.removeprefix("scenario: ")]
             where = ", ".join(f"{k} = {short_repr(v, 40)}" for k, v in values.items()) or "the base scenario"
             for line in lines:
                 if line not in seen:  # the same problem in many cells is listed once, with its first cell

@@ -359,7 +359,7 @@ def test_scenario_paths_that_are_loops_or_folders(
 ) -> None:
     scenario = _put(ws.root / "s.toml", toml + "\n")
     status, _, err = _cli(["validate", str(scenario)], capsys)
-    _refused(status, err, f"{scenario}: 1 problem", expected, one_line=False)
+    _refused(status, err, f"{scenario}: ", expected)  # one problem: one line
 
 
 # --------------------------------------------------------------------------------------------------
@@ -392,8 +392,7 @@ def test_scenario_numbers_are_strict_and_finite(
     capsys: pytest.CaptureFixture[str], setting: str, expected: str
 ) -> None:
     status, _, err = _cli(["validate", NOMINAL, "--set", setting], capsys)
-    _refused(status, err, f"{NOMINAL}: 1 problem", expected, one_line=False)
-    assert len(err.splitlines()) == 2
+    _refused(status, err, f"{NOMINAL}: ", expected)  # one problem: one line
 
 
 def test_a_nan_subject_fails_before_the_episode_and_writes_nothing(

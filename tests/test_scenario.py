@@ -301,7 +301,7 @@ def test_sweeping_the_noise_of_an_explicit_subject_goes_through_the_subject() ->
     nominal = ROOT / "scenarios" / "nominal.toml"
     with pytest.raises(InputError) as err:
         load_scenario(nominal, ["human.noise_sd=3"])
-    assert str(err.value).splitlines()[1].strip() == (
+    assert str(err.value) == f"{nominal}: " + (
         "human.noise_sd: has no effect on the subject because human.subject.noise_sd is given (got 3); "
         "set human.subject.noise_sd, or drop human.subject to draw from the population"
     )
