@@ -2,7 +2,9 @@
 
 The physics runner and the timing-only mode see the same human for the same (scenario, seed)
 because both take it from `draw_episode`. Everything is drawn in advance, before the episode runs,
-from `numpy.random.default_rng(seed)` in this order (the order of `sample_cohort` for one subject):
+from the episode's own stream of uniforms, `streams.uniforms(seed, n)` (a counter-based SplitMix64
+stream; until issue 16 it was `numpy.random.default_rng(seed).random(n)`), in this order (the order
+of `sample_cohort` for one subject):
 
 1. the subject: `subject_population().sample_subject(rng, forced_disturbances, forced_strategy_change)`
    — 4 uniforms. With an explicit `human.subject` the population has no spread, so the draw gives
@@ -16,8 +18,9 @@ Any other randomness of an episode (e.g. in the physics runner) must come from o
 `aux_rng(seed, stream)` with stream ≥ 1, never from this one.
 
 `draw_episodes(scenario, seeds)` is the same for many seeds at once: one block of uniforms per
-seed, transformed with array operations (`cohort_from_uniforms`) when the bolts are random — equal,
-value for value, to `draw_episode` per seed (tested) — and a loop of `draw_episode` otherwise.
+seed (`streams.uniform_block`, array operations over all seeds), transformed with array operations
+(`cohort_from_uniforms`) when the bolts are random — equal, value for value, to `draw_episode` per
+seed (tested) — and a loop of `draw_episode` otherwise.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.scenario import Scenario
+from jahir_sim.streams import BlockStream, uniform_block
 
 __all__ = ["COMPONENTS", "EpisodeDraw", "EpisodeDraws", "aux_rng", "draw_episode", "draw_episodes", "replay_draw"]
 
@@ -89,12 +93,12 @@ def _forced(scenario: Scenario) -> tuple[dict[int, float], tuple[int, float, flo
 def draw_episode(scenario: Scenario, seed: int) -> EpisodeDraw:
     """The human of episode `seed`, step by step with the population API (the reference definition);
     with `human.data`, the measured subject of that seed, replayed (`replay_draw`)."""
-    from jahir_sim.human.durations import sample_tower
+    from jahir_sim.human.durations import sample_tower, uniforms_per_subject_block
 
     if scenario.human.data is not None:
         return replay_draw(scenario, seed)
 
-    rng = np.random.default_rng(seed)
+    rng = BlockStream(uniform_block([seed], uniforms_per_subject_block(scenario.task.towers, scenario.task.joins))[0])
     pop = scenario.subject_population()
     forced_d, forced_s = _forced(scenario)
     subject = pop.sample_subject(rng, forced_disturbances=forced_d, forced_strategy_change=forced_s)
@@ -125,9 +129,7 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int]) -> EpisodeDraws:
     pop = scenario.subject_population()
     towers, joins = scenario.task.towers, scenario.task.joins
     block = uniforms_per_subject_block(towers, joins)
-    uniforms = np.empty((len(seeds), block))
-    for i, s in enumerate(seeds):
-        uniforms[i] = np.random.default_rng(int(s)).random(block)
+    uniforms = uniform_block(seeds, block)
     forced_d, forced_s = _forced(scenario)
     cohort = cohort_from_uniforms(pop, uniforms, towers, joins, forced_d, forced_s)
     params = pop.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])

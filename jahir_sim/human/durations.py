@@ -21,8 +21,8 @@ whole session, towers one after another) with u bolts lasts
 Forced disturbances (step → extra seconds) and a forced strategy change (step, Δa, Δb) can be set
 explicitly on a subject.
 
-Random numbers. Every draw is a uniform double from an explicit `np.random.Generator`
-(`rng.random`), turned into normals by the Box–Muller transform, and every object consumes a
+Random numbers. Every draw is a uniform double from an explicit source (`rng.random`: a
+`np.random.Generator`, or an episode's block of `jahir_sim.streams` uniforms), turned into normals by the Box–Muller transform, and every object consumes a
 FIXED number of them whatever happens: a subject 4 (`UNIFORMS_PER_SUBJECT`), a tower of n joins
 n + 1, a step 6 (`UNIFORMS_PER_STEP`). Hence `sample_cohort`, which draws one block of uniforms
 for the whole cohort and transforms it with array operations, gives exactly the numbers of the
@@ -51,7 +51,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -69,6 +69,7 @@ __all__ = [
     "Preset",
     "StepSample",
     "Subject",
+    "UniformSource",
     "available_presets",
     "cohort_from_uniforms",
     "load_preset",
@@ -79,6 +80,13 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+class UniformSource(Protocol):
+    """Where the step-by-step API takes its uniforms: `rng.random(k)`, the next k of them — a
+    `numpy.random.Generator`, or `jahir_sim.streams.BlockStream` (an episode's precomputed block)."""
+
+    def random(self, size: int) -> Any: ...
+
 
 UNIFORMS_PER_SUBJECT = 4  # offset/slope normals (2), learning and noise log-normals (2)
 UNIFORMS_PER_STEP = 6  # noise + disturbance-size normals (2), disturbance? (1), change? (1), jump normals (2)
@@ -137,7 +145,7 @@ class Population(BaseModel):
 
     def sample_subject(
         self,
-        rng: np.random.Generator,
+        rng: UniformSource,
         forced_disturbances: Mapping[int, float] | None = None,
         forced_strategy_change: tuple[int, float, float] | None = None,
     ) -> Subject:
@@ -211,7 +219,7 @@ class Subject:
     step: int = 0
     strategy_phase: int = 0
 
-    def next_duration(self, bolts: float, rng: np.random.Generator) -> StepSample:
+    def next_duration(self, bolts: float, rng: UniformSource) -> StepSample:
         """Sample the duration of the subject's next step with `bolts` bolts.
 
         Consumes exactly `UNIFORMS_PER_STEP` uniforms from `rng` and advances `step` by one.
@@ -242,18 +250,32 @@ class Subject:
 def _step_terms(
     pop: Population, u: FloatArray, learning_amplitude: ArrayLike, noise_sd: ArrayLike, k: FloatArray
 ) -> dict[str, FloatArray]:
-    """The random terms of steps from uniforms (..., 6); shared by the loop and the batch."""
-    n_noise, n_dist = _box_muller(u[..., 0], u[..., 1])
-    n_jump_a, n_jump_b = _box_muller(u[..., 4], u[..., 5])
+    """The random terms of steps from uniforms (..., 6); shared by the loop and the batch.
+
+    The Box–Muller pairs (u0, u1) → noise, disturbance size and (u4, u5) → the strategy jumps; a
+    disturbance's size and the jumps are only computed where a disturbance / a change happens
+    (elsewhere they are never used): the same numbers, element for element, for less work.
+    """
+    radius = np.sqrt(-2.0 * np.log1p(-np.asarray(u[..., 0], dtype=np.float64)))
+    angle = 2.0 * np.pi * np.asarray(u[..., 1], dtype=np.float64)
     occurs = u[..., 2] < pop.disturbance_rate
-    size = pop.disturbance_median * np.exp(pop.disturbance_sigma * n_dist)
+    disturbance = np.zeros(occurs.shape)
+    if occurs.any():
+        disturbance[occurs] = pop.disturbance_median * np.exp(
+            pop.disturbance_sigma * (radius[occurs] * np.sin(angle[occurs])))
+    change = u[..., 3] < pop.strategy_change_rate
+    if change.any():
+        n_jump_a, n_jump_b = _box_muller(u[..., 4], u[..., 5])
+        jump_offset, jump_slope = pop.strategy_offset_sd * n_jump_a, pop.strategy_slope_sd * n_jump_b
+    else:  # no change anywhere: the jumps are never read (a forced change brings its own)
+        jump_offset, jump_slope = np.zeros(change.shape), np.zeros(change.shape)
     return {
-        "noise": np.asarray(noise_sd) * n_noise,
+        "noise": np.asarray(noise_sd) * (radius * np.cos(angle)),
         "learning": np.asarray(learning_amplitude) * np.exp(-(k - 1.0) / pop.learning_decay),
-        "disturbance": np.where(occurs, size, 0.0),
-        "change": u[..., 3] < pop.strategy_change_rate,
-        "jump_offset": pop.strategy_offset_sd * n_jump_a,
-        "jump_slope": pop.strategy_slope_sd * n_jump_b,
+        "disturbance": disturbance,
+        "change": change,
+        "jump_offset": jump_offset,
+        "jump_slope": jump_slope,
     }
 
 
@@ -270,7 +292,7 @@ def _tower_from_uniforms(u: FloatArray, bolt_min: int, bolt_max: int) -> IntArra
     return idx + bolt_min
 
 
-def sample_tower(rng: np.random.Generator, n_joins: int = 5, bolt_min: int = 1, bolt_max: int = 5) -> IntArray:
+def sample_tower(rng: UniformSource, n_joins: int = 5, bolt_min: int = 1, bolt_max: int = 5) -> IntArray:
     """Bolt counts of one tower's `n_joins` joins (consumes n_joins + 1 uniforms from `rng`)."""
     if n_joins < 1:
         raise InputError(f"n_joins: must be ≥ 1 (got {n_joins})")
@@ -358,11 +380,15 @@ def cohort_from_uniforms(
         jump_a[forced_first, j] = float(forced_strategy_change[1])
         jump_b[forced_first, j] = float(forced_strategy_change[2])
     any_change = np.any(trigger, axis=1)
-    first = np.argmax(trigger, axis=1)
-    phase = (np.arange(n_seq)[None, :] >= first[:, None]) & any_change[:, None]
-    rows = np.arange(n_s)
-    offset = p["offset"][:, None] + np.where(phase, jump_a[rows, first][:, None], 0.0)
-    slope = p["slope"][:, None] + np.where(phase, jump_b[rows, first][:, None], 0.0)
+    if any_change.any():
+        first = np.argmax(trigger, axis=1)
+        phase = (np.arange(n_seq)[None, :] >= first[:, None]) & any_change[:, None]
+        rows = np.arange(n_s)
+        offset = p["offset"][:, None] + np.where(phase, jump_a[rows, first][:, None], 0.0)
+        slope = p["slope"][:, None] + np.where(phase, jump_b[rows, first][:, None], 0.0)
+    else:  # nobody changes strategy (the common case): the same numbers without the jumps
+        phase = np.zeros((n_s, n_seq), dtype=bool)
+        offset, slope = p["offset"][:, None], p["slope"][:, None]
     u_seq = bolts.reshape(n_s, n_seq).astype(np.float64)
     base = offset + slope * u_seq
     duration = np.maximum(population.min_duration, base + terms["learning"] + terms["noise"] + disturbance)

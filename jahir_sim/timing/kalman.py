@@ -153,19 +153,32 @@ class KalmanTimer:
 
     def __init__(self, params: KalmanParams, batch: int = 1) -> None:
         self.params = params
-        self.x: FloatArray = np.tile(params.x0, (batch, 1))
-        self.P: FloatArray = np.tile(params.p0, (batch, 1, 1))
+        # x and P as (B,) columns: the whole batch's arithmetic runs on contiguous arrays
+        # (issue 16: 3.4 → ~0.6 µs per episode and 30 steps against (B, 2, 2) slices)
+        self._x = [np.full(batch, v) for v in params.x0]
+        self._p = [np.full(batch, params.p0[i, j]) for i in range(2) for j in range(2)]  # p00, p01, p10, p11
+        self._q = [float(params.Q[i, j]) for i in range(2) for j in range(2)]
 
     @property
     def batch(self) -> int:
-        return int(self.x.shape[0])
+        return int(self._x[0].shape[0])
+
+    @property
+    def x(self) -> FloatArray:
+        """x̂ of each sequence, (B, 2)."""
+        return np.stack(self._x, axis=1)
+
+    @property
+    def P(self) -> FloatArray:
+        """P of each sequence, (B, 2, 2)."""
+        return np.stack(self._p, axis=1).reshape(-1, 2, 2)
 
     def forecast(self, bolts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """ẑ, σ and σ_total of the coming step for each sequence; `bolts` has shape (B,) or ()."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
-        p_prior = self.P + self.params.Q
-        z_hat = self.x[:, 0] + self.x[:, 1] * u
-        hph = p_prior[:, 0, 0] + 2.0 * u * p_prior[:, 0, 1] + u * u * p_prior[:, 1, 1]
+        p00, p01, _, p11 = (p + q for p, q in zip(self._p, self._q, strict=True))
+        z_hat = self._x[0] + self._x[1] * u
+        hph = p00 + 2.0 * u * p01 + u * u * p11
         hph = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
         return z_hat, np.sqrt(hph), np.sqrt(hph + self.params.r)
 
@@ -173,20 +186,23 @@ class KalmanTimer:
         """Advance one step: P ← P + Q, then the measurement update with the measured durations."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
-        p = self.P + self.params.Q
-        # H = [1, u], written out on (B,) columns (cheaper than einsum: 1.8 s → 1.4 s for 10⁵ × 30 steps)
-        ph = p[:, :, 0] + p[:, :, 1] * u[:, None]  # P Hᵀ, (B, 2)
-        hp = p[:, 0, :] + p[:, 1, :] * u[:, None]  # H P, (B, 2)
-        s = ph[:, 0] + ph[:, 1] * u + self.params.r
-        gain = ph / s[:, None]
-        innovation = z - (self.x[:, 0] + self.x[:, 1] * u)
+        p00, p01, p10, p11 = (p + q for p, q in zip(self._p, self._q, strict=True))
+        # H = [1, u]: P Hᵀ = (ph0, ph1), H P = (hp0, hp1)
+        ph0, ph1 = p00 + p01 * u, p10 + p11 * u
+        hp0, hp1 = p00 + p10 * u, p01 + p11 * u
+        s = ph0 + ph1 * u + self.params.r
+        g0, g1 = ph0 / s, ph1 / s
+        innovation = z - (self._x[0] + self._x[1] * u)
         seen = np.isfinite(z)
-        gain = np.where(seen[:, None], gain, 0.0)
-        innovation = np.where(seen, innovation, 0.0)
-        self.x = self.x + gain * innovation[:, None]
-        # (I − K H) P; a step without a measurement keeps the time update exactly, even when its
-        # bolts are NaN padding too (0 · NaN would otherwise poison P).
-        self.P = np.where(seen[:, None, None], p - gain[:, :, None] * hp[:, None, :], p)
+        new_p = [p00 - g0 * hp0, p01 - g0 * hp1, p10 - g1 * hp0, p11 - g1 * hp1]  # (I − K H) P
+        if not seen.all():
+            # a step without a measurement keeps the time update exactly, even when its bolts are
+            # NaN padding too (0 · NaN would otherwise poison P)
+            g0, g1 = np.where(seen, g0, 0.0), np.where(seen, g1, 0.0)
+            innovation = np.where(seen, innovation, 0.0)
+            new_p = [np.where(seen, a, b) for a, b in zip(new_p, (p00, p01, p10, p11), strict=True)]
+        self._x = [self._x[0] + g0 * innovation, self._x[1] + g1 * innovation]
+        self._p = new_p
 
 
 def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> FilterOutput:

@@ -116,32 +116,49 @@ def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timin
     if u.shape != d.shape:
         raise ValueError(f"bolts and durations must have the same shape (got {u.shape} and {d.shape})")
     n_ep, n_steps = u.shape
-    out: dict[str, NDArray[Any]] = {name: np.empty((n_ep, n_steps)) for name in StepEvents.__dataclass_fields__}
-    out["barrier_triggered"] = np.empty((n_ep, n_steps), dtype=bool)
+    # Step-major (K, B) arrays: every step reads and writes contiguous rows (issue 16).
+    u_t, d_t = np.ascontiguousarray(u.T), np.ascontiguousarray(d.T)
+    out: dict[str, NDArray[Any]] = {name: np.empty((n_steps, n_ep)) for name in StepEvents.__dataclass_fields__}
+    out["barrier_triggered"] = np.empty((n_steps, n_ep), dtype=bool)
+    dt = timing.control_dt
     t_pick = timing.to_tick(np.full(n_ep, timing.first_ready + timing.deliver))
     for k in range(n_steps):
-        fc = policy.forecast(u[:, k], d[:, k])
-        t_finish = timing.to_tick(t_pick + d[:, k])
-        t_ready = timing.to_tick(t_pick + timing.fetch)
-        scheduled = timing.to_tick(scheduled_start(t_pick, fc.planned, timing.deliver))
-        t_start = delivery_start(scheduled, t_finish, t_ready)
+        u_k, d_k = u_t[k], d_t[k]
+        fc = policy.forecast(u_k, d_k)
+        t_finish = _tick(t_pick + d_k, dt)
+        t_ready = _tick(t_pick + timing.fetch, dt)
+        scheduled = _tick(scheduled_start(t_pick, fc.planned, timing.deliver), dt)
+        # delivery_start: the barrier's override, but not before the robot is ready
+        first = np.minimum(scheduled, t_finish)
+        t_start = np.maximum(first, t_ready)
         # on the tick grid like every event (the motion ends at a tick): t_start + deliver as a float
         # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none
-        t_arrive = timing.to_tick(t_start + timing.deliver)
-        measured = t_finish - t_pick
-        policy.observe(u[:, k], measured)
-        out["t_pick"][:, k] = t_pick
-        out["t_finish"][:, k] = t_finish
-        out["t_robot_start"][:, k] = t_start
-        out["t_robot_arrive"][:, k] = t_arrive
-        out["measured_duration"][:, k] = measured
-        out["predicted"][:, k] = fc.predicted
-        out["sigma"][:, k] = fc.sigma
-        out["sigma_total"][:, k] = fc.sigma_total
-        out["q05"][:, k], out["q95"][:, k] = forecast_quantiles(fc)
-        out["barrier_triggered"][:, k] = t_finish < scheduled
-        out["human_wait"][:, k] = np.maximum(0.0, t_arrive - t_finish)
-        out["robot_hold"][:, k] = np.maximum(0.0, t_finish - t_arrive)
-        out["late"][:, k] = np.maximum(0.0, t_start - np.minimum(scheduled, t_finish))
+        t_arrive = _tick(t_start + timing.deliver, dt)
+        measured = np.subtract(t_finish, t_pick, out=out["measured_duration"][k])
+        policy.observe(u_k, measured)
+        out["t_pick"][k] = t_pick
+        out["t_finish"][k] = t_finish
+        out["t_robot_start"][k] = t_start
+        out["t_robot_arrive"][k] = t_arrive
+        out["predicted"][k] = fc.predicted
+        out["sigma"][k] = fc.sigma
+        out["sigma_total"][k] = fc.sigma_total
+        out["q05"][k], out["q95"][k] = forecast_quantiles(fc)
+        np.less(t_finish, scheduled, out=out["barrier_triggered"][k])
+        gap = t_arrive - t_finish
+        np.maximum(gap, 0.0, out=out["human_wait"][k])
+        np.maximum(-gap, 0.0, out=out["robot_hold"][k])
+        np.maximum(t_start - first, 0.0, out=out["late"][k])
         t_pick = np.maximum(t_arrive, t_finish + timing.take)
-    return StepEvents(**out)
+    # back to (B, K) C order: numpy's sums over a row then run the same way whatever the batch
+    # (a strided row would be summed in another order, and an episode's summary would depend on B)
+    return StepEvents(**{name: np.ascontiguousarray(a.T) for name, a in out.items()})
+
+
+def _tick(t: FloatArray, dt: float) -> FloatArray:
+    """`CellTiming.to_tick` on an array, in place (it is the scheduler's most frequent operation)."""
+    t /= dt
+    t -= 1e-9
+    np.ceil(t, out=t)
+    t *= dt
+    return t
