@@ -22,8 +22,9 @@ Forced disturbances (step → extra seconds) and a forced strategy change (step,
 explicitly on a subject.
 
 Random numbers. Every draw is a uniform double from an explicit source (`rng.random`: a
-`np.random.Generator`, or an episode's block of `jahir_sim.streams` uniforms), turned into normals by the Box–Muller transform, and every object consumes a
-FIXED number of them whatever happens: a subject 4 (`UNIFORMS_PER_SUBJECT`), a tower of n joins
+`np.random.Generator`, or an episode's block of `jahir_sim.streams` uniforms), turned into
+normals by the Box–Muller transform, and every object consumes a FIXED number of them whatever
+happens: a subject 4 (`UNIFORMS_PER_SUBJECT`), a tower of n joins
 n + 1, a step 6 (`UNIFORMS_PER_STEP`). Hence `sample_cohort`, which draws one block of uniforms
 for the whole cohort and transforms it with array operations, gives exactly the numbers of the
 step-by-step loop (`Population.sample_subject`, `sample_tower`, `Subject.next_duration` in the
