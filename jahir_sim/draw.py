@@ -119,26 +119,39 @@ def draw_episode(scenario: Scenario, seed: int) -> EpisodeDraw:
     return EpisodeDraw(np.array(bolts), durations, info, components)
 
 
-def draw_episodes(scenario: Scenario, seeds: Sequence[int]) -> EpisodeDraws:
-    """The humans of many episodes at once; episode i equals `draw_episode(scenario, seeds[i])`."""
+def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True) -> EpisodeDraws:
+    """The humans of many episodes at once; episode i equals `draw_episode(scenario, seeds[i])`.
+
+    `details=False`: bolts and durations only, `subject` and `components` left empty (what the
+    timing mode's sweep path needs; saves their arrays).
+    """
     if scenario.task.bolts != "random" or scenario.human.data is not None:
         draws = [draw_episode(scenario, int(s)) for s in seeds]
         return _stack(draws)
-    from jahir_sim.human.durations import UNIFORMS_PER_SUBJECT, cohort_from_uniforms, uniforms_per_subject_block
+    from jahir_sim.human.durations import (
+        UNIFORMS_PER_SUBJECT,
+        cohort_from_uniforms,
+        uniforms_per_subject_block,
+        used_uniforms,
+    )
 
     pop = scenario.subject_population()
     towers, joins = scenario.task.towers, scenario.task.joins
     block = uniforms_per_subject_block(towers, joins)
-    uniforms = uniform_block(seeds, block)
+    uniforms = uniform_block(seeds, block, used_uniforms(pop, towers, joins))  # the others are never read
     forced_d, forced_s = _forced(scenario)
     cohort = cohort_from_uniforms(pop, uniforms, towers, joins, forced_d, forced_s)
-    params = pop.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])
     n = len(seeds)
+    bolts = cohort.bolts.reshape(n, towers * joins).astype(np.float64)
+    if not details:
+        return EpisodeDraws(bolts=bolts, durations=cohort.duration.reshape(n, towers * joins), subject={},
+                            components={})
+    params = pop.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])
     components: dict[str, FloatArray] = {
         name: np.asarray(getattr(cohort, name), dtype=np.float64).reshape(n, towers * joins) for name in COMPONENTS
     }
     return EpisodeDraws(
-        bolts=cohort.bolts.reshape(n, towers * joins).astype(np.float64),
+        bolts=bolts,
         durations=cohort.duration.reshape(n, towers * joins),
         subject={k: np.asarray(params[k], dtype=np.float64).reshape(n) for k in _SUBJECT_KEYS},
         components=components,

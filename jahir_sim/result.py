@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.fileio import atomic_open
-from jahir_sim.timing.schedule import StepEvents
+from jahir_sim.timing.schedule import StepEvents, StepSums
 
 __all__ = [
     "ADAPTATION_STEPS",
@@ -72,27 +72,26 @@ class PhysicsStats:
     physics_steps: int = 0
 
 
-def _rms(err: FloatArray, axis: int = -1) -> FloatArray:
-    """RMS over the finite entries (NaN where there are none, e.g. a reactive policy)."""
-    ok = np.isfinite(err)
-    n = ok.sum(axis=axis)
-    sq = np.where(ok, err, 0.0) ** 2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.asarray(np.sqrt(sq.sum(axis=axis) / n), dtype=np.float64)
-
-
-def summarize(events: StepEvents, adaptation_steps: int = ADAPTATION_STEPS) -> dict[str, FloatArray]:
-    """The event-derived summary metrics for each of B episodes (arrays of shape (B,))."""
-    err = events.predicted - events.measured_duration
+def summarize(events: StepEvents | StepSums, adaptation_steps: int = ADAPTATION_STEPS) -> dict[str, FloatArray]:
+    """The event-derived summary metrics for each of B episodes (arrays of shape (B,)), from the
+    events or from their sums (`timing.schedule.StepSums`, what a sweep's batch keeps): the same
+    numbers either way (sums are taken step after step, whatever the batch)."""
+    sums = events if isinstance(events, StepSums) else StepSums.of_events(events, adaptation_steps)
+    if sums.adaptation_steps != adaptation_steps:
+        raise ValueError(f"sums were taken with adaptation_steps={sums.adaptation_steps}, not {adaptation_steps}")
+    n = sums.steps
+    with np.errstate(invalid="ignore", divide="ignore"):  # RMS over no finite error (reactive): NaN
+        rms_all = np.sqrt(sums.sq_err / sums.n_err)
+        rms_adapted = np.sqrt(sums.sq_err_adapted / sums.n_err_adapted)
     return {
-        "human_wait_mean": events.human_wait.mean(axis=1),
-        "human_wait_total": events.human_wait.sum(axis=1),
-        "robot_hold_mean": events.robot_hold.mean(axis=1),
-        "robot_hold_total": events.robot_hold.sum(axis=1),
-        "rms_all": _rms(err),
-        "rms_after_adaptation": _rms(err[:, adaptation_steps:]),
-        "makespan": events.t_finish[:, -1],
-        "barrier_deliveries": events.barrier_triggered.sum(axis=1).astype(np.float64),
+        "human_wait_mean": sums.human_wait / n,
+        "human_wait_total": sums.human_wait,
+        "robot_hold_mean": sums.robot_hold / n,
+        "robot_hold_total": sums.robot_hold,
+        "rms_all": rms_all,
+        "rms_after_adaptation": rms_adapted,
+        "makespan": sums.makespan,
+        "barrier_deliveries": sums.barrier,
     }
 
 
@@ -116,7 +115,7 @@ def episode_summary(
 
 
 def summary_columns(
-    events: StepEvents,
+    events: StepEvents | StepSums,
     physics: PhysicsStats,
     wall_time: float,
     summaries: dict[str, FloatArray] | None = None,
@@ -124,13 +123,14 @@ def summary_columns(
     """The summaries of a whole batch column-wise: each SUMMARY_FIELDS name → a float64 array (B,),
     NaN where `episode_summary` has None; otherwise the same numbers (`wall_time` is per episode)."""
     values = summarize(events) if summaries is None else summaries
-    n = events.t_finish.shape[0]
+    makespan = values["makespan"]
+    n = makespan.shape[0]
     columns = {name: np.asarray(v, dtype=np.float64) for name, v in values.items()}
     for name, v in physics.__dict__.items():
         columns[name] = np.full(n, np.nan if v is None else float(v))
     columns["wall_time"] = np.full(n, float(wall_time))
     with np.errstate(divide="ignore", invalid="ignore"):
-        columns["real_time_factor"] = events.t_finish[:, -1] / wall_time if wall_time > 0 else np.full(n, np.nan)
+        columns["real_time_factor"] = makespan / wall_time if wall_time > 0 else np.full(n, np.nan)
     return {k: columns[k] for k in SUMMARY_FIELDS}
 
 

@@ -80,29 +80,54 @@ def _keys(seeds: NDArray[np.uint64]) -> NDArray[np.uint64]:
     return x
 
 
-def uniform_block(seeds: Sequence[int] | NDArray[np.integer], n: int) -> FloatArray:
-    """(B, n): row i is `uniforms(seeds[i], n)`, computed as uint64 array operations."""
+def uniform_block(
+    seeds: Sequence[int] | NDArray[np.integer], n: int, columns: NDArray[np.bool_] | None = None, fill: float = 0.5
+) -> FloatArray:
+    """(B, n): row i is `uniforms(seeds[i], n)`, computed as uint64 array operations.
+
+    `columns` (n booleans): compute only those uniforms and set the others to `fill` (for a
+    caller that knows it never reads them; each uniform depends only on (seed, j), so the others
+    are the same either way).
+    """
     as_int = [int(s) for s in seeds] if not isinstance(seeds, np.ndarray) else None
     if as_int is not None and any(s < 0 or s > _M64 for s in as_int):
         out = np.empty((len(as_int), n))
         for i, s in enumerate(as_int):
             out[i] = uniforms(s, n)
+        if columns is not None:
+            out[:, ~np.asarray(columns, dtype=bool)] = fill
         return out
     arr = np.asarray(as_int if as_int is not None else seeds)
     if arr.size and (arr.dtype.kind not in "iu" or (arr.dtype.kind == "i" and int(arr.min()) < 0)):
         raise ValueError(f"seeds must be integers ≥ 0 (got dtype {arr.dtype}, min {arr.min()})")
     keys = _keys(arr.astype(np.uint64).reshape(-1))
     b = keys.shape[0]
-    out = np.empty((b, n))
-    steps = (np.arange(1, n + 1, dtype=np.uint64) * np.uint64(_GAMMA))[None, :]
-    rows = max(1, _CHUNK_BYTES // (8 * max(n, 1)))
-    z = np.empty((min(rows, b), n), dtype=np.uint64)
+    counters = np.arange(1, n + 1, dtype=np.uint64)
+    if columns is not None:
+        mask = np.asarray(columns, dtype=bool)
+        if mask.shape != (n,):
+            raise ValueError(f"columns must be {n} booleans (got shape {mask.shape})")
+        if not mask.all():
+            out = np.full((b, n), fill)
+            out[:, mask] = _block(keys, counters[mask])
+            return out
+    return _block(keys, counters)
+
+
+def _block(keys: NDArray[np.uint64], counters: NDArray[np.uint64]) -> FloatArray:
+    """Uniform number counters[j] − 1 of each key's stream, (B, len(counters)), a cache-sized chunk
+    of rows at a time, in place."""
+    b, m = keys.shape[0], counters.shape[0]
+    out = np.empty((b, m))
+    steps = (counters * np.uint64(_GAMMA))[None, :]
+    rows = max(1, _CHUNK_BYTES // (8 * max(m, 1)))
+    z = np.empty((min(rows, b), m), dtype=np.uint64)
     t = np.empty_like(z)
     s30, s27, s31, s11 = (np.uint64(v) for v in (30, 27, 31, 11))
     m1, m2 = np.uint64(_SM1), np.uint64(_SM2)
     for lo in range(0, b, rows):
         hi = min(b, lo + rows)
-        zc, tc = z[: hi - lo], t[: hi - lo]
+        zc, tc, oc = z[: hi - lo], t[: hi - lo], out[lo:hi]
         np.add(keys[lo:hi, None], steps, out=zc)
         np.right_shift(zc, s30, out=tc)
         np.bitwise_xor(zc, tc, out=zc)
@@ -113,7 +138,8 @@ def uniform_block(seeds: Sequence[int] | NDArray[np.integer], n: int) -> FloatAr
         np.right_shift(zc, s31, out=tc)
         np.bitwise_xor(zc, tc, out=zc)
         np.right_shift(zc, s11, out=zc)
-        np.multiply(zc, _SCALE, out=out[lo:hi])
+        np.copyto(oc, zc.view(np.int64))  # < 2⁵³ now: exact, and int64 → double converts faster than uint64
+        oc *= _SCALE
     return out
 
 

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from jahir_sim.dataset import DurationTable
 from jahir_sim.draw import EpisodeDraws, draw_episodes
 from jahir_sim.result import (
+    ADAPTATION_STEPS,
     SUMMARY_FIELDS,
     EpisodeResult,
     PhysicsStats,
@@ -39,7 +40,7 @@ from jahir_sim.result import (
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.kalman import KalmanParams
 from jahir_sim.timing.policies import Policy, forecast_quantiles, make_policy
-from jahir_sim.timing.schedule import CellTiming, StepEvents, simulate_steps
+from jahir_sim.timing.schedule import CellTiming, StepEvents, StepSums, simulate_steps, simulate_sums
 
 __all__ = [
     "TIMING_STATS",
@@ -177,14 +178,21 @@ def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str,
 
 def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str, FloatArray]:
     """`timing_summaries` column-wise (`result.summary_columns`): what a sweep stores, without a
-    Python dict per episode."""
+    Python dict per episode, nor the (B, K) event arrays (only the sums the summaries need)."""
     start = time.perf_counter()
     seeds = [int(s) for s in seeds]
     if not seeds:
         return {k: np.zeros(0) for k in SUMMARY_FIELDS}
-    _, events = _batch_events(scenario, seeds)
+    draws = draw_episodes(scenario, seeds, details=False)
+    if scenario.experiment:
+        sums: StepEvents | StepSums = experiment_events(scenario, draws)
+    else:
+        timing = cell_timing(scenario)
+        delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
+        policy = make_scenario_policy(scenario, len(seeds))
+        sums = simulate_sums(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing, ADAPTATION_STEPS)
     wall = (time.perf_counter() - start) / len(seeds)
-    return summary_columns(events, timing_stats(scenario), wall)
+    return summary_columns(sums, timing_stats(scenario), wall)
 
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:

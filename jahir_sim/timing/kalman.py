@@ -156,8 +156,9 @@ class KalmanTimer:
         # x and P as (B,) columns: the whole batch's arithmetic runs on contiguous arrays
         # (issue 16: 3.4 → ~0.6 µs per episode and 30 steps against (B, 2, 2) slices)
         self._x = [np.full(batch, v) for v in params.x0]
-        self._p = [np.full(batch, params.p0[i, j]) for i in range(2) for j in range(2)]  # p00, p01, p10, p11
         self._q = [float(params.Q[i, j]) for i in range(2) for j in range(2)]
+        self._p = [np.full(batch, params.p0[i, j]) for i in range(2) for j in range(2)]  # p00, p01, p10, p11
+        self._prior = self._time_update()  # P + Q: what the coming step's forecast and update start from
 
     @property
     def batch(self) -> int:
@@ -173,10 +174,13 @@ class KalmanTimer:
         """P of each sequence, (B, 2, 2)."""
         return np.stack(self._p, axis=1).reshape(-1, 2, 2)
 
+    def _time_update(self) -> list[FloatArray]:
+        return [p + q for p, q in zip(self._p, self._q, strict=True)]
+
     def forecast(self, bolts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """ẑ, σ and σ_total of the coming step for each sequence; `bolts` has shape (B,) or ()."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
-        p00, p01, _, p11 = (p + q for p, q in zip(self._p, self._q, strict=True))
+        p00, p01, _, p11 = self._prior
         z_hat = self._x[0] + self._x[1] * u
         hph = p00 + 2.0 * u * p01 + u * u * p11
         hph = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
@@ -186,7 +190,7 @@ class KalmanTimer:
         """Advance one step: P ← P + Q, then the measurement update with the measured durations."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
-        p00, p01, p10, p11 = (p + q for p, q in zip(self._p, self._q, strict=True))
+        p00, p01, p10, p11 = self._prior
         # H = [1, u]: P Hᵀ = (ph0, ph1), H P = (hp0, hp1)
         ph0, ph1 = p00 + p01 * u, p10 + p11 * u
         hp0, hp1 = p00 + p10 * u, p01 + p11 * u
@@ -203,6 +207,7 @@ class KalmanTimer:
             new_p = [np.where(seen, a, b) for a, b in zip(new_p, (p00, p01, p10, p11), strict=True)]
         self._x = [self._x[0] + g0 * innovation, self._x[1] + g1 * innovation]
         self._p = new_p
+        self._prior = self._time_update()
 
 
 def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> FilterOutput:

@@ -21,6 +21,7 @@ mode rounds them up to the tick grid as the physics loop does.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,7 +30,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from jahir_sim.timing.policies import Policy, forecast_quantiles
 
-__all__ = ["CellTiming", "StepEvents", "delivery_start", "scheduled_start", "simulate_steps"]
+__all__ = [
+    "CellTiming", "StepEvents", "StepSums", "delivery_start", "scheduled_start", "simulate_steps", "simulate_sums",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -104,55 +107,138 @@ class StepEvents:
     q95: FloatArray | None = None
 
 
-def simulate_steps(bolts: ArrayLike, durations: ArrayLike, policy: Policy, timing: CellTiming) -> StepEvents:
+class StepSums:
+    """Per-episode sums over the steps, added one step after the other, in step order (so an
+    episode's sums do not depend on how many episodes are in its batch): what the summaries need
+    (`result.summarize`), without keeping the (B, K) event arrays. Arrays of shape (B,)."""
+
+    def __init__(self, n_ep: int, adaptation_steps: int) -> None:
+        self.adaptation_steps = adaptation_steps
+        self.steps = 0
+        self.human_wait, self.robot_hold, self.barrier = np.zeros(n_ep), np.zeros(n_ep), np.zeros(n_ep)
+        self.sq_err, self.n_err = np.zeros(n_ep), np.zeros(n_ep)  # (predicted − measured)², over finite ones
+        self.sq_err_adapted, self.n_err_adapted = np.zeros(n_ep), np.zeros(n_ep)  # the same from step 3 on
+        self.makespan = np.zeros(n_ep)
+        self._scratch = np.empty(n_ep)
+
+    def add(self, human_wait: FloatArray, robot_hold: FloatArray, barrier: NDArray[np.bool_],
+            predicted: FloatArray, measured: FloatArray, t_finish: FloatArray) -> None:
+        """Add step `self.steps` (0-based) of every episode."""
+        self.human_wait += human_wait
+        self.robot_hold += robot_hold
+        self.barrier += barrier
+        err = np.subtract(predicted, measured, out=self._scratch)
+        ok = np.isfinite(err)
+        if ok.all():
+            err *= err
+            self.sq_err += err
+            self.n_err += 1.0
+            if self.steps >= self.adaptation_steps:
+                self.sq_err_adapted += err
+                self.n_err_adapted += 1.0
+        else:
+            sq = np.where(ok, err, 0.0) ** 2
+            self.sq_err += sq
+            self.n_err += ok
+            if self.steps >= self.adaptation_steps:
+                self.sq_err_adapted += sq
+                self.n_err_adapted += ok
+        self.makespan = t_finish.copy()
+        self.steps += 1
+
+    @classmethod
+    def of_events(cls, events: StepEvents, adaptation_steps: int) -> StepSums:
+        """The sums of recorded events (the same numbers `simulate_sums` gives for their run)."""
+        sums = cls(events.t_finish.shape[0], adaptation_steps)
+        for k in range(events.t_finish.shape[1]):
+            sums.add(events.human_wait[:, k], events.robot_hold[:, k], events.barrier_triggered[:, k],
+                     events.predicted[:, k], events.measured_duration[:, k], events.t_finish[:, k])
+        return sums
+
+
+def simulate_steps(
+    bolts: ArrayLike, durations: ArrayLike, policy: Policy, timing: CellTiming, quantiles: bool = True
+) -> StepEvents:
     """Run B episodes of K steps as discrete events: `bolts`, `durations` of shape (B, K).
 
     `durations` are the human's sampled step durations (pick → barrier). The first cube is
     delivered at once (the human waits at the hand-over position at t = 0, so the barrier is
     blocked), so step 1 starts at first_ready + deliver. Step k's delivery is that of cube k+1.
+    `quantiles=False` leaves q05 and q95 None.
     """
+    u, d = _inputs(bolts, durations)
+    n_ep, n_steps = u.shape
+    names = [n for n in StepEvents.__dataclass_fields__ if quantiles or n not in ("q05", "q95")]
+    out: dict[str, NDArray[Any]] = {name: np.empty((n_steps, n_ep)) for name in names}
+    out["barrier_triggered"] = np.empty((n_steps, n_ep), dtype=bool)
+    for k, fc, rows in _run(u, d, policy, timing):
+        for name, row in rows.items():
+            out[name][k] = row
+        out["predicted"][k] = fc.predicted
+        out["sigma"][k] = fc.sigma
+        out["sigma_total"][k] = fc.sigma_total
+        if quantiles:
+            out["q05"][k], out["q95"][k] = forecast_quantiles(fc)
+    # back to (B, K): step-major (K, B) rows were written contiguously
+    return StepEvents(**{name: np.ascontiguousarray(a.T) for name, a in out.items()})
+
+
+def simulate_sums(
+    bolts: ArrayLike, durations: ArrayLike, policy: Policy, timing: CellTiming, adaptation_steps: int
+) -> StepSums:
+    """`simulate_steps`, keeping only the sums the summaries need (`StepSums`): a sweep's path."""
+    u, d = _inputs(bolts, durations)
+    sums = StepSums(u.shape[0], adaptation_steps)
+    for _, fc, rows in _run(u, d, policy, timing):
+        sums.add(rows["human_wait"], rows["robot_hold"], rows["barrier_triggered"], fc.predicted,
+                 rows["measured_duration"], rows["t_finish"])
+    return sums
+
+
+def _inputs(bolts: ArrayLike, durations: ArrayLike) -> tuple[FloatArray, FloatArray]:
     u = np.atleast_2d(np.asarray(bolts, dtype=np.float64))
     d = np.atleast_2d(np.asarray(durations, dtype=np.float64))
     if u.shape != d.shape:
         raise ValueError(f"bolts and durations must have the same shape (got {u.shape} and {d.shape})")
+    return u, d
+
+
+def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming) -> Iterator[tuple[int, Any, dict[str, Any]]]:
+    """The steps one after the other: (k, the policy's forecast, step k's event rows (B,)). The rows
+    are scratch arrays, overwritten at the next step: copy what you keep."""
     n_ep, n_steps = u.shape
-    # Step-major (K, B) arrays: every step reads and writes contiguous rows (issue 16).
-    u_t, d_t = np.ascontiguousarray(u.T), np.ascontiguousarray(d.T)
-    out: dict[str, NDArray[Any]] = {name: np.empty((n_steps, n_ep)) for name in StepEvents.__dataclass_fields__}
-    out["barrier_triggered"] = np.empty((n_steps, n_ep), dtype=bool)
+    u_t, d_t = np.ascontiguousarray(u.T), np.ascontiguousarray(d.T)  # step k is a contiguous row
+    rows: dict[str, Any] = {name: np.empty(n_ep) for name in (
+        "t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "measured_duration", "human_wait",
+        "robot_hold", "late")}
+    rows["barrier_triggered"] = np.empty(n_ep, dtype=bool)
     dt = timing.control_dt
     t_pick = timing.to_tick(np.full(n_ep, timing.first_ready + timing.deliver))
+    first, gap = np.empty(n_ep), np.empty(n_ep)
     for k in range(n_steps):
         u_k, d_k = u_t[k], d_t[k]
         fc = policy.forecast(u_k, d_k)
-        t_finish = _tick(t_pick + d_k, dt)
+        rows["t_pick"][:] = t_pick
+        t_finish = _tick(np.add(t_pick, d_k, out=rows["t_finish"]), dt)
         t_ready = _tick(t_pick + timing.fetch, dt)
         scheduled = _tick(scheduled_start(t_pick, fc.planned, timing.deliver), dt)
-        # delivery_start: the barrier's override, but not before the robot is ready
-        first = np.minimum(scheduled, t_finish)
-        t_start = np.maximum(first, t_ready)
+        # delivery_start: at the schedule or the barrier's override, but not before the robot is ready
+        np.minimum(scheduled, t_finish, out=first)
+        t_start = np.maximum(first, t_ready, out=rows["t_robot_start"])
         # on the tick grid like every event (the motion ends at a tick): t_start + deliver as a float
         # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none
-        t_arrive = _tick(t_start + timing.deliver, dt)
-        measured = np.subtract(t_finish, t_pick, out=out["measured_duration"][k])
+        t_arrive = _tick(np.add(t_start, timing.deliver, out=rows["t_robot_arrive"]), dt)
+        measured = np.subtract(t_finish, t_pick, out=rows["measured_duration"])
         policy.observe(u_k, measured)
-        out["t_pick"][k] = t_pick
-        out["t_finish"][k] = t_finish
-        out["t_robot_start"][k] = t_start
-        out["t_robot_arrive"][k] = t_arrive
-        out["predicted"][k] = fc.predicted
-        out["sigma"][k] = fc.sigma
-        out["sigma_total"][k] = fc.sigma_total
-        out["q05"][k], out["q95"][k] = forecast_quantiles(fc)
-        np.less(t_finish, scheduled, out=out["barrier_triggered"][k])
-        gap = t_arrive - t_finish
-        np.maximum(gap, 0.0, out=out["human_wait"][k])
-        np.maximum(-gap, 0.0, out=out["robot_hold"][k])
-        np.maximum(t_start - first, 0.0, out=out["late"][k])
-        t_pick = np.maximum(t_arrive, t_finish + timing.take)
-    # back to (B, K) C order: numpy's sums over a row then run the same way whatever the batch
-    # (a strided row would be summed in another order, and an episode's summary would depend on B)
-    return StepEvents(**{name: np.ascontiguousarray(a.T) for name, a in out.items()})
+        np.less(t_finish, scheduled, out=rows["barrier_triggered"])
+        np.subtract(t_arrive, t_finish, out=gap)
+        np.maximum(gap, 0.0, out=rows["human_wait"])
+        np.negative(gap, out=gap)
+        np.maximum(gap, 0.0, out=rows["robot_hold"])
+        np.subtract(t_start, first, out=first)
+        np.maximum(first, 0.0, out=rows["late"])
+        yield k, fc, rows
+        t_pick = np.maximum(t_arrive, t_finish + timing.take) if timing.take else np.maximum(t_arrive, t_finish)
 
 
 def _tick(t: FloatArray, dt: float) -> FloatArray:
