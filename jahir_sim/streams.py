@@ -80,6 +80,29 @@ def _keys(seeds: NDArray[np.uint64]) -> NDArray[np.uint64]:
     return x
 
 
+def _seed_array(seeds: Sequence[int] | NDArray[np.integer]) -> NDArray[np.uint64] | None:
+    """The seeds as uint64 (numpy's C conversion, no Python loop), None if one is ≥ 2⁶⁴.
+
+    Raises:
+        ValueError: a negative or non-integer seed.
+    """
+    if isinstance(seeds, np.ndarray):
+        if seeds.size and seeds.dtype.kind not in "iu":
+            raise ValueError(f"seeds must be integers ≥ 0 (got dtype {seeds.dtype})")
+        if seeds.size and seeds.dtype.kind == "i" and int(seeds.min()) < 0:
+            raise ValueError(f"seeds must be integers ≥ 0 (got {int(seeds.min())})")
+        return seeds.astype(np.uint64).reshape(-1)
+    try:
+        return np.array(seeds, dtype=np.uint64).reshape(-1)
+    except OverflowError:  # negative, or beyond 64 bits
+        ints = [int(s) for s in seeds]
+        if min(ints) < 0:
+            raise ValueError(f"seeds must be integers ≥ 0 (got {min(ints)})") from None
+        return None
+    except (TypeError, ValueError):
+        raise ValueError("seeds must be integers ≥ 0") from None
+
+
 def uniform_block(
     seeds: Sequence[int] | NDArray[np.integer], n: int, columns: NDArray[np.bool_] | None = None, fill: float = 0.5
 ) -> FloatArray:
@@ -89,18 +112,15 @@ def uniform_block(
     caller that knows it never reads them; each uniform depends only on (seed, j), so the others
     are the same either way).
     """
-    as_int = [int(s) for s in seeds] if not isinstance(seeds, np.ndarray) else None
-    if as_int is not None and any(s < 0 or s > _M64 for s in as_int):
-        out = np.empty((len(as_int), n))
-        for i, s in enumerate(as_int):
-            out[i] = uniforms(s, n)
+    arr = _seed_array(seeds)
+    if arr is None:  # a seed beyond 64 bits: the reference, one seed at a time
+        out = np.empty((len(seeds), n))
+        for i, s in enumerate(seeds):
+            out[i] = uniforms(int(s), n)
         if columns is not None:
             out[:, ~np.asarray(columns, dtype=bool)] = fill
         return out
-    arr = np.asarray(as_int if as_int is not None else seeds)
-    if arr.size and (arr.dtype.kind not in "iu" or (arr.dtype.kind == "i" and int(arr.min()) < 0)):
-        raise ValueError(f"seeds must be integers ≥ 0 (got dtype {arr.dtype}, min {arr.min()})")
-    keys = _keys(arr.astype(np.uint64).reshape(-1))
+    keys = _keys(arr)
     b = keys.shape[0]
     counters = np.arange(1, n + 1, dtype=np.uint64)
     if columns is not None:

@@ -510,7 +510,7 @@ class Task:
     scenario: dict[str, Any]
     root: int
     group: tuple[int, ...]
-    seed_indices: tuple[int, ...]
+    seed_indices: tuple[int, ...] | range  # a range when contiguous (cheap to build and to pickle)
     mode: str
     axis_kinds: tuple[AxisType, ...] = ()  # the axes' column types, in axis_values order; () = from the values
 
@@ -596,7 +596,9 @@ def run_task(task: Task) -> Any:
     episode is run alone so that only the bad ones fail.
     """
     fn = resolve_episode_fn(task.episode_fn)
-    indices = np.asarray(task.seed_indices, dtype=np.int64)
+    si = task.seed_indices
+    indices = (np.arange(si.start, si.stop, si.step, dtype=np.int64) if isinstance(si, range)
+               else np.asarray(si, dtype=np.int64))
     seeds = episode_seeds(task.root, task.group, indices)
     n = len(seeds)
     errors: list[str | None] = [None] * n
@@ -615,17 +617,23 @@ def run_task(task: Task) -> Any:
     return _task_table(task, indices, seeds, columns, errors)
 
 
+def _repeat(pa: Any, value: Any, n: int, type: Any = None) -> Any:
+    """`pa.array([value] * n, type)` without the Python list: one value, repeated (the same array)."""
+    one = pa.array([value], type=type)
+    return one.take(pa.array(np.zeros(n, dtype=np.int64)))
+
+
 def _task_table(task: Task, indices: NDArray[np.int64], seeds: NDArray[np.int64],
                 columns: dict[str, NDArray[np.float64]], errors: list[str | None]) -> Any:
     """The shard columns of a task (axis values, keys, summaries, error) as a pyarrow Table."""
     import pyarrow as pa
 
     n = len(indices)
-    data: dict[str, Any] = {key: pa.array([value] * n) for key, value in task.axis_values.items()}
+    data: dict[str, Any] = {key: _repeat(pa, value, n) for key, value in task.axis_values.items()}
     data["cell"] = pa.array(np.full(n, task.cell, dtype=np.int64))
     data["seed_index"] = pa.array(indices)
     data["seed"] = pa.array(seeds)
-    data["mode"] = pa.array([task.mode] * n, type=pa.string())
+    data["mode"] = _repeat(pa, task.mode, n, pa.string())
     for k in SUMMARY_FIELDS:
         col = columns[k]
         missing = np.isnan(col)
@@ -1185,7 +1193,9 @@ def _tasks(plan: SweepPlan, episode_fn: str, done: Any) -> Iterator[Task]:
         scenario = plan.scenario(cell)
         group = plan.seed_group(cell)
         for start in range(0, todo.size, plan.batch_size):
-            chunk = tuple(int(i) for i in todo[start : start + plan.batch_size])
+            part = todo[start : start + plan.batch_size]
+            first, last = int(part[0]), int(part[-1])
+            chunk = range(first, last + 1) if last - first == part.size - 1 else tuple(part.tolist())
             yield Task(episode_fn, cell, values, scenario, plan.seed, group, chunk, plan.mode,
                        tuple(a.kind for a in plan.axes))
 

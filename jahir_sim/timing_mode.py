@@ -180,10 +180,9 @@ def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str
     """`timing_summaries` column-wise (`result.summary_columns`): what a sweep stores, without a
     Python dict per episode, nor the (B, K) event arrays (only the sums the summaries need)."""
     start = time.perf_counter()
-    seeds = [int(s) for s in seeds]
-    if not seeds:
+    if len(seeds) == 0:
         return {k: np.zeros(0) for k in SUMMARY_FIELDS}
-    draws = draw_episodes(scenario, seeds, details=False)
+    draws = draw_episodes(scenario, seeds, details=False)  # the seeds go to numpy as they are: no Python loop
     if scenario.experiment:
         sums: StepEvents | StepSums = experiment_events(scenario, draws)
     else:
