@@ -128,17 +128,12 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     if scenario.task.bolts != "random" or scenario.human.data is not None:
         draws = [draw_episode(scenario, int(s)) for s in seeds]
         return _stack(draws)
-    from jahir_sim.human.durations import (
-        UNIFORMS_PER_SUBJECT,
-        cohort_from_uniforms,
-        uniforms_per_subject_block,
-        used_uniforms,
-    )
+    from jahir_sim.human.durations import UNIFORMS_PER_SUBJECT, cohort_from_uniforms, uniforms_per_subject_block
 
     pop = scenario.subject_population()
     towers, joins = scenario.task.towers, scenario.task.joins
     block = uniforms_per_subject_block(towers, joins)
-    uniforms = uniform_block(seeds, block, used_uniforms(pop, towers, joins))  # the others are never read
+    uniforms = uniform_block(seeds, block)
     forced_d, forced_s = _forced(scenario)
     cohort = cohort_from_uniforms(pop, uniforms, towers, joins, forced_d, forced_s)
     n = len(seeds)

@@ -103,35 +103,15 @@ def _seed_array(seeds: Sequence[int] | NDArray[np.integer]) -> NDArray[np.uint64
         raise ValueError("seeds must be integers ≥ 0") from None
 
 
-def uniform_block(
-    seeds: Sequence[int] | NDArray[np.integer], n: int, columns: NDArray[np.bool_] | None = None, fill: float = 0.5
-) -> FloatArray:
-    """(B, n): row i is `uniforms(seeds[i], n)`, computed as uint64 array operations.
-
-    `columns` (n booleans): compute only those uniforms and set the others to `fill` (for a
-    caller that knows it never reads them; each uniform depends only on (seed, j), so the others
-    are the same either way).
-    """
+def uniform_block(seeds: Sequence[int] | NDArray[np.integer], n: int) -> FloatArray:
+    """(B, n): row i is `uniforms(seeds[i], n)`, computed as uint64 array operations."""
     arr = _seed_array(seeds)
     if arr is None:  # a seed beyond 64 bits: the reference, one seed at a time
         out = np.empty((len(seeds), n))
         for i, s in enumerate(seeds):
             out[i] = uniforms(int(s), n)
-        if columns is not None:
-            out[:, ~np.asarray(columns, dtype=bool)] = fill
         return out
-    keys = _keys(arr)
-    b = keys.shape[0]
-    counters = np.arange(1, n + 1, dtype=np.uint64)
-    if columns is not None:
-        mask = np.asarray(columns, dtype=bool)
-        if mask.shape != (n,):
-            raise ValueError(f"columns must be {n} booleans (got shape {mask.shape})")
-        if not mask.all():
-            out = np.full((b, n), fill)
-            out[:, mask] = _block(keys, counters[mask])
-            return out
-    return _block(keys, counters)
+    return _block(_keys(arr), np.arange(1, n + 1, dtype=np.uint64))
 
 
 def _block(keys: NDArray[np.uint64], counters: NDArray[np.uint64]) -> FloatArray:

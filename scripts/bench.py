@@ -13,6 +13,13 @@
       contact work than the episode, and this ratio overstates the overhead.
 2. Timing-only episodes per second (`timing_mode.timing_summaries`, batched over `--episodes`
    seeds) against physics episodes per second. Target ≥ 10⁴×.
+3. The timing mode per worker (issue 16): `episodes.run_batch` (what a sweep's task calls) on
+   batches of `--batch-size` seeds of `scenarios/policy_kalman.toml` (and `policy_online.toml`
+   where it exists), `--repeats` interleaved repetitions, medians of episodes/s by wall clock and
+   by this process's CPU time (the machine is shared: CPU time is what one worker costs), and
+   where a batch's time goes (each stage timed alone, the same interleaving), against drawing the
+   same uniforms with one `numpy.random.default_rng(seed)` per episode (the pre-issue-16 draw).
+   `--timing-only` skips the physics figures.
 
 Prints measured figures only; targets are compared in the README, never asserted in tests.
 """
@@ -20,7 +27,11 @@ Prints measured figures only; targets are compared in the README, never asserted
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import time
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -62,13 +73,89 @@ def _bare(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray, n_sub: in
     return time.perf_counter() - t0
 
 
+def _timing_per_worker(batch: int, repeats: int) -> None:
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    for name in ("policy_kalman", "policy_online"):
+        if (root / f"{name}.toml").exists():
+            _timing_one(root / f"{name}.toml", batch, repeats)
+
+
+def _timing_one(path: Path, batch: int, repeats: int) -> None:
+    from jahir_sim.draw import draw_episodes
+    from jahir_sim.episodes import run_batch
+    from jahir_sim.human.durations import cohort_from_uniforms, uniforms_per_subject_block
+    from jahir_sim.result import ADAPTATION_STEPS, summary_columns
+    from jahir_sim.streams import uniform_block
+    from jahir_sim.timing.schedule import simulate_sums
+    from jahir_sim.timing_mode import cell_timing, hand_durations, make_scenario_policy, timing_stats
+
+    name = path.stem
+    scenario = load_scenario(path)
+    data = scenario.to_dict()
+    seeds = list(range(10**6, 10**6 + batch))
+    run_batch(data, seeds[:10], "timing")  # warm up: the timer's fit, the cell's motions (cached)
+    pop = scenario.subject_population()
+    towers, joins = scenario.task.towers, scenario.task.joins
+    n_uniforms = uniforms_per_subject_block(towers, joins)
+    uniforms = uniform_block(seeds, n_uniforms)
+    draws = draw_episodes(scenario, seeds, details=False)
+    timing = cell_timing(scenario)
+    durations = hand_durations(scenario, draws)
+
+    def legacy() -> None:
+        for seed in seeds:
+            np.random.default_rng(seed).random(n_uniforms)
+
+    def sums() -> Any:
+        return simulate_sums(draws.bolts, durations, make_scenario_policy(scenario, batch), timing,
+                             ADAPTATION_STEPS)
+
+    the_sums = sums()
+    stages: dict[str, Callable[[], Any]] = {
+        "run_batch (whole task)": lambda: run_batch(data, seeds, "timing"),
+        "  uniforms (streams.uniform_block, all)": lambda: uniform_block(seeds, n_uniforms),
+        "  draw_episodes (uniforms used + cohort)": lambda: draw_episodes(scenario, seeds, details=False),
+        "    cohort_from_uniforms": lambda: cohort_from_uniforms(pop, uniforms, towers, joins),
+        "  hand_durations": lambda: hand_durations(scenario, draws),
+        "  policy + schedule (simulate_sums)": sums,
+        "  summary_columns": lambda: summary_columns(the_sums, timing_stats(scenario), 1e-6),
+        "numpy default_rng(seed).random(n) per episode (before)": legacy,
+    }
+    wall: dict[str, list[float]] = {k: [] for k in stages}
+    cpu: dict[str, list[float]] = {k: [] for k in stages}
+    for _ in range(repeats):
+        for key, fn in stages.items():
+            w0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            wall[key].append((time.perf_counter() - w0) / batch)
+            cpu[key].append((time.process_time() - c0) / batch)
+    med_w = {k: statistics.median(v) for k, v in wall.items()}
+    med_c = {k: statistics.median(v) for k, v in cpu.items()}
+    whole = "run_batch (whole task)"
+    print(f"timing mode per worker, {name}: batches of {batch}, {repeats} interleaved repetitions, medians")
+    print(f"  {'':58s} {'µs/ep wall':>10s} {'µs/ep CPU':>10s}")
+    for key in stages:
+        print(f"  {key:58s} {med_w[key] * 1e6:10.3f} {med_c[key] * 1e6:10.3f}")
+    print(f"  => {1 / med_w[whole]:,.0f} episodes/s per worker by wall clock, {1 / med_c[whole]:,.0f} by CPU time "
+          f"(target ≥ {200_000 if name == 'policy_kalman' else 100_000:,}); load average {os.getloadavg()[0]:.2f}")
+    ratio = med_c["numpy default_rng(seed).random(n) per episode (before)"] / med_c[
+        "  uniforms (streams.uniform_block, all)"]
+    print(f"  uniforms: one numpy Generator per episode / streams.uniform_block = {ratio:.1f}× (CPU time)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="scenarios/nominal.toml")
     parser.add_argument("--towers", type=int, default=6)
     parser.add_argument("--episodes", type=int, default=100_000, help="timing-mode batch size")
     parser.add_argument("--repeats", type=int, default=2, help="physics runs (best is reported)")
+    parser.add_argument("--batch-size", type=int, default=5000, help="timing per worker: seeds per task")
+    parser.add_argument("--timing-repeats", type=int, default=15, help="timing per worker: interleaved repetitions")
+    parser.add_argument("--timing-only", action="store_true", help="only the timing mode per worker (section 3)")
     args = parser.parse_args()
+    if args.timing_only:
+        _timing_per_worker(args.batch_size, args.timing_repeats)
+        return
     scenario = load_scenario(args.scenario, [f"task.towers={args.towers}"])
     seed = scenario.seed
     n_sub = scenario.physics.substeps
@@ -115,6 +202,7 @@ def main() -> None:
     print(f"timing-only mode: {args.episodes} episodes in {t_wall:.2f} s = {timing_rate:,.0f} episodes/s")
     print(f"  physics mode           {physics_rate:.4f} episodes/s")
     print(f"  timing / physics       {timing_rate / physics_rate:,.0f}×   (target ≥ 10⁴×)")
+    _timing_per_worker(args.batch_size, args.timing_repeats)
 
 
 if __name__ == "__main__":

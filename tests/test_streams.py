@@ -7,8 +7,6 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jahir_sim.human.durations import uniforms_per_subject_block, used_uniforms
-from jahir_sim.scenario import scenario_from_dict
 from jahir_sim.streams import BlockStream, uniform_block, uniforms
 
 
@@ -32,25 +30,14 @@ def test_chunking_and_dtypes_do_not_change_the_numbers() -> None:
 
 
 def test_seeds_beyond_64_bits_and_bad_seeds() -> None:
-    big = [2**64, 2**70 + 5]
-    assert uniform_block(big + [3], 5).tolist() == [uniforms(s, 5) for s in big + [3]]
+    big = [2**64, 2**70 + 5, 3]
+    assert uniform_block(big, 5).tolist() == [uniforms(s, 5) for s in big]
     assert uniforms(2**64, 5) != uniforms(0, 5)  # folded, not truncated
     for bad in ([-1], np.array([-1])):
         with pytest.raises(ValueError, match="seeds must be integers ≥ 0"):
             uniform_block(bad, 3)
     with pytest.raises(ValueError, match="seed must be ≥ 0"):
         uniforms(-1, 3)
-
-
-def test_columns_computes_only_those_and_leaves_the_rest_at_fill() -> None:
-    seeds = [5, 6, 7]
-    mask = np.array([True, False, True, True, False])
-    full = uniform_block(seeds, 5)
-    part = uniform_block(seeds, 5, mask, fill=0.25)
-    assert np.array_equal(part[:, mask], full[:, mask])
-    assert np.all(part[:, ~mask] == 0.25)
-    with pytest.raises(ValueError, match="columns must be 5 booleans"):
-        uniform_block(seeds, 5, np.ones(4, dtype=bool))
 
 
 def test_uniforms_look_uniform_and_independent() -> None:
@@ -71,13 +58,3 @@ def test_block_stream_reads_in_order_and_refuses_to_run_past_its_end() -> None:
     assert stream.random(3).tolist() == [2.0, 3.0, 4.0]
     with pytest.raises(ValueError, match="stream exhausted"):
         stream.random(1)
-
-
-def test_used_uniforms_follow_the_population() -> None:
-    paper = scenario_from_dict({}).subject_population()  # disturbances on, no strategy change
-    mask = used_uniforms(paper, 6, 5)
-    assert mask.shape == (uniforms_per_subject_block(6, 5),)
-    step = mask[4 + 6 : 4 + 6 + 6]  # the first tower's first step, after its 6 bolt uniforms
-    assert step.tolist() == [True, True, paper.disturbance_rate > 0, False, False, False]
-    rich = paper.model_copy(update={"strategy_change_rate": 0.1, "disturbance_rate": 0.0})
-    assert used_uniforms(rich, 6, 5)[10:16].tolist() == [True, True, False, True, True, True]

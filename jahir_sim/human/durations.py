@@ -77,7 +77,6 @@ __all__ = [
     "sample_cohort",
     "sample_tower",
     "uniforms_per_subject_block",
-    "used_uniforms",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -306,18 +305,6 @@ def sample_tower(rng: UniformSource, n_joins: int = 5, bolt_min: int = 1, bolt_m
 def uniforms_per_subject_block(n_trials: int, n_steps: int) -> int:
     """How many uniforms one subject of a cohort consumes: itself, then per tower bolts and steps."""
     return UNIFORMS_PER_SUBJECT + n_trials * (n_steps + 1 + n_steps * UNIFORMS_PER_STEP)
-
-
-def used_uniforms(population: Population, n_trials: int, n_steps: int) -> NDArray[np.bool_]:
-    """Which uniforms of a subject's block (`uniforms_per_subject_block`) the transform can read
-    with this population: a step's disturbance uniform only if `disturbance_rate` > 0, its
-    strategy-change uniform and jump pair only if `strategy_change_rate` > 0 (otherwise the
-    comparison `u < 0` is false whatever u is, and the jumps are never computed)."""
-    step = np.ones(UNIFORMS_PER_STEP, dtype=bool)
-    step[2] = population.disturbance_rate > 0
-    step[3:6] = population.strategy_change_rate > 0
-    tower = np.concatenate([np.ones(n_steps + 1, dtype=bool), np.tile(step, n_steps)])
-    return np.concatenate([np.ones(UNIFORMS_PER_SUBJECT, dtype=bool), np.tile(tower, n_trials)])
 
 
 @dataclass(frozen=True)
