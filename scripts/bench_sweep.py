@@ -16,6 +16,12 @@ episode is set by --work (numbers drawn per episode): it measures the sweep mach
 real thing (the figures in the README):
     --episode-fn jahir_sim.episodes:run_batch --scenario scenarios/policy_kalman.toml \
     --episodes 1600000 --batch-size 5000 --repeat 5
+
+`--rss-episodes N` instead runs one sweep of N episodes (the same 16 cells of --scenario, default
+scenarios/policy_kalman.toml) the way a user does, `python -m jahir_sim sweep SPEC --out DIR
+--workers 2` (report included), and prints its wall time, episodes per second and peak memory: the
+largest resident set of any one process of the tree (the kernel's, `getrusage(RUSAGE_CHILDREN)`)
+and the peak of the whole tree's summed resident sets (sampled from /proc every 0.1 s; Linux).
 """
 
 from __future__ import annotations
@@ -24,9 +30,12 @@ import argparse
 import io
 import json
 import os
+import resource
 import statistics
+import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -64,6 +73,66 @@ def _run(plan: SweepPlan, out: Path, episode_fn: str, **kw: Any) -> tuple[float,
     return total, span / rows_after_first if rows_after_first and span > 0 else float("nan")
 
 
+def _tree_rss(root: int) -> int:
+    """The summed VmRSS (bytes) of `root` and its descendants, from /proc."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    tree, grew = {root}, True
+    while grew:
+        more = {pid for pid, ppid in parents.items() if ppid in tree} - tree
+        tree |= more
+        grew = bool(more)
+    total = 0
+    for pid in tree:
+        try:
+            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1]) * 1024
+        except OSError:
+            continue
+    return total
+
+
+def _rss_run(args: argparse.Namespace) -> int:
+    scenario = Path(args.scenario or Path(__file__).resolve().parents[1] / "scenarios/policy_kalman.toml").resolve()
+    axes = '"human.noise_sd" = [0.5, 1.0, 2.0, 4.0]\npolicy = ["kalman", "pooled", "reactive", "oracle"]\n'
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = Path(tmp) / "rss.toml"
+        spec.write_text(f'scenario = {json.dumps(str(scenario))}\nseeds_per_cell = {max(1, args.rss_episodes // 16)}\n'
+                        f'seed = 1\nmode = "timing"\nbatch_size = {args.batch_size}\n\n[axes]\n{axes}')
+        cmd = [sys.executable, "-m", "jahir_sim", "sweep", str(spec), "--out", str(Path(tmp) / "out"),
+               "--workers", str(args.workers)]
+        peak = [0]
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+        def sample() -> None:
+            while proc.poll() is None:
+                peak[0] = max(peak[0], _tree_rss(proc.pid))
+                time.sleep(0.1)
+
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
+        code = proc.wait()
+        wall = time.perf_counter() - t0
+        sampler.join()
+        rows = sum(pq.read_metadata(p).num_rows for p in (Path(tmp) / "out" / "shards").glob("*.parquet"))
+    largest = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024  # Linux: KiB
+    n = 16 * max(1, args.rss_episodes // 16)
+    print(f"sweep of {n:,} timing episodes (16 cells, batch {args.batch_size}), {args.workers} workers, report "
+          f"included: exit {code}, {rows:,} rows, {wall:.1f} s = {n / wall:,.0f} episodes/s; "
+          f"load average {os.getloadavg()[0]:.2f}")
+    print(f"  peak resident memory: largest process {largest / 2**30:.2f} GiB, whole tree (sampled) "
+          f"{peak[0] / 2**30:.2f} GiB (target < 2 GB)")
+    return 0 if code == 0 and rows == n else 1
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=8000)
@@ -75,7 +144,12 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3,
                         help="runs per configuration, interleaved; the fastest counts (the machine may be shared)")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    parser.add_argument("--rss-episodes", type=int, default=0,
+                        help="instead: one `jahir-sim sweep` of this many episodes, its time and peak memory")
+    parser.add_argument("--workers", type=int, default=2, help="--rss-episodes: worker processes")
     args = parser.parse_args()
+    if args.rss_episodes:
+        return _rss_run(args)
     plan = _plan(args)
     print(f"sweep: {plan.n_episodes} episodes, {plan.n_cells} cells, batch {plan.batch_size}, "
           f"episode function {args.episode_fn}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
