@@ -824,6 +824,8 @@ def _dedupe_sorted(table: Any) -> Any:
         return table
     cell = table.column("cell").to_numpy()
     idx = table.column("seed_index").to_numpy()
+    if np.all((cell[1:] > cell[:-1]) | ((cell[1:] == cell[:-1]) & (idx[1:] > idx[:-1]))):
+        return table  # already sorted without duplicates (shards in name order, no resume overlap): no copy
     order = np.lexsort((idx, cell))  # stable: the first shard (by name) wins a duplicate
     c, i = cell[order], idx[order]
     keep = np.ones(len(order), dtype=bool)
@@ -831,13 +833,17 @@ def _dedupe_sorted(table: Any) -> Any:
     return table.take(order[keep])
 
 
-def read_results(out: str | Path) -> Any:
-    """All rows of a sweep directory as a pyarrow Table: one per episode key, sorted by it."""
+def read_results(out: str | Path, columns: Sequence[str] | None = None) -> Any:
+    """All rows of a sweep directory as a pyarrow Table: one per episode key, sorted by it.
+
+    `columns`: only these (cell and seed_index are always read): less memory for a large sweep.
+    """
     out = Path(out)
     manifest = read_manifest(out)
     axes = _axes_from_manifest(manifest)
     shape = (math.prod(len(a.values) for a in axes), int(manifest["definition"]["seeds_per_cell"]))
-    return _dedupe_sorted(_read_shards(out, _arrow_schema(axes), shape=shape))
+    wanted = None if columns is None else list(dict.fromkeys(["cell", "seed_index", *columns]))
+    return _dedupe_sorted(_read_shards(out, _arrow_schema(axes), columns=wanted, shape=shape))
 
 
 # --------------------------------------------------------------------------------------------

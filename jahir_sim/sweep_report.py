@@ -57,18 +57,22 @@ def cell_summary(table: Any, axis_keys: Sequence[str], metrics: Sequence[str] = 
     """One dict per cell present in `table` (sorted by cell): axis values, counts, mean and interval."""
     cells = table.column("cell").to_numpy()
     ok = np.asarray(table.column("error").is_null().to_numpy(zero_copy_only=False), dtype=bool)
-    axis_cols = {k: table.column(k).to_pylist() for k in axis_keys}
-    values = {m: _column(table, m) for m in metrics}
+    present, firsts = np.unique(cells, return_index=True)
+    axis_cols = {k: table.column(k).take(firsts).to_pylist() for k in axis_keys}  # a cell's first row
+    ordered = bool(np.all(cells[1:] >= cells[:-1]))  # read_results sorts by cell: a cell is one slice
+    bounds = [*firsts.tolist(), len(cells)]
+    groups: list[Any] = [slice(bounds[j], bounds[j + 1]) if ordered else cells == cell for j, cell in enumerate(present)]
     rows = []
-    for cell in np.unique(cells):
-        sel = cells == cell
-        first = int(np.flatnonzero(sel)[0])
-        row: dict[str, Any] = {k: axis_cols[k][first] for k in axis_keys}
-        row.update(cell=int(cell), n_episodes=int(sel.sum()), n_failed=int((sel & ~ok).sum()))
-        for m in metrics:
-            n, mean, lo, hi = mean_interval(values[m][sel & ok])
-            row.update({f"{m}_n": n, f"{m}_mean": mean, f"{m}_ci_low": lo, f"{m}_ci_high": hi})
+    for j, cell in enumerate(present):
+        row: dict[str, Any] = {k: axis_cols[k][j] for k in axis_keys}
+        n_rows = len(ok[groups[j]])
+        row.update(cell=int(cell), n_episodes=n_rows, n_failed=n_rows - int(np.count_nonzero(ok[groups[j]])))
         rows.append(row)
+    for m in metrics:  # one metric's column at a time (memory of a 10⁷-row sweep)
+        values = _column(table, m)
+        for row, group in zip(rows, groups, strict=True):
+            n, mean, lo, hi = mean_interval(values[group][ok[group]])
+            row.update({f"{m}_n": n, f"{m}_mean": mean, f"{m}_ci_low": lo, f"{m}_ci_high": hi})
     return rows
 
 
@@ -138,9 +142,13 @@ def curves(table: Any, axes: Sequence[dict[str, Any]], paired: Sequence[str],
     line_keys = [k for k in keys if k in paired]
     line_values = _line_values(axes, line_keys)
     index = {v: j for j, v in enumerate(line_values)}
-    rows_lines = zip(*(table.column(k).to_pylist() for k in line_keys), strict=True) if line_keys else None
-    line_of = (np.array([index[tuple(v)] for v in rows_lines], dtype=np.int64) if rows_lines is not None
-               else np.zeros(table.num_rows, dtype=np.int64))
+    if line_keys:  # the line of each row, from its cell's first row (axis values are constant in a cell)
+        cells = table.column("cell").to_numpy()
+        _, firsts, inverse = np.unique(cells, return_index=True, return_inverse=True)
+        firsts_lines = zip(*(table.column(k).take(firsts).to_pylist() for k in line_keys), strict=True)
+        line_of = np.array([index[tuple(v)] for v in firsts_lines], dtype=np.int64)[inverse.reshape(-1)]
+    else:
+        line_of = np.zeros(table.num_rows, dtype=np.int64)
     out = []
     for axis in axes:
         if axis["kind"] not in ("int", "float") or len(axis["values"]) < 2 or axis["key"] in paired:
@@ -213,7 +221,7 @@ def write_report(out: str | Path) -> list[dict[str, Any]]:
     definition = manifest["definition"]
     axes = definition["axes"]
     keys = [a["key"] for a in axes]
-    table = read_results(out)
+    table = read_results(out, ["error", *keys, *REPORT_METRICS])  # only what the report reads
     rows = cell_summary(table, keys)
     write_tables(out, rows, keys)
     plot_metrics(out, table, axes, definition["paired"])

@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from jahir_sim.result import summarize
 from jahir_sim.timing.kalman import KalmanParams, run_filter
 from jahir_sim.timing.policies import POLICY_NAMES, make_policy
 from jahir_sim.timing.robust import RobustParams
-from jahir_sim.timing.schedule import CellTiming, simulate_steps
+from jahir_sim.timing.schedule import CellTiming, StepSums, simulate_steps, simulate_sums
 
 TIMING = CellTiming(deliver=1.5, fetch=4.0, control_dt=0.01, first_ready=0.0)
 PARAMS = KalmanParams(x0=np.array([4.0, 2.0]), Q=np.diag([1.0, 0.2]), r=2.0)
@@ -112,6 +113,39 @@ def test_batched_episodes_equal_single_episodes() -> None:
                                     TIMING)
             np.testing.assert_array_equal(batch.t_pick[i], single.t_pick[0])
             np.testing.assert_array_equal(batch.human_wait[i], single.human_wait[0])
+
+
+def test_the_sweep_path_sums_equal_the_recorded_events() -> None:
+    """simulate_sums (what a sweep's batch keeps) gives the summaries of simulate_steps' events, value
+    for value, and they agree with plain numpy statistics of those events; a single episode alone
+    gets exactly its numbers in the batch."""
+    rng = np.random.default_rng(3)
+    bolts = rng.integers(1, 6, size=(6, 30)).astype(float)
+    d = rng.uniform(2.0, 25.0, size=(6, 30))
+    robust = RobustParams(PARAMS, 0.02, 50.0, 0.03)
+    for name in POLICY_NAMES:
+        events = simulate_steps(bolts, d, make_policy(name, PARAMS, 6, robust_params=robust), TIMING)
+        sums = simulate_sums(bolts, d, make_policy(name, PARAMS, 6, robust_params=robust), TIMING, 2)
+        from_sums, from_events = summarize(sums), summarize(events)
+        for key, value in from_events.items():
+            np.testing.assert_array_equal(from_sums[key], value, err_msg=f"{name} {key}")
+        np.testing.assert_allclose(from_events["human_wait_mean"], events.human_wait.mean(axis=1), rtol=1e-12)
+        np.testing.assert_allclose(from_events["robot_hold_total"], events.robot_hold.sum(axis=1), rtol=1e-12)
+        np.testing.assert_array_equal(from_events["barrier_deliveries"], events.barrier_triggered.sum(axis=1))
+        np.testing.assert_array_equal(from_events["makespan"], events.t_finish[:, -1])
+        err = events.predicted - events.measured_duration
+        if name == "reactive":  # no prediction: no RMS
+            assert np.all(np.isnan(from_events["rms_all"]))
+        else:
+            np.testing.assert_allclose(from_events["rms_all"], np.sqrt(np.mean(err**2, axis=1)), rtol=1e-12)
+            np.testing.assert_allclose(from_events["rms_after_adaptation"], np.sqrt(np.mean(err[:, 2:] ** 2, axis=1)),
+                                       rtol=1e-12)
+        one = summarize(simulate_sums(bolts[4:5], d[4:5], make_policy(name, PARAMS, 1, robust_params=robust),
+                                      TIMING, 2))
+        for key, value in one.items():
+            np.testing.assert_array_equal(value, from_sums[key][4:5], err_msg=f"{name} {key} alone")
+    with pytest.raises(ValueError, match="adaptation_steps=2, not 3"):
+        summarize(StepSums(1, 2), adaptation_steps=3)
 
 
 def test_bad_timing_is_refused_with_the_field_name() -> None:
