@@ -61,7 +61,8 @@ def cell_summary(table: Any, axis_keys: Sequence[str], metrics: Sequence[str] = 
     axis_cols = {k: table.column(k).take(firsts).to_pylist() for k in axis_keys}  # a cell's first row
     ordered = bool(np.all(cells[1:] >= cells[:-1]))  # read_results sorts by cell: a cell is one slice
     bounds = [*firsts.tolist(), len(cells)]
-    groups: list[Any] = [slice(bounds[j], bounds[j + 1]) if ordered else cells == cell for j, cell in enumerate(present)]
+    groups: list[Any] = [slice(bounds[j], bounds[j + 1]) if ordered else cells == cell
+                         for j, cell in enumerate(present)]
     rows = []
     for j, cell in enumerate(present):
         row: dict[str, Any] = {k: axis_cols[k][j] for k in axis_keys}
