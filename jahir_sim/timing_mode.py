@@ -115,6 +115,11 @@ def run_timing_events(scenario: Scenario, seeds: Sequence[int]) -> StepEvents:
     return _batch_events(scenario, [int(s) for s in seeds])[1]
 
 
+#: hand_durations' floor tables per (cell plan, most bolts, joins, experiment); the plan is kept to
+#: check the id still names it (plans are cached per cell, so this stays small).
+_FLOORS: dict[tuple[int, int, int, bool], tuple[Any, FloatArray]] = {}
+
+
 def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
     """The sampled durations, but never shorter than the simulated hand can do the step (its
     reaches at their fastest, `human.agent.HumanAgent.minimum_duration`; experiment mode: grasp to
@@ -125,8 +130,12 @@ def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
     plan = scenario_cell_plan(scenario)
     joins = scenario.task.joins
     bolts = draws.bolts.astype(np.int64)
-    table = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(int(bolts.max(initial=0)), joins,
-                                                                       scenario.experiment)
+    key = (id(plan), int(bolts.max(initial=0)), joins, scenario.experiment)
+    cached = _FLOORS.get(key)
+    if cached is None or cached[0] is not plan:  # 30 geometric floors in Python: ~1.4 ms, once per plan
+        table = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(key[1], joins, scenario.experiment)
+        _FLOORS[key] = cached = (plan, table)
+    table = cached[1]
     level = np.arange(bolts.shape[1]) % joins
     return np.asarray(np.maximum(draws.durations, table[bolts, level[None, :]]), dtype=np.float64)
 

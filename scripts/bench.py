@@ -114,7 +114,7 @@ def _timing_one(path: Path, batch: int, repeats: int) -> None:
     stages: dict[str, Callable[[], Any]] = {
         "run_batch (whole task)": lambda: run_batch(data, seeds, "timing"),
         "  uniforms (streams.uniform_block, all)": lambda: uniform_block(seeds, n_uniforms),
-        "  draw_episodes (uniforms used + cohort)": lambda: draw_episodes(scenario, seeds, details=False),
+        "  draw_episodes (uniforms + cohort)": lambda: draw_episodes(scenario, seeds, details=False),
         "    cohort_from_uniforms": lambda: cohort_from_uniforms(pop, uniforms, towers, joins),
         "  hand_durations": lambda: hand_durations(scenario, draws),
         "  policy + schedule (simulate_sums)": sums,

@@ -153,12 +153,13 @@ class KalmanTimer:
 
     def __init__(self, params: KalmanParams, batch: int = 1) -> None:
         self.params = params
-        # x and P as (B,) columns: the whole batch's arithmetic runs on contiguous arrays
-        # (issue 16: 3.4 → ~0.6 µs per episode and 30 steps against (B, 2, 2) slices)
+        # x and the symmetric P as (B,) columns (p00, p01, p11): the whole batch's arithmetic runs on
+        # contiguous arrays (issue 16: 3.4 → ~0.6 µs per episode and 30 steps against (B, 2, 2) slices)
         self._x = [np.full(batch, v) for v in params.x0]
-        self._q = [float(params.Q[i, j]) for i in range(2) for j in range(2)]
-        self._p = [np.full(batch, params.p0[i, j]) for i in range(2) for j in range(2)]  # p00, p01, p10, p11
+        self._q = _sym(params.Q)
+        self._p = [np.full(batch, v) for v in _sym(params.p0)]
         self._prior = self._time_update()  # P + Q: what the coming step's forecast and update start from
+        self._forecast: tuple[Any, FloatArray] | None = None  # (bolts, ẑ) of the last forecast
 
     @property
     def batch(self) -> int:
@@ -172,7 +173,8 @@ class KalmanTimer:
     @property
     def P(self) -> FloatArray:
         """P of each sequence, (B, 2, 2)."""
-        return np.stack(self._p, axis=1).reshape(-1, 2, 2)
+        p00, p01, p11 = self._p
+        return np.stack([p00, p01, p01, p11], axis=1).reshape(-1, 2, 2)
 
     def _time_update(self) -> list[FloatArray]:
         return [p + q for p, q in zip(self._p, self._q, strict=True)]
@@ -180,8 +182,9 @@ class KalmanTimer:
     def forecast(self, bolts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """ẑ, σ and σ_total of the coming step for each sequence; `bolts` has shape (B,) or ()."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
-        p00, p01, _, p11 = self._prior
+        p00, p01, p11 = self._prior
         z_hat = self._x[0] + self._x[1] * u
+        self._forecast = (bolts, z_hat)
         hph = p00 + 2.0 * u * p01 + u * u * p11
         hph = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
         return z_hat, np.sqrt(hph), np.sqrt(hph + self.params.r)
@@ -190,24 +193,31 @@ class KalmanTimer:
         """Advance one step: P ← P + Q, then the measurement update with the measured durations."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
-        p00, p01, p10, p11 = self._prior
-        # H = [1, u]: P Hᵀ = (ph0, ph1), H P = (hp0, hp1)
-        ph0, ph1 = p00 + p01 * u, p10 + p11 * u
-        hp0, hp1 = p00 + p10 * u, p01 + p11 * u
+        p00, p01, p11 = self._prior
+        ph0, ph1 = p00 + p01 * u, p01 + p11 * u  # P Hᵀ = (H P)ᵀ with H = [1, u]
         s = ph0 + ph1 * u + self.params.r
         g0, g1 = ph0 / s, ph1 / s
-        innovation = z - (self._x[0] + self._x[1] * u)
+        fc = self._forecast  # the forecast of these bolts (the same array) already has ẑ
+        z_hat = fc[1] if fc is not None and fc[0] is bolts else self._x[0] + self._x[1] * u
+        innovation = z - z_hat
         seen = np.isfinite(z)
-        new_p = [p00 - g0 * hp0, p01 - g0 * hp1, p10 - g1 * hp0, p11 - g1 * hp1]  # (I − K H) P
+        new_p = [p00 - g0 * ph0, p01 - g0 * ph1, p11 - g1 * ph1]  # (I − K H) P, symmetric
         if not seen.all():
             # a step without a measurement keeps the time update exactly, even when its bolts are
             # NaN padding too (0 · NaN would otherwise poison P)
             g0, g1 = np.where(seen, g0, 0.0), np.where(seen, g1, 0.0)
             innovation = np.where(seen, innovation, 0.0)
-            new_p = [np.where(seen, a, b) for a, b in zip(new_p, (p00, p01, p10, p11), strict=True)]
+            new_p = [np.where(seen, a, b) for a, b in zip(new_p, (p00, p01, p11), strict=True)]
         self._x = [self._x[0] + g0 * innovation, self._x[1] + g1 * innovation]
         self._p = new_p
         self._prior = self._time_update()
+        self._forecast = None
+
+
+def _sym(m: FloatArray) -> list[float]:
+    """(m00, m01, m11) of a symmetric 2×2 matrix (validated symmetric to rounding; the mean of the
+    off-diagonal pair)."""
+    return [float(m[0, 0]), 0.5 * (float(m[0, 1]) + float(m[1, 0])), float(m[1, 1])]
 
 
 def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> FilterOutput:

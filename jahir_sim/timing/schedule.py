@@ -122,8 +122,9 @@ class StepSums:
         self._scratch = np.empty(n_ep)
 
     def add(self, human_wait: FloatArray, robot_hold: FloatArray, barrier: NDArray[np.bool_],
-            predicted: FloatArray, measured: FloatArray, t_finish: FloatArray) -> None:
-        """Add step `self.steps` (0-based) of every episode."""
+            predicted: FloatArray, measured: FloatArray, t_finish: FloatArray | None) -> None:
+        """Add step `self.steps` (0-based) of every episode; `t_finish` (None: not the last step)
+        becomes the makespan."""
         self.human_wait += human_wait
         self.robot_hold += robot_hold
         self.barrier += barrier
@@ -143,7 +144,8 @@ class StepSums:
             if self.steps >= self.adaptation_steps:
                 self.sq_err_adapted += sq
                 self.n_err_adapted += ok
-        self.makespan = t_finish.copy()
+        if t_finish is not None:
+            self.makespan = t_finish.copy()
         self.steps += 1
 
     @classmethod
@@ -171,7 +173,7 @@ def simulate_steps(
     names = [n for n in StepEvents.__dataclass_fields__ if quantiles or n not in ("q05", "q95")]
     out: dict[str, NDArray[Any]] = {name: np.empty((n_steps, n_ep)) for name in names}
     out["barrier_triggered"] = np.empty((n_steps, n_ep), dtype=bool)
-    for k, fc, rows in _run(u, d, policy, timing):
+    for k, fc, rows in _run(u, d, policy, timing, record=True):
         for name, row in rows.items():
             out[name][k] = row
         out["predicted"][k] = fc.predicted
@@ -189,9 +191,10 @@ def simulate_sums(
     """`simulate_steps`, keeping only the sums the summaries need (`StepSums`): a sweep's path."""
     u, d = _inputs(bolts, durations)
     sums = StepSums(u.shape[0], adaptation_steps)
-    for _, fc, rows in _run(u, d, policy, timing):
+    last = u.shape[1] - 1
+    for k, fc, rows in _run(u, d, policy, timing, record=False):
         sums.add(rows["human_wait"], rows["robot_hold"], rows["barrier_triggered"], fc.predicted,
-                 rows["measured_duration"], rows["t_finish"])
+                 rows["measured_duration"], rows["t_finish"] if k == last else None)
     return sums
 
 
@@ -203,9 +206,11 @@ def _inputs(bolts: ArrayLike, durations: ArrayLike) -> tuple[FloatArray, FloatAr
     return u, d
 
 
-def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming) -> Iterator[tuple[int, Any, dict[str, Any]]]:
+def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
+         record: bool) -> Iterator[tuple[int, Any, dict[str, Any]]]:
     """The steps one after the other: (k, the policy's forecast, step k's event rows (B,)). The rows
-    are scratch arrays, overwritten at the next step: copy what you keep."""
+    are scratch arrays, overwritten at the next step: copy what you keep. `record=False` leaves
+    t_pick and late out (the sums do not need them)."""
     n_ep, n_steps = u.shape
     u_t, d_t = np.ascontiguousarray(u.T), np.ascontiguousarray(d.T)  # step k is a contiguous row
     rows: dict[str, Any] = {name: np.empty(n_ep) for name in (
@@ -218,7 +223,8 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming) -> It
     for k in range(n_steps):
         u_k, d_k = u_t[k], d_t[k]
         fc = policy.forecast(u_k, d_k)
-        rows["t_pick"][:] = t_pick
+        if record:
+            rows["t_pick"][:] = t_pick
         t_finish = _tick(np.add(t_pick, d_k, out=rows["t_finish"]), dt)
         t_ready = _tick(t_pick + timing.fetch, dt)
         scheduled = _tick(scheduled_start(t_pick, fc.planned, timing.deliver), dt)
@@ -235,8 +241,9 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming) -> It
         np.maximum(gap, 0.0, out=rows["human_wait"])
         np.negative(gap, out=gap)
         np.maximum(gap, 0.0, out=rows["robot_hold"])
-        np.subtract(t_start, first, out=first)
-        np.maximum(first, 0.0, out=rows["late"])
+        if record:
+            np.subtract(t_start, first, out=first)
+            np.maximum(first, 0.0, out=rows["late"])
         yield k, fc, rows
         t_pick = np.maximum(t_arrive, t_finish + timing.take) if timing.take else np.maximum(t_arrive, t_finish)
 
