@@ -163,3 +163,22 @@ def test_params_validation_messages() -> None:
     p = KalmanParams.from_dict({"x0": [1, 2], "Q": [[1, 0], [0, 2]], "r": 3})
     np.testing.assert_array_equal(p.p0, p.Q)  # P0 defaults to Q
     assert KalmanParams.from_dict(p.to_dict()).to_dict() == p.to_dict()
+
+
+def test_update_after_the_forecast_of_the_same_bolts_equals_a_fresh_update() -> None:
+    """update() reuses the prediction its forecast() of the same bolts array computed: the state must be
+    exactly that of an update without a forecast (and of one given another array of the same values)."""
+    rng = np.random.default_rng(8)
+    params = _random_params(rng)
+    bolts = rng.integers(1, 6, size=(5, 12)).astype(float)
+    durations = rng.uniform(3, 20, size=(5, 12))
+    reused, fresh = KalmanTimer(params, batch=5), KalmanTimer(params, batch=5)
+    for k in range(12):
+        u = np.ascontiguousarray(bolts[:, k])
+        reused.forecast(u)
+        reused.update(u, durations[:, k])
+        fresh.update(u.copy(), durations[:, k])
+        np.testing.assert_array_equal(reused.x, fresh.x)
+        np.testing.assert_array_equal(reused.P, fresh.P)
+    ref = run_filter(params, bolts, durations)
+    np.testing.assert_allclose(reused.P, ref.P_post[:, -1], rtol=1e-12)

@@ -159,7 +159,7 @@ class KalmanTimer:
         self._q = _sym(params.Q)
         self._p = [np.full(batch, v) for v in _sym(params.p0)]
         self._prior = self._time_update()  # P + Q: what the coming step's forecast and update start from
-        self._forecast: tuple[Any, FloatArray] | None = None  # (bolts, ẑ) of the last forecast
+        self._forecast: tuple[Any, ...] | None = None  # (bolts, ẑ, ph0, ph1, hph) of the last forecast
 
     @property
     def batch(self) -> int:
@@ -181,24 +181,27 @@ class KalmanTimer:
 
     def forecast(self, bolts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """ẑ, σ and σ_total of the coming step for each sequence; `bolts` has shape (B,) or ()."""
+        z_hat, ph0, ph1, hph = self._predict(bolts)
+        self._forecast = (bolts, z_hat, ph0, ph1, hph)
+        clamped = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
+        return z_hat, np.sqrt(clamped), np.sqrt(clamped + self.params.r)
+
+    def _predict(self, bolts: ArrayLike) -> tuple[FloatArray, ...]:
+        """ẑ = H x̂, P Hᵀ = (ph0, ph1) and H P Hᵀ of the prior, for H = [1, u]."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         p00, p01, p11 = self._prior
-        z_hat = self._x[0] + self._x[1] * u
-        self._forecast = (bolts, z_hat)
-        hph = p00 + 2.0 * u * p01 + u * u * p11
-        hph = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
-        return z_hat, np.sqrt(hph), np.sqrt(hph + self.params.r)
+        ph0, ph1 = p00 + p01 * u, p01 + p11 * u
+        return self._x[0] + self._x[1] * u, ph0, ph1, ph0 + ph1 * u
 
     def update(self, bolts: ArrayLike, durations: ArrayLike) -> None:
         """Advance one step: P ← P + Q, then the measurement update with the measured durations."""
-        u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
+        fc = self._forecast
+        # the forecast of these bolts (the same array object) has computed the prediction already
+        z_hat, ph0, ph1, hph = self._predict(bolts) if fc is None or fc[0] is not bolts else fc[1:]
         z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
         p00, p01, p11 = self._prior
-        ph0, ph1 = p00 + p01 * u, p01 + p11 * u  # P Hᵀ = (H P)ᵀ with H = [1, u]
-        s = ph0 + ph1 * u + self.params.r
+        s = hph + self.params.r
         g0, g1 = ph0 / s, ph1 / s
-        fc = self._forecast  # the forecast of these bolts (the same array) already has ẑ
-        z_hat = fc[1] if fc is not None and fc[0] is bolts else self._x[0] + self._x[1] * u
         innovation = z - z_hat
         seen = np.isfinite(z)
         new_p = [p00 - g0 * ph0, p01 - g0 * ph1, p11 - g1 * ph1]  # (I − K H) P, symmetric
