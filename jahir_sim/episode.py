@@ -2,10 +2,13 @@
 
 The runner owns the clock. Each control tick (control_dt, a whole number of physics steps) it
 
-1. writes the robot's command (a row of the current precomputed motion table, `cell_motions`)
-   and the hand's mocap position (a row of the current step's plan, `human.agent`),
-2. steps MuJoCo n_sub times (`mj_step(m, d, n_sub)`),
-3. reads the light barrier (`sensors.LightBarrier`, debounced over `debounce_ticks` ticks),
+1. writes the robot's command (a row of the current precomputed motion table, `cell_motions`: the
+   servos' set-point rates, which MuJoCo integrates at every physics step) and the hand's mocap
+   position (a row of the current step's plan, `human.agent`),
+2. steps MuJoCo n_sub times (`mj_step(m, d, n_sub)`) and records the simulated joints,
+3. reads the light barrier (`sensors.LightBarrier`, debounced over `debounce_ticks` ticks) and
+   counts, from the sensors' history, the physics steps in which something else than the hand was in
+   its beam or the robot touched the scenery (`sensors.SceneryContacts`),
 4. advances the robot's state machine — first pick → ready → deliver → hold at the hand-over →
    (the human takes the cube) → fetch (release, retreat, pick the next cube) → ready … — starting
    each delivery at `timing.schedule.delivery_start(scheduled, t_barrier, t_ready)`, the rule the
@@ -41,11 +44,11 @@ from numpy.typing import NDArray
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
-from jahir_sim.cell_motions import CellPlan, RobotSchedule
+from jahir_sim.cell_motions import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
-from jahir_sim.sensors import LightBarrier
+from jahir_sim.sensors import LightBarrier, SceneryContacts
 from jahir_sim.timing.policies import Policy, forecast_quantiles
 from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_start
 
@@ -70,7 +73,13 @@ SLIDE_QUEUE = 5
 DISTANCE_EVERY = 5
 NEAR = 0.35
 EXACT = 0.02
+#: The hand's clearance from the scenery and the human's body is sampled every this many ticks.
+HAND_EVERY = 20
 SHELF_Y = 0.48
+#: The hand takes a cube (its weld switches on) only with its fingers within this distance (m) of the
+#: cube's faces, measured with mj_geomDistance in the simulated state.
+GRASP_REACH = 0.002
+FINGERS = ("index", "middle", "ring", "little", "thumb")
 
 
 
@@ -166,9 +175,13 @@ class RobotController:
 
     FIRST, READY, DELIVER, AT_HANDOVER, FETCH = range(5)
 
-    def __init__(self, plan: CellPlan, arm_ctrl: slice, gripper_ctrl: int) -> None:
+    def __init__(self, plan: CellPlan, arm_ctrl: slice, gripper_ctrl: int, act: FloatArray | None = None,
+                 arm_act: slice | None = None) -> None:
         self.plan = plan
         self.arm, self.grip = arm_ctrl, gripper_ctrl
+        # the servos' set-points (`data.act`): snapped to each table's exact start and end values, so
+        # that integrating the rates cannot drift over an episode
+        self.act, self.arm_act = act, arm_act
         self.state = self.FIRST
         self.table: RobotSchedule | None = plan.first
         self.row = 0
@@ -178,16 +191,25 @@ class RobotController:
         self.t_ready = math.inf
         self.t_start = math.inf
         self.t_arrive = math.inf
+        self._moving = False
 
     def write(self, ctrl: FloatArray) -> None:
-        """Write the command for the coming tick into `data.ctrl` (`q_cmd` is its joint reference)."""
+        """Write the command for the coming tick into `data.ctrl`: the set-point's rate through the
+        tick (MuJoCo integrates it at every physics step) and the gripper; `q_cmd` is the joint
+        reference at the tick's end."""
         table = self.table
         if table is not None:
             row = self.row
-            ctrl[self.arm] = table.ctrl[row]
+            if row == 0 and self.act is not None:
+                self.act[self.arm_act] = table.start
+            ctrl[self.arm] = table.rate[row]
             ctrl[self.grip] = table.gripper[row]
             self.q_cmd = table.q[row]
             self.row = row + 1
+            self._moving = True
+        elif self._moving:
+            ctrl[self.arm] = 0.0
+            self._moving = False
 
     def advance(self, t: float) -> str | None:
         """After a tick ending at t: finish a table, start a due delivery. Returns the event
@@ -195,6 +217,8 @@ class RobotController:
         table = self.table
         if table is not None and self.row == table.ticks:
             self.table, self.row = None, 0
+            if self.act is not None:
+                self.act[self.arm_act] = table.ctrl[-1]
             if self.state == self.DELIVER:
                 self.state, self.t_arrive = self.AT_HANDOVER, t
                 return "arrival"
@@ -289,6 +313,75 @@ class _Distance:
                 self.contacts += 1
 
 
+class _HandClearance:
+    """The hand's deepest penetration into the scenery: the static parts (table, tower stand, light
+    barrier, bolt tray), the human's own body and every cube but the one it holds, sampled (every
+    HAND_EVERY ticks) with the poses in `data`.
+
+    Pairs are screened by bounding spheres; those that overlap get `mj_geomDistance` (only a
+    penetration counts, so the figure is 0 m while nothing overlaps). The cubes are not in it (the
+    hand carries and places them).
+    """
+
+    def __init__(self, m: mujoco.MjModel, hand_body: int) -> None:
+        from jahir_sim.cell.builder import SCENERY_BODIES
+
+        bodies = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in (*SCENERY_BODIES, "human")}
+        hand = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == hand_body]
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+        # not the floor (a plane), the beam (light) or the bolts (the hand takes them from the tray)
+        other = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in bodies
+                 and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
+                 and names[g] != "barrier_beam" and not names[g].startswith("bolt_")]
+        # the large boxes (table top and its mat, legs, chute, chair): the hand stays above the table
+        # top, which is checked as a height (`table_z`); the others are out of its reach
+        big = [g for g in other if m.geom_rbound[g] > 0.2]
+        other = [g for g in other if g not in big]
+        # the cubes (the tower's, the shelf's, the chute's, the one in the gripper): all but the one in
+        # the hand, which `update` is told
+        cubes = [g for g in range(m.ngeom) if names[g].startswith("cube_") and names[g].endswith("_box")]
+        self.cube_col = {g: len(other) + i for i, g in enumerate(cubes)}
+        other = other + cubes
+        top = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
+        mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "human_mat")
+        self.table = [g for g in (top, mat) if g >= 0]
+        self.m = m
+        self.hand_ids, self.other_ids = np.array(hand), np.array(other)
+        self.hand_r = m.geom_rbound[self.hand_ids]
+        self.rsum = m.geom_rbound[self.hand_ids][:, None] + m.geom_rbound[self.other_ids][None, :]
+        self.hand_xyz, self.other_xyz = np.empty((len(hand), 3)), np.empty((len(other), 3))
+        self.diff = np.empty((len(hand), len(other), 3))
+        self.gap = np.empty((len(hand), len(other)))
+        self.minimum = 0.0
+
+    def update(self, data: mujoco.MjData, held_geom: int = -1) -> None:
+        diff, gap = self.diff, self.gap
+        data.geom_xpos.take(self.hand_ids, 0, self.hand_xyz)
+        data.geom_xpos.take(self.other_ids, 0, self.other_xyz)
+        np.subtract(self.hand_xyz[:, None, :], self.other_xyz[None, :, :], out=diff)
+        np.multiply(diff, diff, out=diff)
+        np.add.reduce(diff, axis=2, out=gap)
+        np.sqrt(gap, out=gap)
+        np.subtract(gap, self.rsum, out=gap)
+        if held_geom in self.cube_col:
+            gap[:, self.cube_col[held_geom]] = math.inf
+        # only penetration counts: pairs whose bounds overlap get the exact distance
+        for g in self.table:  # the hand geoms' lowest points against the (level) table top and mat
+            top = data.geom_xpos[g][2] + self.m.geom_size[g][2]
+            for ia in np.nonzero(self.hand_xyz[:, 2] - self.hand_r - top < 0.0)[0]:
+                d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), g, EXACT, None)
+                self.minimum = min(self.minimum, d)
+        if float(gap.min()) >= 0.0:
+            return
+        for ia, ib in zip(*np.nonzero(gap < 0.0), strict=True):
+            d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), int(self.other_ids[ib]), EXACT, None)
+            self.minimum = min(self.minimum, d)
+
+    @property
+    def penetration(self) -> float:
+        return 0.0 if self.minimum >= 0.0 else -self.minimum
+
+
 def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ()) -> EpisodeResult:
     """One physics episode of `scenario` with `seed`: the human from `draw.draw_episode` (the same
     draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
@@ -319,6 +412,21 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         observers=observers,
         record_hz=scenario.physics.record_hz,
     )
+
+
+def _dist2(a: FloatArray, b: FloatArray) -> float:
+    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return float(dx * dx + dy * dy + dz * dz)
+
+
+def simulated_limit_ratios(qvel: FloatArray, dt: float, limits: Any) -> tuple[float, float, float]:
+    """Worst |value| / limit of the simulated arm, from its joint velocities (`qvel`) sampled every
+    `dt` (the control tick): velocity as sampled, acceleration as the first difference of qvel over
+    one tick (dt), jerk as its second difference (over two ticks, dt²)."""
+    v, a, j = limits.arrays
+    d1 = np.diff(qvel, 1, axis=0) / dt
+    d2 = np.diff(qvel, 2, axis=0) / dt**2
+    return (float(np.max(np.abs(qvel) / v)), float(np.max(np.abs(d1) / a)), float(np.max(np.abs(d2) / j)))
 
 
 def _hooks(observers: Sequence[Any], name: str) -> list[Any]:
@@ -477,12 +585,25 @@ def run_cell_episode(
     cube_body = h.cube_body_ids
     grasp_site, tcp_site = h.site["hand/grasp"], h.site["gripper/tcp"]
     distance = _Distance(m, h.hand_body_id, grasp_site, tcp_site)
+    hand_clearance = _HandClearance(m, h.hand_body_id)
     step_time = 0.0
 
     ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (timing.deliver + timing.fetch
                      + timing.take + 4.0) + 10.0) / dt)  # + 4 s a step: more than the hand's floor adds
     qref = np.empty((ticks_max + 1, 6))
     qref[0] = q0
+    # the simulated arm after every tick (joint angles and qvel): the limit ratios and the tracking
+    # error are measured on these, not on the plan
+    qa = int(h.arm_qpos_adr[0])
+    va = int(h.arm_dof_adr[0])
+    if not (np.array_equal(h.arm_qpos_adr, np.arange(qa, qa + 6))
+            and np.array_equal(h.arm_dof_adr, np.arange(va, va + 6))):
+        raise ValueError("the arm's joints must be contiguous in the model")
+    qsim = np.empty((ticks_max + 1, 6))
+    vsim = np.empty((ticks_max + 1, 6))
+    qsim[0] = data.qpos[qa : qa + 6]
+    vsim[0] = data.qvel[va : va + 6]
+    qpos, qvel = data.qpos, data.qvel
     tick_hooks = _hooks(observers, "on_tick")
     event_hooks = _hooks(observers, "on_event")
     step_hooks = _hooks(observers, "on_step")
@@ -504,7 +625,10 @@ def run_cell_episode(
     known = np.maximum(dur, floors) + (debounce_ticks - 1) * dt
 
     # --- state ------------------------------------------------------------------------------------
-    robot = RobotController(plan, slice(a0, a1), g_act)
+    act_adr = h.arm_act_adr
+    if not np.array_equal(act_adr, np.arange(act_adr[0], act_adr[0] + 6)):
+        raise ValueError("the arm's actuator activations must be contiguous in the model")
+    robot = RobotController(plan, slice(a0, a1), g_act, data.act, slice(int(act_adr[0]), int(act_adr[0]) + 6))
     gate = _Debounce(debounce_ticks)
     k = -1  # the current step (its cube was taken at pick k)
     cube_next = 0  # index into deliver_order of the cube the robot brings next
@@ -517,7 +641,41 @@ def run_cell_episode(
     tick = 0
     # bound once: the loop below runs ~10⁵ times
     ctrl, mocap_pos, mocap_quat, mj_step, clock, read_barrier = data.ctrl, data.mocap_pos, data.mocap_quat, \
-        mujoco.mj_step, time.perf_counter, barrier.blocked
+        mujoco.mj_step, time.perf_counter, barrier.last_blocked
+    foreign_steps = barrier.foreign_steps
+    if n_sub > barrier.samples:
+        raise ValueError(f"a control tick of {n_sub} physics steps is longer than the light barrier's history "
+                         f"({barrier.samples} steps); use a shorter physics.control_dt")
+    barrier.bind(data, n_sub)
+    scenery = SceneryContacts(m, data, n_sub)  # the robot against the table, chute, posts, ... every physics step
+    cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box") for c in range(len(cube_body))]
+    held_geom = -1  # the cube the hand holds (welded), which may be in the beam
+    fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
+               and (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").removeprefix("hand/").startswith(FINGERS)]
+    grasp_gaps: list[float] = []
+
+    def finger_gap(cube: int) -> float:
+        """The fingers' distance to the cube's faces now (m; < 0: inside it)."""
+        return min(mujoco.mj_geomDistance(m, data, f, cube_geom[cube], 0.05, None) for f in fingers)
+
+    robot_steps = 0  # physics steps with something else than the hand or its cube in the beam
+    # delivery events as the simulation sees them: start = the gripper's TCP has left the ready pose by
+    # START_TOL, arrival = its grasp point (where it holds the cube's centre) is within ARRIVE_TOL of the
+    # hand-over site
+    tcp_xpos = data.site_xpos[tcp_site]
+    tcp_xmat = data.site_xmat[tcp_site]
+    handover_xpos = data.site_xpos[h.site["handover"]].copy()
+    grasp_buf = np.zeros(3)
+
+    def grasp_point() -> FloatArray:
+        """Where the gripper holds a cube's centre: GRIP_DEPTH beyond the TCP along the tool axis."""
+        grasp_buf[0] = tcp_xpos[0] + GRIP_DEPTH * tcp_xmat[2]
+        grasp_buf[1] = tcp_xpos[1] + GRIP_DEPTH * tcp_xmat[5]
+        grasp_buf[2] = tcp_xpos[2] + GRIP_DEPTH * tcp_xmat[8]
+        return grasp_buf
+    ready_tcp = np.zeros(3)
+    leaving = arriving = False
+    t_arrived = math.nan
     while True:
         if tick >= ticks_max:
             raise RuntimeError(f"episode did not finish within {ticks_max * dt:.0f} s of simulated time")
@@ -536,16 +694,21 @@ def run_cell_episode(
         step_time += clock() - t_step
         tick += 1
         t = tick * dt
+        qsim[tick] = qpos[qa : qa + 6]
+        vsim[tick] = qvel[va : va + 6]
         # 3. the hand's actions and the light barrier
         if step_plan is not None:
             if tick == step_plan.release_tick:
                 h.hand_release(data, cube_in_hand)
+                held_geom = -1
             elif tick in step_plan.bolt_ticks:
                 n_bolt = step_plan.bolt_ticks.index(tick)
                 holes = hole_ids[base_of[k // joins] + k % joins]
                 if n_bolt < len(holes):
                     m.geom_matid[holes[n_bolt]] = bolt_mat
         blocked = read_barrier(data)
+        robot_steps += foreign_steps(data, n_sub, held_geom)
+        scenery.update()
         if gate.update(blocked):
             t_fire = t
             if k >= 0:
@@ -568,28 +731,39 @@ def run_cell_episode(
                 cubes.on_slide(deliver_order[slide_next], SLIDE_QUEUE)
                 slide_next += 1
             what = robot.advance(t)  # a delivery due at once starts at this tick
-        if what == "arrival":
-            event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
+        if what == "delivery_start":  # commanded now; seen when the gripper has left the ready pose
+            ready_tcp[:] = tcp_xpos
+            leaving, arriving = True, True
             if k >= 0:
-                ev["t_robot_arrive"][0, k] = t
-        elif what == "delivery_start":
+                ev["late"][0, k] = max(0.0, t - min(robot.scheduled, t_fire))
+        if leaving and _dist2(tcp_xpos, ready_tcp) > START_TOL * START_TOL:
+            leaving = False
             event(t, "delivery_start", f"cube {cube_next + 1}")
             if k >= 0:
                 ev["t_robot_start"][0, k] = t
-                ev["late"][0, k] = max(0.0, t - min(robot.scheduled, t_fire))
-        if robot.state == robot.AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9:
-            # 5. the human takes the cube: step k + 1 starts
+        if arriving and not leaving and _dist2(grasp_point(), handover_xpos) <= ARRIVE_TOL * ARRIVE_TOL:
+            arriving = False
+            t_arrived = t
+            event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
             if k >= 0:
-                ev["human_wait"][0, k] = max(0.0, robot.t_arrive - ev["t_finish"][0, k])
-                ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - robot.t_arrive)
+                ev["t_robot_arrive"][0, k] = t
+        if (robot.state == robot.AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9
+                and (gap := finger_gap(deliver_order[cube_next])) <= GRASP_REACH):
+            # 5. the human takes the cube (its fingers are on it): step k + 1 starts
+            grasp_gaps.append(gap)
+            if k >= 0:
+                arrived = t_arrived if not arriving else math.nan  # NaN: never within ARRIVE_TOL
+                ev["human_wait"][0, k] = max(0.0, arrived - ev["t_finish"][0, k])
+                ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - arrived)
                 _emit_step(step_hooks, ev, k, u, dur, joins, n_steps)
             k += 1
             cube_in_hand = deliver_order[cube_next]
             cube_next += 1
             h.hand_grasp(m, data, cube_in_hand)
+            held_geom = cube_geom[cube_in_hand]
             t_pick = t
             fc = policy.forecast(u[k : k + 1], known[k : k + 1])
-            robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.deliver))[0]))
+            robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.arrival))[0]))
             ev["t_pick"][0, k] = t
             ev["predicted"][0, k] = fc.predicted[0]
             ev["sigma"][0, k] = fc.sigma[0]
@@ -608,23 +782,21 @@ def run_cell_episode(
                 fn(t, data, blocked)
         if tick % DISTANCE_EVERY == 0:
             distance.update(data)
+        if tick % HAND_EVERY == 0:
+            hand_clearance.update(data, held_geom)
         if k == n_steps - 1 and t_fire < math.inf and robot.t_ready < math.inf:
             break
 
-    # the last step: its delivery (of a cube that does not exist) is arithmetic on known times
+    # the last step: no delivery follows it (there is no next cube), so its delivery fields stay
+    # NaN (JSON null), in both modes (`result.without_last_delivery`)
     last = n_steps - 1
-    if np.isnan(ev["t_robot_start"][0, last]):
-        start = float(delivery_start(robot.scheduled, t_fire, robot.t_ready))
-        ev["t_robot_start"][0, last] = start
-        ev["late"][0, last] = max(0.0, start - min(robot.scheduled, t_fire))
-    if np.isnan(ev["t_robot_arrive"][0, last]):
-        ev["t_robot_arrive"][0, last] = ev["t_robot_start"][0, last] + timing.deliver
-    arrive = ev["t_robot_arrive"][0, last]
-    ev["human_wait"][0, last] = max(0.0, arrive - t_fire)
-    ev["robot_hold"][0, last] = max(0.0, t_fire - arrive)
+    for name in ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "late"):
+        ev[name][0, last] = math.nan
     _emit_step(step_hooks, ev, last, u, dur, joins, n_steps)
 
-    vr, ar, jr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
+    pvr, par, pjr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
+    vr, ar, jr = simulated_limit_ratios(vsim[: tick + 1], dt, plan.settings.limits)
+    tracking = float(np.abs(qsim[: tick + 1] - qref[: tick + 1]).max())
     warnings = int(sum(w.number for w in data.warning))
     if raise_on_warnings:
         check_warnings(data)
@@ -632,6 +804,15 @@ def run_cell_episode(
         limit_ratio_velocity=vr,
         limit_ratio_acceleration=ar,
         limit_ratio_jerk=jr,
+        planned_limit_ratio_velocity=pvr,
+        planned_limit_ratio_acceleration=par,
+        planned_limit_ratio_jerk=pjr,
+        tracking_error_max=tracking,
+        barrier_blocked_by_robot_steps=robot_steps,
+        hand_grasp_gap_max=max(grasp_gaps) if grasp_gaps else None,
+        robot_scenery_contact_steps=scenery.steps,
+        robot_scenery_penetration_max=scenery.penetration,
+        hand_scenery_penetration_max=hand_clearance.penetration,
         min_robot_hand_distance=None if distance.minimum == math.inf else float(distance.minimum),
         robot_hand_contacts=distance.contacts,
         mujoco_warnings=warnings,

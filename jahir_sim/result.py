@@ -8,9 +8,21 @@
  "summary": {human_wait_mean, human_wait_total, robot_hold_mean, robot_hold_total, rms_all,
              rms_after_adaptation, makespan, barrier_deliveries, limit_ratio_velocity,
              limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,
-             mujoco_warnings, physics_steps, wall_time, real_time_factor}}
+             mujoco_warnings, physics_steps, wall_time, real_time_factor,
+             planned_limit_ratio_velocity, planned_limit_ratio_acceleration, planned_limit_ratio_jerk,
+             tracking_error_max, barrier_blocked_by_robot_steps, hand_grasp_gap_max,
+             robot_scenery_contact_steps, robot_scenery_penetration_max, hand_scenery_penetration_max}}
 ```
-Times are seconds of simulated time from the episode start, distances metres. Values that do not
+`limit_ratio_*` are of the *simulated* arm (physics mode only; README "Robot motion" says how they
+are measured), `planned_limit_ratio_*` of the planned motions (both modes), `tracking_error_max`
+the worst |simulated − planned| joint angle (rad), `barrier_blocked_by_robot_steps` the physics steps
+in which something else than the hand (or the cube in it) was in the light barrier's beam,
+`hand_grasp_gap_max` the largest distance of the fingers from the cube's faces when the hand took
+a cube (m), `robot_scenery_contact_steps` the physics steps with any contact of the robot and the
+static scenery, `robot_scenery_penetration_max` the deepest of those contacts (m),
+`hand_scenery_penetration_max` the hand's deepest overlap with the scenery, the human's own body or
+a cube other than the one it holds (m, sampled every 20th tick). Times are seconds of simulated time from the
+episode start, distances metres. Values that do not
 exist for a policy or mode (a reactive policy's prediction, the robot–hand distance without
 physics) are JSON `null`. Everything but `wall_time` and `real_time_factor` is identical for the
 same seed. Extra keys may be added; none of these is renamed or dropped.
@@ -32,6 +44,7 @@ from jahir_sim.timing.schedule import StepEvents, StepSums
 
 __all__ = [
     "ADAPTATION_STEPS",
+    "DELIVERY_FIELDS",
     "STEP_FIELDS",
     "SUMMARY_FIELDS",
     "EpisodeResult",
@@ -39,6 +52,7 @@ __all__ = [
     "episode_summary",
     "summarize",
     "summary_columns",
+    "without_last_delivery",
     "write_json",
 ]
 
@@ -52,6 +66,9 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "rms_after_adaptation", "makespan", "barrier_deliveries", "limit_ratio_velocity",
     "limit_ratio_acceleration", "limit_ratio_jerk", "min_robot_hand_distance", "robot_hand_contacts",
     "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor",
+    "planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk",
+    "tracking_error_max", "barrier_blocked_by_robot_steps", "hand_grasp_gap_max", "robot_scenery_contact_steps",
+    "robot_scenery_penetration_max", "hand_scenery_penetration_max",
 )
 # The paper's adaptation phase: predictions are scored "after adaptation" from step 3 on.
 ADAPTATION_STEPS = 2
@@ -70,24 +87,52 @@ class PhysicsStats:
     robot_hand_contacts: int = 0
     mujoco_warnings: int = 0
     physics_steps: int = 0
+    planned_limit_ratio_velocity: float = math.nan
+    planned_limit_ratio_acceleration: float = math.nan
+    planned_limit_ratio_jerk: float = math.nan
+    tracking_error_max: float | None = None
+    barrier_blocked_by_robot_steps: int | None = None
+    hand_grasp_gap_max: float | None = None
+    robot_scenery_contact_steps: int | None = None
+    robot_scenery_penetration_max: float | None = None
+    hand_scenery_penetration_max: float | None = None
+
+
+#: A step's delivery fields: those of the NEXT cube's delivery, which the last step does not have.
+DELIVERY_FIELDS = ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "late")
+
+
+def without_last_delivery(events: StepEvents) -> StepEvents:
+    """The events with the last step's delivery fields NaN (JSON null): after the last step there is
+    no next cube, so that delivery never happens (both modes report it so)."""
+    if events.t_pick.shape[1] == 0:
+        return events
+    fields = dict(events.__dict__)
+    for name in DELIVERY_FIELDS:
+        col = np.array(fields[name], dtype=np.float64)
+        col[:, -1] = np.nan
+        fields[name] = col
+    return StepEvents(**fields)
 
 
 def summarize(events: StepEvents | StepSums, adaptation_steps: int = ADAPTATION_STEPS) -> dict[str, FloatArray]:
     """The event-derived summary metrics for each of B episodes (arrays of shape (B,)), from the
     events or from their sums (`timing.schedule.StepSums`, what a sweep's batch keeps): the same
-    numbers either way (sums are taken step after step, whatever the batch)."""
+    numbers either way (sums are taken step after step, whatever the batch). Wait and hold are over
+    the steps that have a delivery (all but the last, `without_last_delivery`) and their finite
+    values (NaN where there are none)."""
     sums = events if isinstance(events, StepSums) else StepSums.of_events(events, adaptation_steps)
     if sums.adaptation_steps != adaptation_steps:
         raise ValueError(f"sums were taken with adaptation_steps={sums.adaptation_steps}, not {adaptation_steps}")
-    n = sums.steps
-    with np.errstate(invalid="ignore", divide="ignore"):  # RMS over no finite error (reactive): NaN
+    with np.errstate(invalid="ignore", divide="ignore"):  # no finite value (reactive's RMS): NaN
         rms_all = np.sqrt(sums.sq_err / sums.n_err)
         rms_adapted = np.sqrt(sums.sq_err_adapted / sums.n_err_adapted)
+        wait_mean, hold_mean = sums.human_wait / sums.n_wait, sums.robot_hold / sums.n_hold
     return {
-        "human_wait_mean": sums.human_wait / n,
-        "human_wait_total": sums.human_wait,
-        "robot_hold_mean": sums.robot_hold / n,
-        "robot_hold_total": sums.robot_hold,
+        "human_wait_mean": wait_mean,
+        "human_wait_total": np.where(sums.n_wait > 0, sums.human_wait, np.nan),
+        "robot_hold_mean": hold_mean,
+        "robot_hold_total": np.where(sums.n_hold > 0, sums.robot_hold, np.nan),
         "rms_all": rms_all,
         "rms_after_adaptation": rms_adapted,
         "makespan": sums.makespan,
@@ -194,6 +239,8 @@ class EpisodeResult:
                 "q05": None if events.q05 is None else _clean(events.q05[i, k]),
                 "q95": None if events.q95 is None else _clean(events.q95[i, k]),
             })
+        if steps:  # the last step has no delivery after it (`without_last_delivery`)
+            steps[-1].update({name: None for name in DELIVERY_FIELDS if name in steps[-1]})
         summary = episode_summary(events, i, physics, wall_time, summaries)
         return cls(scenario, seed, mode, steps, summary)
 

@@ -78,9 +78,11 @@ def test_physics_and_timing_mode_agree_per_step_and_in_the_summary(nominal: Any)
     assert [st["barrier_triggered"] for st in physics.steps] == [st["barrier_triggered"] for st in timing.steps]
     for key in EVENT_SUMMARY:
         assert physics.summary[key] == pytest.approx(timing.summary[key], abs=0.05), key
-    # the timing mode reports the planned trajectories' ratios; physics those of the commanded trajectory
-    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+    # both modes report the planned trajectories' ratios; only physics has the simulated arm's
+    for key in ("planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk"):
         assert physics.summary[key] == pytest.approx(timing.summary[key], abs=1e-9), key
+    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk", "tracking_error_max"):
+        assert timing.summary[key] is None and physics.summary[key] is not None, key
 
 
 def test_measured_duration_is_pick_to_barrier_and_the_sampled_duration_plus_debounce(nominal: Any) -> None:
@@ -91,8 +93,11 @@ def test_measured_duration_is_pick_to_barrier_and_the_sampled_duration_plus_debo
     np.testing.assert_allclose(measured, _col(physics, "t_finish") - _col(physics, "t_pick"), atol=1e-9)
     extra = measured - _col(physics, "true_duration")
     assert np.all(extra >= delay - 1e-9) and np.all(extra < delay + dt + 1e-9)
-    np.testing.assert_allclose(_col(physics, "t_robot_arrive") - _col(physics, "t_robot_start"),
-                               s.motion.delivery_time, atol=1e-9)
+    # start and arrival as the simulation sees them: the gripper has left the ready pose by 0.1 mm, is
+    # within 1 mm of the hand-over site (a little after the commanded start, before the motion's end)
+    seen = (_col(physics, "t_robot_arrive") - _col(physics, "t_robot_start"))[:-1]
+    assert np.all(seen > s.motion.delivery_time - 0.1) and np.all(seen < s.motion.delivery_time)
+    assert np.isnan(_col(physics, "t_robot_arrive")[-1])  # no delivery after the last step
 
 
 def test_six_towers_of_six_cubes_stand_at_the_end(nominal: Any) -> None:
@@ -119,9 +124,35 @@ def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(n
     assert summary["robot_hand_contacts"] == 0
     assert summary["min_robot_hand_distance"] > 0.002
     assert summary["mujoco_warnings"] == 0
-    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+    for key in ("planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk"):
         assert 0.5 < summary[key] <= 1 + 1e-6, key
+    # the simulated arm (qvel after every tick; acceleration and jerk by differences over 10 ms ticks)
+    assert 0.9 < summary["limit_ratio_velocity"] <= 1.0
+    assert 0.9 < summary["limit_ratio_acceleration"] <= 1.05
+    assert 0 < summary["tracking_error_max"] <= 5e-3
     assert summary["physics_steps"] == round(summary["makespan"] / 0.002)
+    # the light barrier: nothing but the hand (and the cube in it) ever in the beam, at any physics step;
+    # the hand takes each cube with its fingers on it
+    assert summary["barrier_blocked_by_robot_steps"] == 0
+    assert 0 <= summary["hand_grasp_gap_max"] <= 0.002
+    # no silent interpenetration of the robot: it collides with the scenery and never touches it
+    assert summary["robot_scenery_contact_steps"] == 0
+    assert summary["robot_scenery_penetration_max"] < 0.0005
+
+
+def test_nominal_hand_keeps_out_of_the_scenery_and_its_own_body(nominal: Any) -> None:
+    """The kinematic hand (its visible geoms) against the table, the tower stand, the barrier, the bolt
+    tray and the human's own body, on the simulated state (measured: 1.6 mm, the thumb into the tray's
+    front wall when it takes a bolt)."""
+    _, physics, _, _ = nominal
+    assert 0 <= physics.summary["hand_scenery_penetration_max"] < 0.002
+
+
+@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 5.0 (contact "
+                   "jolts when the gripper takes and lifts a cube at the chute; README 'Robot motion')")
+def test_nominal_simulated_jerk_is_within_1_5_of_the_limit(nominal: Any) -> None:
+    _, physics, _, _ = nominal
+    assert physics.summary["limit_ratio_jerk"] <= 1.5
 
 
 def test_observers_get_ticks_events_and_steps(nominal: Any) -> None:
@@ -156,10 +187,11 @@ def test_light_barrier_override_starts_the_robot_within_a_tick() -> None:
     dt = timing.control_dt
     triggered = [st for st in r.steps if st["barrier_triggered"]]
     assert len(triggered) == len(r.steps)  # every step ends before the planned 15 s
-    for st in triggered:
+    for st in triggered[:-1]:  # the last step has no delivery after it
         ready = st["t_pick"] + timing.fetch
         assert ready <= st["t_finish"]  # the robot waited at its ready pose
-        assert 0 <= st["t_robot_start"] - st["t_finish"] <= dt + 1e-9
+        # commanded within a tick of the barrier; seen (the gripper has moved 0.1 mm) start_seen later
+        assert timing.start_seen <= st["t_robot_start"] - st["t_finish"] <= dt + timing.start_seen + 1e-9
         assert st["human_wait"] <= timing.deliver + dt + 1e-9
 
 
@@ -169,19 +201,23 @@ def test_oracle_policy_has_near_zero_wait_and_hold_when_the_robot_can_be_on_time
     timing = scenario_cell_plan(s).timing
     dt = timing.control_dt
     delay = (s.barrier.debounce_ticks - 1) * dt
-    on_time = [st for st in r.steps if st["true_duration"] >= timing.fetch + timing.deliver]
+    on_time = [st for st in r.steps[:-1] if st["true_duration"] >= timing.fetch + timing.deliver]
     assert len(on_time) >= 3
+    # arrival is seen when the cube is within 1 mm of the site, `deliver − arrive_seen` before the motion ends
+    early = timing.deliver - (timing.arrive_seen or timing.deliver)
     for st in on_time:
         assert st["human_wait"] <= dt + 1e-9
-        assert st["robot_hold"] <= delay + dt + 1e-9
+        assert st["robot_hold"] <= delay + dt + early + 1e-9
 
 
 def test_minjerk_motions_run_the_loop_within_limits() -> None:
     s = _scenario("nominal", "task.towers=1", 'motion.type="minjerk"')
     r = run_physics_episode(s, s.seed)
     assert r.summary["mujoco_warnings"] == 0 and r.summary["robot_hand_contacts"] == 0
-    for key in ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk"):
+    for key in ("planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk"):
         assert r.summary[key] <= 1 + 1e-6
+    assert r.summary["limit_ratio_velocity"] <= 1.0 and r.summary["limit_ratio_acceleration"] <= 1.05
+    assert r.summary["tracking_error_max"] <= 5e-3
     pos = np.array(r.extra["physics"]["final_cube_positions"])
     spot = np.array(r.extra["physics"]["tower_spots"][0])
     np.testing.assert_allclose(pos[:, 2] - spot[2], np.arange(6) * CellConfig().cube_size, atol=2e-3)
@@ -265,6 +301,7 @@ def test_rerun_observer_records_the_physics_episode(tmp_path: Path) -> None:
 
 def test_steps_shorter_than_the_hand_can_do_take_its_floor_in_both_modes() -> None:
     from jahir_sim.human.agent import HumanAgent
+    from jahir_sim.result import without_last_delivery
     from jahir_sim.timing.schedule import simulate_steps
 
     s = _scenario("nominal", "task.towers=1")
@@ -275,8 +312,8 @@ def test_steps_shorter_than_the_hand_can_do_take_its_floor_in_both_modes() -> No
     assert floors[0] > durations[0] and floors[2] > durations[2] and np.all(floors[[1, 3, 4]] < durations[[1, 3, 4]])
     params = s.timer_params()
     r = run_cell_episode(cell_config_for(bolts, 5), bolts, durations, 5, make_policy("kalman", params, 1), plan)
-    expected = simulate_steps(bolts[None], np.maximum(durations, floors)[None], make_policy("kalman", params, 1),
-                              plan.timing)
+    expected = without_last_delivery(simulate_steps(bolts[None], np.maximum(durations, floors)[None],
+                                                    make_policy("kalman", params, 1), plan.timing))
     for key in EVENT_TIMES:
         np.testing.assert_allclose(_col(r, key), getattr(expected, key)[0], atol=0.011, rtol=0, err_msg=key)
     measured = _col(r, "measured_duration")

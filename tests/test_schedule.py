@@ -129,8 +129,9 @@ def test_the_sweep_path_sums_equal_the_recorded_events() -> None:
         from_sums, from_events = summarize(sums), summarize(events)
         for key, value in from_events.items():
             np.testing.assert_array_equal(from_sums[key], value, err_msg=f"{name} {key}")
-        np.testing.assert_allclose(from_events["human_wait_mean"], events.human_wait.mean(axis=1), rtol=1e-12)
-        np.testing.assert_allclose(from_events["robot_hold_total"], events.robot_hold.sum(axis=1), rtol=1e-12)
+        # wait and hold over the steps with a delivery after them: all but the last
+        np.testing.assert_allclose(from_events["human_wait_mean"], events.human_wait[:, :-1].mean(axis=1), rtol=1e-12)
+        np.testing.assert_allclose(from_events["robot_hold_total"], events.robot_hold[:, :-1].sum(axis=1), rtol=1e-12)
         np.testing.assert_array_equal(from_events["barrier_deliveries"], events.barrier_triggered.sum(axis=1))
         np.testing.assert_array_equal(from_events["makespan"], events.t_finish[:, -1])
         err = events.predicted - events.measured_duration

@@ -9,9 +9,10 @@ One step k of an episode (times in s from the episode start):
     t_ready     the robot waits at its ready pose with cube k+1 (t_pick + fetch, or later)
     t_finish    the human's hand breaks the light barrier: step k is done (t_pick + duration)
     planned     the policy's planned step duration (inf = reactive: wait for the barrier)
-    t_start     delivery of cube k+1 starts: at t_pick + planned − deliver, or at once when the
+    t_start     delivery of cube k+1 starts: at t_pick + planned − arrival, or at once when the
                 barrier fires first (the override), but never before the robot is ready
-    t_arrive    t_start + deliver: cube k+1 is at the hand-over position
+    t_arrive    t_start + deliver: cube k+1 is at the hand-over position (reported as seen:
+                t_start + arrive_seen, within a tolerance of the site, a little earlier)
     next t_pick max(t_arrive, t_finish + take): the human takes the cube when both are there (`take`:
                 the hand's last bit of motion from breaking the beam to the cube, 0 by default)
     human_wait  max(0, t_arrive − t_finish);   robot_hold  max(0, t_finish − t_arrive)
@@ -49,6 +50,11 @@ class CellTiming:
         control_dt: the control tick; events are detected once a tick.
         take: from the light barrier firing until the hand is at the hand-over position, ready to
             take a cube that is there (the rest of its reach after breaking the beam); 0 = at once.
+        start_seen: from the commanded start of a delivery until the gripper is seen to have left
+            the ready pose (the reported `t_robot_start`); 0 = at once.
+        arrive_seen: from the commanded start until the gripper is seen at the hand-over position
+            (the reported `t_robot_arrive`; within a tolerance, so a little before the motion ends
+            at `deliver`); None = `deliver`. The human takes the cube when the motion has ended.
     """
 
     deliver: float
@@ -56,15 +62,23 @@ class CellTiming:
     control_dt: float
     first_ready: float = 0.0
     take: float = 0.0
+    start_seen: float = 0.0
+    arrive_seen: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("deliver", "fetch", "control_dt"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"CellTiming.{name} must be a finite number > 0 s (got {value})")
-        for name in ("first_ready", "take"):
+        for name in ("first_ready", "take", "start_seen"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"CellTiming.{name} must be ≥ 0 s (got {getattr(self, name)})")
+
+    @property
+    def arrival(self) -> float:
+        """From the commanded start of a delivery until its cube is seen at the hand-over position (s):
+        what a policy schedules against its forecast (`arrive_seen`, or `deliver`)."""
+        return self.deliver if self.arrive_seen is None else self.arrive_seen
 
     def to_tick(self, t: ArrayLike) -> FloatArray:
         """Round event times up to the control-tick grid (tolerant of float noise)."""
@@ -110,23 +124,40 @@ class StepEvents:
 class StepSums:
     """Per-episode sums over the steps, added one step after the other, in step order (so an
     episode's sums do not depend on how many episodes are in its batch): what the summaries need
-    (`result.summarize`), without keeping the (B, K) event arrays. Arrays of shape (B,)."""
+    (`result.summarize`), without keeping the (B, K) event arrays. Arrays of shape (B,).
+
+    Wait and hold are summed over the steps that have a delivery (all but the last: after it there
+    is no next cube) and over their finite values, with the count of those (`n_wait`, `n_hold`).
+    """
 
     def __init__(self, n_ep: int, adaptation_steps: int) -> None:
         self.adaptation_steps = adaptation_steps
         self.steps = 0
         self.human_wait, self.robot_hold, self.barrier = np.zeros(n_ep), np.zeros(n_ep), np.zeros(n_ep)
+        self.n_wait, self.n_hold = np.zeros(n_ep), np.zeros(n_ep)
         self.sq_err, self.n_err = np.zeros(n_ep), np.zeros(n_ep)  # (predicted − measured)², over finite ones
         self.sq_err_adapted, self.n_err_adapted = np.zeros(n_ep), np.zeros(n_ep)  # the same from step 3 on
         self.makespan = np.zeros(n_ep)
         self._scratch = np.empty(n_ep)
 
     def add(self, human_wait: FloatArray, robot_hold: FloatArray, barrier: NDArray[np.bool_],
-            predicted: FloatArray, measured: FloatArray, t_finish: FloatArray | None) -> None:
-        """Add step `self.steps` (0-based) of every episode; `t_finish` (None: not the last step)
-        becomes the makespan."""
-        self.human_wait += human_wait
-        self.robot_hold += robot_hold
+            predicted: FloatArray, measured: FloatArray, t_finish: FloatArray | None,
+            finite: bool = False) -> None:
+        """Add step `self.steps` (0-based) of every episode. `t_finish` is given at the last step
+        only: it becomes the makespan, and that step's wait and hold do not count (no delivery after
+        it). `finite=True`: the caller knows wait and hold are finite (no check)."""
+        if t_finish is None:
+            for total, count, value in ((self.human_wait, self.n_wait, human_wait),
+                                        (self.robot_hold, self.n_hold, robot_hold)):
+                ok = None if finite else np.isfinite(value)
+                if ok is None or ok.all():
+                    total += value
+                    count += 1.0
+                else:
+                    total += np.where(ok, value, 0.0)
+                    count += ok
+        else:
+            self.makespan = t_finish.copy()
         self.barrier += barrier
         err = np.subtract(predicted, measured, out=self._scratch)
         ok = np.isfinite(err)
@@ -144,17 +175,17 @@ class StepSums:
             if self.steps >= self.adaptation_steps:
                 self.sq_err_adapted += sq
                 self.n_err_adapted += ok
-        if t_finish is not None:
-            self.makespan = t_finish.copy()
         self.steps += 1
 
     @classmethod
     def of_events(cls, events: StepEvents, adaptation_steps: int) -> StepSums:
         """The sums of recorded events (the same numbers `simulate_sums` gives for their run)."""
         sums = cls(events.t_finish.shape[0], adaptation_steps)
-        for k in range(events.t_finish.shape[1]):
+        last = events.t_finish.shape[1] - 1
+        for k in range(last + 1):
             sums.add(events.human_wait[:, k], events.robot_hold[:, k], events.barrier_triggered[:, k],
-                     events.predicted[:, k], events.measured_duration[:, k], events.t_finish[:, k])
+                     events.predicted[:, k], events.measured_duration[:, k],
+                     events.t_finish[:, k] if k == last else None)
         return sums
 
 
@@ -166,7 +197,8 @@ def simulate_steps(
     `durations` are the human's sampled step durations (pick → barrier). The first cube is
     delivered at once (the human waits at the hand-over position at t = 0, so the barrier is
     blocked), so step 1 starts at first_ready + deliver. Step k's delivery is that of cube k+1.
-    `quantiles=False` leaves q05 and q95 None.
+    `quantiles=False` leaves q05 and q95 None. `t_robot_start` / `t_robot_arrive` are as seen
+    (`CellTiming.start_seen`, `arrival`); the next pick waits for the motion's end.
     """
     u, d = _inputs(bolts, durations)
     n_ep, n_steps = u.shape
@@ -192,9 +224,10 @@ def simulate_sums(
     u, d = _inputs(bolts, durations)
     sums = StepSums(u.shape[0], adaptation_steps)
     last = u.shape[1] - 1
+    finite = bool(np.isfinite(d).all())  # finite durations: every event time, wait and hold is finite
     for k, fc, rows in _run(u, d, policy, timing, record=False):
         sums.add(rows["human_wait"], rows["robot_hold"], rows["barrier_triggered"], fc.predicted,
-                 rows["measured_duration"], rows["t_finish"] if k == last else None)
+                 rows["measured_duration"], rows["t_finish"] if k == last else None, finite)
     return sums
 
 
@@ -219,7 +252,8 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
     rows["barrier_triggered"] = np.empty(n_ep, dtype=bool)
     dt = timing.control_dt
     t_pick = timing.to_tick(np.full(n_ep, timing.first_ready + timing.deliver))
-    first, gap = np.empty(n_ep), np.empty(n_ep)
+    first, gap, start = np.empty(n_ep), np.empty(n_ep), np.empty(n_ep)
+    seen = timing.arrival  # when the cube is seen at the hand-over position, after the commanded start
     for k in range(n_steps):
         u_k, d_k = u_t[k], d_t[k]
         fc = policy.forecast(u_k, d_k)
@@ -227,13 +261,23 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
             rows["t_pick"][:] = t_pick
         t_finish = _tick(np.add(t_pick, d_k, out=rows["t_finish"]), dt)
         t_ready = _tick(t_pick + timing.fetch, dt)
-        scheduled = _tick(scheduled_start(t_pick, fc.planned, timing.deliver), dt)
+        scheduled = _tick(scheduled_start(t_pick, fc.planned, timing.arrival), dt)
         # delivery_start: at the schedule or the barrier's override, but not before the robot is ready
         np.minimum(scheduled, t_finish, out=first)
-        t_start = np.maximum(first, t_ready, out=rows["t_robot_start"])
+        t_start = np.maximum(first, t_ready, out=start)
         # on the tick grid like every event (the motion ends at a tick): t_start + deliver as a float
         # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none
-        t_arrive = _tick(np.add(t_start, timing.deliver, out=rows["t_robot_arrive"]), dt)
+        t_done = _tick(t_start + timing.deliver, dt)
+        if seen == timing.deliver:
+            rows["t_robot_arrive"][:] = t_done
+        else:
+            _tick(np.add(t_start, seen, out=rows["t_robot_arrive"]), dt)
+        t_arrive = rows["t_robot_arrive"]
+        if record:
+            if timing.start_seen:
+                _tick(np.add(t_start, timing.start_seen, out=rows["t_robot_start"]), dt)
+            else:
+                rows["t_robot_start"][:] = t_start
         measured = np.subtract(t_finish, t_pick, out=rows["measured_duration"])
         policy.observe(u_k, measured)
         np.less(t_finish, scheduled, out=rows["barrier_triggered"])
@@ -245,7 +289,7 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
             np.subtract(t_start, first, out=first)
             np.maximum(first, 0.0, out=rows["late"])
         yield k, fc, rows
-        t_pick = np.maximum(t_arrive, t_finish + timing.take) if timing.take else np.maximum(t_arrive, t_finish)
+        t_pick = np.maximum(t_done, t_finish + timing.take) if timing.take else np.maximum(t_done, t_finish)
 
 
 def _tick(t: FloatArray, dt: float) -> FloatArray:
