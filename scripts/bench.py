@@ -20,6 +20,8 @@
    where a batch's time goes (each stage timed alone, the same interleaving), against drawing the
    same uniforms with one `numpy.random.default_rng(seed)` per episode (the pre-issue-16 draw).
    `--timing-only` skips the physics figures.
+4. Where a physics step's time goes: MuJoCo's own timers (`data.timer`, mjTIMER_*) of the recording
+   run and of the bare replay, µs per physics step, and their contacts and constraint rows.
 
 Prints measured figures only; targets are compared in the README, never asserted in tests.
 """
@@ -56,10 +58,56 @@ class _Commands:
         self.model = cell.model
         self.start = mujoco.MjData(cell.model)
         mujoco.mj_copyData(self.start, cell.model, data)
+        self.data = data  # the run's own MjData: its timers, after the run
+        self.ncon: list[int] = []
+        self.nefc: list[int] = []
 
     def on_tick(self, t: float, data: Any, blocked: bool) -> None:
         self.ctrl.append(data.ctrl.copy())
         self.mocap.append(data.mocap_pos.copy())
+        self.ncon.append(int(data.ncon))
+        self.nefc.append(int(data.nefc))
+
+
+_TIMERS = ("STEP", "FORWARD", "POSITION", "POS_KINEMATICS", "POS_INERTIA", "POS_COLLISION", "COL_BROAD",
+           "COL_NARROW", "POS_MAKE", "POS_PROJECT", "VELOCITY", "ACTUATION", "CONSTRAINT", "ADVANCE")
+
+
+def _timers(data: Any) -> dict[str, tuple[float, int]]:
+    """MuJoCo's own timers (`data.timer`, mjTIMER_*): (seconds in total, number of calls)."""
+    out = {}
+    for name in _TIMERS:
+        timer = data.timer[getattr(mujoco.mjtTimer, f"mjTIMER_{name}")]
+        out[name] = (float(timer.duration), int(timer.number))
+    return out
+
+
+def _profile_table(run: dict[str, tuple[float, int]], bare: dict[str, tuple[float, int]],
+                   counts: tuple[float, float, float, float]) -> None:
+    n_run, n_bare = run["STEP"][1], bare["STEP"][1]
+    print("  where an mj_step's time goes (MuJoCo's timers, µs per physics step; in the run / bare replay):")
+    for name in _TIMERS:
+        a, b = run[name][0] / n_run * 1e6, bare[name][0] / n_bare * 1e6
+        print(f"    mjTIMER_{name:15s} {a:8.2f} {b:8.2f}   {a - b:+7.2f}")
+    print(f"  contacts per step {counts[0]:.1f} / {counts[1]:.1f}, constraint rows {counts[2]:.1f} / {counts[3]:.1f} "
+          "(sampled every control tick)")
+
+
+def _bare_profiled(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray,
+                   n_sub: int) -> tuple[dict[str, tuple[float, int]], float, float]:
+    data = mujoco.MjData(model)
+    mujoco.mj_copyData(data, model, start)
+    for name in _TIMERS:
+        data.timer[getattr(mujoco.mjtTimer, f"mjTIMER_{name}")].duration = 0.0
+        data.timer[getattr(mujoco.mjtTimer, f"mjTIMER_{name}")].number = 0
+    ncon, nefc = 0, 0
+    for i in range(ctrl.shape[0]):
+        data.ctrl[:] = ctrl[i]
+        data.mocap_pos[:] = mocap[i]
+        mujoco.mj_step(model, data, n_sub)
+        ncon += data.ncon
+        nefc += data.nefc
+    return _timers(data), ncon / ctrl.shape[0], nefc / ctrl.shape[0]
 
 
 def _bare(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray, n_sub: int) -> float:
@@ -182,6 +230,8 @@ def main() -> None:
     episode_module.DISTANCE_EVERY = saved
     ctrl, mocap = np.array(rec.ctrl), np.array(rec.mocap)
     bare = min(_bare(rec.model, rec.start, ctrl, mocap, n_sub) for _ in range(args.repeats))
+    run_timers = _timers(rec.data)
+    bare_timers, bare_ncon, bare_nefc = _bare_profiled(rec.model, rec.start, ctrl, mocap, n_sub)
     print(f"physics episode: {len(result.steps)} steps, {result.summary['makespan']:.1f} s simulated, "
           f"{steps} physics steps")
     print(f"  episode wall time      {wall:8.3f} s  ({wall / steps * 1e6:.1f} µs per physics step, "
@@ -191,6 +241,9 @@ def main() -> None:
     print(f"  mj_step inside the run {in_loop:8.3f} s  (the same steps on the same states)")
     print(f"  episode / its mj_step  {wall / in_loop:8.3f}×   (target ≤ 1.10×)")
     print(f"  episode / bare replay  {wall / bare:8.3f}×   (replay without welds, teleports: less contact work)")
+    per_bare = bare / (ctrl.shape[0] * n_sub)
+    print(f"  in-run mj_step / bare replay, per physics step: {in_loop / steps / per_bare:.3f}× (target ≤ 1.3×)")
+    _profile_table(run_timers, bare_timers, (float(np.mean(rec.ncon)), bare_ncon, float(np.mean(rec.nefc)), bare_nefc))
 
     seeds = list(range(args.episodes))
     timing_summaries(scenario, seeds[:10])  # warm up
