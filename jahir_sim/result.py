@@ -4,14 +4,15 @@
 {"scenario", "seed", "mode",
  "steps": [{step, trial, bolts, true_duration, measured_duration, predicted, sigma, sigma_total,
             t_pick, t_finish, t_robot_start, t_robot_arrive, barrier_triggered, human_wait, robot_hold,
-            q05, q95}],
+            q05, q95, cost}],
  "summary": {human_wait_mean, human_wait_total, robot_hold_mean, robot_hold_total, rms_all,
              rms_after_adaptation, makespan, barrier_deliveries, limit_ratio_velocity,
              limit_ratio_acceleration, limit_ratio_jerk, min_robot_hand_distance, robot_hand_contacts,
              mujoco_warnings, physics_steps, wall_time, real_time_factor,
              planned_limit_ratio_velocity, planned_limit_ratio_acceleration, planned_limit_ratio_jerk,
              tracking_error_max, barrier_blocked_by_robot_steps, hand_grasp_gap_max,
-             robot_scenery_contact_steps, robot_scenery_penetration_max, hand_scenery_penetration_max}}
+             robot_scenery_contact_steps, robot_scenery_penetration_max, hand_scenery_penetration_max,
+             cost_total, cost_mean}}
 ```
 `limit_ratio_*` are of the *simulated* arm (physics mode only; README "Robot motion" says how they
 are measured), `planned_limit_ratio_*` of the planned motions (both modes), `tracking_error_max`
@@ -21,8 +22,12 @@ in which something else than the hand (or the cube in it) was in the light barri
 a cube (m), `robot_scenery_contact_steps` the physics steps with any contact of the robot and the
 static scenery, `robot_scenery_penetration_max` the deepest of those contacts (m),
 `hand_scenery_penetration_max` the hand's deepest overlap with the scenery, the human's own body or
-a cube other than the one it holds (m, sampled every 20th tick). Times are seconds of simulated time from the
-episode start, distances metres. Values that do not
+a cube other than the one it holds (m, sampled every 20th tick).
+`cost_total` = cost.wait · human_wait_total + cost.hold · robot_hold_total (the scenario's `[cost]`
+weights, per second; defaults 1.0 and 0.25), `cost_mean` = cost_total / the steps with a delivery
+(all but the last): what the `quantile` and `online` policies minimise; a step's `cost` is its own
+share (null for the last step, which has no delivery after it).
+Times are seconds of simulated time from the episode start, distances metres. Values that do not
 exist for a policy or mode (a reactive policy's prediction, the robot–hand distance without
 physics) are JSON `null`. Everything but `wall_time` and `real_time_factor` is identical for the
 same seed. Extra keys may be added; none of these is renamed or dropped.
@@ -44,6 +49,7 @@ from jahir_sim.timing.schedule import StepEvents, StepSums
 
 __all__ = [
     "ADAPTATION_STEPS",
+    "DEFAULT_COSTS",
     "DELIVERY_FIELDS",
     "STEP_FIELDS",
     "SUMMARY_FIELDS",
@@ -59,7 +65,7 @@ __all__ = [
 STEP_FIELDS: tuple[str, ...] = (
     "step", "trial", "bolts", "true_duration", "measured_duration", "predicted", "sigma", "sigma_total",
     "t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "barrier_triggered", "human_wait", "robot_hold",
-    "q05", "q95",
+    "q05", "q95", "cost",
 )
 SUMMARY_FIELDS: tuple[str, ...] = (
     "human_wait_mean", "human_wait_total", "robot_hold_mean", "robot_hold_total", "rms_all",
@@ -68,8 +74,10 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor",
     "planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk",
     "tracking_error_max", "barrier_blocked_by_robot_steps", "hand_grasp_gap_max", "robot_scenery_contact_steps",
-    "robot_scenery_penetration_max", "hand_scenery_penetration_max",
+    "robot_scenery_penetration_max", "hand_scenery_penetration_max", "cost_total", "cost_mean",
 )
+#: The default cost weights (per second of human wait, per second of robot hold): `[cost]` in a scenario.
+DEFAULT_COSTS: tuple[float, float] = (1.0, 0.25)
 # The paper's adaptation phase: predictions are scored "after adaptation" from step 3 on.
 ADAPTATION_STEPS = 2
 
@@ -115,12 +123,14 @@ def without_last_delivery(events: StepEvents) -> StepEvents:
     return StepEvents(**fields)
 
 
-def summarize(events: StepEvents | StepSums, adaptation_steps: int = ADAPTATION_STEPS) -> dict[str, FloatArray]:
+def summarize(
+    events: StepEvents | StepSums, adaptation_steps: int = ADAPTATION_STEPS, costs: tuple[float, float] = DEFAULT_COSTS
+) -> dict[str, FloatArray]:
     """The event-derived summary metrics for each of B episodes (arrays of shape (B,)), from the
     events or from their sums (`timing.schedule.StepSums`, what a sweep's batch keeps): the same
-    numbers either way (sums are taken step after step, whatever the batch). Wait and hold are over
-    the steps that have a delivery (all but the last, `without_last_delivery`) and their finite
-    values (NaN where there are none)."""
+    numbers either way (sums are taken step after step, whatever the batch). `costs` = (cost.wait,
+    cost.hold) per second. Wait, hold and cost are over the steps that have a delivery (all but the
+    last, `without_last_delivery`) and their finite values (NaN where there are none)."""
     sums = events if isinstance(events, StepSums) else StepSums.of_events(events, adaptation_steps)
     if sums.adaptation_steps != adaptation_steps:
         raise ValueError(f"sums were taken with adaptation_steps={sums.adaptation_steps}, not {adaptation_steps}")
@@ -128,15 +138,20 @@ def summarize(events: StepEvents | StepSums, adaptation_steps: int = ADAPTATION_
         rms_all = np.sqrt(sums.sq_err / sums.n_err)
         rms_adapted = np.sqrt(sums.sq_err_adapted / sums.n_err_adapted)
         wait_mean, hold_mean = sums.human_wait / sums.n_wait, sums.robot_hold / sums.n_hold
+    wait_total = np.where(sums.n_wait > 0, sums.human_wait, np.nan)
+    hold_total = np.where(sums.n_hold > 0, sums.robot_hold, np.nan)
+    cost = costs[0] * wait_total + costs[1] * hold_total
     return {
         "human_wait_mean": wait_mean,
-        "human_wait_total": np.where(sums.n_wait > 0, sums.human_wait, np.nan),
+        "human_wait_total": wait_total,
         "robot_hold_mean": hold_mean,
-        "robot_hold_total": np.where(sums.n_hold > 0, sums.robot_hold, np.nan),
+        "robot_hold_total": hold_total,
         "rms_all": rms_all,
         "rms_after_adaptation": rms_adapted,
         "makespan": sums.makespan,
         "barrier_deliveries": sums.barrier,
+        "cost_total": cost,
+        "cost_mean": np.asarray(np.where(sums.n_wait > 0, cost / np.maximum(sums.n_wait, 1), np.nan)),
     }
 
 
@@ -146,10 +161,11 @@ def episode_summary(
     physics: PhysicsStats,
     wall_time: float,
     summaries: dict[str, FloatArray] | None = None,
+    costs: tuple[float, float] = DEFAULT_COSTS,
 ) -> dict[str, Any]:
     """The JSON summary of episode `index` of a batch (`summaries` = `summarize(events)`, if at hand)."""
     i = index
-    values = summarize(events) if summaries is None else summaries
+    values = summarize(events, costs=costs) if summaries is None else summaries
     summary = {name: _clean(v[i]) for name, v in values.items()}
     summary["barrier_deliveries"] = int(summary["barrier_deliveries"])
     summary.update({k: _clean(v) for k, v in physics.__dict__.items()})
@@ -164,10 +180,11 @@ def summary_columns(
     physics: PhysicsStats,
     wall_time: float,
     summaries: dict[str, FloatArray] | None = None,
+    costs: tuple[float, float] = DEFAULT_COSTS,
 ) -> dict[str, FloatArray]:
     """The summaries of a whole batch column-wise: each SUMMARY_FIELDS name → a float64 array (B,),
     NaN where `episode_summary` has None; otherwise the same numbers (`wall_time` is per episode)."""
-    values = summarize(events) if summaries is None else summaries
+    values = summarize(events, costs=costs) if summaries is None else summaries
     makespan = values["makespan"]
     n = makespan.shape[0]
     columns = {name: np.asarray(v, dtype=np.float64) for name, v in values.items()}
@@ -212,6 +229,7 @@ class EpisodeResult:
         physics: PhysicsStats,
         wall_time: float,
         summaries: dict[str, FloatArray] | None = None,
+        costs: tuple[float, float] = DEFAULT_COSTS,
     ) -> EpisodeResult:
         """Episode `index` of a batch of events (timing-only mode), or the single physics episode.
 
@@ -238,10 +256,11 @@ class EpisodeResult:
                 "robot_hold": _clean(events.robot_hold[i, k]),
                 "q05": None if events.q05 is None else _clean(events.q05[i, k]),
                 "q95": None if events.q95 is None else _clean(events.q95[i, k]),
+                "cost": _clean(costs[0] * events.human_wait[i, k] + costs[1] * events.robot_hold[i, k]),
             })
         if steps:  # the last step has no delivery after it (`without_last_delivery`)
-            steps[-1].update({name: None for name in DELIVERY_FIELDS if name in steps[-1]})
-        summary = episode_summary(events, i, physics, wall_time, summaries)
+            steps[-1].update({name: None for name in (*DELIVERY_FIELDS, "cost") if name in steps[-1]})
+        summary = episode_summary(events, i, physics, wall_time, summaries, costs)
         return cls(scenario, seed, mode, steps, summary)
 
     def to_dict(self) -> dict[str, Any]:

@@ -40,8 +40,10 @@ from jahir_sim.result import (
 )
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.kalman import KalmanParams
-from jahir_sim.timing.policies import Policy, forecast_quantiles, make_policy
+from jahir_sim.timing.online import OnlinePolicy, OnlineSettings
+from jahir_sim.timing.policies import Forecast, Policy, forecast_quantiles, make_policy
 from jahir_sim.timing.schedule import CellTiming, StepEvents, StepSums, simulate_steps, simulate_sums
+from jahir_sim.timing.tracker import TrackerSpec, TrackerStream, sample_range, sample_ticks
 
 __all__ = [
     "TIMING_STATS",
@@ -92,12 +94,117 @@ def timing_stats(scenario: Scenario) -> PhysicsStats:
                         planned_limit_ratio_jerk=j)
 
 
+def online_settings(scenario: Scenario) -> OnlineSettings:
+    """The `online` policy's settings from the scenario: tracker, delivery, debounce, costs, and the
+    pause fraction the module assumes (the human's)."""
+    timing = cell_timing(scenario)
+    t = scenario.tracker
+    return OnlineSettings(
+        tracker=TrackerSpec(rate_hz=t.rate_hz, noise=t.noise, latency=t.latency, dropout=t.dropout),
+        deliver=timing.arrival,
+        delay=(scenario.barrier.debounce_ticks - 1) * timing.control_dt,
+        control_dt=timing.control_dt,
+        costs=scenario.costs,
+        assumed_pause_fraction=scenario.human.pause_fraction,
+        max_hold=scenario.online.max_hold,
+        hold_risk=scenario.online.hold_risk,
+        update_ticks=max(1, round(1.0 / (scenario.online.update_hz * timing.control_dt))),
+    )
+
+
+def presented_turn(plan: Any) -> FloatArray | None:
+    """The wrist turn that brings a delivered cube upright (`human.agent.upright_turn`), from the cell
+    plan: the cube is picked with the tool along −(its hole axis) and presented with the tool as at
+    `handover`, so its hole axis is −z of the tool there. What the physics hand does at every pick."""
+    from jahir_sim.human.agent import upright_turn_of_axis
+
+    return upright_turn_of_axis(-np.asarray(plan.tcp_poses["handover"])[:3, 2])
+
+
+class TimingOnline:
+    """The `online` policy for B timing-mode episodes: the tracker samples the hand plan the physics
+    runner would play (`HumanAgent.plan_step` with the nominal grasp; the grasp site) through each episode's
+    `TrackerStream` (seeded from the episode's seed), and `OnlinePolicy.start_time` decides."""
+
+    name = "online"
+
+    def __init__(self, scenario: Scenario, draws: EpisodeDraws, seeds: Sequence[int]) -> None:
+        from jahir_sim.cell_motions import scenario_cell_plan
+        from jahir_sim.human.agent import GRASP_ABOVE, HumanAgent
+
+        plan = scenario_cell_plan(scenario)
+        # the cube comes as the gripper holds it: picked with the tool along −(chute normal), the
+        # cube's hole axis, and presented with the tool at `handover`, so its hole axis is −z of the
+        # tool there; the hand turns it upright as in physics (`episode.run_cell_episode`)
+        self.turn = presented_turn(plan)
+        self.settings = online_settings(scenario)
+        self.policy = OnlinePolicy(scenario.timer_params(), len(seeds), self.settings)
+        self.agent = HumanAgent(plan.hand, plan.timing.control_dt)
+        self.grasp = np.array([0.0, 0.0, -GRASP_ABOVE])
+        self.draws = draws
+        self.joins = scenario.task.joins
+        self.pause = scenario.human.pause_fraction
+        self.streams = [TrackerStream(self.settings.tracker, int(s)) for s in seeds]
+        self._outlines: dict[tuple[int, int], Any] = {}
+        self.decisions: list[list[Any]] = [[] for _ in seeds]  # per episode, per step: (start, features)
+
+    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+        return self.policy.forecast(bolts, true_duration)
+
+    def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
+        self.policy.observe(bolts, measured)
+
+    def outline(self, bolts: int, tower_cubes: int) -> Any:
+        key = (bolts, tower_cubes)
+        if key not in self._outlines:
+            self._outlines[key] = self.agent.outline(bolts, tower_cubes, self.turn)
+        return self._outlines[key]
+
+    def step_samples(self, b: int, k: int, t_pick: float, t_end: float) -> tuple[FloatArray, FloatArray]:
+        """Episode b, step k picked at t_pick: the tracker's samples taken in [t_pick, t_end] (sample
+        times since the pick, samples) of the hand plan the physics runner plays."""
+        st, dt = self.settings, self.settings.control_dt
+        tick0 = round(t_pick / dt)
+        bolts, tower_cubes = int(self.draws.bolts[b, k]), 1 + k % self.joins
+        plan = self.agent.plan_step(tick0, float(self.draws.durations[b, k]), bolts, tower_cubes, self.grasp,
+                                    self.turn, float(self.draws.components["base"][b, k]), self.pause)
+        i0, i1 = sample_range(t_pick, t_end, st.tracker.rate_hz)
+        rows = sample_ticks(i0, i1, st.tracker.rate_hz, dt) - tick0 - 1
+        from jahir_sim.human.agent import rotate_many
+
+        quat = plan.quat if plan.quat is not None else np.tile([1.0, 0.0, 0.0, 0.0], (plan.mocap.shape[0], 1))
+        grasp = plan.mocap + rotate_many(quat, self.agent.g.grasp_offset)  # the grasp site
+        rest = self.agent.g.handover
+        pos = np.where((rows < 0)[:, None], rest, grasp[np.clip(rows, 0, grasp.shape[0] - 1)])
+        samples = self.streams[b].observe(i0, pos)
+        return np.arange(i0, i1) / st.tracker.rate_hz - t_pick, samples
+
+    def online_starts(self, k: int, t_pick: FloatArray, t_ready: FloatArray, t_finish: FloatArray) -> FloatArray:
+        out = np.full(t_pick.shape, np.inf)
+        for b in range(t_pick.shape[0]):
+            tp = float(t_pick[b])
+            t_s, samples = self.step_samples(b, k, tp, float(t_finish[b]))
+            bolts = int(self.draws.bolts[b, k])
+            start, feats = self.policy.start_time(
+                self.policy.prior(b), t_s, samples, self.outline(bolts, 1 + k % self.joins), bolts,
+                float(t_ready[b]) - tp, float(t_finish[b]) - tp, tp,
+            )
+            out[b] = tp + start
+            self.decisions[b].append((start, feats))
+            self.policy.learn_pace(b, feats, self.outline(bolts, 1 + k % self.joins))
+        return out
+
+
 def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
     """The scenario's policy for `batch` episodes (the timer's parameters only where needed)."""
-    needs_params = scenario.policy in ("kalman", "pooled")
+    needs_params = scenario.policy in ("kalman", "pooled", "quantile", "online")
     params = scenario.timer_params() if needs_params else _UNUSED_PARAMS
+    if scenario.policy == "online":  # its forecast (ẑ); the start is decided during the step
+        return OnlinePolicy(params, batch, online_settings(scenario))
     robust = scenario.robust_params() if scenario.policy == "robust" else None
-    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration, robust_params=robust)
+    return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration, robust_params=robust,
+                       deliver=cell_timing(scenario).arrival if scenario.policy == "quantile" else 1.5,
+                       costs=scenario.costs)
 
 
 _UNUSED_PARAMS = KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0)  # fixed/reactive/oracle ignore the timer
@@ -109,7 +216,8 @@ def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, S
         return draws, experiment_events(scenario, draws)
     timing = cell_timing(scenario)
     delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
-    policy = make_scenario_policy(scenario, len(seeds))
+    policy: Policy = (TimingOnline(scenario, draws, seeds) if scenario.policy == "online"
+                      else make_scenario_policy(scenario, len(seeds)))
     return draws, simulate_steps(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing)
 
 
@@ -153,7 +261,7 @@ def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeRe
     if not seeds:
         return []
     draws, events = _batch_events(scenario, seeds)
-    summaries = summarize(events)
+    summaries = summarize(events, costs=scenario.costs)
     stats = timing_stats(scenario)
     wall = (time.perf_counter() - start) / len(seeds)
     name = scenario.name or "scenario"
@@ -170,6 +278,7 @@ def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeRe
             physics=stats,
             wall_time=wall,
             summaries=summaries,
+            costs=scenario.costs,
         )
         for i, seed in enumerate(seeds)
     ]
@@ -182,7 +291,7 @@ def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str,
     if not seeds:
         return []
     _, events = _batch_events(scenario, seeds)
-    summaries = summarize(events)
+    summaries = summarize(events, costs=scenario.costs)
     wall = (time.perf_counter() - start) / len(seeds)
     stats = timing_stats(scenario)
     return [episode_summary(events, i, stats, wall, summaries) for i in range(len(seeds))]
@@ -194,16 +303,19 @@ def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str
     start = time.perf_counter()
     if len(seeds) == 0:
         return {k: np.zeros(0) for k in SUMMARY_FIELDS}
-    draws = draw_episodes(scenario, seeds, details=False)  # the seeds go to numpy as they are: no Python loop
+    online = scenario.policy == "online" and not scenario.experiment  # its tracker reads the draw's components
+    # the seeds go to numpy as they are: no Python loop
+    draws = draw_episodes(scenario, seeds, details=online)
     if scenario.experiment:
         sums: StepEvents | StepSums = experiment_events(scenario, draws)
     else:
         timing = cell_timing(scenario)
         delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
-        policy = make_scenario_policy(scenario, len(seeds))
+        policy: Policy = (TimingOnline(scenario, draws, [int(s) for s in seeds]) if online
+                          else make_scenario_policy(scenario, len(seeds)))
         sums = simulate_sums(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing, ADAPTATION_STEPS)
     wall = (time.perf_counter() - start) / len(seeds)
-    return summary_columns(sums, timing_stats(scenario), wall)
+    return summary_columns(sums, timing_stats(scenario), wall, costs=scenario.costs)
 
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:

@@ -12,7 +12,7 @@ One step (cube k, `bolts` bolts, sampled duration d; times from the pick t_p):
               top face of the tower's top cube (its hole geom takes the bolt material)
     place     down until the cube is 1 mm above the tower top; the weld is switched off, the cube
               settles on the tower; then 6 cm up
-    dwell     the hand stays above the tower for the rest of the time
+    dwell     the hand pauses, motionless, above the tower (see "Where the time goes")
     return    up to the approach height, then over to the approach point 8 cm above the hand-over
               position (L-shaped transfers keep the hand out of the beam until the final reach)
     approach  straight down to the hand-over position; it breaks the beam `crossing_time` into
@@ -24,6 +24,20 @@ than the motions need, carry, bolts, place and return are compressed by one comm
 `MIN_COMPRESSION` of their nominal durations); if even that is too long, the barrier fires late
 (the step's measured duration is longer than d). hold, slide, lift and approach are never compressed, so
 the geometry of the beam crossing (and `CellTiming.take`) stays fixed.
+
+Where the time goes (`pause_fraction` p ∈ [0, 1], the scenario's `human.pause_fraction`). The step's
+duration D (pick → beam) is fixed by the duration model; only its split inside the step is the
+hand's. With the subject's line ℓ = a + b·u (`base`), the step deviates from it by δ = D − ℓ
+(learning, noise, disturbance). The visible sub-actions at the tower (carry, lower, the bolt
+reaches, down, up: nominal total N; the way back, `UNPACED`, keeps its nominal speed) take
+
+    V = clip(N + (1 − p)·δ,  MIN_COMPRESSION·N,  D − fixed)
+
+(all of them stretched by the common factor V / N: a slower or quicker person), and the rest,
+D − fixed − V, is one motionless pause above the tower before the return reach (the time a tracker
+cannot tell from waiting). p = 1 (or no line given) is the hand of old: nominal speed, all slack
+paused; p = 0 shows the whole deviation in the hand's pace. D — and with it every duration, the
+replication table, the barrier times — does not depend on p.
 
 The plan of a step is sampled once, at its start, on the control grid (one array per step); the
 runner copies one row per tick into `data.mocap_pos`.
@@ -40,7 +54,7 @@ from numpy.typing import NDArray
 
 from jahir_sim.robot.motion import quintic
 
-__all__ = ["MIN_COMPRESSION", "HandGeometry", "HumanAgent", "StepPlan", "reach_time"]
+__all__ = ["MIN_COMPRESSION", "HandGeometry", "HumanAgent", "StepOutline", "StepPlan", "reach_time", "visible_factor"]
 
 FloatArray = NDArray[np.float64]
 
@@ -61,6 +75,9 @@ DROP = 0.001
 GRASP_ABOVE = 0.0
 TRAY_HEIGHT = 0.10
 MIN_COMPRESSION = 0.25
+#: Reaches the pace does not stretch: the way back to the hand-over position (at nominal speed, as
+#: before the pace existed, so the hand meets the robot's delivery as it always did).
+UNPACED = ("return", "over")
 #: Experiment mode: the hand's yaw at the chute (about its normal) and while carrying (about z).
 EXPERIMENT_YAW = -math.pi / 4
 
@@ -209,7 +226,7 @@ class HumanAgent:
                    crossing: float, compression: float, keep_quat: bool) -> StepPlan:
         """A StepPlan from the sampled grasp-point path and hand orientation (read-only arrays);
         `ends` holds each reach's end time, from which the release and bolt ticks follow."""
-        mocap = pos - _rotate_many(quat, self.g.grasp_offset)
+        mocap = pos - rotate_many(quat, self.g.grasp_offset)
         for arr in (mocap, quat):
             arr.setflags(write=False)
 
@@ -276,6 +293,39 @@ class HumanAgent:
         fixed = sum(d for *_, d, c in segs if not c) + self.g.crossing_time
         return float(fixed + MIN_COMPRESSION * sum(d for *_, d, c in segs if c))
 
+    def outline(self, bolts: int, tower_cubes: int, turn: FloatArray | None = None) -> StepOutline:
+        """The step's plan as the robot's second module sees it (`StepOutline`), for the nominal grasp
+        and the wrist `turn` of `plan_step` (positions of the hand's grasp site, the point the
+        tracker follows)."""
+        q_turn = _IDENTITY if turn is None else np.asarray(turn, dtype=np.float64)
+        segs = self._segments(bolts, tower_cubes, _rotate(q_turn, np.array([0.0, 0.0, -GRASP_ABOVE])))
+        names = [s[0] for s in segs]
+        pre = float(sum(s[3] for s in segs if not s[4]))
+        flex = [s for s in segs if s[4] and s[0] not in UNPACED]
+        starts = np.cumsum([0.0] + [s[3] for s in flex])
+        at = {s[0]: float(t) for s, t in zip(flex, starts[:-1], strict=True)}
+        ret, over = segs[names.index("return")], segs[names.index("over")]
+        up, rise, approach = ret[1], ret[2], over[2]
+        t_ret, t_over = ret[3], over[3]
+        tt = np.linspace(0.0, t_ret + t_over, 401)
+        s1 = quintic(np.clip(tt / t_ret, 0.0, 1.0))[0]
+        s2 = quintic(np.clip((tt - t_ret) / t_over, 0.0, 1.0))[0]
+        path = up + (rise - up) * s1[:, None] + (approach - rise) * s2[:, None]
+        tray_reach = segs[names.index("bolt0_out")] if bolts > 0 else None
+        return StepOutline(
+            pre=pre,
+            visible=float(starts[-1]),
+            tray=np.asarray(self.g.tray, dtype=np.float64),
+            up=np.asarray(up, dtype=np.float64),
+            tray_out_starts=np.array([at[f"bolt{i}_out"] for i in range(bolts)]),
+            tray_out_time=float(tray_reach[3]) if tray_reach else 0.0,
+            tray_distance=_dist(tray_reach[1], tray_reach[2]) if tray_reach else 0.0,
+            return_nominal=float(t_ret + t_over),
+            return_t=tt,
+            return_dist=np.maximum.accumulate(np.linalg.norm(path - up, axis=1)),
+            final=float(self.g.crossing_time),
+        )
+
     def floor_table(self, max_bolts: int, joins: int, experiment: bool = False) -> FloatArray:
         """`minimum_duration` (or `experiment_minimum_duration`) for bolts 0..max_bolts (rows) and the
         joins 1..joins of a tower (columns): index it with (bolts, k % joins) for step k."""
@@ -285,6 +335,8 @@ class HumanAgent:
     def plan_step(
         self, tick0: int, duration: float, bolts: int, tower_cubes: int, cube_in_hand: FloatArray,
         turn: FloatArray | None = None,
+        line: float | None = None,
+        pause_fraction: float = 1.0,
     ) -> StepPlan:
         """The hand's path for a step picked at tick `tick0` (time tick0·dt).
 
@@ -298,6 +350,8 @@ class HumanAgent:
                 hole faces upright: the hand turns it during the carry, holds it through the bolts and
                 the placing, and turns back on the way up (so the return reach is the usual one).
                 None: no turn (the cube is upright in the gripper already).
+            line: the subject's line a + b·u for this step (s); None: the whole slack is paused.
+            pause_fraction: the share of the deviation D − line spent pausing (module docstring).
         """
         g = self.g
         t0 = tick0 * self.dt
@@ -307,15 +361,18 @@ class HumanAgent:
         flexible = sum(d for *_, d, c in segs if c)
         # below the hand's floor the step takes the floor (in both modes; computed for the nominal grasp,
         # so the factor may differ from MIN_COMPRESSION by the grasp's sub-millimetre offset)
-        room = max(duration, self.minimum_duration(bolts, tower_cubes)) - fixed
-        f = 1.0 if flexible <= room else max(0.05, room / flexible)
-        dwell = max(0.0, room - f * flexible)
+        total_d = max(duration, self.minimum_duration(bolts, tower_cubes))
+        room = total_d - fixed
+        f = 1.0 if flexible <= room else max(0.05, room / flexible)  # a step too short: all compressed
+        paced = sum(d for name, *_, d, c in segs if c and name not in UNPACED)
+        f_paced = f if f < 1.0 else visible_factor(paced, room - (flexible - paced), total_d, line, pause_fraction)
+        dwell = max(0.0, room - f_paced * paced - f * (flexible - paced))
         # the dwell goes before "return"
         times: list[tuple[str, FloatArray, FloatArray, float]] = []
         for name, a, b, d, c in segs:
             if name == "return":
                 times.append(("dwell", a, a, dwell))
-            times.append((name, a, b, d * f if c else d))
+            times.append((name, a, b, d * (f if name in UNPACED else f_paced) if c else d))
         times.append(("approach", g.approach, g.handover, g.approach_time))
         starts = np.cumsum([0.0] + [d for *_, d in times])
         total = float(starts[-1])
@@ -341,7 +398,7 @@ class HumanAgent:
                     quat[sel] = q_turn
             turned = (turned or name == "carry") and name != "up"
         pos[tt >= starts[-1]] = g.handover
-        return self._step_plan(tick0, pos, quat, ends, bolts, t0 + float(starts[-2]) + g.crossing_time, f,
+        return self._step_plan(tick0, pos, quat, ends, bolts, t0 + float(starts[-2]) + g.crossing_time, f_paced,
                                keep_quat=turn is not None)
 
 
@@ -454,10 +511,61 @@ class HumanAgent:
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
+def visible_factor(flexible: float, room: float, duration: float, line: float | None, pause_fraction: float) -> float:
+    """The common stretch factor f of the visible sub-actions (nominal total `flexible`) of a step of
+    `duration` (s) that leaves `room` s after the fixed motions: V = f·flexible (module docstring)."""
+    if not 0.0 <= pause_fraction <= 1.0:
+        raise ValueError(f"pause_fraction must be in [0, 1] (got {pause_fraction})")
+    if line is None or pause_fraction == 1.0:
+        visible = flexible
+    else:
+        visible = max(MIN_COMPRESSION * flexible, flexible + (1.0 - pause_fraction) * (duration - line))
+    if visible <= room:
+        return visible / flexible
+    return max(0.05, room / flexible)
+
+
+@dataclass(frozen=True)
+class StepOutline:
+    """What the robot's second module knows of a step's plan (grasp-site positions, nominal seconds):
+    the fixed start (hold + lift), the visible sub-actions' nominal total, when each tray visit and the
+    return reach begin in nominal time, and the return path's distance from its start over nominal time.
+
+    Attributes:
+        pre: hold + lift (s): never stretched.
+        visible: N, the nominal total of the visible sub-actions the pace stretches (s).
+        tray: the grasp site at the tray; up: at the start of the return reach.
+        tray_out_starts: nominal time (after `pre`) at which the reach to the tray for bolt i starts.
+        tray_out_time: nominal duration of a reach to the tray.
+        tray_distance: the tray reach's length (m).
+        return_nominal: nominal duration of the return + over reaches (s), not stretched by the pace.
+        return_t, return_dist: the hand's distance from `up` (running maximum) against nominal time
+            into the return reach.
+        final: approach start → beam (s): never stretched.
+    """
+
+    pre: float
+    visible: float
+    tray: FloatArray
+    up: FloatArray
+    tray_out_starts: FloatArray
+    tray_out_time: float
+    tray_distance: float
+    return_nominal: float
+    return_t: FloatArray
+    return_dist: FloatArray
+    final: float
+
+
 def upright_turn(cube_quat: FloatArray) -> FloatArray | None:
     """The smallest rotation (unit quaternion w, x, y, z, world frame) that turns a cube with world
     orientation `cube_quat` so that its hole axis (body z) points up; None if it already does (< 0.5°)."""
-    z = _rotate(np.asarray(cube_quat, dtype=np.float64), np.array([0.0, 0.0, 1.0]))
+    return upright_turn_of_axis(_rotate(np.asarray(cube_quat, dtype=np.float64), np.array([0.0, 0.0, 1.0])))
+
+
+def upright_turn_of_axis(z_axis: FloatArray) -> FloatArray | None:
+    """`upright_turn` for a cube whose hole axis (body z) points along `z_axis` (world frame)."""
+    z = np.asarray(z_axis, dtype=np.float64) / float(np.linalg.norm(z_axis))
     cos = float(np.clip(z[2], -1.0, 1.0))
     if cos > math.cos(math.radians(0.5)):
         return None
@@ -497,7 +605,8 @@ def _rotate(q: FloatArray, v: FloatArray) -> FloatArray:
     return np.asarray(_quat_matrix(np.asarray(q, dtype=np.float64)) @ v, dtype=np.float64)
 
 
-def _rotate_many(q: FloatArray, v: FloatArray) -> FloatArray:
+def rotate_many(q: FloatArray, v: FloatArray) -> FloatArray:
+    """Rotate v (3,) by each of the unit quaternions q (n, 4) (w, x, y, z) → (n, 3)."""
     return np.asarray(np.einsum("nij,j->ni", _quat_matrix(q), v), dtype=np.float64)
 
 

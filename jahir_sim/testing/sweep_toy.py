@@ -83,6 +83,8 @@ def run_one(scenario: dict[str, Any], seed: int, mode: str) -> dict[str, Any]:
         "robot_scenery_contact_steps": 0 if mode == "physics" else None,
         "robot_scenery_penetration_max": 0.0 if mode == "physics" else None,
         "hand_scenery_penetration_max": 0.0 if mode == "physics" else None,
+        "cost_total": float(wait.sum() + 0.25 * hold.sum()),
+        "cost_mean": float(wait.mean() + 0.25 * hold.mean()),
     }
     assert tuple(summary) == SUMMARY_FIELDS
     return summary

@@ -8,7 +8,8 @@ One step k of an episode (times in s from the episode start):
     t_pick      the human takes cube k from the gripper at the hand-over position
     t_ready     the robot waits at its ready pose with cube k+1 (t_pick + fetch, or later)
     t_finish    the human's hand breaks the light barrier: step k is done (t_pick + duration)
-    planned     the policy's planned step duration (inf = reactive: wait for the barrier)
+    planned     the policy's planned step duration (inf = reactive: wait for the barrier); a policy
+                with `online_starts(k, t_pick, t_ready, t_finish)` (`online`) decides during the step
     t_start     delivery of cube k+1 starts: at t_pick + planned − arrival, or at once when the
                 barrier fires first (the override), but never before the robot is ready
     t_arrive    t_start + deliver: cube k+1 is at the hand-over position (reported as seen:
@@ -254,6 +255,7 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
     t_pick = timing.to_tick(np.full(n_ep, timing.first_ready + timing.deliver))
     first, gap, start = np.empty(n_ep), np.empty(n_ep), np.empty(n_ep)
     seen = timing.arrival  # when the cube is seen at the hand-over position, after the commanded start
+    online = getattr(policy, "online_starts", None)  # a policy that decides during the step (`online`)
     for k in range(n_steps):
         u_k, d_k = u_t[k], d_t[k]
         fc = policy.forecast(u_k, d_k)
@@ -262,6 +264,8 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
         t_finish = _tick(np.add(t_pick, d_k, out=rows["t_finish"]), dt)
         t_ready = _tick(t_pick + timing.fetch, dt)
         scheduled = _tick(scheduled_start(t_pick, fc.planned, timing.arrival), dt)
+        if online is not None:  # its start: the first tick in [t_ready, t_finish) it decides on, else inf
+            scheduled = np.minimum(scheduled, online(k, t_pick, t_ready, t_finish))
         # delivery_start: at the schedule or the barrier's override, but not before the robot is ready
         np.minimum(scheduled, t_finish, out=first)
         t_start = np.maximum(first, t_ready, out=start)
