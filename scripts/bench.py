@@ -123,9 +123,9 @@ def _bare(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray, n_sub: in
 
 def _timing_per_worker(batch: int, repeats: int) -> None:
     root = Path(__file__).resolve().parents[1] / "scenarios"
-    for name in ("policy_kalman", "policy_online"):
-        if (root / f"{name}.toml").exists():
-            _timing_one(root / f"{name}.toml", batch, repeats)
+    _timing_one(root / "policy_kalman.toml", batch, repeats)
+    if (root / "policy_online.toml").exists():  # a loop over episodes (issue 12): ~10³× slower, a small batch
+        _timing_one(root / "policy_online.toml", min(batch, 200), min(repeats, 3))
 
 
 def _timing_one(path: Path, batch: int, repeats: int) -> None:
@@ -135,7 +135,7 @@ def _timing_one(path: Path, batch: int, repeats: int) -> None:
     from jahir_sim.result import ADAPTATION_STEPS, summary_columns
     from jahir_sim.streams import uniform_block
     from jahir_sim.timing.schedule import simulate_sums
-    from jahir_sim.timing_mode import cell_timing, hand_durations, make_scenario_policy, timing_stats
+    from jahir_sim.timing_mode import TimingOnline, cell_timing, hand_durations, make_scenario_policy, timing_stats
 
     name = path.stem
     scenario = load_scenario(path)
@@ -146,17 +146,18 @@ def _timing_one(path: Path, batch: int, repeats: int) -> None:
     towers, joins = scenario.task.towers, scenario.task.joins
     n_uniforms = uniforms_per_subject_block(towers, joins)
     uniforms = uniform_block(seeds, n_uniforms)
-    draws = draw_episodes(scenario, seeds, details=False)
+    online = scenario.policy == "online"
+    draws = draw_episodes(scenario, seeds, details=online)  # the online tracker reads the components
     timing = cell_timing(scenario)
-    durations = hand_durations(scenario, draws)
+    durations = hand_durations(scenario, draws) + (scenario.barrier.debounce_ticks - 1) * timing.control_dt
 
     def legacy() -> None:
         for seed in seeds:
             np.random.default_rng(seed).random(n_uniforms)
 
     def sums() -> Any:
-        return simulate_sums(draws.bolts, durations, make_scenario_policy(scenario, batch), timing,
-                             ADAPTATION_STEPS)
+        policy = TimingOnline(scenario, draws, seeds) if online else make_scenario_policy(scenario, batch)
+        return simulate_sums(draws.bolts, durations, policy, timing, ADAPTATION_STEPS)
 
     the_sums = sums()
     stages: dict[str, Callable[[], Any]] = {
