@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.fileio import atomic_open
-from jahir_sim.timing.schedule import StepEvents
+from jahir_sim.timing.schedule import StepEvents, StepSums
 
 __all__ = [
     "ADAPTATION_STEPS",
@@ -106,15 +106,6 @@ class PhysicsStats:
     hand_scenery_penetration_max: float | None = None
 
 
-def _rms(err: FloatArray, axis: int = -1) -> FloatArray:
-    """RMS over the finite entries (NaN where there are none, e.g. a reactive policy)."""
-    ok = np.isfinite(err)
-    n = ok.sum(axis=axis)
-    sq = np.where(ok, err, 0.0) ** 2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.asarray(np.sqrt(sq.sum(axis=axis) / n), dtype=np.float64)
-
-
 #: A step's delivery fields: those of the NEXT cube's delivery, which the last step does not have.
 DELIVERY_FIELDS = ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "late")
 
@@ -132,41 +123,35 @@ def without_last_delivery(events: StepEvents) -> StepEvents:
     return StepEvents(**fields)
 
 
-def _nanmean(x: FloatArray) -> FloatArray:
-    """Mean over the finite entries of each row (NaN where there are none), without warnings."""
-    ok = np.isfinite(x)
-    n = ok.sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.asarray(np.where(ok, x, 0.0).sum(axis=1) / n, dtype=np.float64)
-
-
-def _nansum(x: FloatArray) -> FloatArray:
-    """Sum over the finite entries of each row (NaN where there are none)."""
-    ok = np.isfinite(x)
-    return np.asarray(np.where(ok.any(axis=1), np.where(ok, x, 0.0).sum(axis=1), np.nan), dtype=np.float64)
-
-
 def summarize(
-    events: StepEvents, adaptation_steps: int = ADAPTATION_STEPS, costs: tuple[float, float] = DEFAULT_COSTS
+    events: StepEvents | StepSums, adaptation_steps: int = ADAPTATION_STEPS, costs: tuple[float, float] = DEFAULT_COSTS
 ) -> dict[str, FloatArray]:
-    """The event-derived summary metrics for each of B episodes (arrays of shape (B,)); `costs` =
-    (cost.wait, cost.hold) per second. Wait, hold and cost are over the steps that have a delivery
-    (all but the last, `without_last_delivery`)."""
-    err = events.predicted - events.measured_duration
-    events = without_last_delivery(events)
-    cost = costs[0] * _nansum(events.human_wait) + costs[1] * _nansum(events.robot_hold)
-    with_delivery = np.isfinite(events.human_wait).sum(axis=1)
+    """The event-derived summary metrics for each of B episodes (arrays of shape (B,)), from the
+    events or from their sums (`timing.schedule.StepSums`, what a sweep's batch keeps): the same
+    numbers either way (sums are taken step after step, whatever the batch). `costs` = (cost.wait,
+    cost.hold) per second. Wait, hold and cost are over the steps that have a delivery (all but the
+    last, `without_last_delivery`) and their finite values (NaN where there are none)."""
+    sums = events if isinstance(events, StepSums) else StepSums.of_events(events, adaptation_steps)
+    if sums.adaptation_steps != adaptation_steps:
+        raise ValueError(f"sums were taken with adaptation_steps={sums.adaptation_steps}, not {adaptation_steps}")
+    with np.errstate(invalid="ignore", divide="ignore"):  # no finite value (reactive's RMS): NaN
+        rms_all = np.sqrt(sums.sq_err / sums.n_err)
+        rms_adapted = np.sqrt(sums.sq_err_adapted / sums.n_err_adapted)
+        wait_mean, hold_mean = sums.human_wait / sums.n_wait, sums.robot_hold / sums.n_hold
+    wait_total = np.where(sums.n_wait > 0, sums.human_wait, np.nan)
+    hold_total = np.where(sums.n_hold > 0, sums.robot_hold, np.nan)
+    cost = costs[0] * wait_total + costs[1] * hold_total
     return {
-        "human_wait_mean": _nanmean(events.human_wait),
-        "human_wait_total": _nansum(events.human_wait),
-        "robot_hold_mean": _nanmean(events.robot_hold),
-        "robot_hold_total": _nansum(events.robot_hold),
-        "rms_all": _rms(err),
-        "rms_after_adaptation": _rms(err[:, adaptation_steps:]),
-        "makespan": events.t_finish[:, -1],
-        "barrier_deliveries": events.barrier_triggered.sum(axis=1).astype(np.float64),
+        "human_wait_mean": wait_mean,
+        "human_wait_total": wait_total,
+        "robot_hold_mean": hold_mean,
+        "robot_hold_total": hold_total,
+        "rms_all": rms_all,
+        "rms_after_adaptation": rms_adapted,
+        "makespan": sums.makespan,
+        "barrier_deliveries": sums.barrier,
         "cost_total": cost,
-        "cost_mean": np.asarray(np.where(with_delivery > 0, cost / np.maximum(with_delivery, 1), np.nan)),
+        "cost_mean": np.asarray(np.where(sums.n_wait > 0, cost / np.maximum(sums.n_wait, 1), np.nan)),
     }
 
 
@@ -191,7 +176,7 @@ def episode_summary(
 
 
 def summary_columns(
-    events: StepEvents,
+    events: StepEvents | StepSums,
     physics: PhysicsStats,
     wall_time: float,
     summaries: dict[str, FloatArray] | None = None,
@@ -200,13 +185,14 @@ def summary_columns(
     """The summaries of a whole batch column-wise: each SUMMARY_FIELDS name → a float64 array (B,),
     NaN where `episode_summary` has None; otherwise the same numbers (`wall_time` is per episode)."""
     values = summarize(events, costs=costs) if summaries is None else summaries
-    n = events.t_finish.shape[0]
+    makespan = values["makespan"]
+    n = makespan.shape[0]
     columns = {name: np.asarray(v, dtype=np.float64) for name, v in values.items()}
     for name, v in physics.__dict__.items():
         columns[name] = np.full(n, np.nan if v is None else float(v))
     columns["wall_time"] = np.full(n, float(wall_time))
     with np.errstate(divide="ignore", invalid="ignore"):
-        columns["real_time_factor"] = events.t_finish[:, -1] / wall_time if wall_time > 0 else np.full(n, np.nan)
+        columns["real_time_factor"] = makespan / wall_time if wall_time > 0 else np.full(n, np.nan)
     return {k: columns[k] for k in SUMMARY_FIELDS}
 
 

@@ -153,40 +153,74 @@ class KalmanTimer:
 
     def __init__(self, params: KalmanParams, batch: int = 1) -> None:
         self.params = params
-        self.x: FloatArray = np.tile(params.x0, (batch, 1))
-        self.P: FloatArray = np.tile(params.p0, (batch, 1, 1))
+        # x and the symmetric P as (B,) columns (p00, p01, p11): the whole batch's arithmetic runs on
+        # contiguous arrays (issue 16: 3.4 → ~0.6 µs per episode and 30 steps against (B, 2, 2) slices)
+        self._x = [np.full(batch, v) for v in params.x0]
+        self._q = _sym(params.Q)
+        self._p = [np.full(batch, v) for v in _sym(params.p0)]
+        self._prior = self._time_update()  # P + Q: what the coming step's forecast and update start from
+        self._forecast: tuple[Any, ...] | None = None  # (bolts, ẑ, ph0, ph1, hph) of the last forecast
 
     @property
     def batch(self) -> int:
-        return int(self.x.shape[0])
+        return int(self._x[0].shape[0])
+
+    @property
+    def x(self) -> FloatArray:
+        """x̂ of each sequence, (B, 2)."""
+        return np.stack(self._x, axis=1)
+
+    @property
+    def P(self) -> FloatArray:
+        """P of each sequence, (B, 2, 2)."""
+        p00, p01, p11 = self._p
+        return np.stack([p00, p01, p01, p11], axis=1).reshape(-1, 2, 2)
+
+    def _time_update(self) -> list[FloatArray]:
+        return [p + q for p, q in zip(self._p, self._q, strict=True)]
 
     def forecast(self, bolts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """ẑ, σ and σ_total of the coming step for each sequence; `bolts` has shape (B,) or ()."""
+        z_hat, ph0, ph1, hph = self._predict(bolts)
+        self._forecast = (bolts, z_hat, ph0, ph1, hph)
+        clamped = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
+        return z_hat, np.sqrt(clamped), np.sqrt(clamped + self.params.r)
+
+    def _predict(self, bolts: ArrayLike) -> tuple[FloatArray, ...]:
+        """ẑ = H x̂, P Hᵀ = (ph0, ph1) and H P Hᵀ of the prior, for H = [1, u]."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
-        p_prior = self.P + self.params.Q
-        z_hat = self.x[:, 0] + self.x[:, 1] * u
-        hph = p_prior[:, 0, 0] + 2.0 * u * p_prior[:, 0, 1] + u * u * p_prior[:, 1, 1]
-        hph = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
-        return z_hat, np.sqrt(hph), np.sqrt(hph + self.params.r)
+        p00, p01, p11 = self._prior
+        ph0, ph1 = p00 + p01 * u, p01 + p11 * u
+        return self._x[0] + self._x[1] * u, ph0, ph1, ph0 + ph1 * u
 
     def update(self, bolts: ArrayLike, durations: ArrayLike) -> None:
         """Advance one step: P ← P + Q, then the measurement update with the measured durations."""
-        u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
+        fc = self._forecast
+        # the forecast of these bolts (the same array object) has computed the prediction already
+        z_hat, ph0, ph1, hph = self._predict(bolts) if fc is None or fc[0] is not bolts else fc[1:]
         z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
-        p = self.P + self.params.Q
-        # H = [1, u], written out on (B,) columns (cheaper than einsum: 1.8 s → 1.4 s for 10⁵ × 30 steps)
-        ph = p[:, :, 0] + p[:, :, 1] * u[:, None]  # P Hᵀ, (B, 2)
-        hp = p[:, 0, :] + p[:, 1, :] * u[:, None]  # H P, (B, 2)
-        s = ph[:, 0] + ph[:, 1] * u + self.params.r
-        gain = ph / s[:, None]
-        innovation = z - (self.x[:, 0] + self.x[:, 1] * u)
+        p00, p01, p11 = self._prior
+        s = hph + self.params.r
+        g0, g1 = ph0 / s, ph1 / s
+        innovation = z - z_hat
         seen = np.isfinite(z)
-        gain = np.where(seen[:, None], gain, 0.0)
-        innovation = np.where(seen, innovation, 0.0)
-        self.x = self.x + gain * innovation[:, None]
-        # (I − K H) P; a step without a measurement keeps the time update exactly, even when its
-        # bolts are NaN padding too (0 · NaN would otherwise poison P).
-        self.P = np.where(seen[:, None, None], p - gain[:, :, None] * hp[:, None, :], p)
+        new_p = [p00 - g0 * ph0, p01 - g0 * ph1, p11 - g1 * ph1]  # (I − K H) P, symmetric
+        if not seen.all():
+            # a step without a measurement keeps the time update exactly, even when its bolts are
+            # NaN padding too (0 · NaN would otherwise poison P)
+            g0, g1 = np.where(seen, g0, 0.0), np.where(seen, g1, 0.0)
+            innovation = np.where(seen, innovation, 0.0)
+            new_p = [np.where(seen, a, b) for a, b in zip(new_p, (p00, p01, p11), strict=True)]
+        self._x = [self._x[0] + g0 * innovation, self._x[1] + g1 * innovation]
+        self._p = new_p
+        self._prior = self._time_update()
+        self._forecast = None
+
+
+def _sym(m: FloatArray) -> list[float]:
+    """(m00, m01, m11) of a symmetric 2×2 matrix (validated symmetric to rounding; the mean of the
+    off-diagonal pair)."""
+    return [float(m[0, 0]), 0.5 * (float(m[0, 1]) + float(m[1, 0])), float(m[1, 1])]
 
 
 def run_filter(params: KalmanParams, bolts: ArrayLike, durations: ArrayLike) -> FilterOutput:
