@@ -78,7 +78,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError
 
 from jahir_sim.config import NotATableError, StrictModel, deep_copy, format_validation_error, load_toml, set_dotted
-from jahir_sim.errors import InputError, short_repr
+from jahir_sim.errors import InputError, problems_message, short_repr
 from jahir_sim.fileio import atomic_open, check_output_dir, read_json
 from jahir_sim.result import SUMMARY_FIELDS
 from jahir_sim.seeds import child_seed, child_seeds
@@ -417,8 +417,7 @@ def plan_from_data(data: dict[str, Any], source: str = "<sweep>", base_dir: Path
                 f"(got {top.seeds_per_cell})"
             )
     if problems:
-        n = len(problems)
-        raise InputError(f"{source}: {n} problem{'s' if n != 1 else ''}\n" + "\n".join(problems))
+        raise InputError(problems_message(source, problems))
     assert top is not None
     return SweepPlan(
         base=base,
@@ -449,7 +448,8 @@ def check_cells(plan: SweepPlan, max_lines: int = 10) -> None:
             scenario_from_dict(plan.scenario(cell), source="scenario")
         except InputError as err:
             bad_cells += 1
-            lines = [ln.strip() for ln in str(err).splitlines()[1:]] or [str(err)]
+            first, *rest = str(err).splitlines()  # `problems_message`: one line, or a count and the problems
+            lines = [ln.strip() for ln in rest] or [first.removeprefix("scenario: ")]
             where = ", ".join(f"{k} = {short_repr(v, 40)}" for k, v in values.items()) or "the base scenario"
             for line in lines:
                 if line not in seen:  # the same problem in many cells is listed once, with its first cell
@@ -511,7 +511,7 @@ class Task:
     scenario: dict[str, Any]
     root: int
     group: tuple[int, ...]
-    seed_indices: tuple[int, ...]
+    seed_indices: tuple[int, ...] | range  # a range when contiguous (cheap to build and to pickle)
     mode: str
     axis_kinds: tuple[AxisType, ...] = ()  # the axes' column types, in axis_values order; () = from the values
 
@@ -597,7 +597,9 @@ def run_task(task: Task) -> Any:
     episode is run alone so that only the bad ones fail.
     """
     fn = resolve_episode_fn(task.episode_fn)
-    indices = np.asarray(task.seed_indices, dtype=np.int64)
+    si = task.seed_indices
+    indices = (np.arange(si.start, si.stop, si.step, dtype=np.int64) if isinstance(si, range)
+               else np.asarray(si, dtype=np.int64))
     seeds = episode_seeds(task.root, task.group, indices)
     n = len(seeds)
     errors: list[str | None] = [None] * n
@@ -616,17 +618,23 @@ def run_task(task: Task) -> Any:
     return _task_table(task, indices, seeds, columns, errors)
 
 
+def _repeat(pa: Any, value: Any, n: int, type: Any = None) -> Any:
+    """`pa.array([value] * n, type)` without the Python list: one value, repeated (the same array)."""
+    one = pa.array([value], type=type)
+    return one.take(pa.array(np.zeros(n, dtype=np.int64)))
+
+
 def _task_table(task: Task, indices: NDArray[np.int64], seeds: NDArray[np.int64],
                 columns: dict[str, NDArray[np.float64]], errors: list[str | None]) -> Any:
     """The shard columns of a task (axis values, keys, summaries, error) as a pyarrow Table."""
     import pyarrow as pa
 
     n = len(indices)
-    data: dict[str, Any] = {key: pa.array([value] * n) for key, value in task.axis_values.items()}
+    data: dict[str, Any] = {key: _repeat(pa, value, n) for key, value in task.axis_values.items()}
     data["cell"] = pa.array(np.full(n, task.cell, dtype=np.int64))
     data["seed_index"] = pa.array(indices)
     data["seed"] = pa.array(seeds)
-    data["mode"] = pa.array([task.mode] * n, type=pa.string())
+    data["mode"] = _repeat(pa, task.mode, n, pa.string())
     for k in SUMMARY_FIELDS:
         col = columns[k]
         missing = np.isnan(col)
@@ -817,6 +825,8 @@ def _dedupe_sorted(table: Any) -> Any:
         return table
     cell = table.column("cell").to_numpy()
     idx = table.column("seed_index").to_numpy()
+    if np.all((cell[1:] > cell[:-1]) | ((cell[1:] == cell[:-1]) & (idx[1:] > idx[:-1]))):
+        return table  # already sorted without duplicates (shards in name order, no resume overlap): no copy
     order = np.lexsort((idx, cell))  # stable: the first shard (by name) wins a duplicate
     c, i = cell[order], idx[order]
     keep = np.ones(len(order), dtype=bool)
@@ -824,13 +834,17 @@ def _dedupe_sorted(table: Any) -> Any:
     return table.take(order[keep])
 
 
-def read_results(out: str | Path) -> Any:
-    """All rows of a sweep directory as a pyarrow Table: one per episode key, sorted by it."""
+def read_results(out: str | Path, columns: Sequence[str] | None = None) -> Any:
+    """All rows of a sweep directory as a pyarrow Table: one per episode key, sorted by it.
+
+    `columns`: only these (cell and seed_index are always read): less memory for a large sweep.
+    """
     out = Path(out)
     manifest = read_manifest(out)
     axes = _axes_from_manifest(manifest)
     shape = (math.prod(len(a.values) for a in axes), int(manifest["definition"]["seeds_per_cell"]))
-    return _dedupe_sorted(_read_shards(out, _arrow_schema(axes), shape=shape))
+    wanted = None if columns is None else list(dict.fromkeys(["cell", "seed_index", *columns]))
+    return _dedupe_sorted(_read_shards(out, _arrow_schema(axes), columns=wanted, shape=shape))
 
 
 # --------------------------------------------------------------------------------------------
@@ -1186,7 +1200,9 @@ def _tasks(plan: SweepPlan, episode_fn: str, done: Any) -> Iterator[Task]:
         scenario = plan.scenario(cell)
         group = plan.seed_group(cell)
         for start in range(0, todo.size, plan.batch_size):
-            chunk = tuple(int(i) for i in todo[start : start + plan.batch_size])
+            part = todo[start : start + plan.batch_size]
+            first, last = int(part[0]), int(part[-1])
+            chunk = range(first, last + 1) if last - first == part.size - 1 else tuple(part.tolist())
             yield Task(episode_fn, cell, values, scenario, plan.seed, group, chunk, plan.mode,
                        tuple(a.kind for a in plan.axes))
 

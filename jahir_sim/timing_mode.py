@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from jahir_sim.dataset import DurationTable
 from jahir_sim.draw import EpisodeDraws, draw_episodes
 from jahir_sim.result import (
+    ADAPTATION_STEPS,
     SUMMARY_FIELDS,
     EpisodeResult,
     PhysicsStats,
@@ -41,7 +42,7 @@ from jahir_sim.scenario import Scenario
 from jahir_sim.timing.kalman import KalmanParams
 from jahir_sim.timing.online import OnlinePolicy, OnlineSettings
 from jahir_sim.timing.policies import Forecast, Policy, forecast_quantiles, make_policy
-from jahir_sim.timing.schedule import CellTiming, StepEvents, simulate_steps
+from jahir_sim.timing.schedule import CellTiming, StepEvents, StepSums, simulate_steps, simulate_sums
 from jahir_sim.timing.tracker import TrackerSpec, TrackerStream, sample_range, sample_ticks
 
 __all__ = [
@@ -225,6 +226,11 @@ def run_timing_events(scenario: Scenario, seeds: Sequence[int]) -> StepEvents:
     return _batch_events(scenario, [int(s) for s in seeds])[1]
 
 
+#: hand_durations' floor tables per (cell plan, most bolts, joins, experiment); the plan is kept to
+#: check the id still names it (plans are cached per cell, so this stays small).
+_FLOORS: dict[tuple[int, int, int, bool], tuple[Any, FloatArray]] = {}
+
+
 def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
     """The sampled durations, but never shorter than the simulated hand can do the step (its
     reaches at their fastest, `human.agent.HumanAgent.minimum_duration`; experiment mode: grasp to
@@ -235,8 +241,12 @@ def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
     plan = scenario_cell_plan(scenario)
     joins = scenario.task.joins
     bolts = draws.bolts.astype(np.int64)
-    table = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(int(bolts.max(initial=0)), joins,
-                                                                       scenario.experiment)
+    key = (id(plan), int(bolts.max(initial=0)), joins, scenario.experiment)
+    cached = _FLOORS.get(key)
+    if cached is None or cached[0] is not plan:  # 30 geometric floors in Python: ~1.4 ms, once per plan
+        table = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(key[1], joins, scenario.experiment)
+        _FLOORS[key] = cached = (plan, table)
+    table = cached[1]
     level = np.arange(bolts.shape[1]) % joins
     return np.asarray(np.maximum(draws.durations, table[bolts, level[None, :]]), dtype=np.float64)
 
@@ -289,14 +299,23 @@ def timing_summaries(scenario: Scenario, seeds: Sequence[int]) -> list[dict[str,
 
 def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str, FloatArray]:
     """`timing_summaries` column-wise (`result.summary_columns`): what a sweep stores, without a
-    Python dict per episode."""
+    Python dict per episode, nor the (B, K) event arrays (only the sums the summaries need)."""
     start = time.perf_counter()
-    seeds = [int(s) for s in seeds]
-    if not seeds:
+    if len(seeds) == 0:
         return {k: np.zeros(0) for k in SUMMARY_FIELDS}
-    _, events = _batch_events(scenario, seeds)
+    online = scenario.policy == "online" and not scenario.experiment  # its tracker reads the draw's components
+    # the seeds go to numpy as they are: no Python loop
+    draws = draw_episodes(scenario, seeds, details=online)
+    if scenario.experiment:
+        sums: StepEvents | StepSums = experiment_events(scenario, draws)
+    else:
+        timing = cell_timing(scenario)
+        delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
+        policy: Policy = (TimingOnline(scenario, draws, [int(s) for s in seeds]) if online
+                          else make_scenario_policy(scenario, len(seeds)))
+        sums = simulate_sums(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing, ADAPTATION_STEPS)
     wall = (time.perf_counter() - start) / len(seeds)
-    return summary_columns(events, timing_stats(scenario), wall, costs=scenario.costs)
+    return summary_columns(sums, timing_stats(scenario), wall, costs=scenario.costs)
 
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:

@@ -144,11 +144,9 @@ class HandoverTimingEnv(dm_env.Environment):
             return dm_env.transition(0.0, self._observation(), 1.0)
         # the decision closes: the start now, or the barrier's (inf: the override at t_finish)
         assert self._sim is not None
-        scheduled = np.array([tick * self.control_dt if a else math.inf])
-        self._sim.end(self._step, scheduled)
-        out, k = self._sim.out, self._k
-        cost = self.costs[0] * float(out["human_wait"][0, k]) + self.costs[1] * float(out["robot_hold"][0, k])
-        self._last_barrier = float(out["barrier_triggered"][0, k])
+        rows = self._sim.end(np.array([tick * self.control_dt if a else math.inf]))
+        cost = self.costs[0] * float(rows["human_wait"][0]) + self.costs[1] * float(rows["robot_hold"][0])
+        self._last_barrier = float(rows["barrier_triggered"][0])
         self._k += 1
         if self._k >= self.n_steps - 1:  # the last delivery is done; the last step has none
             self._reset_next_step = True
@@ -192,12 +190,6 @@ class HandoverTimingEnv(dm_env.Environment):
         """The current decision tick's time, s from the episode start."""
         return self._tick * self.control_dt
 
-    def events(self) -> Any:
-        """The episode's per-step events so far (`timing.schedule.StepEvents`, B = 1; steps not yet
-        run are uninitialised)."""
-        assert self._sim is not None, "call reset() first"
-        return self._sim.events()
-
     # -- internals ----------------------------------------------------------------------------------
 
     def _begin_step(self) -> None:
@@ -205,7 +197,8 @@ class HandoverTimingEnv(dm_env.Environment):
         samples of the step as the robot sees them at each decision tick (computed once a step)."""
         assert self._sim is not None
         k, dt = self._k, self.control_dt
-        step: StepStart = self._sim.begin(k)
+        step: StepStart = self._sim.begin()
+        assert step.k == k
         self._step = step
         t_pick, t_finish = float(step.t_pick[0]), float(step.t_finish[0])
         self._tick_pick = round(t_pick / dt)
