@@ -19,7 +19,8 @@ import jahir_sim.env as jenv
 from jahir_sim.draw import draw_episodes
 from jahir_sim.episodes import run_episode
 from jahir_sim.scenario import load_scenario
-from jahir_sim.timing.schedule import scheduled_start, simulate_steps
+from jahir_sim.timing.policies import KalmanPolicy
+from jahir_sim.timing.schedule import StepSimulator, scheduled_start, simulate_steps
 from jahir_sim.timing_mode import TimingOnline, cell_timing, hand_durations, run_timing_events
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,6 +62,23 @@ def online_starts(scenario, seed: int) -> list[float]:  # type: ignore[no-untype
     delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
     ev = simulate_steps(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing)
     return [float(ev.t_pick[0, k]) + start for k, (start, _) in enumerate(policy.decisions[0])]
+
+
+def test_step_simulator_with_the_policys_own_starts_is_simulate_steps() -> None:
+    """B = 3 episodes stepped by StepSimulator with kalman's own scheduled starts: simulate_steps's events."""
+    scenario = load_scenario(NOMINAL)
+    draws = draw_episodes(scenario, [1, 2, 3])
+    timing = cell_timing(scenario)
+    d = hand_durations(scenario, draws)
+    ref = simulate_steps(draws.bolts, d, KalmanPolicy(scenario.timer_params(), 3), timing)
+    sim = StepSimulator(draws.bolts, d, KalmanPolicy(scenario.timer_params(), 3), timing)
+    for k in range(d.shape[1]):
+        step = sim.begin()
+        assert step.k == k
+        np.testing.assert_array_equal(step.t_pick, ref.t_pick[:, k])
+        rows = sim.end(step.scheduled)
+        for name in ("t_finish", "t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "barrier_triggered"):
+            np.testing.assert_array_equal(rows[name], getattr(ref, name)[:, k])
 
 
 @pytest.mark.parametrize("seed", [1, 7, 42])
