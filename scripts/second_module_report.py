@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from jahir_sim.sweep import read_results
-from jahir_sim.sweep_report import mean_interval
+from jahir_sim.sweep.report import mean_interval
 
 POLICIES = ("kalman", "quantile", "online", "reactive", "oracle")
 

@@ -149,7 +149,8 @@ def test_dask_scheduler_and_two_workers_give_the_process_backend_rows(
 def test_local_cluster_binds_loopback_only_and_matches_run_task(tmp_path: Path) -> None:
     import numpy as np
 
-    from jahir_sim.sweep import _Dask, _tasks
+    from jahir_sim.sweep.backends import _Dask
+    from jahir_sim.sweep.tasks import _tasks
 
     plan = load_sweep(write_sweep(tmp_path, seeds=4, batch=2, policies='["kalman", "oracle"]', noise="[1]"))
     done = np.zeros((plan.n_cells, plan.seeds_per_cell), dtype=bool)

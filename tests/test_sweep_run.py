@@ -34,7 +34,7 @@ from jahir_sim.sweep import (
     run_task_encoded,
     write_shard,
 )
-from jahir_sim.sweep_report import REPORT_METRICS, curves
+from jahir_sim.sweep.report import REPORT_METRICS, curves
 from jahir_sim.testing.sweep_toy import run_one
 
 
@@ -195,7 +195,7 @@ def test_shards_are_written_atomically(tmp_path: Path, monkeypatch: pytest.Monke
     def crash(src: object, dst: object) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr("jahir_sim.sweep.os.replace", crash)
+    monkeypatch.setattr("jahir_sim.sweep.store.os.replace", crash)
     with pytest.raises(InputError, match=r"cannot write there \(disk full"):  # fileio's one-line message
         write_shard(target, rows, plan.axes)
     assert list(folder.iterdir()) == []  # neither the shard nor its temp file
@@ -333,7 +333,8 @@ def stats_t_interval(x: np.ndarray) -> tuple[float, float]:
 
 
 def test_tasks_travel_in_bundles_and_a_task_that_raises_fails_alone() -> None:
-    from jahir_sim.sweep import EncodedShard, _Bundler, _Serial
+    from jahir_sim.sweep.backends import _Bundler, _Serial
+    from jahir_sim.sweep.tasks import EncodedShard
 
     tasks = [_task(n=n) for n in (3, 4, 2, 5, 1, 1, 30, 30)]
     bundler = _Bundler(iter(tasks), remaining=76, workers=2, target=0.5)

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.fileio import atomic_open, atomic_path
+from jahir_sim.sweep.store import read_manifest, read_results
 
 __all__ = ["REPORT_METRICS", "Curve", "cell_summary", "curves", "mean_interval", "plot_metrics", "write_report"]
 
@@ -221,8 +222,6 @@ def _line_values(axes: Sequence[dict[str, Any]], keys: Sequence[str]) -> list[tu
 
 def write_report(out: str | Path) -> list[dict[str, Any]]:
     """Read a sweep directory and write summary.csv, summary.md and plots/; returns the rows."""
-    from jahir_sim.sweep import read_manifest, read_results
-
     out = Path(out)
     manifest = read_manifest(out)
     definition = manifest["definition"]
