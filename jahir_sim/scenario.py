@@ -759,7 +759,7 @@ class Scenario(StrictModel):
         try:
             base = _load_preset(self.human.preset).population.model_dump()
         except InputError as err:
-            return [f"human.preset: {str(err).removeprefix('--preset: ')}"]
+            return [f"human.preset: {err}"]
         lo = self.human.bolt_min if self.human.bolt_min is not None else base["bolt_min"]
         hi = self.human.bolt_max if self.human.bolt_max is not None else base["bolt_max"]
         if hi <= lo:

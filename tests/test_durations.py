@@ -185,5 +185,5 @@ def test_paper_preset_loads_and_unknown_preset_lists_choices() -> None:
     preset = load_preset("paper")
     assert (preset.n_subjects, preset.n_trials, preset.n_steps) == (23, 6, 5)
     assert preset.population.bolt_min == 1 and preset.population.bolt_max == 5
-    with pytest.raises(InputError, match=r"^--preset: unknown preset 'nope' \(available: paper; or a \.json path\)$"):
+    with pytest.raises(InputError, match=r"^unknown preset 'nope' \(available: paper; or a \.json path\)$"):
         load_preset("nope")

@@ -43,7 +43,7 @@ def run_fit_population(args: argparse.Namespace) -> int:
     try:
         base = load_preset(args.base)
     except InputError as err:
-        raise InputError(f"--base: {str(err).removeprefix('--preset: ')}") from None
+        raise InputError(f"--base: {err}") from None
     table = read_csv(args.data)
     try:
         population, report = fit_population(table, base.population.model_dump())

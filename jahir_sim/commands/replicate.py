@@ -5,9 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from jahir_sim.errors import InputError
+
+if TYPE_CHECKING:
+    from jahir_sim.human.durations import Preset
 
 __all__ = ["register"]
 
@@ -15,6 +18,16 @@ __all__ = ["register"]
 #: Most subjects `cohort` writes (30 rows each with the paper's shape: a 1 GB CSV); more is refused
 #: before anything is allocated.
 MAX_SUBJECTS = 1_000_000
+
+
+def _preset(name: str) -> Preset:
+    """`--preset NAME`: the preset (`human.durations.load_preset`), its errors under the flag."""
+    from jahir_sim.human.durations import load_preset
+
+    try:
+        return load_preset(name)
+    except InputError as err:
+        raise InputError(f"--preset: {err}") from None
 
 
 def _whole(flag: str, value: int, minimum: int, maximum: int | None = None) -> int:
@@ -57,11 +70,11 @@ def run_cohort(args: argparse.Namespace) -> int:
 
     from jahir_sim.dataset import write_csv
     from jahir_sim.fileio import check_output_path
-    from jahir_sim.human.durations import load_preset, sample_cohort
+    from jahir_sim.human.durations import sample_cohort
 
     _whole("--seed", args.seed, 0)
     check_output_path(args.out, "--out")
-    preset = load_preset(args.preset)
+    preset = _preset(args.preset)
     n_subjects = preset.n_subjects if args.subjects is None else _whole("--subjects", args.subjects, 1, MAX_SUBJECTS)
     cohort = sample_cohort(preset.population, n_subjects, preset.n_trials, preset.n_steps,
                            np.random.default_rng(args.seed))
@@ -76,7 +89,6 @@ def run_cohort(args: argparse.Namespace) -> int:
 
 def run_replicate(args: argparse.Namespace) -> int:
     from jahir_sim.fileio import atomic_open, check_output_dir, check_output_path
-    from jahir_sim.human.durations import load_preset
     from jahir_sim.replicate import replicate
 
     _whole("--cohorts", args.cohorts, 1)
@@ -85,7 +97,7 @@ def run_replicate(args: argparse.Namespace) -> int:
         check_output_path(args.json, "--json")
     if args.figures is not None:
         check_output_dir(args.figures, "--figures")
-    preset = load_preset(args.preset)
+    preset = _preset(args.preset)
     if preset.n_subjects < 2 and not args.no_loso:
         raise InputError(f"--preset: {preset.name} has 1 subject; leave-one-subject-out needs 2 (or pass --no-loso)")
     result = replicate(preset, args.cohorts, args.seed, loso=not args.no_loso)

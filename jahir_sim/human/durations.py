@@ -450,17 +450,21 @@ def available_presets() -> list[str]:
 
 
 def load_preset(name: str) -> Preset:
-    """A shipped preset by name, or a preset JSON file by path."""
+    """A shipped preset by name, or a preset JSON file by path.
+
+    Raises:
+        InputError: no such preset or file, or not a valid preset (the caller names where it came from).
+    """
     if name.endswith(".json") or "/" in name:
         path = Path(name)
         if not path.exists() and not path.is_symlink():
-            raise InputError(f"--preset: no such file {path}")
+            raise InputError(f"no such file {path}")
         text = read_text(path, "a preset .json file")  # a directory, a symlink loop, not UTF-8: one line
         source = str(path)
     else:
         names = available_presets()
         if name not in names:
-            raise InputError(f"--preset: unknown preset {name!r} (available: {', '.join(names)}; or a .json path)")
+            raise InputError(f"unknown preset {name!r} (available: {', '.join(names)}; or a .json path)")
         text = (resources.files("jahir_sim") / "presets" / f"{name}.json").read_text()
         source = f"preset {name}"
     data = parse_json(text, source)
