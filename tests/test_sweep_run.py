@@ -161,14 +161,20 @@ def test_failed_rows_shards_summary_and_plots(tmp_path: Path) -> None:
     assert all((out / "plots" / p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
 
 
-def test_without_resume_a_non_empty_dir_is_refused_and_resume_needs_the_same_sweep(tmp_path: Path) -> None:
+def test_without_resume_a_non_empty_dir_is_refused_and_resume_needs_the_same_sweep(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     sweep = write_sweep(tmp_path, seeds=2)
     out = tmp_path / "out"
     run_sweep(load_sweep(sweep), out, workers=1, episode_fn=TOY, progress=io.StringIO(), report=False)
     with pytest.raises(InputError) as info:
         run_sweep(load_sweep(sweep), out, workers=1, episode_fn=TOY, progress=io.StringIO())
-    assert str(info.value) == (f"--out {out}: directory is not empty; add --resume to continue the sweep in it, "
-                               "or choose a new --out directory")
+    # the library names its own arguments; the command line names its flags (the same check)
+    assert str(info.value) == (f"out {out}: directory is not empty; add resume=True to continue the sweep in it, "
+                               "or choose a new out directory")
+    assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--episode-fn", TOY]) == 2
+    assert capsys.readouterr().err.strip().endswith(
+        f"--out {out}: directory is not empty; add --resume to continue the sweep in it, "
+        "or choose a new --out directory")
     other = write_sweep(tmp_path, seeds=3, name="other.toml")
     with pytest.raises(InputError, match=r"was made from a different sweep \(.*sweep.toml, hash [0-9a-f]{12}; "
                        r".*other.toml hashes [0-9a-f]{12}\); resume only with the same sweep file, or choose a new"):

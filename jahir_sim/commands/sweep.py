@@ -32,6 +32,11 @@ def register(subparsers: Any) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from jahir_sim.sweep import DEFAULT_EPISODE_FN, SweepInterrupted, load_sweep, run_sweep
+    from jahir_sim.sweep.names import ArgNames
+
+    # run_sweep's errors name its arguments; here they are this command's flags
+    flags = ArgNames(out="--out", resume="--resume", workers="--workers", backend="--backend",
+                     scheduler="--scheduler", episode_fn="--episode-fn")
 
     plan = load_sweep(args.sweep)
     try:
@@ -43,6 +48,7 @@ def _run(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             resume=args.resume,
             episode_fn=args.episode_fn or DEFAULT_EPISODE_FN,
+            names=flags,
         )
     except SweepInterrupted as err:
         print(f"\njahir-sim sweep: stopped: {err}", file=sys.stderr)

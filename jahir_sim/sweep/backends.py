@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from jahir_sim.errors import InputError
+from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames
 from jahir_sim.sweep.tasks import Bundle, EncodedShard, Task, _error_text, run_bundle
 
 SCHEDULER_TIMEOUT = 30.0  # seconds to wait for a --scheduler to answer
@@ -59,7 +60,8 @@ class _Serial:
 class _Pool:
     """ProcessPoolExecutor with the spawn context (safe with MuJoCo/OpenGL state), a bounded window."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, names: ArgNames = PYTHON_NAMES) -> None:
+        self.names = names
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
@@ -95,8 +97,8 @@ class _Pool:
                     yield from _outcomes(bundle, results)
         except BrokenProcessPool as err:
             raise SweepInterrupted(
-                f"a worker process died ({err}); the rows written so far are kept: run again with --resume "
-                "(an episode that crashes its process, e.g. a segfault, can be found with --workers 1)"
+                f"a worker process died ({err}); the rows written so far are kept: run again with {self.names.resume} "
+                f"(an episode that crashes its process, e.g. a segfault, can be found with {self.names.workers} 1)"
             ) from None
 
     def close(self) -> None:
@@ -127,11 +129,12 @@ loaded 2-core machine (`scripts/bench_sweep.py`)."""
 class _Dask:
     """The same tasks on dask.distributed: `Client(address)` or a loopback LocalCluster."""
 
-    def __init__(self, workers: int, scheduler: str | None) -> None:
+    def __init__(self, workers: int, scheduler: str | None, names: ArgNames = PYTHON_NAMES) -> None:
+        self.names = names
         try:
             from distributed import Client, LocalCluster
         except ImportError:
-            raise InputError("--backend dask needs dask.distributed: pip install 'jahir-sim[dask]'") from None
+            raise InputError(f"{names.backend} dask needs dask.distributed: pip install 'jahir-sim[dask]'") from None
         import dask
 
         self.cluster = None
@@ -154,8 +157,8 @@ class _Dask:
             try:
                 self.client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
             except (OSError, ValueError, TypeError) as err:
-                raise InputError(f"--scheduler {scheduler}: cannot connect ({err}); is `dask scheduler` running "
-                                 "there and reachable? (expected e.g. tcp://10.0.0.5:8786)") from None
+                raise InputError(f"{self.names.scheduler} {scheduler}: cannot connect ({err}); is `dask scheduler` "
+                                 "running there and reachable? (expected e.g. tcp://10.0.0.5:8786)") from None
 
     def run(self, next_bundle: Callable[[], Bundle | None]) -> Iterator[_Outcome]:
         from distributed import as_completed

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.fileio import atomic_open, atomic_path
+from jahir_sim.sweep.names import ArgNames
 from jahir_sim.sweep.store import read_manifest, read_results
 
 __all__ = ["REPORT_METRICS", "Curve", "cell_summary", "curves", "mean_interval", "plot_metrics", "write_report"]
@@ -91,13 +92,13 @@ def _short(v: float) -> str:
     return "–" if not math.isfinite(v) else f"{v:.3f}"
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    with atomic_open(path, flag="--out") as fh:  # a unique temp name, renamed into place
+def _write_atomic(path: Path, text: str, flag: str) -> None:
+    with atomic_open(path, flag=flag) as fh:  # a unique temp name, renamed into place
         fh.write(text)
 
 
 def write_tables(out: Path, rows: list[dict[str, Any]], axis_keys: Sequence[str],
-                 metrics: Sequence[str] = REPORT_METRICS) -> None:
+                 metrics: Sequence[str] = REPORT_METRICS, flag: str = "out") -> None:
     """summary.csv (full precision, empty = no value) and summary.md (3 decimals)."""
     import io
 
@@ -109,7 +110,7 @@ def write_tables(out: Path, rows: list[dict[str, Any]], axis_keys: Sequence[str]
     writer.writerow(header)
     for row in rows:
         writer.writerow([_fmt(row[h]) for h in header])
-    _write_atomic(out / "summary.csv", buf.getvalue())
+    _write_atomic(out / "summary.csv", buf.getvalue(), flag)
 
     md = ["# Sweep summary", "",
           "Mean and 95 % Student-t interval of the mean over the cell's successful episodes.", ""]
@@ -122,7 +123,7 @@ def write_tables(out: Path, rows: list[dict[str, Any]], axis_keys: Sequence[str]
             mean, lo, hi = row[f"{m}_mean"], row[f"{m}_ci_low"], row[f"{m}_ci_high"]
             cells.append(_short(mean) if not math.isfinite(lo) else f"{_short(mean)} [{_short(lo)}, {_short(hi)}]")
         md.append("| " + " | ".join(cells) + " |")
-    _write_atomic(out / "summary.md", "\n".join(md) + "\n")
+    _write_atomic(out / "summary.md", "\n".join(md) + "\n", flag)
 
 
 @dataclass(frozen=True)
@@ -178,7 +179,7 @@ def curves(table: Any, axes: Sequence[dict[str, Any]], paired: Sequence[str],
 
 
 def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: Sequence[str],
-                 metrics: Sequence[str] = REPORT_METRICS) -> list[Path]:
+                 metrics: Sequence[str] = REPORT_METRICS, flag: str = "out") -> list[Path]:
     """PNG plots of `curves`: plots/<metric>_vs_<axis>.png, mean line and interval band per line."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -206,7 +207,7 @@ def plot_metrics(out: Path, table: Any, axes: Sequence[dict[str, Any]], paired: 
             ax.legend(title=", ".join(c.line_keys), fontsize=8)
         fig.tight_layout()
         path = folder / f"{c.metric}_vs_{c.axis}.png"
-        with atomic_path(path, "--out") as tmp:
+        with atomic_path(path, flag) as tmp:
             fig.savefig(tmp, format="png")
         written.append(path)
     return written
@@ -220,15 +221,18 @@ def _line_values(axes: Sequence[dict[str, Any]], keys: Sequence[str]) -> list[tu
     return list(itertools.product(*(by_key[k] for k in keys)))
 
 
-def write_report(out: str | Path) -> list[dict[str, Any]]:
-    """Read a sweep directory and write summary.csv, summary.md and plots/; returns the rows."""
+def write_report(out: str | Path, flag: str = "out") -> list[dict[str, Any]]:
+    """Read a sweep directory and write summary.csv, summary.md and plots/; returns the rows.
+
+    `flag`: how the caller names the directory in an error (a full disk), e.g. "--out".
+    """
     out = Path(out)
-    manifest = read_manifest(out)
+    manifest = read_manifest(out, ArgNames(out=flag))
     definition = manifest["definition"]
     axes = definition["axes"]
     keys = [a["key"] for a in axes]
     table = read_results(out, ["error", *keys, *REPORT_METRICS])  # only what the report reads
     rows = cell_summary(table, keys)
-    write_tables(out, rows, keys)
-    plot_metrics(out, table, axes, definition["paired"])
+    write_tables(out, rows, keys, flag=flag)
+    plot_metrics(out, table, axes, definition["paired"], flag=flag)
     return rows

@@ -10,6 +10,7 @@ from typing import Literal, TextIO
 
 from jahir_sim.errors import InputError
 from jahir_sim.sweep.backends import _Bundler, _Dask, _Pool, _Serial
+from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames
 from jahir_sim.sweep.plan import SweepPlan, check_cells
 from jahir_sim.sweep.progress import Progress
 from jahir_sim.sweep.report import write_report
@@ -19,7 +20,7 @@ from jahir_sim.sweep.tasks import DEFAULT_EPISODE_FN, _tasks, resolve_episode_fn
 
 @dataclass
 class SweepReport:
-    """What a run did: counts, and the tasks the executor lost (no rows; rerun with --resume)."""
+    """What a run did: counts, and the tasks the executor lost (no rows; run again with resume)."""
 
     out: Path
     total: int
@@ -41,6 +42,7 @@ def run_sweep(
     episode_fn: str = DEFAULT_EPISODE_FN,
     progress: TextIO | None = None,
     report: bool = True,
+    names: ArgNames = PYTHON_NAMES,
 ) -> SweepReport:
     """Run (or resume) a sweep into `out`; then write the summary table and plots.
 
@@ -53,35 +55,40 @@ def run_sweep(
         resume: skip episodes that already have rows in `out`.
         episode_fn: "module:function" of the EpisodeFn.
         progress: stream for the progress bar (default stderr).
-        report: write summary.csv, summary.md and plots/ at the end.
+        report: write summary.csv, summary.md and plots/ at the end (`report.write_report`).
+        names: how errors name the arguments (`names.ArgNames`; the command line passes its flags).
+
+    Raises:
+        InputError: an unusable argument or output directory, before anything is written.
+        SweepInterrupted: the executor failed; the rows written so far are kept (resume).
     """
     out = Path(out)
     if workers < 1:
-        raise InputError(f"--workers: must be ≥ 1 (got {workers})")
+        raise InputError(f"{names.workers}: must be ≥ 1 (got {workers})")
     if scheduler is not None and backend != "dask":
-        raise InputError(f"--scheduler {scheduler}: only with --backend dask")
-    resolve_episode_fn(episode_fn)  # fail fast, in this process, with a clear message
+        raise InputError(f"{names.scheduler} {scheduler}: only with {names.backend} dask")
+    resolve_episode_fn(episode_fn, names)  # fail fast, in this process, with a clear message
     if backend not in ("process", "dask"):
-        raise InputError(f"--backend: must be process or dask (got {backend!r})")
-    _check_out(out, plan, episode_fn, resume)
+        raise InputError(f"{names.backend}: must be process or dask (got {backend!r})")
+    _check_out(out, plan, episode_fn, resume, names)
     if episode_fn == DEFAULT_EPISODE_FN:
         check_cells(plan)  # every cell a valid scenario, before anything runs or is created
     runner: _Serial | _Pool | _Dask
     if backend == "dask":
-        runner = _Dask(workers, scheduler)  # connect before writing anything: a typo leaves no directory
+        runner = _Dask(workers, scheduler, names)  # connect before writing anything: a typo leaves no directory
     else:
-        runner = _Serial() if workers == 1 else _Pool(workers)
+        runner = _Serial() if workers == 1 else _Pool(workers, names)
     closed = False
     try:
-        with _locked(out):
-            fresh = _check_out(out, plan, episode_fn, resume)  # again, under the lock
+        with _locked(out, names):
+            fresh = _check_out(out, plan, episode_fn, resume, names)  # again, under the lock
             try:
-                result = _run_locked(plan, out, runner, workers, episode_fn, fresh, progress)
+                result = _run_locked(plan, out, runner, workers, episode_fn, fresh, progress, names)
             finally:
                 closed = True
                 runner.close()
             if report:
-                write_report(out)
+                write_report(out, names.out)
     finally:
         if not closed:
             runner.close()
@@ -89,11 +96,11 @@ def run_sweep(
 
 
 def _run_locked(plan: SweepPlan, out: Path, runner: _Serial | _Pool | _Dask, workers: int, episode_fn: str,
-                fresh: bool, progress: TextIO | None) -> SweepReport:
+                fresh: bool, progress: TextIO | None, names: ArgNames) -> SweepReport:
     """The run proper, with `out` locked: the manifest, then the tasks not yet done, shard by shard."""
     t0 = time.monotonic()
-    _init_out(out, plan, episode_fn, fresh)
-    done = _done_mask(out, plan)
+    _init_out(out, plan, episode_fn, fresh, names)
+    done = _done_mask(out, plan, names)
     skipped = int(done.sum())
     bar = Progress(plan.n_episodes, skipped, stream=progress)
     result = SweepReport(out, plan.n_episodes, skipped, 0, 0)
@@ -105,7 +112,7 @@ def _run_locked(plan: SweepPlan, out: Path, runner: _Serial | _Pool | _Dask, wor
             if shard is None:
                 result.lost_tasks.append(f"{outcome.task.name}: {outcome.error}")
                 continue
-            write_shard_bytes(out / SHARDS / f"{outcome.task.name}.parquet", shard.parquet)
+            write_shard_bytes(out / SHARDS / f"{outcome.task.name}.parquet", shard.parquet, names.out)
             result.ran += shard.rows
             result.failed_episodes += shard.failed
             bar.update(shard.rows, shard.failed)

@@ -16,6 +16,7 @@ import numpy as np
 from jahir_sim.errors import InputError, short_repr
 from jahir_sim.fileio import atomic_open, check_output_dir, read_json
 from jahir_sim.result import SUMMARY_FIELDS
+from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames
 from jahir_sim.sweep.plan import INT_SUMMARY_FIELDS, MAX_EPISODES, Axis, SweepPlan
 
 MANIFEST = "sweep.json"
@@ -62,10 +63,10 @@ def write_shard(path: Path, rows: Any, axes: Sequence[Axis]) -> None:
     write_shard_bytes(path, encode_shard(rows, axes))
 
 
-def write_shard_bytes(path: Path, data: bytes) -> None:
+def write_shard_bytes(path: Path, data: bytes, flag: str = PYTHON_NAMES.out) -> None:
     """Write a shard's bytes atomically: a unique temp name in the same folder, fsync, os.replace
     (`fileio.atomic_open`; a full disk is one "disk full" line)."""
-    with atomic_open(path, "wb", flag="--out") as fh:
+    with atomic_open(path, "wb", flag=flag) as fh:
         fh.write(data)
         fh.flush()
         os.fsync(fh.fileno())
@@ -79,14 +80,14 @@ def _shard_files(out: Path) -> list[Path]:
     return sorted(p for p in folder.glob("*.parquet") if not p.name.startswith("."))
 
 
-def read_manifest(out: str | Path) -> dict[str, Any]:
+def read_manifest(out: str | Path, names: ArgNames = PYTHON_NAMES) -> dict[str, Any]:
     """`sweep.json` of a sweep directory, checked for the keys the run and the report use.
 
     Raises:
         InputError: missing, unreadable, not JSON, or not a sweep manifest (one line naming the file).
     """
     path = Path(out) / MANIFEST
-    damaged = "the sweep directory is damaged; use a new --out"
+    damaged = f"the sweep directory is damaged; use a new {names.out}"
     try:
         data = read_json(path, "a sweep manifest (sweep.json)", f"; {out} is not a sweep output directory")
     except InputError as err:
@@ -124,7 +125,7 @@ def _axes_from_manifest(manifest: dict[str, Any]) -> list[Axis]:
 
 
 def _read_shards(out: Path, schema: Any, columns: list[str] | None = None,
-                 shape: tuple[int, int] | None = None) -> Any:
+                 shape: tuple[int, int] | None = None, names: ArgNames = PYTHON_NAMES) -> Any:
     """All shards' rows (cast to `schema`); with `shape` = (n_cells, seeds_per_cell), a shard with
     rows outside the sweep (cell 99 of 4) is refused, naming it."""
     import pyarrow as pa
@@ -138,7 +139,8 @@ def _read_shards(out: Path, schema: Any, columns: list[str] | None = None,
             table = pq.read_table(path, columns=columns).select(want.names).cast(want)
         except (OSError, KeyError, pa.ArrowInvalid, pa.ArrowNotImplementedError) as err:
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            raise InputError(f"{path}: unreadable shard ({first}); delete it and run again with --resume") from None
+            raise InputError(f"{path}: unreadable shard ({first}); delete it and run again with "
+                             f"{names.resume}") from None
         if shape is not None and table.num_rows:
             for name, n in zip(("cell", "seed_index"), shape, strict=True):
                 col = table.column(name)
@@ -146,7 +148,7 @@ def _read_shards(out: Path, schema: Any, columns: list[str] | None = None,
                 if col.null_count or lo < 0 or hi >= n:
                     raise InputError(
                         f"{path}: rows for {name} {hi if hi >= n else lo}, but the sweep has {name} 0..{n - 1}; "
-                        "this shard is not from this sweep: delete it and run again with --resume"
+                        f"this shard is not from this sweep: delete it and run again with {names.resume}"
                     )
         tables.append(table)
     if not tables:
@@ -182,31 +184,33 @@ def read_results(out: str | Path, columns: Sequence[str] | None = None) -> Any:
     return _dedupe_sorted(_read_shards(out, _arrow_schema(axes), columns=wanted, shape=shape))
 
 
-def _check_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool) -> bool:
-    """Refuse an unusable --out (nothing is written); True if it is new or empty."""
+def _check_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool, names: ArgNames = PYTHON_NAMES) -> bool:
+    """Refuse an unusable output directory (nothing is written); True if it is new or empty."""
     manifest_path = out / MANIFEST
     digest = plan.digest()
     if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory; choose a new --out")
-    check_output_dir(out, "--out")  # below a file, read-only, not writable: before anything is made
+        raise InputError(f"{names.out} {out}: exists and is not a directory; choose a new {names.out}")
+    check_output_dir(out, names.out)  # below a file, read-only, not writable: before anything is made
     # the lock and a manifest temp file alone are what a run killed while starting leaves: treat as empty
     nonempty = out.is_dir() and any(not _startup_litter(p.name) for p in out.iterdir())
     if nonempty and not resume:
-        raise InputError(f"--out {out}: directory is not empty; add --resume to continue the sweep in it, "
-                         "or choose a new --out directory")
+        raise InputError(f"{names.out} {out}: directory is not empty; add {names.resume} to continue the sweep in it, "
+                         f"or choose a new {names.out} directory")
     if nonempty:
         if not manifest_path.exists():
-            raise InputError(f"--out {out}: not empty and has no {MANIFEST}, so it is not a sweep directory; "
-                             "choose a new --out directory")
-        old = read_manifest(out)
+            raise InputError(f"{names.out} {out}: not empty and has no {MANIFEST}, so it is not a sweep directory; "
+                             f"choose a new {names.out} directory")
+        old = read_manifest(out, names)
         if old.get("hash") != digest:
             raise InputError(
-                f"--out {out}: was made from a different sweep ({old.get('source')}, hash {str(old.get('hash'))[:12]}; "
-                f"{plan.source} hashes {digest[:12]}); resume only with the same sweep file, or choose a new --out"
+                f"{names.out} {out}: was made from a different sweep ({old.get('source')}, "
+                f"hash {str(old.get('hash'))[:12]}; {plan.source} hashes {digest[:12]}); resume only with the same "
+                f"sweep file, or choose a new {names.out}"
             )
         if old.get("episode_fn") != episode_fn:
-            raise InputError(f"--out {out}: was made with episode function {old.get('episode_fn')} (now {episode_fn}); "
-                             "resume with the same --episode-fn, or choose a new --out")
+            raise InputError(f"{names.out} {out}: was made with episode function {old.get('episode_fn')} "
+                             f"(now {episode_fn}); resume with the same {names.episode_fn}, "
+                             f"or choose a new {names.out}")
         return False
     return True
 
@@ -216,29 +220,29 @@ def _startup_litter(name: str) -> bool:
 
 
 @contextlib.contextmanager
-def _locked(out: Path) -> Iterator[None]:
+def _locked(out: Path, names: ArgNames = PYTHON_NAMES) -> Iterator[None]:
     """Hold an exclusive lock on the output folder (`out/.sweep.lock`, flock) for the whole run, so
-    that a second sweep on the same --out is refused instead of mixing its files into this one."""
+    that a second sweep on the same folder is refused instead of mixing its files into this one."""
     import fcntl
 
     try:
         out.mkdir(parents=True, exist_ok=True)
         fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError as err:
-        raise InputError(f"--out {out}: cannot create the folder or its lock ({err.strerror}); "
-                         "choose a writable --out") from None
+        raise InputError(f"{names.out} {out}: cannot create the folder or its lock ({err.strerror}); "
+                         f"choose a writable {names.out}") from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise InputError(f"--out {out}: another sweep is running in this folder; wait for it to finish "
-                             "(then --resume), or choose another --out") from None
+            raise InputError(f"{names.out} {out}: another sweep is running in this folder; wait for it to finish "
+                             f"(then {names.resume}), or choose another {names.out}") from None
         yield
     finally:
         os.close(fd)
 
 
-def _init_out(out: Path, plan: SweepPlan, episode_fn: str, fresh: bool) -> None:
+def _init_out(out: Path, plan: SweepPlan, episode_fn: str, fresh: bool, names: ArgNames = PYTHON_NAMES) -> None:
     """Write the manifest of a new sweep directory, or tidy up a resumed one."""
     if not fresh:
         (out / SHARDS).mkdir(exist_ok=True)
@@ -259,16 +263,16 @@ def _init_out(out: Path, plan: SweepPlan, episode_fn: str, fresh: bool) -> None:
                    "-> generate_state(1, uint64)[0] >> 1",
         "definition": plan.definition(),
     }
-    with atomic_open(manifest_path, flag="--out") as fh:  # a unique temp name, renamed into place
+    with atomic_open(manifest_path, flag=names.out) as fh:  # a unique temp name, renamed into place
         fh.write(json.dumps(manifest, indent=1, default=str) + "\n")
     (out / SHARDS).mkdir(exist_ok=True)  # first the manifest, then shards/: a killed start is resumable
 
 
-def _done_mask(out: Path, plan: SweepPlan) -> Any:
+def _done_mask(out: Path, plan: SweepPlan, names: ArgNames = PYTHON_NAMES) -> Any:
     """Boolean (n_cells, seeds_per_cell): which episodes already have a row."""
     done = np.zeros((plan.n_cells, plan.seeds_per_cell), dtype=bool)
     table = _read_shards(out, _arrow_schema(plan.axes), ["cell", "seed_index"],
-                         shape=(plan.n_cells, plan.seeds_per_cell))
+                         shape=(plan.n_cells, plan.seeds_per_cell), names=names)
     if table.num_rows:
         done[table.column("cell").to_numpy(), table.column("seed_index").to_numpy()] = True
     return done

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from jahir_sim.config import deep_copy
 from jahir_sim.errors import InputError
 from jahir_sim.result import SUMMARY_FIELDS
+from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames
 from jahir_sim.sweep.plan import INT_SUMMARY_FIELDS, Axis, AxisType, SweepPlan, _kind, episode_seeds
 from jahir_sim.sweep.store import encode_shard
 
@@ -35,7 +36,7 @@ DEFAULT_EPISODE_FN = "jahir_sim.episodes:run_batch"
 _FN_CACHE: dict[str, EpisodeFn] = {}
 
 
-def resolve_episode_fn(name: str) -> EpisodeFn:
+def resolve_episode_fn(name: str, names: ArgNames = PYTHON_NAMES) -> EpisodeFn:
     """Import `module:function`; InputError saying what is missing and what to do."""
     if name in _FN_CACHE:
         return _FN_CACHE[name]
@@ -48,7 +49,7 @@ def resolve_episode_fn(name: str) -> EpisodeFn:
         if err.name and module_name.startswith(err.name):
             raise InputError(
                 f"episode function {name}: no module {module_name!r} (is the episode runner installed?); "
-                "pass --episode-fn module:function"
+                f"pass {names.episode_fn} module:function"
             ) from None
         raise InputError(f"episode function {name}: importing {module_name} failed: {err}") from None
     fn = getattr(module, attr, None)
