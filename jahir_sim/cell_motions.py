@@ -44,6 +44,7 @@ from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, CellConfig, build_cell
 from jahir_sim.human.agent import HandGeometry
 from jahir_sim.robot.motion import JointLimits, JointTrajectory, MotionKind, limit_ratios, plan_motion
 from jahir_sim.timing.schedule import CellTiming
+from jahir_sim.timing.ticks import substeps
 
 __all__ = [
     "GRIPPER_RELEASE",
@@ -229,13 +230,13 @@ def plan_cell(config: CellConfig, settings: MotionSettings) -> CellPlan:
 
 
 def _check_dt(control_dt: float, timestep: float) -> int:
-    n = control_dt / timestep
-    if round(n) < 1 or abs(n - round(n)) > 1e-6:
+    n = substeps(control_dt, timestep)
+    if n is None:
         raise ValueError(
             f"control_dt {control_dt} s is not an integer multiple of the physics timestep {timestep} s; "
-            f"use e.g. {max(1, round(n)) * timestep:.6g} s"
+            f"use e.g. {max(1, round(control_dt / timestep)) * timestep:.6g} s"
         )
-    return round(n)
+    return n
 
 
 @functools.lru_cache(maxsize=32)

@@ -51,6 +51,7 @@ from jahir_sim.robot.motion import limit_ratios
 from jahir_sim.sensors import LightBarrier, SceneryContacts
 from jahir_sim.timing.policies import Policy, forecast_quantiles
 from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_start
+from jahir_sim.timing.ticks import substeps
 
 __all__ = [
     "SLIDE_QUEUE",
@@ -500,9 +501,8 @@ def _set_up(config: CellConfig, bolts: Any, durations: Any, joins: int, plan: Ce
         raise ValueError(f"the cell has {len(config.cubes)} cubes; {n_towers} towers of {joins + 1} need "
                          f"{n_towers * (joins + 1)} (use cell_config_for)")
     dt = plan.timing.control_dt
-    ratio = dt / config.timestep
-    n_sub = round(ratio)
-    if n_sub < 1 or abs(ratio - n_sub) > 1e-6:
+    n_sub = substeps(dt, config.timestep)
+    if n_sub is None:
         raise ValueError(f"control_dt {dt} s is not an integer multiple of the physics timestep {config.timestep} s")
 
     cell = build_cell(config)

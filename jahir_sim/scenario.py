@@ -40,6 +40,7 @@ from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_va
 from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
 from jahir_sim.errors import InputError, problems_message
 from jahir_sim.timing.kalman import KalmanParams
+from jahir_sim.timing.ticks import substeps
 
 __all__ = [
     "MAX_BOLTS",
@@ -529,8 +530,8 @@ class PhysicsSection(StrictModel):
         dt = info.data.get("timestep")
         if dt is None:
             return v
-        n = v / dt
-        if round(n) < 1 or abs(n - round(n)) > 1e-6:
+        if substeps(v, dt) is None:
+            n = v / dt
             lo, hi = max(1, math.floor(n)) * dt, max(1, math.ceil(n)) * dt
             raise ValueError(
                 f"must be an integer multiple of physics.timestep ({dt}), the control tick is whole physics steps; "
@@ -541,7 +542,9 @@ class PhysicsSection(StrictModel):
     @property
     def substeps(self) -> int:
         """Physics steps per control tick."""
-        return round(self.control_dt / self.timestep)
+        n = substeps(self.control_dt, self.timestep)
+        assert n is not None, "checked by the control_dt validator"
+        return n
 
 
 # --------------------------------------------------------------------------------------------------
