@@ -55,11 +55,21 @@ def _assets_folder() -> Path:
 
 ASSETS = _assets_folder()
 
-_STATIC = (1, 0)
 #: Half the height of the chute's guide rails: from the floor's underside (4 mm) to 8 mm above its top.
 RAIL_HALF_HEIGHT = 0.006
-_CUBE = (2, 3)
+
+# Collision bits (the table in the module docstring). The gripper's pads and palm (contype 4) are
+# set in assets/gripper/gripper.xml.
+STATIC_BIT = 1  # the static cell parts; every arm and gripper geom has it in conaffinity
+CUBE_BIT = 2
+_STATIC = (STATIC_BIT, 0)  # (contype, conaffinity)
+_CUBE = (CUBE_BIT, STATIC_BIT | CUBE_BIT)
 _NONE = (0, 0)
+
+# Geom and site groups (what a viewer shows or hides; the hand's geoms are `sensors.HAND_GROUP`, 1).
+_SOLID_GROUP = 0  # geoms that collide
+_DECOR_GROUP = 2  # geoms that never collide: bolts, beam, decoration
+_SITE_GROUP = 4
 
 _BOX = mujoco.mjtGeom.mjGEOM_BOX
 _CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
@@ -133,7 +143,7 @@ def _geom(
 ) -> mujoco.MjsGeom:
     g = body.add_geom(name=name, type=gtype, size=list(size) + [0.0] * (3 - len(size)), material=material)
     g.contype, g.conaffinity = bits
-    g.group = group if group is not None else (0 if bits != _NONE else 2)
+    g.group = group if group is not None else (_SOLID_GROUP if bits != _NONE else _DECOR_GROUP)
     if bits == _NONE:
         g.density = 0.0
     if pos is not None:
@@ -237,7 +247,7 @@ def _cube(spec: mujoco.MjSpec, cfg: CellConfig, n: int, pos: FloatArray, quat: l
     s, c = cfg.cube_size, cfg.cubes[n]
     body = spec.worldbody.add_body(name=f"cube_{n}", pos=pos.tolist(), quat=quat)
     body.add_freejoint(name=f"cube_{n}_free")
-    g = _geom(body, f"cube_{n}_box", _BOX, [s / 2] * 3, f"wood_{n % 3}", _CUBE, friction=0.3, group=0)
+    g = _geom(body, f"cube_{n}_box", _BOX, [s / 2] * 3, f"wood_{n % 3}", _CUBE, friction=0.3, group=_SOLID_GROUP)
     g.mass = cfg.cube_mass
     # stiff wood-on-wood contacts: a 6-cube tower compresses < 0.2 mm per layer (default solref sinks ~0.7 mm)
     g.solref = [max(0.004, 2 * cfg.timestep), 1.0]
@@ -247,7 +257,7 @@ def _cube(spec: mujoco.MjSpec, cfg: CellConfig, n: int, pos: FloatArray, quat: l
         for k, (hx, hy) in enumerate(hole_layout(count, s)):
             _geom(body, f"cube_{n}_{tag}_hole_{k}", _CYL, [0.0042, 0.0008], "hole",
                   pos=[hx, hy, face * (s / 2 - 0.0007)])
-    body.add_site(name=f"cube_{n}_center", size=[0.004, 0, 0], group=4)
+    body.add_site(name=f"cube_{n}_center", size=[0.004, 0, 0], group=_SITE_GROUP)
 
 
 def _tray(spec: mujoco.MjSpec, cfg: CellConfig, bolts: int) -> None:
@@ -285,7 +295,7 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
         z = u if name == "barrier_emitter" else -u
         quat = np.empty(4)
         mujoco.mju_quatZ2Vec(quat, z)
-        body.add_site(name=name, pos=p.tolist(), quat=quat.tolist(), size=[0.006, 0, 0], group=4)
+        body.add_site(name=name, pos=p.tolist(), quat=quat.tolist(), size=[0.006, 0, 0], group=_SITE_GROUP)
         _geom(body, f"{name}_post", _CYL, [0.008, (p[2] - h) / 2], "barrier_post", pos=[p[0], p[1], (p[2] + h) / 2])
         _geom(body, f"{name}_foot", _CYL, [0.03, 0.004], "barrier_post", pos=[p[0], p[1], h + 0.004])
         back = p - u * 0.012 * (1 if name == "barrier_emitter" else -1)
@@ -353,15 +363,15 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
     origin, rot = _slide(spec, cfg)
     slide_quat = _quat_axis((0, 1, 0), -math.radians(cfg.slide_angle_deg))
     pick = origin + rot @ np.array([s / 2 + 0.0005, 0, s / 2])
-    world.add_site(name="slide_pick", pos=pick.tolist(), quat=slide_quat, size=[0.006, 0, 0], group=4)
+    world.add_site(name="slide_pick", pos=pick.tolist(), quat=slide_quat, size=[0.006, 0, 0], group=_SITE_GROUP)
 
     tx, ty = cfg.tower_xy
     tower = world.add_body(name="tower_stand", pos=[tx, ty, h])
     _geom(tower, "tower_plate", _BOX, [0.04, 0.04, 0.004], "tower_base", _STATIC, pos=[0, 0, 0.004], friction=0.6)
-    world.add_site(name="tower_base", pos=[tx, ty, h + 0.008], size=[0.006, 0, 0], group=4)
+    world.add_site(name="tower_base", pos=[tx, ty, h + 0.008], size=[0.006, 0, 0], group=_SITE_GROUP)
 
     handover = np.array([cfg.handover[0], cfg.handover[1], h + cfg.handover[2]])
-    world.add_site(name="handover", pos=handover.tolist(), size=[0.01, 0, 0], group=4)
+    world.add_site(name="handover", pos=handover.tolist(), size=[0.01, 0, 0], group=_SITE_GROUP)
     _barrier(spec, cfg, handover)
     _tray(spec, cfg, sum(c.top_holes for c in cfg.cubes))
 
@@ -402,7 +412,7 @@ def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:
     `sensor_history` physics steps of history) see every such contact (`sensors.SceneryContacts`)."""
     for g in spec.geoms:
         if g.name.startswith(("robot/", "gripper/")):
-            g.conaffinity |= _STATIC[0]
+            g.conaffinity |= STATIC_BIT
         elif g.name.startswith(("barrier_emitter", "barrier_receiver")):  # posts, feet, housings: solid
             g.contype, g.conaffinity = _STATIC
     spec.add_exclude(bodyname1="robot/base", bodyname2="table")
