@@ -35,7 +35,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +45,9 @@ from jahir_sim.human.agent import HandGeometry
 from jahir_sim.robot.motion import JointLimits, JointTrajectory, MotionKind, limit_ratios, plan_motion
 from jahir_sim.timing.schedule import CellTiming
 from jahir_sim.timing.ticks import substeps
+
+if TYPE_CHECKING:
+    from jahir_sim.scenario import Scenario
 
 __all__ = [
     "GRIPPER_RELEASE",
@@ -341,7 +344,7 @@ def _seen(deliver: RobotSchedule, base: FloatArray, tool: FloatArray, dt: float)
     return float((np.argmax(left) + 1) * dt), float((np.argmax(near) + 1) * dt)
 
 
-def scenario_settings(scenario: Any) -> MotionSettings:
+def scenario_settings(scenario: Scenario) -> MotionSettings:
     """`MotionSettings` from a scenario's [motion] and [physics] tables."""
     return MotionSettings(
         kind=scenario.motion.type,
@@ -352,7 +355,7 @@ def scenario_settings(scenario: Any) -> MotionSettings:
     )
 
 
-def scenario_cell_plan(scenario: Any) -> CellPlan:
+def scenario_cell_plan(scenario: Scenario) -> CellPlan:
     """The plan for a scenario's cell (default cubes; the cubes do not change any motion)."""
     cfg = CellConfig(**scenario.cell_options())
     return plan_cell(cfg, scenario_settings(scenario))

@@ -31,7 +31,7 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +41,9 @@ from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
 from jahir_sim.errors import InputError, problems_message
 from jahir_sim.timing.kalman import KalmanParams
 from jahir_sim.timing.ticks import substeps
+
+if TYPE_CHECKING:
+    from jahir_sim.human.durations import Preset
 
 __all__ = [
     "MAX_BOLTS",
@@ -882,7 +885,7 @@ def _bolt_problems(task: TaskSection) -> list[str]:
 
 
 @functools.lru_cache(maxsize=16)
-def _load_preset(name: str) -> Any:
+def _load_preset(name: str) -> Preset:
     from jahir_sim.human.durations import load_preset
 
     return load_preset(name)

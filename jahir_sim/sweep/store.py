@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from jahir_sim.errors import InputError, short_repr
 from jahir_sim.fileio import atomic_open, check_output_dir, read_json
@@ -268,7 +269,7 @@ def _init_out(out: Path, plan: SweepPlan, episode_fn: str, fresh: bool, names: A
     (out / SHARDS).mkdir(exist_ok=True)  # first the manifest, then shards/: a killed start is resumable
 
 
-def _done_mask(out: Path, plan: SweepPlan, names: ArgNames = PYTHON_NAMES) -> Any:
+def _done_mask(out: Path, plan: SweepPlan, names: ArgNames = PYTHON_NAMES) -> NDArray[np.bool_]:
     """Boolean (n_cells, seeds_per_cell): which episodes already have a row."""
     done = np.zeros((plan.n_cells, plan.seeds_per_cell), dtype=bool)
     table = _read_shards(out, _arrow_schema(plan.axes), ["cell", "seed_index"],

@@ -85,7 +85,7 @@ class Task:
         return f"c{self.cell:07d}-s{first:07d}-{last:07d}-n{len(self.seed_indices)}"
 
 
-def _tasks(plan: SweepPlan, episode_fn: str, done: Any) -> Iterator[Task]:
+def _tasks(plan: SweepPlan, episode_fn: str, done: NDArray[np.bool_]) -> Iterator[Task]:
     for cell, values in plan.cells():
         todo = np.flatnonzero(~done[cell])
         if todo.size == 0:
