@@ -219,7 +219,7 @@ def fit_table(
     if method not in FIT_METHODS:
         raise InputError(f"method: must be one of {', '.join(FIT_METHODS)} (got {method!r})")
     if method == "mle" and P0 is not None:
-        raise InputError("P0: maximum likelihood estimates P0; drop --p0 or use --method paper")
+        raise InputError('P0: maximum likelihood estimates P0; drop P0 or use method "paper"')
     recipe = fit_params(subject, trial, bolts, durations, P0=P0)
     ub, zb, _ = pad_sequences(subject, trial, step, bolts, durations)
     if method == "paper":

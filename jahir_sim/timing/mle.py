@@ -200,7 +200,7 @@ def fit_mle(bolts: ArrayLike, durations: ArrayLike, start: KalmanParams, burn: i
         raise InputError(
             f"maximum likelihood of {_N_PARAMS} parameters needs ≥ 2 subjects and more than {2 * _N_PARAMS} steps "
             f"after the first {burn} of each (got {u.shape[0]} subject(s), {int(counted.sum())} step(s)); "
-            "use --method paper or record more"
+            'use method "paper" or record more'
         )
     scale = float(np.std(z[seen])) or 1.0
     theta0 = _pack(start, scale)
@@ -219,7 +219,7 @@ def fit_mle(bolts: ArrayLike, durations: ArrayLike, start: KalmanParams, burn: i
     at_bound = ["r"] if theta[4] < np.log(1e-6) + 2 * np.log(scale) else []  # r ≈ 0: noise-free durations?
     llf = innovations_loglik(params, u, z, burn)
     if not np.isfinite(llf):
-        raise InputError("maximum likelihood found no finite log-likelihood; use --method paper")
+        raise InputError('maximum likelihood found no finite log-likelihood; use method "paper"')
     return MleFit(
         params=params,
         log_likelihood=llf,
