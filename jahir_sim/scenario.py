@@ -481,7 +481,11 @@ class OnlineSection(StrictModel):
 
 
 class CellSection(StrictModel):
-    """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default."""
+    """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default.
+
+    The bounds are CellConfig's, or tighter where a scenario needs it (cube_size, slide_angle_deg);
+    tests/test_scenario.py checks that no value accepted here is refused by the builder.
+    """
 
     cube_size: float | None = Field(
         default=None, ge=0.03, le=0.05, description="cube edge (m); the gripper lets go of at most 5 cm"

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -322,3 +324,35 @@ def test_load_scenario_data_resolves_paths_for_later_validation(
     data["human"] = {"noise_sd": 2.0}  # what a sweep axis does
     s = scenario_from_dict(data)
     assert s.timer_params().r == 3.0 and s.name == "s"
+
+
+def _bounds(info: Any) -> tuple[float, bool, float, bool]:
+    """(low, low included, high, high included) of a pydantic field's ge/gt/le/lt (±inf if none)."""
+    low, low_in, high, high_in = -math.inf, True, math.inf, True
+    for m in info.metadata:
+        if hasattr(m, "ge"):
+            low, low_in = m.ge, True
+        elif hasattr(m, "gt"):
+            low, low_in = m.gt, False
+        elif hasattr(m, "le"):
+            high, high_in = m.le, True
+        elif hasattr(m, "lt"):
+            high, high_in = m.lt, False
+    return low, low_in, high, high_in
+
+
+def test_the_scenario_accepts_no_cell_value_the_builder_refuses() -> None:
+    """[cell] is a view of CellConfig: every bound is CellConfig's or tighter (never a value that the
+    scenario accepts and the builder then refuses). Tighter on purpose: cube_size (the gripper lets go
+    of at most 5 cm) and slide_angle_deg (steep enough for the cubes to slide)."""
+    from jahir_sim.cell.config import CellConfig
+    from jahir_sim.scenario import CellSection
+
+    tighter = set()
+    for name, info in CellSection.model_fields.items():
+        mine, builder = _bounds(info), _bounds(CellConfig.model_fields[name])
+        assert mine[0] > builder[0] or (mine[0] == builder[0] and (builder[1] or not mine[1])), (name, mine, builder)
+        assert mine[2] < builder[2] or (mine[2] == builder[2] and (builder[3] or not mine[3])), (name, mine, builder)
+        if mine != builder:
+            tighter.add(name)
+    assert tighter == {"cube_size", "slide_angle_deg"}
