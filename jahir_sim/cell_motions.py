@@ -35,7 +35,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +44,10 @@ from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, CellConfig, build_cell
 from jahir_sim.human.agent import HandGeometry
 from jahir_sim.robot.motion import JointLimits, JointTrajectory, MotionKind, limit_ratios, plan_motion
 from jahir_sim.timing.schedule import CellTiming
+from jahir_sim.timing.ticks import substeps
+
+if TYPE_CHECKING:
+    from jahir_sim.scenario import Scenario
 
 __all__ = [
     "GRIPPER_RELEASE",
@@ -229,13 +233,13 @@ def plan_cell(config: CellConfig, settings: MotionSettings) -> CellPlan:
 
 
 def _check_dt(control_dt: float, timestep: float) -> int:
-    n = control_dt / timestep
-    if round(n) < 1 or abs(n - round(n)) > 1e-6:
+    n = substeps(control_dt, timestep)
+    if n is None:
         raise ValueError(
             f"control_dt {control_dt} s is not an integer multiple of the physics timestep {timestep} s; "
-            f"use e.g. {max(1, round(n)) * timestep:.6g} s"
+            f"use e.g. {max(1, round(control_dt / timestep)) * timestep:.6g} s"
         )
-    return round(n)
+    return n
 
 
 @functools.lru_cache(maxsize=32)
@@ -340,7 +344,7 @@ def _seen(deliver: RobotSchedule, base: FloatArray, tool: FloatArray, dt: float)
     return float((np.argmax(left) + 1) * dt), float((np.argmax(near) + 1) * dt)
 
 
-def scenario_settings(scenario: Any) -> MotionSettings:
+def scenario_settings(scenario: Scenario) -> MotionSettings:
     """`MotionSettings` from a scenario's [motion] and [physics] tables."""
     return MotionSettings(
         kind=scenario.motion.type,
@@ -351,7 +355,7 @@ def scenario_settings(scenario: Any) -> MotionSettings:
     )
 
 
-def scenario_cell_plan(scenario: Any) -> CellPlan:
+def scenario_cell_plan(scenario: Scenario) -> CellPlan:
     """The plan for a scenario's cell (default cubes; the cubes do not change any motion)."""
     cfg = CellConfig(**scenario.cell_options())
     return plan_cell(cfg, scenario_settings(scenario))

@@ -31,7 +31,7 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,10 @@ from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_va
 from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
 from jahir_sim.errors import InputError, problems_message
 from jahir_sim.timing.kalman import KalmanParams
+from jahir_sim.timing.ticks import substeps
+
+if TYPE_CHECKING:
+    from jahir_sim.human.durations import Preset
 
 __all__ = [
     "MAX_BOLTS",
@@ -477,7 +481,11 @@ class OnlineSection(StrictModel):
 
 
 class CellSection(StrictModel):
-    """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default."""
+    """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default.
+
+    The bounds are CellConfig's, or tighter where a scenario needs it (cube_size, slide_angle_deg);
+    tests/test_scenario.py checks that no value accepted here is refused by the builder.
+    """
 
     cube_size: float | None = Field(
         default=None, ge=0.03, le=0.05, description="cube edge (m); the gripper lets go of at most 5 cm"
@@ -529,8 +537,8 @@ class PhysicsSection(StrictModel):
         dt = info.data.get("timestep")
         if dt is None:
             return v
-        n = v / dt
-        if round(n) < 1 or abs(n - round(n)) > 1e-6:
+        if substeps(v, dt) is None:
+            n = v / dt
             lo, hi = max(1, math.floor(n)) * dt, max(1, math.ceil(n)) * dt
             raise ValueError(
                 f"must be an integer multiple of physics.timestep ({dt}), the control tick is whole physics steps; "
@@ -541,7 +549,9 @@ class PhysicsSection(StrictModel):
     @property
     def substeps(self) -> int:
         """Physics steps per control tick."""
-        return round(self.control_dt / self.timestep)
+        n = substeps(self.control_dt, self.timestep)
+        assert n is not None, "checked by the control_dt validator"
+        return n
 
 
 # --------------------------------------------------------------------------------------------------
@@ -759,7 +769,7 @@ class Scenario(StrictModel):
         try:
             base = _load_preset(self.human.preset).population.model_dump()
         except InputError as err:
-            return [f"human.preset: {str(err).removeprefix('--preset: ')}"]
+            return [f"human.preset: {err}"]
         lo = self.human.bolt_min if self.human.bolt_min is not None else base["bolt_min"]
         hi = self.human.bolt_max if self.human.bolt_max is not None else base["bolt_max"]
         if hi <= lo:
@@ -879,7 +889,7 @@ def _bolt_problems(task: TaskSection) -> list[str]:
 
 
 @functools.lru_cache(maxsize=16)
-def _load_preset(name: str) -> Any:
+def _load_preset(name: str) -> Preset:
     from jahir_sim.human.durations import load_preset
 
     return load_preset(name)

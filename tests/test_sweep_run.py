@@ -34,7 +34,7 @@ from jahir_sim.sweep import (
     run_task_encoded,
     write_shard,
 )
-from jahir_sim.sweep_report import REPORT_METRICS, curves
+from jahir_sim.sweep.report import REPORT_METRICS, curves
 from jahir_sim.testing.sweep_toy import run_one
 
 
@@ -161,14 +161,20 @@ def test_failed_rows_shards_summary_and_plots(tmp_path: Path) -> None:
     assert all((out / "plots" / p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
 
 
-def test_without_resume_a_non_empty_dir_is_refused_and_resume_needs_the_same_sweep(tmp_path: Path) -> None:
+def test_without_resume_a_non_empty_dir_is_refused_and_resume_needs_the_same_sweep(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     sweep = write_sweep(tmp_path, seeds=2)
     out = tmp_path / "out"
     run_sweep(load_sweep(sweep), out, workers=1, episode_fn=TOY, progress=io.StringIO(), report=False)
     with pytest.raises(InputError) as info:
         run_sweep(load_sweep(sweep), out, workers=1, episode_fn=TOY, progress=io.StringIO())
-    assert str(info.value) == (f"--out {out}: directory is not empty; add --resume to continue the sweep in it, "
-                               "or choose a new --out directory")
+    # the library names its own arguments; the command line names its flags (the same check)
+    assert str(info.value) == (f"out {out}: directory is not empty; add resume=True to continue the sweep in it, "
+                               "or choose a new out directory")
+    assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--episode-fn", TOY]) == 2
+    assert capsys.readouterr().err.strip().endswith(
+        f"--out {out}: directory is not empty; add --resume to continue the sweep in it, "
+        "or choose a new --out directory")
     other = write_sweep(tmp_path, seeds=3, name="other.toml")
     with pytest.raises(InputError, match=r"was made from a different sweep \(.*sweep.toml, hash [0-9a-f]{12}; "
                        r".*other.toml hashes [0-9a-f]{12}\); resume only with the same sweep file, or choose a new"):
@@ -195,7 +201,7 @@ def test_shards_are_written_atomically(tmp_path: Path, monkeypatch: pytest.Monke
     def crash(src: object, dst: object) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr("jahir_sim.sweep.os.replace", crash)
+    monkeypatch.setattr("jahir_sim.sweep.store.os.replace", crash)
     with pytest.raises(InputError, match=r"cannot write there \(disk full"):  # fileio's one-line message
         write_shard(target, rows, plan.axes)
     assert list(folder.iterdir()) == []  # neither the shard nor its temp file
@@ -333,7 +339,8 @@ def stats_t_interval(x: np.ndarray) -> tuple[float, float]:
 
 
 def test_tasks_travel_in_bundles_and_a_task_that_raises_fails_alone() -> None:
-    from jahir_sim.sweep import EncodedShard, _Bundler, _Serial
+    from jahir_sim.sweep.backends import _Bundler, _Serial
+    from jahir_sim.sweep.tasks import EncodedShard
 
     tasks = [_task(n=n) for n in (3, 4, 2, 5, 1, 1, 30, 30)]
     bundler = _Bundler(iter(tasks), remaining=76, workers=2, target=0.5)
