@@ -31,7 +31,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("episode", ("jahir_sim.draw", "jahir_sim.cell_motions", "jahir_sim.timing_mode", "jahir_sim.episode",
                  "jahir_sim.episodes")),
     ("many episodes and outputs", ("jahir_sim.viz", "jahir_sim.sweep", "jahir_sim.replicate", "jahir_sim.figures",
-                                   "jahir_sim.robust_targets", "jahir_sim.testing")),
+                                   "jahir_sim.robust_targets", "jahir_sim.testing", "jahir_sim.env")),
     ("command line", ("jahir_sim.cli", "jahir_sim.__main__", "jahir_sim.commands")),
 )
 MUJOCO_FROM = "cell (MuJoCo)"
