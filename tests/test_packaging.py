@@ -57,3 +57,34 @@ def test_every_run_time_data_file_is_package_data() -> None:
 def test_assets_are_found_through_the_package() -> None:
     assert ASSETS == Path(str(resources.files("jahir_sim.assets")))
     assert (ASSETS / "rv6sl" / "rv6sl.xml").is_file()
+
+
+#: Import names of the declared distributions that differ from their names; tools run by `make test`.
+IMPORT_NAME = {"rerun-sdk": "rerun", "dask": "distributed", "dm-env": "dm_env"}
+TOOLS = {"ruff", "mypy"}
+
+
+def test_every_declared_dependency_is_imported_somewhere() -> None:
+    """A dependency declared and imported nowhere is a defect (it only costs installs)."""
+    import ast
+    import re
+
+    project = PYPROJECT["project"]
+    declared = list(project["dependencies"])
+    for name, reqs in project["optional-dependencies"].items():
+        declared += [r for r in reqs if not r.startswith("jahir-sim")] if name != "all" else []
+    imported: set[str] = set()
+    for folder in ("jahir_sim", "tests", "scripts"):
+        for path in (REPO / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    imported |= {a.name.split(".")[0] for a in node.names}
+                elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                    imported.add(node.module.split(".")[0])
+    unused = []
+    for req in declared:
+        dist = re.split(r"[<>=\[ ;]", req, maxsplit=1)[0]
+        module = IMPORT_NAME.get(dist, dist.replace("-", "_"))
+        if dist not in TOOLS and module not in imported:
+            unused.append(dist)
+    assert unused == [], "declared in pyproject.toml but imported nowhere: drop them or use them"
