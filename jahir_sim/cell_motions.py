@@ -11,7 +11,7 @@ timing-only mode uses their durations. Poses (TCP = the gripper's grasp centre, 
     pick_lift    pick_above moved 5 mm up the chute (the lift draws the cube off the end stop)
     handover     the hand-over site; tool horizontal along +y (towards the human's left, never
                  at the human), pads on the cube's ±x faces, so the human's palm-down hand takes
-                 the cube from above with its fingers on the +x face (README "The closed loop")
+                 the cube from above with its fingers on the +x face (docs/cell-and-motion.md, "The closed loop")
     ready        5 cm towards the robot and 12 cm below the hand-over position, same orientation:
                  the delivery comes from below into the hand
     retreat      7 cm back along the tool axis (−y) from handover: the pads slide off the cube

@@ -1,4 +1,4 @@
-"""The physics closed loop: one episode of the JAHIR cell in MuJoCo (README "The closed loop").
+"""The physics closed loop: one episode of the JAHIR cell in MuJoCo (docs/cell-and-motion.md, "The closed loop").
 
 The runner owns the clock. Each control tick (control_dt, a whole number of physics steps) it
 

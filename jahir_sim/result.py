@@ -14,7 +14,7 @@
              robot_scenery_contact_steps, robot_scenery_penetration_max, hand_scenery_penetration_max,
              cost_total, cost_mean}}
 ```
-`limit_ratio_*` are of the *simulated* arm (physics mode only; README "Robot motion" says how they
+`limit_ratio_*` are of the *simulated* arm (physics mode only; docs/cell-and-motion.md, "Robot motion", says how they
 are measured), `planned_limit_ratio_*` of the planned motions (both modes), `tracking_error_max`
 the worst |simulated − planned| joint angle (rad), `barrier_blocked_by_robot_steps` the physics steps
 in which something else than the hand (or the cube in it) was in the light barrier's beam,

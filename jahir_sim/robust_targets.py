@@ -8,7 +8,7 @@
   3–30 inside [q05, q95].
 
 MAE = mean over episodes and the given steps of |predicted − measured| (steps 1-based, inclusive).
-`python -m jahir_sim.robust_targets [SCENARIO.toml] --seeds 500` prints the table of the README;
+`python -m jahir_sim.robust_targets [SCENARIO.toml] --seeds 500` prints the table of docs/model-and-timer.md;
 without a scenario file it uses `DEFAULT_SCENARIO` (the same as `scenarios/policy_kalman.toml`).
 """
 

@@ -18,8 +18,8 @@ planning its motions, which needs MuJoCo: `episodes.check_cell`, run by `jahir-s
 Relative paths in a file (`timer.params`, `human.preset` given as a .json path) are resolved
 against the file's folder; paths given with `--set` against the current directory.
 
-The key reference (generated from the field descriptions below by `reference_table()`) is in the
-README, section "Scenarios"; `tests/test_scenario.py` checks that it is up to date.
+The key reference (generated from the field descriptions below by `reference_table()`) is in
+docs/scenarios.md, section "Keys"; `tests/test_scenario.py` checks that it is up to date.
 """
 
 from __future__ import annotations
@@ -1055,7 +1055,7 @@ _TYPE_WORDS = {
 
 
 def reference_table() -> str:
-    """The README's key reference: one row per key (dotted), default, allowed values, meaning."""
+    """The key reference of docs/scenarios.md: one row per key (dotted), default, allowed values, meaning."""
     rows = ["| key | default | allowed | meaning |", "|---|---|---|---|"]
 
     def walk(model: type[BaseModel], prefix: str) -> None:

@@ -6,7 +6,7 @@ barrier's own housings and posts. The cell places it (`CellConfig.barrier_*`) wh
 hand crosses it on its final reach to the hand-over position and the robot and the cubes it carries
 never do (checked on the robot's whole planned swept trajectory, tests/test_cell_barrier.py); the
 physics runner counts every physics step in which something other than the hand (or the cube in
-it) is in the beam (`barrier_blocked_by_robot_steps`, README "The cell").
+it) is in the beam (`barrier_blocked_by_robot_steps`, docs/cell-and-motion.md, "The cell").
 
 Two MuJoCo `rangefinder` sensors look along the beam, one from each end (`barrier_beam` from the
 emitter, `barrier_beam_back` from the receiver); MuJoCo evaluates them at every physics step and

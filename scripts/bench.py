@@ -23,7 +23,7 @@
 4. Where a physics step's time goes: MuJoCo's own timers (`data.timer`, mjTIMER_*) of the recording
    run and of the bare replay, µs per physics step, and their contacts and constraint rows.
 
-Prints measured figures only; targets are compared in the README, never asserted in tests.
+Prints measured figures only; targets are compared in docs/benchmarks.md, never asserted in tests.
 """
 
 from __future__ import annotations

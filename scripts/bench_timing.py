@@ -2,7 +2,7 @@
 
     PYTHONPATH=. python scripts/bench_timing.py [--episodes 20000]
 
-Prints measured figures only; targets are compared in the README, never asserted in tests.
+Prints measured figures only; targets are compared in docs/benchmarks.md, never asserted in tests.
 """
 
 from __future__ import annotations

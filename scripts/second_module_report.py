@@ -1,4 +1,4 @@
-"""The README's second-module table and figure, from the shipped sweep's results.
+"""The second-module table and figure of docs/second-module.md, from the shipped sweep's results.
 
     jahir-sim sweep sweeps/second_module.toml --out out/second_module
     PYTHONPATH=$PWD python scripts/second_module_report.py out/second_module [--png docs/second_module_cost.png]

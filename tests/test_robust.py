@@ -1,5 +1,5 @@
 """The `robust` timer: exact reduction to the Kalman filter, its mixture quantiles, and the issue's
-three targets on fewer seeds than the README's measurement (timing mode)."""
+three targets on fewer seeds than docs/model-and-timer.md's measurement (timing mode)."""
 
 from __future__ import annotations
 
@@ -91,14 +91,14 @@ def test_robust_policy_reports_quantiles_in_the_step_records() -> None:
 
 
 def test_the_three_targets_on_200_seeds() -> None:
-    """The README's measurement (2000 seeds) on 200 others, with margins for the smaller sample."""
+    """The measurement of docs/model-and-timer.md (2000 seeds) on 200 others, with margins for the smaller sample."""
     res = measure(SCENARIO, list(range(50_000, 50_200)))
     k, r = res["kalman"], res["robust"]
     assert k["outlier_ratio"] > 2.0  # the paper's filter relapses ...
-    assert r["outlier_ratio"] < 1.3  # ... robust does not (README: 1.163 on 2000 seeds; target 1.2)
-    assert res["ratio"]["change_vs_kalman"] < 1.10  # README: 1.022 (target 1.05)
-    assert res["ratio"]["rms_vs_kalman"] < 1.0  # README: 0.956 (target ≤ 1.02)
-    assert 0.88 <= r["coverage_90"] <= 0.93  # README: 0.904 (target 0.90 ± 0.02)
+    assert r["outlier_ratio"] < 1.3  # ... robust does not (docs/model-and-timer.md: 1.163 on 2000 seeds; target 1.2)
+    assert res["ratio"]["change_vs_kalman"] < 1.10  # docs/model-and-timer.md: 1.022 (target 1.05)
+    assert res["ratio"]["rms_vs_kalman"] < 1.0  # docs/model-and-timer.md: 0.956 (target ≤ 1.02)
+    assert 0.88 <= r["coverage_90"] <= 0.93  # docs/model-and-timer.md: 0.904 (target 0.90 ± 0.02)
 
 
 def test_robust_drives_a_physics_episode_like_the_timing_one() -> None:

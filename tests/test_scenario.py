@@ -1,4 +1,4 @@
-"""The scenario schema: defaults, loading, overrides, every broken file's exact message, the README table."""
+"""The scenario schema: defaults, loading, overrides, every broken file's exact message, the docs key table."""
 
 from __future__ import annotations
 
@@ -205,9 +205,9 @@ def test_shipped_scenarios_are_the_promised_ones() -> None:
     } <= names
 
 
-def test_readme_key_table_is_up_to_date() -> None:
-    readme = (ROOT / "README.md").read_text()
-    assert reference_table() in readme, (
+def test_docs_key_table_is_up_to_date() -> None:
+    page = (ROOT / "docs" / "scenarios.md").read_text()
+    assert reference_table() in page, (
         "regenerate with: python -c 'from jahir_sim.scenario import reference_table; print(reference_table())'"
     )
 

@@ -178,15 +178,15 @@ def test_local_cluster_binds_loopback_only_and_matches_run_task(tmp_path: Path) 
         assert table.drop_columns(list(drop)).to_pylist() == rows.drop_columns(list(drop)).to_pylist()
 
 
-def test_readme_dask_config_for_cluster_nodes_is_the_local_clusters() -> None:
-    """The YAML the README tells cluster users to install holds exactly `DASK_CONFIG`."""
+def test_docs_dask_config_for_cluster_nodes_is_the_local_clusters() -> None:
+    """The YAML docs/sweeps.md tells cluster users to install holds exactly `DASK_CONFIG`."""
     import re
 
     import yaml
 
     from jahir_sim.sweep import DASK_CONFIG
 
-    text = (REPO / "README.md").read_text()
+    text = (REPO / "docs" / "sweeps.md").read_text()
     section = text[text.index("### On a Dask cluster"):]
     block = re.search(r"```yaml\n(.*?)```", section, re.S)
     assert block is not None

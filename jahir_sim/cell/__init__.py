@@ -1,4 +1,4 @@
-"""The JAHIR cell as MuJoCo model: config, builder, handles. See README section "The cell"."""
+"""The JAHIR cell as MuJoCo model: config, builder, handles. See docs/cell-and-motion.md, "The cell"."""
 
 from __future__ import annotations
 

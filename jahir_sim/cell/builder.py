@@ -7,7 +7,7 @@ Parts loaded from MJCF files and attached with name scoping (`MjSpec.attach`):
 Parts generated here because their shape is a function of the config: table, slide (chute),
 bolt tray with bolts, tower base, cubes with their hole patterns, light barrier, sites.
 
-The contract names (see README "The cell") are bare where the issue names them: sites
+The contract names (see docs/cell-and-motion.md, "The cell") are bare where the issue names them: sites
 `robot_base`, `flange`, `handover`, `barrier_emitter`, `barrier_receiver`, `slide_pick`,
 `tower_base`, bodies `cube_<n>` and `hand`; joints keep their prefix (`robot/j1` … `robot/j6`).
 

@@ -6,7 +6,7 @@ How to drive the cell (all through `CellHandles`, nothing here allocates per ste
   actuator's activation (`data.act`), ctrl is its rate ds/dt, and force = kp·(s − q) − kv·q̇
   (gravity compensated through the actuators). MuJoCo integrates s at every physics step, so a
   set-point that is given as a rate over a control tick moves smoothly (linearly) through the tick
-  instead of jumping at the tick (README "Robot motion"). `set_arm(data, q_ref, qd_ref)` puts the
+  instead of jumping at the tick (docs/cell-and-motion.md, "Robot motion"). `set_arm(data, q_ref, qd_ref)` puts the
   set-point at q_ref (held: rate 0); passing the reference velocity adds the feed-forward
   `kv/kp · q̇_ref`, which turns the servo into kp·(q_ref − q) + kv·(q̇_ref − q̇) and removes the
   velocity lag (≈ 10 mm at 1 rad/s otherwise). `set_arm_rate(data, rate)` sets ds/dt.

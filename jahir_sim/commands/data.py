@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=2,
         metavar="N",
         help="--method mle: leave each subject's first N steps out of the maximised likelihood (default 2, the "
-        "paper's adaptation steps; 0 = the full likelihood; see the README)",
+        "paper's adaptation steps; 0 = the full likelihood; see docs/model-and-timer.md)",
     )
     fit.set_defaults(func=run_fit)
 

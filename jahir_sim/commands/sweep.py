@@ -14,7 +14,7 @@ def register(subparsers: Any) -> None:
         help="run a grid of scenario variants × seeds in parallel into Parquet shards (resumable)",
         description="Run every cell of a sweep file (base scenario + axes over dotted keys) for "
         "seeds_per_cell seeds; rows go to DIR/shards/*.parquet, the summary to DIR/summary.csv/.md "
-        "and plots to DIR/plots/. See README, 'Sweeps'.",
+        "and plots to DIR/plots/. See docs/sweeps.md.",
     )
     p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (new or empty, or with --resume)")

@@ -77,7 +77,7 @@ FloatArray = NDArray[np.float64]
 MotionKind = Literal["ruckig", "minjerk"]
 N_JOINTS = 6
 
-# Defaults for a hand-over next to a person (see README "Robot motion"): half the published joint
+# Defaults for a hand-over next to a person (see docs/cell-and-motion.md, "Robot motion"): half the published joint
 # speeds; each joint reaches that speed in 0.3 s (acceleration = v / 0.3 s) and that acceleration in
 # 0.1 s (jerk = a / 0.1 s). With these, a ~0.3–0.5 m ready → hand-over move is feasible in well under
 # the paper's 1.5 s, so the nominal 1.5 s delivery is a slowed-down (on-time), not a late, motion.

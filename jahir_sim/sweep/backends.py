@@ -122,7 +122,7 @@ DASK_CONFIG: dict[str, Any] = {
     "distributed.worker.memory.monitor-interval": "1s",
 }
 """Dask settings for sweep throughput. The LocalCluster gets them; give workers started with `dask
-worker` the same in a Dask config file (README, "On a Dask cluster"). Together worth ~10-15 % on a
+worker` the same in a Dask config file (docs/sweeps.md, "On a Dask cluster"). Together worth ~10-15 % on a
 loaded 2-core machine (`scripts/bench_sweep.py`)."""
 
 

@@ -22,7 +22,7 @@ likelihood) leaves each subject's first `burn` terms out of the sum: the likelih
 steps *given* the first ones (the filter still runs over them). The paper's population has a
 strong learning effect over the first steps of a session, which the random-walk model describes
 badly; the full likelihood then trades the later steps' forecasts for those first steps. Measured
-on the paper population (README, "Fitting by maximum likelihood"), burn 2 predicts steps 3–30
+on the paper population (docs/model-and-timer.md, "Fitting by maximum likelihood"), burn 2 predicts steps 3–30
 better than burn 0 at every noise level, and better than the paper's recipe.
 
 Parameters are optimised unconstrained: x0 as is, log q_offset, log q_slope, log r, and P0 by its

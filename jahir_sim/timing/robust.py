@@ -13,7 +13,7 @@ p_o, σ_o² and r are then fitted by maximum likelihood of this switching model 
 without each subject's first `timer.burn` steps (default 2, as for `timer.method = "mle"`), with x0,
 Q, P0 held (`fit_robust`). The change hazard p_c cannot be fitted on data without changes
 (the paper population's): `Scenario.robust_params` sets it to one change per session of the fitting
-data, a priori. Nothing is set by hand per scenario (README, "The robust timer", has the evidence
+data, a priori. Nothing is set by hand per scenario (docs/model-and-timer.md, "The robust timer", has the evidence
 for these choices).
 
 The exact filter of a switching model keeps 3^k Gaussians; this one is the second-order
