@@ -60,6 +60,7 @@ def test_assets_are_found_through_the_package() -> None:
 
 
 #: Import names of the declared distributions that differ from their names; tools run by `make test`.
+#: (`dm-env[test_utils]` in the test extra: `dm_env.test_utils` needs dm-tree, which nothing else brings.)
 IMPORT_NAME = {"rerun-sdk": "rerun", "dask": "distributed", "dm-env": "dm_env"}
 TOOLS = {"ruff", "mypy"}
 
