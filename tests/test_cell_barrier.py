@@ -6,6 +6,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from swept_motion import swept_poses
 
 from jahir_sim.cell import Cell, CellConfig, build_cell
 from jahir_sim.cell_motions import GRIP_DEPTH, MotionSettings, plan_cell
@@ -108,23 +109,17 @@ def test_the_robot_and_its_cube_never_come_near_the_beam_on_their_whole_swept_tr
     tcp = h.site["gripper/tcp"]
     size = cell.config.cube_size
     closest = np.inf
-    for name in ("first", "deliver", "fetch"):
-        table = getattr(plan, name)
-        q = np.vstack([table.start[None, :], table.q])
-        for j in range(table.ticks):
-            carried = name == "deliver" or table.gripper[j] < size / 2
-            for s in np.linspace(0.2, 1.0, 5):
-                data.qpos[h.arm_qpos_adr] = q[j] + s * (q[j + 1] - q[j])
-                data.qpos[h.finger_qpos_adr] = max(float(table.gripper[j]), size / 2)
-                data.qpos[adr : adr + 3] = [2.0, 2.0, 0.1]
-                mujoco.mj_kinematics(m, data)
-                if carried:  # held GRIP_DEPTH beyond the TCP along the tool axis
-                    axis = data.site_xmat[tcp].reshape(3, 3)[:, 2]
-                    data.qpos[adr : adr + 3] = data.site_xpos[tcp] + GRIP_DEPTH * axis
-                    mujoco.mju_mat2Quat(data.qpos[adr + 3 : adr + 7], data.site_xmat[tcp])
-                    mujoco.mj_kinematics(m, data)
-                for g in [*robot, box]:
-                    closest = min(closest, mujoco.mj_geomDistance(m, data, beam, g, 0.05, None))
+    for name, j in swept_poses(cell, plan, data):
+        carried = name == "deliver" or getattr(plan, name).gripper[j] < size / 2
+        data.qpos[adr : adr + 3] = [2.0, 2.0, 0.1]
+        mujoco.mj_kinematics(m, data)
+        if carried:  # held GRIP_DEPTH beyond the TCP along the tool axis
+            axis = data.site_xmat[tcp].reshape(3, 3)[:, 2]
+            data.qpos[adr : adr + 3] = data.site_xpos[tcp] + GRIP_DEPTH * axis
+            mujoco.mju_mat2Quat(data.qpos[adr + 3 : adr + 7], data.site_xmat[tcp])
+            mujoco.mj_kinematics(m, data)
+        for g in [*robot, box]:
+            closest = min(closest, mujoco.mj_geomDistance(m, data, beam, g, 0.05, None))
     assert 0.010 < closest < 0.05, closest
 
 

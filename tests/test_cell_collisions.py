@@ -6,6 +6,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from swept_motion import swept_poses
 
 from jahir_sim.cell import Cell, CellConfig, build_cell
 from jahir_sim.cell.builder import SCENERY_BODIES
@@ -65,24 +66,16 @@ def test_a_robot_pushed_into_the_scenery_is_counted_at_every_physics_step(cell: 
 def test_the_planned_robot_motions_keep_clear_of_the_scenery(cell: Cell) -> None:
     """Every arm and gripper geom along all planned motions (2 ms, linear between the 10 ms rows): at
     least 3 mm from every scenery geom (measured: 5.5 mm, the jaws above the chute's rails at the pick)."""
-    m, h = cell.model, cell.handles
+    m = cell.model
     data = cell.make_data()
     plan = plan_cell(cell.config, MotionSettings())
     robot, scenery = _robot_and_scenery(cell)
-    size = cell.config.cube_size
     closest = np.inf
-    for name in ("first", "deliver", "fetch"):
-        table = getattr(plan, name)
-        q = np.vstack([table.start[None, :], table.q])
-        for j in range(table.ticks):
-            for s in np.linspace(0.2, 1.0, 5):
-                data.qpos[h.arm_qpos_adr] = q[j] + s * (q[j + 1] - q[j])
-                data.qpos[h.finger_qpos_adr] = max(float(table.gripper[j]), size / 2)
-                mujoco.mj_kinematics(m, data)
-                for r in robot:
-                    for g in scenery:
-                        centres = np.linalg.norm(data.geom_xpos[r] - data.geom_xpos[g])
-                        gap = centres - m.geom_rbound[r] - m.geom_rbound[g]
-                        if gap < 0.01:
-                            closest = min(closest, mujoco.mj_geomDistance(m, data, r, g, 0.01, None))
+    for _ in swept_poses(cell, plan, data):
+        for r in robot:
+            for g in scenery:
+                centres = np.linalg.norm(data.geom_xpos[r] - data.geom_xpos[g])
+                gap = centres - m.geom_rbound[r] - m.geom_rbound[g]
+                if gap < 0.01:
+                    closest = min(closest, mujoco.mj_geomDistance(m, data, r, g, 0.01, None))
     assert 0.003 < closest < 0.01, closest
