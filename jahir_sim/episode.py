@@ -270,6 +270,30 @@ class _Debounce:
         self.armed, self.count, self.fired = False, 0, False
 
 
+class _SphereGaps:
+    """Bounding-sphere gaps between two geom sets, for the loop: |centre a − centre b| − r_a − r_b, a
+    lower bound of each pair's distance, computed into preallocated arrays (`a_xyz` keeps set a's
+    centres of the last call)."""
+
+    def __init__(self, m: mujoco.MjModel, a: Sequence[int], b: Sequence[int]) -> None:
+        self.a_ids, self.b_ids = np.array(a), np.array(b)
+        self.rsum = m.geom_rbound[self.a_ids][:, None] + m.geom_rbound[self.b_ids][None, :]
+        self.a_xyz, self.b_xyz = np.empty((len(a), 3)), np.empty((len(b), 3))
+        self.diff = np.empty((len(a), len(b), 3))
+        self.gap = np.empty((len(a), len(b)))
+
+    def __call__(self, data: mujoco.MjData) -> FloatArray:
+        diff, gap = self.diff, self.gap
+        data.geom_xpos.take(self.a_ids, 0, self.a_xyz)
+        data.geom_xpos.take(self.b_ids, 0, self.b_xyz)
+        np.subtract(self.a_xyz[:, None, :], self.b_xyz[None, :, :], out=diff)
+        np.multiply(diff, diff, out=diff)
+        np.add.reduce(diff, axis=2, out=gap)
+        np.sqrt(gap, out=gap)
+        np.subtract(gap, self.rsum, out=gap)
+        return gap
+
+
 class _Distance:
     """Minimum robot–hand distance and overlap count, sampled while the hand is near the TCP.
 
@@ -281,11 +305,8 @@ class _Distance:
     def __init__(self, m: mujoco.MjModel, hand_body: int, grasp_site: int, tcp_site: int) -> None:
         hand, robot = _distance_geoms(m, hand_body)
         self.m = m
-        self.hand_ids, self.robot_ids = np.array(hand), np.array(robot)
-        self.rsum = m.geom_rbound[self.hand_ids][:, None] + m.geom_rbound[self.robot_ids][None, :]
-        self.hand_xyz, self.robot_xyz = np.empty((len(hand), 3)), np.empty((len(robot), 3))
-        self.diff = np.empty((len(hand), len(robot), 3))
-        self.gap = np.empty((len(hand), len(robot)))
+        self.gaps = _SphereGaps(m, hand, robot)
+        self.hand_ids, self.robot_ids = self.gaps.a_ids, self.gaps.b_ids
         self.sites = grasp_site, tcp_site
         self.minimum = math.inf
         self.contacts = 0
@@ -295,14 +316,7 @@ class _Distance:
         dx, dy, dz = gx[0] - tx[0], gx[1] - tx[1], gx[2] - tx[2]
         if dx * dx + dy * dy + dz * dz >= NEAR * NEAR:
             return
-        diff, gap = self.diff, self.gap
-        data.geom_xpos.take(self.hand_ids, 0, self.hand_xyz)
-        data.geom_xpos.take(self.robot_ids, 0, self.robot_xyz)
-        np.subtract(self.hand_xyz[:, None, :], self.robot_xyz[None, :, :], out=diff)
-        np.multiply(diff, diff, out=diff)
-        np.add.reduce(diff, axis=2, out=gap)
-        np.sqrt(gap, out=gap)
-        np.subtract(gap, self.rsum, out=gap)
+        gap = self.gaps(data)
         lower = float(gap.min())
         if lower >= EXACT:
             self.minimum = min(self.minimum, lower)
@@ -347,29 +361,19 @@ class _HandClearance:
         mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "human_mat")
         self.table = [g for g in (top, mat) if g >= 0]
         self.m = m
-        self.hand_ids, self.other_ids = np.array(hand), np.array(other)
+        self.gaps = _SphereGaps(m, hand, other)
+        self.hand_ids, self.other_ids = self.gaps.a_ids, self.gaps.b_ids
         self.hand_r = m.geom_rbound[self.hand_ids]
-        self.rsum = m.geom_rbound[self.hand_ids][:, None] + m.geom_rbound[self.other_ids][None, :]
-        self.hand_xyz, self.other_xyz = np.empty((len(hand), 3)), np.empty((len(other), 3))
-        self.diff = np.empty((len(hand), len(other), 3))
-        self.gap = np.empty((len(hand), len(other)))
         self.minimum = 0.0
 
     def update(self, data: mujoco.MjData, held_geom: int = -1) -> None:
-        diff, gap = self.diff, self.gap
-        data.geom_xpos.take(self.hand_ids, 0, self.hand_xyz)
-        data.geom_xpos.take(self.other_ids, 0, self.other_xyz)
-        np.subtract(self.hand_xyz[:, None, :], self.other_xyz[None, :, :], out=diff)
-        np.multiply(diff, diff, out=diff)
-        np.add.reduce(diff, axis=2, out=gap)
-        np.sqrt(gap, out=gap)
-        np.subtract(gap, self.rsum, out=gap)
+        gap = self.gaps(data)
         if held_geom in self.cube_col:
             gap[:, self.cube_col[held_geom]] = math.inf
         # only penetration counts: pairs whose bounds overlap get the exact distance
         for g in self.table:  # the hand geoms' lowest points against the (level) table top and mat
             top = data.geom_xpos[g][2] + self.m.geom_size[g][2]
-            for ia in np.nonzero(self.hand_xyz[:, 2] - self.hand_r - top < 0.0)[0]:
+            for ia in np.nonzero(self.gaps.a_xyz[:, 2] - self.hand_r - top < 0.0)[0]:
                 d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), g, EXACT, None)
                 self.minimum = min(self.minimum, d)
         if float(gap.min()) >= 0.0:
