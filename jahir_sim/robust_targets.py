@@ -37,7 +37,7 @@ STRATEGY: tuple[str, ...] = ("strategy.step=15", "strategy.d_offset=6")
 
 
 def _events(path: str | Path | None, policy: str, overrides: Sequence[str], seeds: Sequence[int]) -> Any:
-    from jahir_sim.timing_mode import run_timing_events
+    from jahir_sim.episode.timing import run_timing_events
 
     sets = [f"policy={policy}", *overrides]
     if path is None:

@@ -367,7 +367,7 @@ class TimerSection(StrictModel):
 
 class MotionSection(StrictModel):
     """The robot's motions: planner, delivery time, joint limits and the gripper's pauses (the planned
-    motions, `cell_motions.scenario_cell_plan`, that both modes use)."""
+    motions, `episode.plan.scenario_cell_plan`, that both modes use)."""
 
     type: Literal["ruckig", "minjerk"] = Field(
         default="ruckig",

@@ -11,7 +11,7 @@
       per tick, from the episode's initial state. The replay has no hand welds and no cube
       teleports, so the handed-over cubes fall instead of being built into towers: it does less
       contact work than the episode, and this ratio overstates the overhead.
-2. Timing-only episodes per second (`timing_mode.timing_summaries`, batched over `--episodes`
+2. Timing-only episodes per second (`episode.timing.timing_summaries`, batched over `--episodes`
    seeds) against physics episodes per second. Target ≥ 10⁴×.
 3. The timing mode per worker (issue 16): `episodes.run_batch` (what a sweep's task calls) on
    batches of `--batch-size` seeds of `scenarios/policy_kalman.toml` (and `policy_online.toml`
@@ -39,10 +39,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-import jahir_sim.episode as episode_module
-from jahir_sim.episode import run_physics_episode
+import jahir_sim.episode.physics as episode_module
+from jahir_sim.episode.physics import run_physics_episode
+from jahir_sim.episode.timing import timing_summaries
 from jahir_sim.scenario import load_scenario
-from jahir_sim.timing_mode import timing_summaries
 
 
 class _Commands:
@@ -129,13 +129,13 @@ def _timing_per_worker(batch: int, repeats: int) -> None:
 
 
 def _timing_one(path: Path, batch: int, repeats: int) -> None:
-    from jahir_sim.draw import draw_episodes
-    from jahir_sim.episodes import run_batch
+    from jahir_sim.episode import run_batch
+    from jahir_sim.episode.draw import draw_episodes
+    from jahir_sim.episode.timing import TimingOnline, cell_timing, hand_durations, make_scenario_policy, timing_stats
     from jahir_sim.human.durations import cohort_from_uniforms, uniforms_per_subject_block
     from jahir_sim.result import ADAPTATION_STEPS, summary_columns
     from jahir_sim.streams import uniform_block
     from jahir_sim.timing.schedule import simulate_sums
-    from jahir_sim.timing_mode import TimingOnline, cell_timing, hand_durations, make_scenario_policy, timing_stats
 
     name = path.stem
     scenario = load_scenario(path)

@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 
 from jahir_sim.env import make, make_gymnasium
+from jahir_sim.episode.timing import cell_timing, run_timing_batch, run_timing_events
 from jahir_sim.scenario import load_scenario
 from jahir_sim.timing.schedule import scheduled_start
-from jahir_sim.timing_mode import cell_timing, run_timing_batch, run_timing_events
 
 ROOT = Path(__file__).resolve().parents[1]
 

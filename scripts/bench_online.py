@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jahir_sim.episodes import run_episode
+from jahir_sim.episode import run_episode
 from jahir_sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

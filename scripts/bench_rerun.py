@@ -175,7 +175,7 @@ def rollout(model: mujoco.MjModel, motion: Motion, n_steps: int, control_every: 
 
 def episode_overhead(scenario_path: str, repeat: int, rrd: str | None) -> int:
     """Wall time of the physics episode without and with the Rerun observer; prints the ratio."""
-    from jahir_sim.episode import run_physics_episode
+    from jahir_sim.episode.physics import run_physics_episode
     from jahir_sim.scenario import load_scenario
     from jahir_sim.viz.observer import RerunObserver
 

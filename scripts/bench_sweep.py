@@ -14,7 +14,7 @@ Prints episodes per second and the ratios (issue 6 targets: 2 workers ≥ 1.8 ×
 The default episode function is the toy (`jahir_sim.testing.sweep_toy:run_batch`), whose cost per
 episode is set by --work (numbers drawn per episode): it measures the sweep machinery alone. For the
 real thing (the figures in docs/benchmarks.md):
-    --episode-fn jahir_sim.episodes:run_batch --scenario scenarios/policy_kalman.toml \
+    --episode-fn jahir_sim.episode:run_batch --scenario scenarios/policy_kalman.toml \
     --episodes 1600000 --batch-size 5000 --repeat 5
 
 `--rss-episodes N` instead runs one sweep of N episodes (the same 16 cells of --scenario, default

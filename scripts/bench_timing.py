@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from jahir_sim.episodes import run_batch
+from jahir_sim.episode import run_batch
 from jahir_sim.scenario import scenario_from_dict
 
 

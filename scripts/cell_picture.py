@@ -3,7 +3,7 @@
     MUJOCO_GL=egl PYTHONPATH=. python scripts/cell_picture.py docs/cell.png [--size 960x720]
 
 Three cubes already stand in the tower, the robot holds the next one at `handover` in the pose of
-the episode's deliveries (`cell_motions.plan_cell`: tool along +y, pads on the cube's ±x faces), the
+the episode's deliveries (`episode.plan.plan_cell`: tool along +y, pads on the cube's ±x faces), the
 human's hand comes down for it and is about to break the light barrier's beam (the thin red line
 between the two yellow housings); the others wait on the slide.
 """
@@ -17,7 +17,7 @@ import numpy as np
 
 from jahir_sim.cell import GRIPPER_CLOSED, CellConfig, build_cell
 from jahir_sim.cell.render import render_image, save_png
-from jahir_sim.cell_motions import GRIP_DEPTH, MotionSettings, plan_cell
+from jahir_sim.episode.plan import GRIP_DEPTH, MotionSettings, plan_cell
 
 
 def main() -> None:

@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from jahir_sim.env import make
+from jahir_sim.episode.timing import run_timing_batch
 from jahir_sim.errors import InputError
 from jahir_sim.scenario import load_scenario
-from jahir_sim.timing_mode import run_timing_batch
 
 FEATURES = ("u", "bias", "bolts_left", "last_bolt", "since_last_visit", "visit_pace", "return_seen", "hand_distance",
             "hand_approach", "robot_ready")

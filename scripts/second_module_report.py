@@ -68,8 +68,8 @@ def main() -> None:
     print("blind tracker (10 m): online / quantile − 1 = " + ", ".join(f"{b:+.4f}" for b in blind))
 
     # per-step waits and holds at the defaults: the same episodes, with their step records
+    from jahir_sim.episode.timing import _batch_events
     from jahir_sim.scenario import load_scenario
-    from jahir_sim.timing_mode import _batch_events
 
     seed_list = [seeds[i] for i in sorted(seeds)]
     print("\ndefaults, over all steps of the episodes: human wait p50 / p95 / max; robot hold p50 / p95 / p99 / max, "

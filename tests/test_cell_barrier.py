@@ -9,8 +9,8 @@ import pytest
 from swept_motion import swept_poses
 
 from jahir_sim.cell import Cell, CellConfig, build_cell
-from jahir_sim.cell_motions import GRIP_DEPTH, MotionSettings, plan_cell
-from jahir_sim.sensors import HAND_GROUP, LightBarrier
+from jahir_sim.cell.sensors import HAND_GROUP, LightBarrier
+from jahir_sim.episode.plan import GRIP_DEPTH, MotionSettings, plan_cell
 
 
 @pytest.fixture(scope="module")

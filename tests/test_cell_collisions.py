@@ -10,8 +10,8 @@ from swept_motion import swept_poses
 
 from jahir_sim.cell import Cell, CellConfig, build_cell
 from jahir_sim.cell.builder import SCENERY_BODIES
-from jahir_sim.cell_motions import MotionSettings, plan_cell
-from jahir_sim.sensors import SceneryContacts
+from jahir_sim.cell.sensors import SceneryContacts
+from jahir_sim.episode.plan import MotionSettings, plan_cell
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,8 @@ import pytest
 from cell_support import jerk_limited, sample, warnings_of
 
 from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, Cell, CellConfig, build_cell
-from jahir_sim.cell_motions import GRIP_DEPTH
-from jahir_sim.sensors import LightBarrier
+from jahir_sim.cell.sensors import LightBarrier
+from jahir_sim.episode.plan import GRIP_DEPTH
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,7 @@ def pick_from_slide(cell: Cell, data: mujoco.MjData) -> None:
     pick = h.site_pose(data, "slide_pick")
     normal, across = pick[:3, 2], pick[:3, 1]
     q = h.arm_q(data)
-    # the pads on the upper part of the cube, the jaws above the chute's rails (cell_motions.GRIP_DEPTH)
+    # the pads on the upper part of the cube, the jaws above the chute's rails (episode.plan.GRIP_DEPTH)
     grip = pick[:3, 3] + GRIP_DEPTH * normal
     above = h.ik_tcp(m, data, _tcp_target(grip + 0.08 * normal, -normal, across), q)
     at = h.ik_tcp(m, data, _tcp_target(grip, -normal, across), above)

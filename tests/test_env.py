@@ -16,12 +16,12 @@ from dm_env import test_utils
 from gymnasium.utils.env_checker import check_env
 
 import jahir_sim.env as jenv
-from jahir_sim.draw import draw_episodes
-from jahir_sim.episodes import run_episode
+from jahir_sim.episode import run_episode
+from jahir_sim.episode.draw import draw_episodes
+from jahir_sim.episode.timing import TimingOnline, cell_timing, hand_durations, run_timing_events
 from jahir_sim.scenario import load_scenario
 from jahir_sim.timing.policies import KalmanPolicy
 from jahir_sim.timing.schedule import StepSimulator, scheduled_start, simulate_steps
-from jahir_sim.timing_mode import TimingOnline, cell_timing, hand_durations, run_timing_events
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ROOT / "scenarios" / "nominal.toml"

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from jahir_sim.cell import CellConfig, build_cell
-from jahir_sim.cell_motions import MotionSettings, plan_cell, scenario_cell_plan
-from jahir_sim.episode import cell_config_for, run_cell_episode, run_physics_episode
-from jahir_sim.episodes import run_episode
+from jahir_sim.episode import run_episode
+from jahir_sim.episode.physics import cell_config_for, run_cell_episode, run_physics_episode
+from jahir_sim.episode.plan import MotionSettings, plan_cell, scenario_cell_plan
 from jahir_sim.result import EpisodeResult
 from jahir_sim.robot.kinematics import forward_kinematics
 from jahir_sim.scenario import Scenario, load_scenario

@@ -27,9 +27,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("numeric core", ("jahir_sim.robot", "jahir_sim.timing", "jahir_sim.human")),
     ("contracts", ("jahir_sim.scenario", "jahir_sim.result")),
     # the human package is the duration model, but its agent moves the MuJoCo hand
-    ("cell (MuJoCo)", ("jahir_sim.sensors", "jahir_sim.cell", "jahir_sim.human.agent")),
-    ("episode", ("jahir_sim.draw", "jahir_sim.cell_motions", "jahir_sim.timing_mode", "jahir_sim.episode",
-                 "jahir_sim.episodes")),
+    ("cell (MuJoCo)", ("jahir_sim.cell.sensors", "jahir_sim.cell", "jahir_sim.human.agent")),
+    ("episode", ("jahir_sim.episode",)),
     ("many episodes and outputs", ("jahir_sim.viz", "jahir_sim.sweep", "jahir_sim.replicate", "jahir_sim.figures",
                                    "jahir_sim.robust_targets", "jahir_sim.testing", "jahir_sim.env")),
     ("command line", ("jahir_sim.cli", "jahir_sim.__main__", "jahir_sim.commands")),
@@ -173,18 +172,18 @@ def test_the_checks_catch_violations(tmp_path: Path) -> None:
     files = _fake_package(tmp_path, {
         "jahir_sim": "",
         "jahir_sim.timing": "",
-        "jahir_sim.timing.kalman": "def f():\n    from jahir_sim.episode import run_cell_episode\n",
+        "jahir_sim.timing.kalman": "def f():\n    from jahir_sim.episode.physics import run_cell_episode\n",
         "jahir_sim.timing.policies": "import mujoco\nfrom . import kalman\n",
         "jahir_sim.timing.schedule": "from .policies import x\n",
         "jahir_sim.errors": "from jahir_sim.cli import main\n",
-        "jahir_sim.episode": "import mujoco\nfrom jahir_sim.timing import kalman\n",
+        "jahir_sim.episode.physics": "import mujoco\nfrom jahir_sim.timing import kalman\n",
         "jahir_sim.cli": "from jahir_sim.errors import InputError\n",
     })
     found = violations(files)
-    assert any("jahir_sim.timing.kalman (numeric core) imports jahir_sim.episode (episode)" in p for p in found)
+    assert any("jahir_sim.timing.kalman (numeric core) imports jahir_sim.episode.physics (episode)" in p for p in found)
     assert any("jahir_sim.timing.policies (numeric core) imports mujoco" in p for p in found)
     assert any("jahir_sim.errors (foundation) imports jahir_sim.cli" in p for p in found)
-    assert not any(p.split(": ", 1)[1].startswith(("jahir_sim.episode ", "jahir_sim.timing.schedule ",
+    assert not any(p.split(": ", 1)[1].startswith(("jahir_sim.episode.physics ", "jahir_sim.timing.schedule ",
                                                    "jahir_sim.cli ")) for p in found), found
     assert len(found) == 3
     assert cycle(files) == ["jahir_sim.cli", "jahir_sim.errors", "jahir_sim.cli"]

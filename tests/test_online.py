@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from scipy import integrate, optimize
 
-from jahir_sim.draw import draw_episodes
+from jahir_sim.episode.draw import draw_episodes
+from jahir_sim.episode.timing import TimingOnline, _batch_events, run_timing_batch, timing_summary_columns
 from jahir_sim.human.agent import GRASP_ABOVE, HumanAgent
 from jahir_sim.scenario import load_scenario
 from jahir_sim.timing import online as onl
 from jahir_sim.timing.policies import cost_optimal_arrival
 from jahir_sim.timing.tracker import CHUNK, TrackerSpec, TrackerStream, sample_range, sample_ticks
-from jahir_sim.timing_mode import TimingOnline, _batch_events, run_timing_batch, timing_summary_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios/policy_kalman.toml"
@@ -75,7 +75,7 @@ def test_quantile_costs_less_than_kalman_paired() -> None:
 
 
 def _agent():  # type: ignore[no-untyped-def]
-    from jahir_sim.cell_motions import scenario_cell_plan
+    from jahir_sim.episode.plan import scenario_cell_plan
 
     plan = scenario_cell_plan(_scenario())
     return HumanAgent(plan.hand, plan.timing.control_dt)
@@ -161,8 +161,8 @@ def test_the_return_reach_predicts_the_beam_within_a_tenth_of_a_second() -> None
     sc = _scenario("policy=online")
     draws, ev = _batch_events(sc, list(range(10)))
     pol = TimingOnline(sc, draws, list(range(10)))
+    from jahir_sim.episode.timing import cell_timing, hand_durations
     from jahir_sim.timing.schedule import simulate_steps
-    from jahir_sim.timing_mode import cell_timing, hand_durations
 
     timing = cell_timing(sc)
     ev = simulate_steps(draws.bolts, hand_durations(sc, draws) + timing.control_dt, pol, timing)

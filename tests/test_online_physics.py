@@ -10,11 +10,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from jahir_sim.draw import draw_episodes
-from jahir_sim.episodes import run_episode
+from jahir_sim.episode import run_episode
+from jahir_sim.episode.draw import draw_episodes
+from jahir_sim.episode.timing import TimingOnline
 from jahir_sim.scenario import load_scenario
 from jahir_sim.timing import online as onl
-from jahir_sim.timing_mode import TimingOnline
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT_SCENARIOS = [p for p in sorted((ROOT / "scenarios").glob("*.toml")) if p.stem != "experiment"]

@@ -11,8 +11,8 @@ import pytest
 
 from jahir_sim.cli import main
 from jahir_sim.dataset import DurationTable, read_csv, write_csv
-from jahir_sim.draw import draw_episode, draw_episodes
-from jahir_sim.episodes import run_episode
+from jahir_sim.episode import run_episode
+from jahir_sim.episode.draw import draw_episode, draw_episodes
 from jahir_sim.errors import InputError
 from jahir_sim.human.durations import load_preset, sample_cohort
 from jahir_sim.human.fit_population import fit_population

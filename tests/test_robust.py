@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
+from jahir_sim.episode.timing import run_timing_batch
 from jahir_sim.robust_targets import measure
 from jahir_sim.scenario import load_scenario, scenario_from_dict
 from jahir_sim.timing.kalman import KalmanParams, run_filter
 from jahir_sim.timing.robust import RobustParams, RobustTimer, mixture_quantile, robust_loglik
-from jahir_sim.timing_mode import run_timing_batch
 
 PARAMS = KalmanParams(x0=np.array([4.0, 2.0]), Q=np.diag([0.3, 0.05]), r=1.5, P0=np.array([[2.0, -0.3], [-0.3, 0.2]]))
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "policy_kalman.toml"
@@ -102,7 +102,7 @@ def test_the_three_targets_on_200_seeds() -> None:
 
 
 def test_robust_drives_a_physics_episode_like_the_timing_one() -> None:
-    from jahir_sim.episodes import run_episode
+    from jahir_sim.episode import run_episode
 
     sc = load_scenario(SCENARIO, ["policy=robust", "task.towers=1"])
     physics = run_episode(sc, 5, "physics").to_dict()["steps"]

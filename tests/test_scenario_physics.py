@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jahir_sim.episodes import run_episode
+from jahir_sim.episode import run_episode
 from jahir_sim.result import EpisodeResult
 from jahir_sim.scenario import load_scenario
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from jahir_sim.cli import main
+from jahir_sim.episode.timing import cell_timing
 from jahir_sim.scenario import load_scenario
-from jahir_sim.timing_mode import cell_timing
 
 ROOT = Path(__file__).resolve().parents[1]
 

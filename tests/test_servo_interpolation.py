@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from jahir_sim.cell import CellConfig, build_cell
-from jahir_sim.cell_motions import MotionSettings, plan_cell
-from jahir_sim.episode import simulated_limit_ratios
+from jahir_sim.episode.physics import simulated_limit_ratios
+from jahir_sim.episode.plan import MotionSettings, plan_cell
 
 
 def _run_delivery(held: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -361,3 +361,14 @@ def test_tasks_travel_in_bundles_and_a_task_that_raises_fails_alone() -> None:
     assert outcomes[1].error == "ValueError: seed indices must be in 0..4294967295 (got 4294967296..4294967296)"
     assert outcomes[0].shard is not None and outcomes[0].shard.rows == 3 and outcomes[0].shard.seconds > 0
     assert outcomes[2].shard is not None and outcomes[2].shard.rows == 2
+
+
+def test_the_episode_functions_old_name_still_resolves() -> None:
+    """`jahir_sim.episodes:run_batch` (before the `episode/` package) names today's default."""
+    from jahir_sim.episode import run_batch
+    from jahir_sim.sweep.names import canonical_episode_fn
+    from jahir_sim.sweep.tasks import DEFAULT_EPISODE_FN, resolve_episode_fn
+
+    assert canonical_episode_fn("jahir_sim.episodes:run_batch") == DEFAULT_EPISODE_FN
+    assert resolve_episode_fn("jahir_sim.episodes:run_batch") is run_batch
+    assert canonical_episode_fn("my.module:fn") == "my.module:fn"

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from jahir_sim.cell_motions import _check_dt
+from jahir_sim.episode.plan import _check_dt
 from jahir_sim.errors import InputError
 from jahir_sim.scenario import scenario_from_dict
 from jahir_sim.timing.ticks import substeps

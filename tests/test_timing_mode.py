@@ -12,12 +12,12 @@ import pytest
 
 from jahir_sim.cli import main
 from jahir_sim.dataset import read_csv
-from jahir_sim.draw import draw_episode, draw_episodes
-from jahir_sim.episodes import run_batch, run_episode
+from jahir_sim.episode import run_batch, run_episode
+from jahir_sim.episode.draw import draw_episode, draw_episodes
+from jahir_sim.episode.timing import cell_timing, hand_durations, run_timing_batch
 from jahir_sim.result import STEP_FIELDS, SUMMARY_FIELDS
 from jahir_sim.scenario import Scenario, load_scenario, scenario_from_dict
 from jahir_sim.timing.fit import fit_params
-from jahir_sim.timing_mode import cell_timing, hand_durations, run_timing_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -403,7 +403,7 @@ def test_wall_time_is_positive_and_real_time_factor_consistent() -> None:
 
 
 def test_aux_streams_are_not_the_human_stream() -> None:
-    from jahir_sim.draw import aux_rng
+    from jahir_sim.episode.draw import aux_rng
 
     human = np.random.default_rng(5).random(4)
     assert not np.array_equal(aux_rng(5, 1).random(4), human)
@@ -416,7 +416,8 @@ def test_aux_streams_are_not_the_human_stream() -> None:
 def test_physics_mode_calls_the_runner_with_scenario_seed_observers(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The wiring the physics runner plugs into: `jahir_sim.episode.run_physics_episode(scenario, seed, observers)`."""
+    """The wiring the physics runner plugs into:
+    `jahir_sim.episode.physics.run_physics_episode(scenario, seed, observers)`."""
     import sys
     import types
 
@@ -430,9 +431,9 @@ def test_physics_mode_calls_the_runner_with_scenario_seed_observers(
                 obs.on_step(step, len(r.steps))
         return r
 
-    module = types.ModuleType("jahir_sim.episode")
+    module = types.ModuleType("jahir_sim.episode.physics")
     module.run_physics_episode = fake  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "jahir_sim.episode", module)
+    monkeypatch.setitem(sys.modules, "jahir_sim.episode.physics", module)
     path = ROOT / "scenarios" / "nominal.toml"
     assert main(["run", str(path), "--seed", "6"]) == 0  # the scenario's mode: physics
     (scenario, seed, observers), = calls

@@ -21,7 +21,7 @@ Collision bits (contype / conaffinity), chosen so only pairs that can physically
     hand, bolts, beam, decoration                                  0 / 0   (never)
 The robot's contacts with the static parts are reported at every physics step by contact sensors
 (`sensors.SceneryContacts`); its planned motions keep ≥ 5 mm from them (tests/test_cell_collisions.py).
-The light barrier (`jahir_sim.sensors.LightBarrier`) sees every geom but its own housings and posts;
+The light barrier (`jahir_sim.cell.sensors.LightBarrier`) sees every geom but its own housings and posts;
 the hand's visible geoms are in group 1 (`sensors.HAND_GROUP`), the only members of that group.
 """
 
@@ -230,7 +230,7 @@ def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray
     _geom(slide, "chute_floor", _BOX, [length / 2 + 0.004, w_in + 0.006, 0.004], "chute", _STATIC,
           pos=[length / 2 - 0.004, 0, -0.004], friction=fr)
     for side, name in ((1, "left"), (-1, "right")):
-        # 8 mm high guide rails: the gripper's jaws close on the cube above them (cell_motions.GRIP_DEPTH)
+        # 8 mm high guide rails: the gripper's jaws close on the cube above them (episode.plan.GRIP_DEPTH)
         _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, RAIL_HALF_HEIGHT], "chute_rail", _STATIC,
               pos=[length / 2, side * (w_in + 0.003), RAIL_HALF_HEIGHT - 0.004], friction=fr)
     _geom(slide, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC,
@@ -304,7 +304,7 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
     _geom(body, "barrier_beam", _CAPSULE, [0.0018], "beam",
           fromto=np.concatenate([ends["barrier_emitter"], ends["barrier_receiver"]]))
     # the beam as MuJoCo sees it at every physics step, from both ends, with a control tick's physics
-    # steps of history (jahir_sim.sensors.LightBarrier); the barrier's own body is invisible to them
+    # steps of history (jahir_sim.cell.sensors.LightBarrier); the barrier's own body is invisible to them
     for sensor, site in (("barrier_beam", "barrier_emitter"), ("barrier_beam_back", "barrier_receiver")):
         spec.add_sensor(name=sensor, type=mujoco.mjtSensor.mjSENS_RANGEFINDER, objtype=mujoco.mjtObj.mjOBJ_SITE,
                         objname=site, nsample=cfg.sensor_history, intprm=[1, 0, 0])  # data: the distance only

@@ -76,7 +76,7 @@ def _describe(scenario: Any) -> str:
 
 def run_validate(args: argparse.Namespace) -> int:
     """`jahir-sim validate`: load (both validation passes), plan the cell's motions, and report."""
-    from jahir_sim.episodes import check_cell
+    from jahir_sim.episode import check_cell
     from jahir_sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
@@ -154,7 +154,7 @@ def format_summary(result: Any) -> str:
 
 def run_run(args: argparse.Namespace) -> int:
     """`jahir-sim run`: one episode; progress, summary, and the requested output files."""
-    from jahir_sim.episodes import run_episode
+    from jahir_sim.episode import run_episode
     from jahir_sim.fileio import check_output_path
     from jahir_sim.result import write_json
     from jahir_sim.scenario import load_scenario
@@ -188,10 +188,10 @@ def run_run(args: argparse.Namespace) -> int:
         print(f"wrote {paths['--json']}")
     if "--csv" in paths:
         from jahir_sim.dataset import write_csv
-        from jahir_sim.timing_mode import experiment_table
+        from jahir_sim.episode.timing import experiment_table
 
         if mode == "physics":
-            from jahir_sim.episode import experiment_table_physics
+            from jahir_sim.episode.physics import experiment_table_physics
 
             table, columns = experiment_table_physics(scenario, seed, result)
         else:
@@ -207,7 +207,7 @@ def _write_timing_rrd(path: Any, scenario: Any, seed: int, result: Any) -> None:
     The cell shows the episode's first tower: its cubes carry that tower's bolt holes.
     """
     from jahir_sim.cell import CellConfig, build_cell
-    from jahir_sim.draw import draw_episode
+    from jahir_sim.episode.draw import draw_episode
     from jahir_sim.viz.rerun_recorder import write_rrd
 
     bolts = draw_episode(scenario, seed).bolts[: scenario.task.joins]

@@ -26,7 +26,7 @@ def register(subparsers: Any) -> None:
                    help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (default: a loopback LocalCluster)")
     p.add_argument("--resume", action="store_true", help="continue a sweep in DIR, skipping episodes with rows")
     p.add_argument("--episode-fn", default=None, metavar="MODULE:FUNCTION",
-                   help="the episode function (default: jahir_sim.episodes:run_batch)")
+                   help="the episode function (default: jahir_sim.episode:run_batch)")
     p.set_defaults(func=_run)
 
 

@@ -1,7 +1,7 @@
 """The hand-over decision as a `dm_env.Environment` over the timing-mode event logic (no MuJoCo).
 
 One episode is the scenario's episode (towers × joins steps), drawn exactly as `jahir-sim run --mode
-timing` draws it (`draw.draw_episodes`, `timing_mode.hand_durations`, the light barrier's debounce
+timing` draws it (`draw.draw_episodes`, `episode.timing.hand_durations`, the light barrier's debounce
 delay) and run by the same hand-over rule (`timing.schedule.StepSimulator`, which `simulate_steps`
 is a loop over). The agent takes the place of the policy's start:
 
@@ -54,12 +54,12 @@ import numpy as np
 from dm_env import specs
 from numpy.typing import NDArray
 
-from jahir_sim.draw import draw_episodes
+from jahir_sim.episode.draw import draw_episodes
+from jahir_sim.episode.timing import TimingOnline, cell_timing, hand_durations, online_settings
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.online import features
 from jahir_sim.timing.policies import KalmanPolicy
 from jahir_sim.timing.schedule import StepSimulator, StepStart
-from jahir_sim.timing_mode import TimingOnline, cell_timing, hand_durations, online_settings
 
 __all__ = ["OBSERVATION_KEYS", "VELOCITY_SPAN", "HandoverTimingEnv"]
 
@@ -102,7 +102,7 @@ class HandoverTimingEnv(dm_env.Environment):
         self.delay = (scenario.barrier.debounce_ticks - 1) * self.control_dt
         self.next_seed = int(scenario.seed if seed is None else seed)
         self.episode_seed: int | None = None
-        from jahir_sim.cell_motions import scenario_cell_plan
+        from jahir_sim.episode.plan import scenario_cell_plan
         from jahir_sim.human.agent import HumanAgent
 
         plan = scenario_cell_plan(scenario)

@@ -127,7 +127,7 @@ class HandGeometry:
         of the final reach, found by bisection on the hand's path with the real light barrier."""
         import mujoco
 
-        from jahir_sim.sensors import LightBarrier
+        from jahir_sim.cell.sensors import LightBarrier
 
         m, h = cell.model, cell.handles
         cfg = cell.config

@@ -34,7 +34,7 @@ another seed index — gives an independent stream. Random axis values are drawn
 the axis key, and stored in `sweep.json`.
 
 The episode function (`EpisodeFn`) is resolved by name, `"module:function"`, at call time (also
-inside worker processes), default `jahir_sim.episodes:run_batch`. It receives the base scenario
+inside worker processes), default `jahir_sim.episode:run_batch`. It receives the base scenario
 with the cell's axis values applied, the seeds of a batch, and the mode, and returns the summaries
 (`jahir_sim.result.SUMMARY_FIELDS`) of its seeds in either form:
 - rows: a list with one dict per seed, each value a number or None (missing);

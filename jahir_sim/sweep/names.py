@@ -24,3 +24,13 @@ class ArgNames:
 
 
 PYTHON_NAMES = ArgNames()
+
+
+#: Names the episode functions had before the `episode/` package (sweep folders and scripts written
+#: with them keep working; `sweep.json` records the current name).
+LEGACY_EPISODE_FNS = {"jahir_sim.episodes:run_batch": "jahir_sim.episode:run_batch"}
+
+
+def canonical_episode_fn(name: str) -> str:
+    """The current name of an episode function (an old name of a shipped one mapped to today's)."""
+    return LEGACY_EPISODE_FNS.get(name, name)

@@ -10,7 +10,7 @@ from typing import Literal, TextIO
 
 from jahir_sim.errors import InputError
 from jahir_sim.sweep.backends import _Bundler, _Dask, _Pool, _Serial
-from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames
+from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames, canonical_episode_fn
 from jahir_sim.sweep.plan import SweepPlan, check_cells
 from jahir_sim.sweep.progress import Progress
 from jahir_sim.sweep.report import write_report
@@ -67,6 +67,7 @@ def run_sweep(
         raise InputError(f"{names.workers}: must be ≥ 1 (got {workers})")
     if scheduler is not None and backend != "dask":
         raise InputError(f"{names.scheduler} {scheduler}: only with {names.backend} dask")
+    episode_fn = canonical_episode_fn(episode_fn)
     resolve_episode_fn(episode_fn, names)  # fail fast, in this process, with a clear message
     if backend not in ("process", "dask"):
         raise InputError(f"{names.backend}: must be process or dask (got {backend!r})")

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from jahir_sim.errors import InputError, short_repr
 from jahir_sim.fileio import atomic_open, check_output_dir, read_json
 from jahir_sim.result import SUMMARY_FIELDS
-from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames
+from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames, canonical_episode_fn
 from jahir_sim.sweep.plan import INT_SUMMARY_FIELDS, MAX_EPISODES, Axis, SweepPlan
 
 MANIFEST = "sweep.json"
@@ -208,7 +208,7 @@ def _check_out(out: Path, plan: SweepPlan, episode_fn: str, resume: bool, names:
                 f"hash {str(old.get('hash'))[:12]}; {plan.source} hashes {digest[:12]}); resume only with the same "
                 f"sweep file, or choose a new {names.out}"
             )
-        if old.get("episode_fn") != episode_fn:
+        if canonical_episode_fn(str(old.get("episode_fn"))) != episode_fn:
             raise InputError(f"{names.out} {out}: was made with episode function {old.get('episode_fn')} "
                              f"(now {episode_fn}); resume with the same {names.episode_fn}, "
                              f"or choose a new {names.out}")

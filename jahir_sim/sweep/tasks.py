@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from jahir_sim.config import deep_copy
 from jahir_sim.errors import InputError
 from jahir_sim.result import SUMMARY_FIELDS
-from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames
+from jahir_sim.sweep.names import PYTHON_NAMES, ArgNames, canonical_episode_fn
 from jahir_sim.sweep.plan import INT_SUMMARY_FIELDS, Axis, AxisType, SweepPlan, _kind, episode_seeds
 from jahir_sim.sweep.store import encode_shard
 
@@ -30,7 +30,7 @@ EpisodeFn = Callable[[dict[str, Any], Sequence[int], str], SummaryRows | Summary
 """(scenario_data, seeds, mode) -> the seeds' summaries as rows or columns; may raise for a bad episode."""
 
 
-DEFAULT_EPISODE_FN = "jahir_sim.episodes:run_batch"
+DEFAULT_EPISODE_FN = "jahir_sim.episode:run_batch"
 
 
 _FN_CACHE: dict[str, EpisodeFn] = {}
@@ -38,6 +38,7 @@ _FN_CACHE: dict[str, EpisodeFn] = {}
 
 def resolve_episode_fn(name: str, names: ArgNames = PYTHON_NAMES) -> EpisodeFn:
     """Import `module:function`; InputError saying what is missing and what to do."""
+    name = canonical_episode_fn(name)
     if name in _FN_CACHE:
         return _FN_CACHE[name]
     module_name, sep, attr = name.partition(":")

@@ -1,4 +1,4 @@
-"""The Rerun recording as an observer of the physics runner (`jahir_sim.episode`).
+"""The Rerun recording as an observer of the physics runner (`jahir_sim.episode.physics`).
 
 The runner calls `on_start(cell, data)`, then `on_tick(t, data, blocked)` at `physics.record_hz`
 and `on_event(t, kind, text)` at each hand-over event; this observer copies those into a

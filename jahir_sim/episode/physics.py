@@ -2,7 +2,7 @@
 
 The runner owns the clock. Each control tick (control_dt, a whole number of physics steps) it
 
-1. writes the robot's command (a row of the current precomputed motion table, `cell_motions`: the
+1. writes the robot's command (a row of the current precomputed motion table, `episode.plan`: the
    servos' set-point rates, which MuJoCo integrates at every physics step) and the hand's mocap
    position (a row of the current step's plan, `human.agent`),
 2. steps MuJoCo n_sub times (`mj_step(m, d, n_sub)`) and records the simulated joints,
@@ -44,11 +44,11 @@ from numpy.typing import NDArray
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
-from jahir_sim.cell_motions import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
+from jahir_sim.cell.sensors import LightBarrier, SceneryContacts
+from jahir_sim.episode.plan import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import DEFAULT_COSTS, STEP_FIELDS, EpisodeResult, PhysicsStats
 from jahir_sim.robot.motion import limit_ratios
-from jahir_sim.sensors import LightBarrier, SceneryContacts
 from jahir_sim.timing.policies import Policy, forecast_quantiles
 from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_start
 from jahir_sim.timing.ticks import substeps
@@ -165,7 +165,7 @@ class _Cubes:
 
 
 class RobotController:
-    """Plays the robot's planned motion tables (`cell_motions.CellPlan`) tick by tick:
+    """Plays the robot's planned motion tables (`episode.plan.CellPlan`) tick by tick:
 
         first → READY (hold) → deliver → AT_HANDOVER (hold) → [the human takes the cube] → fetch → READY …
 
@@ -390,9 +390,9 @@ class _HandClearance:
 def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ()) -> EpisodeResult:
     """One physics episode of `scenario` with `seed`: the human from `draw.draw_episode` (the same
     draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
-    from jahir_sim.cell_motions import scenario_cell_plan
-    from jahir_sim.draw import draw_episode
-    from jahir_sim.timing_mode import make_scenario_policy
+    from jahir_sim.episode.draw import draw_episode
+    from jahir_sim.episode.plan import scenario_cell_plan
+    from jahir_sim.episode.timing import make_scenario_policy
 
     draw = draw_episode(scenario, seed)
     plan = scenario_cell_plan(scenario)
@@ -411,7 +411,7 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         from jahir_sim.timing.tracker import TrackerStream
 
         assert isinstance(policy, OnlinePolicy)
-        from jahir_sim.timing_mode import presented_turn
+        from jahir_sim.episode.timing import presented_turn
 
         agent, turn = HumanAgent(plan.hand, plan.timing.control_dt), presented_turn(plan)
         tracker = StepTracker(policy, TrackerStream(policy.settings.tracker, seed),
@@ -579,7 +579,7 @@ def run_cell_episode(
         bolts, durations: (K,) the steps' bolt counts and sampled durations (pick → barrier, s).
         joins: steps per tower.
         policy: a batch-1 policy (`timing.policies.make_policy(..., batch=1)`).
-        plan: the robot's motions and the timing (`cell_motions.plan_cell`), for the same control
+        plan: the robot's motions and the timing (`episode.plan.plan_cell`), for the same control
             tick; its hand geometry must match `config`'s layout.
         debounce_ticks: control ticks the beam must stay broken before the barrier fires.
         record_hz: rate of `on_tick` calls to observers.
@@ -914,7 +914,7 @@ def run_experiment_episode(
     tick grid does not add up); the grasp is seen at the first tick at or after that time. Each tower's
     base stands on the plate as in the robot episode (30 grasps build 6 towers of 6). The chute is
     refilled from the magazine after each grasp, finished towers are moved to the shelf. The policy
-    forecasts at each grasp and observes the measured duration (as `timing_mode.experiment_events`
+    forecasts at each grasp and observes the measured duration (as `episode.timing.experiment_events`
     with the sampled one). Robot fields, wait and hold are null; no robot–hand distance.
     """
     wall0 = time.perf_counter()
@@ -940,7 +940,7 @@ def run_experiment_episode(
     ev = {name: np.full((1, n_steps), np.nan) for name in StepEvents.__dataclass_fields__}
     ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
     ev["late"] = np.zeros((1, n_steps))
-    # grasp-to-grasp durations, never shorter than the hand can do them (as `timing_mode.hand_durations`)
+    # grasp-to-grasp durations, never shorter than the hand can do them (as `episode.timing.hand_durations`)
     floors = agent.floor_table(int(u.max()), joins, experiment=True)
     steps_dur = np.maximum(dur, floors[u.astype(np.int64), np.arange(n_steps) % joins])
     ends = np.cumsum(steps_dur)
@@ -1029,11 +1029,11 @@ def run_experiment_episode(
 
 
 def experiment_table_physics(scenario: Any, seed: int, result: EpisodeResult) -> tuple[Any, dict[str, FloatArray]]:
-    """The durations CSV of a physics experiment episode: `timing_mode.experiment_table`'s rows and
+    """The durations CSV of a physics experiment episode: `episode.timing.experiment_table`'s rows and
     columns (the same format as `jahir-sim cohort`) with the durations measured in physics."""
     from dataclasses import replace
 
-    from jahir_sim.timing_mode import experiment_table
+    from jahir_sim.episode.timing import experiment_table
 
     table, columns = experiment_table(scenario, [seed])
     measured = np.array([st["measured_duration"] for st in result.steps], dtype=np.float64)

@@ -3,12 +3,12 @@
 - `run_episode(scenario, seed, mode, observers=())` → `EpisodeResult` (one episode).
 - `run_batch(scenario_data, seeds, mode)` → the summaries (`result.SUMMARY_FIELDS`) of every seed
   as columns, each a float64 array with one value per seed, NaN where a value does not exist (the
-  sweep's columnar `EpisodeFn` form); the sweep calls it by name, `"jahir_sim.episodes:run_batch"`,
+  sweep's columnar `EpisodeFn` form); the sweep calls it by name, `"jahir_sim.episode:run_batch"`,
   with plain data. The timing mode runs the whole batch in one array pass; each episode's numbers
   depend only on (scenario, its seed, mode), never on the other seeds of the batch (except
   `wall_time`, `real_time_factor`).
 
-Physics mode calls `jahir_sim.episode.run_physics_episode(scenario, seed, observers)`, imported
+Physics mode calls `jahir_sim.episode.physics.run_physics_episode(scenario, seed, observers)`, imported
 lazily (MuJoCo is loaded only then). It must draw its human with `draw.draw_episode(scenario,
 seed)`, so both modes see the same subject, bolts and durations.
 """
@@ -54,7 +54,7 @@ def _check_mode(mode: str) -> None:
 
 def check_cell(scenario: Scenario, mode: str = "timing") -> None:
     """Check that the scenario's cell works: it builds, the arm reaches every pose of its motions and
-    the hand's final reach crosses the light barrier (`cell_motions.scenario_cell_plan`, which both
+    the hand's final reach crosses the light barrier (`episode.plan.scenario_cell_plan`, which both
     modes use; cached, so the run that follows reuses it). Compiles the cell once (MuJoCo). In
     physics mode also: a tower's cubes fit on the chute (the runner queues them there).
 
@@ -64,7 +64,7 @@ def check_cell(scenario: Scenario, mode: str = "timing") -> None:
     """
     from pydantic import ValidationError
 
-    from jahir_sim.cell_motions import scenario_cell_plan
+    from jahir_sim.episode.plan import scenario_cell_plan
     from jahir_sim.robot.motion import PlanningError
 
     try:
@@ -115,8 +115,8 @@ def _check_chute(scenario: Scenario) -> None:
 
 
 def physics_runner() -> Any:
-    """`jahir_sim.episode.run_physics_episode`, imported on first use (it brings in MuJoCo)."""
-    from jahir_sim.episode import run_physics_episode
+    """`jahir_sim.episode.physics.run_physics_episode`, imported on first use (it brings in MuJoCo)."""
+    from jahir_sim.episode.physics import run_physics_episode
 
     return run_physics_episode
 
@@ -128,7 +128,7 @@ def run_episodes(
     _check_mode(mode)
     check_cell(scenario, mode)
     if mode == "timing":
-        from jahir_sim.timing_mode import run_timing_batch
+        from jahir_sim.episode.timing import run_timing_batch
 
         results = run_timing_batch(scenario, seeds)
         for result in results:
@@ -152,7 +152,7 @@ def run_batch(scenario_data: dict[str, Any], seeds: Sequence[int], mode: str) ->
     _check_mode(mode)
     check_cell(scenario, mode)
     if mode == "timing":
-        from jahir_sim.timing_mode import timing_summary_columns
+        from jahir_sim.episode.timing import timing_summary_columns
 
         return timing_summary_columns(scenario, seeds)
     summaries = [r.summary for r in run_episodes(scenario, seeds, mode)]

@@ -3,7 +3,7 @@
 For B seeds: the humans come from `draw.draw_episodes` (the same draw as the physics runner's),
 one policy object drives all B episodes at once, and `timing.schedule.simulate_steps` applies the
 shared hand-over rule on the control-tick grid. The robot's motion times and the hand's take time
-come from `cell_timing`, i.e. `cell_motions.scenario_cell_plan(scenario).timing`: the motions the
+come from `cell_timing`, i.e. `episode.plan.scenario_cell_plan(scenario).timing`: the motions the
 physics runner plays back, planned once per cell and motion settings (cached; compiling the cell
 once for its site poses is the only MuJoCo use here). The summary's limit ratios are those of the
 planned motions (the physics episode's commanded trajectory is the same motions played back).
@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.dataset import DurationTable
-from jahir_sim.draw import EpisodeDraws, draw_episodes
+from jahir_sim.episode.draw import EpisodeDraws, draw_episodes
 from jahir_sim.result import (
     ADAPTATION_STEPS,
     SUMMARY_FIELDS,
@@ -74,8 +74,8 @@ TIMING_STATS = PhysicsStats(
 
 def cell_timing(scenario: Scenario) -> CellTiming:
     """Durations of the robot's motions, the hand's take time and the control tick: planned once per
-    cell and motion settings by `cell_motions.scenario_cell_plan` (the physics runner's numbers)."""
-    from jahir_sim.cell_motions import scenario_cell_plan
+    cell and motion settings by `episode.plan.scenario_cell_plan` (the physics runner's numbers)."""
+    from jahir_sim.episode.plan import scenario_cell_plan
 
     return scenario_cell_plan(scenario).timing
 
@@ -84,7 +84,7 @@ def timing_stats(scenario: Scenario) -> PhysicsStats:
     """What the timing-only mode reports of the physics: the planned trajectories' worst limit ratios
     (`planned_limit_ratio_*`; the simulated arm's `limit_ratio_*` are unknown without a simulation);
     no distance, contacts or MuJoCo."""
-    from jahir_sim.cell_motions import scenario_cell_plan
+    from jahir_sim.episode.plan import scenario_cell_plan
 
     if scenario.experiment:
         return TIMING_STATS
@@ -129,7 +129,7 @@ class TimingOnline:
     name = "online"
 
     def __init__(self, scenario: Scenario, draws: EpisodeDraws, seeds: Sequence[int]) -> None:
-        from jahir_sim.cell_motions import scenario_cell_plan
+        from jahir_sim.episode.plan import scenario_cell_plan
         from jahir_sim.human.agent import GRASP_ABOVE, HumanAgent
 
         plan = scenario_cell_plan(scenario)
@@ -235,7 +235,7 @@ def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
     """The sampled durations, but never shorter than the simulated hand can do the step (its
     reaches at their fastest, `human.agent.HumanAgent.minimum_duration`; experiment mode: grasp to
     grasp): what the physics episode measures, and so what both modes use. Arrays (B, K)."""
-    from jahir_sim.cell_motions import scenario_cell_plan
+    from jahir_sim.episode.plan import scenario_cell_plan
     from jahir_sim.human.agent import HumanAgent
 
     plan = scenario_cell_plan(scenario)
