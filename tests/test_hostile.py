@@ -490,6 +490,16 @@ def test_every_cell_is_validated_before_the_sweep_starts(
     assert stdout == "" and not out.exists()
 
 
+def test_an_absurd_worker_count_is_refused_before_anything_is_created(
+    ws: Workspace, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = write_sweep(ws.root, seeds=2)
+    out = ws.root / "sw"
+    status, _, err = _cli(["sweep", str(sweep), "--out", str(out), "--workers", "1000000", "--episode-fn", TOY], capsys)
+    _refused(status, err, "--workers", "at most 1024", "1000000")
+    assert not out.exists()
+
+
 def test_a_sweep_above_the_stated_size_is_refused_before_anything_is_created(
     ws: Workspace, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -17,6 +17,9 @@ from jahir_sim.sweep.report import write_report
 from jahir_sim.sweep.store import SHARDS, _check_out, _done_mask, _init_out, _locked, write_shard_bytes
 from jahir_sim.sweep.tasks import DEFAULT_EPISODE_FN, _tasks, resolve_episode_fn
 
+#: More local worker processes than this is a typo, not a machine (each is a Python process).
+MAX_WORKERS = 1024
+
 
 @dataclass
 class SweepReport:
@@ -65,6 +68,9 @@ def run_sweep(
     out = Path(out)
     if workers < 1:
         raise InputError(f"{names.workers}: must be ≥ 1 (got {workers})")
+    if workers > MAX_WORKERS:
+        raise InputError(f"{names.workers}: at most {MAX_WORKERS} local worker processes (got {workers}); "
+                         f"for more, start a Dask cluster and pass its scheduler")
     if scheduler is not None and backend != "dask":
         raise InputError(f"{names.scheduler} {scheduler}: only with {names.backend} dask")
     episode_fn = canonical_episode_fn(episode_fn)
