@@ -156,7 +156,7 @@ def _timing_one(path: Path, batch: int, repeats: int) -> None:
             np.random.default_rng(seed).random(n_uniforms)
 
     def sums() -> Any:
-        policy = TimingOnline(scenario, draws, seeds) if online else make_scenario_policy(scenario, batch)
+        policy = TimingOnline(scenario, draws, seeds) if online else make_scenario_policy(scenario, batch, durations)
         return simulate_sums(draws.bolts, durations, policy, timing, ADAPTATION_STEPS)
 
     the_sums = sums()

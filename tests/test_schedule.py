@@ -71,14 +71,14 @@ def test_reactive_always_waits_exactly_the_delivery_time() -> None:
 def test_oracle_has_zero_wait_and_hold_when_the_robot_is_ready_in_time() -> None:
     rng = np.random.default_rng(5)
     d = rng.uniform(6.0, 20.0, size=(16, 30))  # all longer than fetch + deliver
-    ev = simulate_steps(np.full((16, 30), 2.0), d, make_policy("oracle", PARAMS, 16), TIMING)
+    ev = simulate_steps(np.full((16, 30), 2.0), d, make_policy("oracle", PARAMS, 16, durations=d), TIMING)
     assert np.max(ev.human_wait) <= TIMING.control_dt + 1e-9
     assert np.max(ev.robot_hold) <= TIMING.control_dt + 1e-9
 
 
 def test_robot_not_ready_starts_late() -> None:
     # The human is faster than the robot's fetch: the delivery cannot start before t_pick + fetch.
-    ev = simulate_steps([[1.0]], [[1.0]], make_policy("oracle", PARAMS, 1), TIMING)
+    ev = simulate_steps([[1.0]], [[1.0]], make_policy("oracle", PARAMS, 1, durations=[[1.0]]), TIMING)
     assert ev.t_robot_start[0, 0] == pytest.approx(ev.t_pick[0, 0] + TIMING.fetch)
     assert ev.late[0, 0] > 0
 
@@ -107,10 +107,10 @@ def test_batched_episodes_equal_single_episodes() -> None:
     d = rng.uniform(2.0, 25.0, size=(4, 30))
     robust = RobustParams(PARAMS, 0.02, 50.0, 0.03)
     for name in POLICY_NAMES:
-        batch = simulate_steps(bolts, d, make_policy(name, PARAMS, 4, robust_params=robust), TIMING)
+        batch = simulate_steps(bolts, d, make_policy(name, PARAMS, 4, robust_params=robust, durations=d), TIMING)
         for i in range(4):
-            single = simulate_steps(bolts[i:i + 1], d[i:i + 1], make_policy(name, PARAMS, 1, robust_params=robust),
-                                    TIMING)
+            single = simulate_steps(bolts[i:i + 1], d[i:i + 1], make_policy(name, PARAMS, 1, robust_params=robust,
+                                                                          durations=d[i:i + 1]), TIMING)
             np.testing.assert_array_equal(batch.t_pick[i], single.t_pick[0])
             np.testing.assert_array_equal(batch.human_wait[i], single.human_wait[0])
 
@@ -124,8 +124,8 @@ def test_the_sweep_path_sums_equal_the_recorded_events() -> None:
     d = rng.uniform(2.0, 25.0, size=(6, 30))
     robust = RobustParams(PARAMS, 0.02, 50.0, 0.03)
     for name in POLICY_NAMES:
-        events = simulate_steps(bolts, d, make_policy(name, PARAMS, 6, robust_params=robust), TIMING)
-        sums = simulate_sums(bolts, d, make_policy(name, PARAMS, 6, robust_params=robust), TIMING, 2)
+        events = simulate_steps(bolts, d, make_policy(name, PARAMS, 6, robust_params=robust, durations=d), TIMING)
+        sums = simulate_sums(bolts, d, make_policy(name, PARAMS, 6, robust_params=robust, durations=d), TIMING, 2)
         from_sums, from_events = summarize(sums), summarize(events)
         for key, value in from_events.items():
             np.testing.assert_array_equal(from_sums[key], value, err_msg=f"{name} {key}")
@@ -141,8 +141,8 @@ def test_the_sweep_path_sums_equal_the_recorded_events() -> None:
             np.testing.assert_allclose(from_events["rms_all"], np.sqrt(np.mean(err**2, axis=1)), rtol=1e-12)
             np.testing.assert_allclose(from_events["rms_after_adaptation"], np.sqrt(np.mean(err[:, 2:] ** 2, axis=1)),
                                        rtol=1e-12)
-        one = summarize(simulate_sums(bolts[4:5], d[4:5], make_policy(name, PARAMS, 1, robust_params=robust),
-                                      TIMING, 2))
+        one = summarize(simulate_sums(bolts[4:5], d[4:5], make_policy(name, PARAMS, 1, robust_params=robust,
+                                                                             durations=d[4:5]), TIMING, 2))
         for key, value in one.items():
             np.testing.assert_array_equal(value, from_sums[key][4:5], err_msg=f"{name} {key} alone")
     with pytest.raises(ValueError, match="adaptation_steps=2, not 3"):
@@ -172,3 +172,28 @@ def test_take_delays_the_pick_after_the_barrier_only_when_the_cube_is_already_th
         start = max(min(scheduled, t_finish), t_pick + 3.0)
         assert ev.t_robot_start[0, k] == pytest.approx(start, abs=1e-9)
         t_pick = max(start + 1.5, t_finish + 0.2)
+
+
+def test_the_oracle_is_given_the_durations_when_built_and_no_policy_is_given_them_later() -> None:
+    """forecast(bolts) alone: the oracle's step k is column k of the durations it was built with (k =
+    the steps observed so far); without them it cannot be built; past the last step it says so."""
+    import inspect
+
+    from jahir_sim.timing.policies import OraclePolicy, Policy
+
+    d = np.array([[5.0, 7.5, 9.0], [6.0, 4.0, 8.0]])
+    oracle = OraclePolicy(d)
+    for k in range(3):
+        np.testing.assert_array_equal(oracle.forecast(np.ones(2)).planned, d[:, k])
+        np.testing.assert_array_equal(oracle.forecast(np.ones(2)).planned, d[:, k])  # pure until observed
+        oracle.observe(np.ones(2), d[:, k])
+    with pytest.raises(ValueError, match="asked for step 4 of 3"):
+        oracle.forecast(np.ones(2))
+    with pytest.raises(ValueError, match="policy oracle needs the steps' durations"):
+        make_policy("oracle", PARAMS, 2)
+    with pytest.raises(ValueError, match="durations has 2 rows for a batch of 3"):
+        make_policy("oracle", PARAMS, 3, durations=d)
+    assert list(inspect.signature(Policy.forecast).parameters) == ["self", "bolts"]
+    for name in POLICY_NAMES:
+        policy = make_policy(name, PARAMS, 2, robust_params=RobustParams(PARAMS, 0.02, 50.0, 0.03), durations=d)
+        assert list(inspect.signature(policy.forecast).parameters) == ["bolts"], name

@@ -392,7 +392,7 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
     draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
     from jahir_sim.episode.draw import draw_episode
     from jahir_sim.episode.plan import scenario_cell_plan
-    from jahir_sim.episode.timing import make_scenario_policy
+    from jahir_sim.episode.timing import barrier_durations, make_scenario_policy
 
     draw = draw_episode(scenario, seed)
     plan = scenario_cell_plan(scenario)
@@ -400,11 +400,11 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
     cfg = cell_config_for(draw.bolts, joins, scenario.cell_options())
     if scenario.experiment:
         return run_experiment_episode(
-            cfg, draw.bolts, draw.durations, joins, make_scenario_policy(scenario, 1), plan,
+            cfg, draw.bolts, draw.durations, joins, make_scenario_policy(scenario, 1, draw.durations[None]), plan,
             scenario_name=scenario.name or "scenario", seed=seed, observers=observers,
             record_hz=scenario.physics.record_hz,
         )
-    policy = make_scenario_policy(scenario, 1)
+    policy = make_scenario_policy(scenario, 1, barrier_durations(scenario, draw.bolts, draw.durations))
     tracker = None
     if scenario.policy == "online":
         from jahir_sim.timing.online import OnlinePolicy, StepTracker
@@ -662,11 +662,6 @@ def run_cell_episode(
     ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
     ev["late"] = np.zeros((1, n_steps))
 
-    # what an oracle policy knows: the step as the barrier will measure it (the hand's floor and the
-    # debounce included), as the timing-only mode hands it to the policy
-    floors = agent.floor_table(int(u.max()), joins)[u.astype(np.int64), np.arange(n_steps) % joins]
-    known = np.maximum(dur, floors) + (debounce_ticks - 1) * dt
-
     # --- state ------------------------------------------------------------------------------------
     act_adr = h.arm_act_adr
     if not np.array_equal(act_adr, np.arange(act_adr[0], act_adr[0] + 6)):
@@ -813,7 +808,7 @@ def run_cell_episode(
             h.hand_grasp(m, data, cube_in_hand)
             held_geom = cube_geom[cube_in_hand]
             t_pick = t
-            fc = policy.forecast(u[k : k + 1], known[k : k + 1])
+            fc = policy.forecast(u[k : k + 1])
             robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.arrival))[0]))
             ev["t_pick"][0, k] = t
             ev["predicted"][0, k] = fc.predicted[0]
@@ -952,7 +947,7 @@ def run_experiment_episode(
         t = tick * dt
         r_hand = data.xmat[h.hand_body_id].reshape(3, 3)
         offset = r_hand.T @ (data.xpos[h.cube_body_ids[cube]] - data.site_xpos[grasp_site])
-        fc = policy.forecast(u[k : k + 1], dur[k : k + 1])
+        fc = policy.forecast(u[k : k + 1])
         ev["t_pick"][0, k] = t
         ev["predicted"][0, k], ev["sigma"][0, k], ev["sigma_total"][0, k] = fc.predicted[0], fc.sigma[0], \
             fc.sigma_total[0]

@@ -47,6 +47,7 @@ from jahir_sim.timing.tracker import TrackerSpec, TrackerStream, sample_range, s
 
 __all__ = [
     "TIMING_STATS",
+    "barrier_durations",
     "cell_timing",
     "experiment_events",
     "experiment_table",
@@ -148,8 +149,8 @@ class TimingOnline:
         self._outlines: dict[tuple[int, int], Any] = {}
         self.decisions: list[list[Any]] = [[] for _ in seeds]  # per episode, per step: (start, features)
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
-        return self.policy.forecast(bolts, true_duration)
+    def forecast(self, bolts: FloatArray) -> Forecast:
+        return self.policy.forecast(bolts)
 
     def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
         self.policy.observe(bolts, measured)
@@ -195,8 +196,10 @@ class TimingOnline:
         return out
 
 
-def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
-    """The scenario's policy for `batch` episodes (the timer's parameters only where needed)."""
+def make_scenario_policy(scenario: Scenario, batch: int, durations: FloatArray | None = None) -> Policy:
+    """The scenario's policy for `batch` episodes (the timer's parameters only where needed).
+    `durations` (batch, K), the steps as the barrier will measure them (`barrier_durations`), are
+    handed to the oracle only, which needs them; the other policies are never given them."""
     needs_params = scenario.policy in ("kalman", "pooled", "quantile", "online")
     params = scenario.timer_params() if needs_params else _UNUSED_PARAMS
     if scenario.policy == "online":  # its forecast (ẑ); the start is decided during the step
@@ -204,7 +207,7 @@ def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:
     robust = scenario.robust_params() if scenario.policy == "robust" else None
     return make_policy(scenario.policy, params, batch, fixed_duration=scenario.fixed_duration, robust_params=robust,
                        deliver=cell_timing(scenario).arrival if scenario.policy == "quantile" else 1.5,
-                       costs=scenario.costs)
+                       costs=scenario.costs, durations=durations if scenario.policy == "oracle" else None)
 
 
 _UNUSED_PARAMS = KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0)  # fixed/reactive/oracle ignore the timer
@@ -215,10 +218,10 @@ def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, S
     if scenario.experiment:
         return draws, experiment_events(scenario, draws)
     timing = cell_timing(scenario)
-    delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
+    measured = barrier_durations(scenario, draws.bolts, draws.durations)
     policy: Policy = (TimingOnline(scenario, draws, seeds) if scenario.policy == "online"
-                      else make_scenario_policy(scenario, len(seeds)))
-    return draws, simulate_steps(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing)
+                      else make_scenario_policy(scenario, len(seeds), measured))
+    return draws, simulate_steps(draws.bolts, measured, policy, timing)
 
 
 def run_timing_events(scenario: Scenario, seeds: Sequence[int]) -> StepEvents:
@@ -235,12 +238,25 @@ def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
     """The sampled durations, but never shorter than the simulated hand can do the step (its
     reaches at their fastest, `human.agent.HumanAgent.minimum_duration`; experiment mode: grasp to
     grasp): what the physics episode measures, and so what both modes use. Arrays (B, K)."""
+    return _floored(scenario, draws.bolts, draws.durations)
+
+
+def barrier_durations(scenario: Scenario, bolts: FloatArray, durations: FloatArray) -> FloatArray:
+    """The steps as the light barrier measures them, pick → barrier (robot episodes): the sampled
+    `durations` (B, K) floored as in `hand_durations`, plus the debounce delay (the barrier fires
+    `barrier.debounce_ticks − 1` ticks after the hand arrives). What the timeline runs on, and what
+    the oracle is given when it is built (both modes)."""
+    delay = (scenario.barrier.debounce_ticks - 1) * cell_timing(scenario).control_dt
+    return _floored(scenario, bolts, durations) + delay
+
+
+def _floored(scenario: Scenario, bolts_in: FloatArray, durations: FloatArray) -> FloatArray:
     from jahir_sim.episode.plan import scenario_cell_plan
     from jahir_sim.human.agent import HumanAgent
 
     plan = scenario_cell_plan(scenario)
     joins = scenario.task.joins
-    bolts = draws.bolts.astype(np.int64)
+    bolts = np.atleast_2d(bolts_in).astype(np.int64)
     key = (id(plan), int(bolts.max(initial=0)), joins, scenario.experiment)
     cached = _FLOORS.get(key)
     if cached is None or cached[0] is not plan:  # 30 geometric floors in Python: ~1.4 ms, once per plan
@@ -248,7 +264,7 @@ def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
         _FLOORS[key] = cached = (plan, table)
     table = cached[1]
     level = np.arange(bolts.shape[1]) % joins
-    return np.asarray(np.maximum(draws.durations, table[bolts, level[None, :]]), dtype=np.float64)
+    return np.asarray(np.maximum(np.atleast_2d(durations), table[bolts, level[None, :]]), dtype=np.float64)
 
 
 def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeResult]:
@@ -310,10 +326,10 @@ def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str
         sums: StepEvents | StepSums = experiment_events(scenario, draws)
     else:
         timing = cell_timing(scenario)
-        delay = (scenario.barrier.debounce_ticks - 1) * timing.control_dt
+        measured = barrier_durations(scenario, draws.bolts, draws.durations)
         policy: Policy = (TimingOnline(scenario, draws, [int(s) for s in seeds]) if online
-                          else make_scenario_policy(scenario, len(seeds)))
-        sums = simulate_sums(draws.bolts, hand_durations(scenario, draws) + delay, policy, timing, ADAPTATION_STEPS)
+                          else make_scenario_policy(scenario, len(seeds), measured))
+        sums = simulate_sums(draws.bolts, measured, policy, timing, ADAPTATION_STEPS)
     wall = (time.perf_counter() - start) / len(seeds)
     return summary_columns(sums, timing_stats(scenario), wall, costs=scenario.costs)
 
@@ -324,10 +340,10 @@ def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
     n_ep, n_steps = d.shape
     t_finish = np.cumsum(d, axis=1)
     t_pick = t_finish - d
-    policy = make_scenario_policy(scenario, n_ep)
+    policy = make_scenario_policy(scenario, n_ep, d)
     predicted, sigma, sigma_total, q05, q95 = (np.empty_like(d) for _ in range(5))
     for k in range(n_steps):
-        fc = policy.forecast(draws.bolts[:, k], d[:, k])
+        fc = policy.forecast(draws.bolts[:, k])
         predicted[:, k], sigma[:, k], sigma_total[:, k] = fc.predicted, fc.sigma, fc.sigma_total
         q05[:, k], q95[:, k] = forecast_quantiles(fc)
         policy.observe(draws.bolts[:, k], d[:, k])

@@ -370,7 +370,7 @@ class OnlinePolicy:
         self.dev_sum = np.zeros(batch)
         self.dev_n = np.zeros(batch)
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+    def forecast(self, bolts: FloatArray) -> Forecast:
         z_hat, sigma, sigma_total = self.timer.forecast(bolts)
         line, line_sd, _ = self.line_timer.forecast(bolts)
         self.line = (line, line_sd)

@@ -5,10 +5,18 @@ this step take?" — the robot then plans to arrive at the hand-over position at
 All policies share the light-barrier override (the runner starts the delivery at once when the
 barrier fires first); `reactive` relies on it alone (its planned duration is +inf).
 
-Every policy reports, per step and episode, `predicted` (its planned duration, NaN for reactive),
-`sigma` (the paper's σ of that prediction) and `sigma_total` (σ including the measurement noise r),
-and is told the measured duration after the step (`observe`). Arrays have shape (B,): one entry per
-episode, so one policy object drives B episodes at once in the timing-only mode and B = 1 in physics.
+The contract (`Policy`; what a policy of your own implements, see docs/python-api.md):
+- One policy object drives B episodes at once: every array it is given or returns has shape (B,),
+  one entry per episode (B = the number of seeds in the timing-only mode, B = 1 in physics).
+- Per step k = 0, 1, …, K − 1 the runner calls `forecast(bolts)` once, at the pick (bolts: the
+  step's bolt counts), then `observe(bolts, measured)` once, when the light barrier fires
+  (measured: the step's duration from the pick to the barrier, s); always in that order.
+- `forecast` returns a `Forecast`: `planned` (when to arrive, s after the pick; +inf = wait for
+  the barrier), `predicted` (the duration it reports, NaN where it makes none), `sigma` (the σ of
+  that prediction), `sigma_total` (σ including the measurement noise r), and optionally its own
+  predictive 5 % / 95 % quantiles `q05`, `q95` (None: Gaussian, ẑ ∓ 1.645 σ_total).
+- No policy is told the durations to come, except the oracle, which is given them when it is built
+  (`OraclePolicy(durations)`): it is the lower bound on wait and hold.
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ from dataclasses import dataclass
 from typing import Literal, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.special import ndtr
 
 from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
@@ -67,14 +75,16 @@ def forecast_quantiles(fc: Forecast) -> tuple[FloatArray, FloatArray]:
 
 
 class Policy(Protocol):
-    name: str
+    """When to deliver, for B episodes at once (the module docstring has the whole contract)."""
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
-        """Plan the coming step. `true_duration` is only read by the oracle."""
+    name: str  # shown in progress lines; the shipped ones use their scenario name
+
+    def forecast(self, bolts: FloatArray) -> Forecast:
+        """Plan the coming step at its pick: `bolts` (B,) its bolt counts; arrays of the Forecast (B,)."""
         ...
 
     def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
-        """Learn from the step just measured (from the pick to the light barrier)."""
+        """Learn from the step just measured: `measured` (B,) from the pick to the light barrier, s."""
         ...
 
 
@@ -86,7 +96,7 @@ class KalmanPolicy:
     def __init__(self, params: KalmanParams, batch: int) -> None:
         self.timer = KalmanTimer(params, batch)
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+    def forecast(self, bolts: FloatArray) -> Forecast:
         z_hat, sigma, sigma_total = self.timer.forecast(bolts)
         return Forecast(z_hat, z_hat, sigma, sigma_total)
 
@@ -103,7 +113,7 @@ class RobustPolicy:
     def __init__(self, params: RobustParams, batch: int) -> None:
         self.timer = RobustTimer(params, batch)
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+    def forecast(self, bolts: FloatArray) -> Forecast:
         f = self.timer.forecast(bolts)
         return Forecast(f["predicted"], f["predicted"], f["sigma"], f["sigma_total"], f["q05"], f["q95"])
 
@@ -120,7 +130,7 @@ class PooledPolicy:
         self.params = params
         self.batch = batch
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+    def forecast(self, bolts: FloatArray) -> Forecast:
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         x0, p0 = self.params.x0, self.params.p0
         z_hat = x0[0] + x0[1] * u
@@ -142,7 +152,7 @@ class FixedPolicy:
         self.duration = float(duration)
         self.batch = batch
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+    def forecast(self, bolts: FloatArray) -> Forecast:
         planned = np.full(self.batch, self.duration)
         zeros = np.zeros(self.batch)
         return Forecast(planned, planned, zeros, zeros)
@@ -159,7 +169,7 @@ class ReactivePolicy:
     def __init__(self, batch: int) -> None:
         self.batch = batch
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+    def forecast(self, bolts: FloatArray) -> Forecast:
         nan = np.full(self.batch, np.nan)
         return Forecast(np.full(self.batch, np.inf), nan, nan, nan)
 
@@ -168,20 +178,33 @@ class ReactivePolicy:
 
 
 class OraclePolicy:
-    """Knows the sampled duration in advance: the lower bound on wait and hold."""
+    """Knows every step's duration in advance: the lower bound on wait and hold.
+
+    `durations` (B, K): the steps' durations as the light barrier will measure them (from the pick
+    to the barrier: the hand's floor and the debounce delay included), given when it is built; the
+    only policy that is. Step k's forecast is column k, k = the number of `observe` calls so far.
+    """
 
     name = "oracle"
 
-    def __init__(self, batch: int) -> None:
-        self.batch = batch
+    def __init__(self, durations: ArrayLike) -> None:
+        d = np.asarray(durations, dtype=np.float64)
+        if d.ndim != 2 or d.shape[0] < 1:
+            raise ValueError(f"policy oracle: durations must be a (B, K) array, one row per episode "
+                             f"(got shape {d.shape})")
+        self.durations = d
+        self.batch = d.shape[0]
+        self.step = 0
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
-        planned = np.broadcast_to(np.asarray(true_duration, dtype=np.float64), (self.batch,)).copy()
+    def forecast(self, bolts: FloatArray) -> Forecast:
+        if self.step >= self.durations.shape[1]:
+            raise ValueError(f"policy oracle: asked for step {self.step + 1} of {self.durations.shape[1]}")
+        planned = self.durations[:, self.step].copy()
         zeros = np.zeros(self.batch)
         return Forecast(planned, planned, zeros, zeros)
 
     def observe(self, bolts: FloatArray, measured: FloatArray) -> None:
-        return None
+        self.step += 1
 
 
 def cost_optimal_arrival(
@@ -225,7 +248,7 @@ class QuantilePolicy:
         self.deliver = float(deliver)
         self.costs = (float(costs[0]), float(costs[1]))
 
-    def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
+    def forecast(self, bolts: FloatArray) -> Forecast:
         z_hat, sigma, sigma_total = self.timer.forecast(bolts)
         planned = cost_optimal_arrival(z_hat, sigma_total, self.deliver, *self.costs)
         return Forecast(planned, z_hat, sigma, sigma_total)
@@ -243,11 +266,13 @@ def make_policy(
     *,
     deliver: float = 1.5,
     costs: tuple[float, float] = (1.0, 0.25),
+    durations: ArrayLike | None = None,
 ) -> Policy:
     """Build a policy by name; `fixed_duration` defaults to the paper's mean step duration; `robust`
     needs `robust_params`; `deliver` (the delivery motion, s) and `costs` (cost.wait, cost.hold) are
-    what `quantile` optimises. `online` needs the tracker and the hand: build it with
-    `timing.online.OnlinePolicy`."""
+    what `quantile` optimises; `oracle` needs `durations` (batch, K), the steps' durations as the
+    barrier will measure them (`OraclePolicy`), which no other policy is given. `online` needs the
+    tracker and the hand: build it with `timing.online.OnlinePolicy`."""
     if name == "robust":
         if robust_params is None:
             raise ValueError("policy robust needs robust_params (Scenario.robust_params())")
@@ -263,5 +288,10 @@ def make_policy(
     if name == "reactive":
         return ReactivePolicy(batch)
     if name == "oracle":
-        return OraclePolicy(batch)
+        if durations is None:
+            raise ValueError("policy oracle needs the steps' durations (durations=, shape (batch, K))")
+        oracle = OraclePolicy(durations)
+        if oracle.batch != batch:
+            raise ValueError(f"policy oracle: durations has {oracle.batch} rows for a batch of {batch}")
+        return oracle
     raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(POLICY_NAMES)}")

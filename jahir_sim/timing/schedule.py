@@ -262,7 +262,7 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
     online = getattr(policy, "online_starts", None)  # a policy that decides during the step (`online`)
     for k in range(n_steps):
         u_k, d_k = u_t[k], d_t[k]
-        fc = policy.forecast(u_k, d_k)
+        fc = policy.forecast(u_k)
         if record:
             rows["t_pick"][:] = t_pick
         t_finish = _tick(np.add(t_pick, d_k, out=rows["t_finish"]), dt)
