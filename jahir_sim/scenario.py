@@ -31,7 +31,7 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,7 +39,9 @@ from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_va
 
 from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
 from jahir_sim.errors import InputError, problems_message
+from jahir_sim.plugins import is_plugin_name, load_object
 from jahir_sim.timing.kalman import KalmanParams
+from jahir_sim.timing.policies import PolicyName
 from jahir_sim.timing.ticks import substeps
 
 if TYPE_CHECKING:
@@ -49,6 +51,7 @@ __all__ = [
     "MAX_BOLTS",
     "PAPER_MEAN_DURATION",
     "PATH_KEYS",
+    "SCENARIO_POLICIES",
     "BarrierSection",
     "CellSection",
     "CostSection",
@@ -75,6 +78,8 @@ FloatArray = NDArray[np.float64]
 MAX_BOLTS = 6
 #: The paper's mean assembly-step duration (s): the default of the `fixed` policy.
 PAPER_MEAN_DURATION = 11.445
+#: The policies a scenario names by name (`timing.policies.PolicyName`); others as `module:Factory`.
+SCENARIO_POLICIES: tuple[str, ...] = get_args(PolicyName)
 #: Keys holding file paths, resolved against the scenario file's folder.
 PATH_KEYS: tuple[tuple[str, str], ...] = (("timer", "params"), ("human", "preset"), ("human", "data"))
 
@@ -567,11 +572,14 @@ class Scenario(StrictModel):
     mode: Literal["physics", "timing"] = Field(
         default="physics", description="`physics` (MuJoCo) or `timing` (discrete events, batched); `--mode` overrides"
     )
-    policy: Literal["kalman", "pooled", "fixed", "reactive", "oracle", "robust", "quantile", "online"] = Field(
+    policy: str = Field(
         default="kalman",
         description="when to deliver: `kalman` (the paper), `pooled`, `fixed`, `reactive` (at the barrier), `oracle`, "
         "`robust` (outliers and strategy changes), `quantile` (cost-optimal quantile of the Kalman forecast), "
-        "`online` (Kalman prior + hand tracker)",
+        "`online` (Kalman prior + hand tracker); or a policy of your own, `package.module:Factory` "
+        "(docs/python-api.md)",
+        json_schema_extra={"allowed": "`kalman`, `pooled`, `fixed`, `reactive`, `oracle`, `robust`, `quantile`, "
+                           "`online`, `package.module:Factory`"},
     )
     fixed_duration: float = Field(
         default=PAPER_MEAN_DURATION, gt=0, le=600, description="planned step duration of the `fixed` policy (s)"
@@ -588,6 +596,22 @@ class Scenario(StrictModel):
     cost: CostSection = Field(default_factory=lambda: CostSection(), description="cost of waiting and holding")
     tracker: TrackerSection = Field(default_factory=lambda: TrackerSection(), description="the hand tracker")
     online: OnlineSection = Field(default_factory=lambda: OnlineSection(), description="the `online` policy")
+
+    @field_validator("policy", mode="before")
+    @classmethod
+    def _policy_name(cls, v: Any) -> Any:
+        """A shipped policy's name, or `module:Factory` naming a policy of your own (imported here, so a
+        missing module or attribute is reported with the scenario; `episode.policy` calls it)."""
+        if is_plugin_name(v):
+            factory = load_object(v)
+            if not callable(factory):
+                raise ValueError(f"{v} is {type(factory).__name__}, not a factory; name a class or function "
+                                 "called as factory(scenario, batch) that returns a jahir_sim.Policy")
+            return v
+        if v not in SCENARIO_POLICIES:
+            names = [repr(n) for n in SCENARIO_POLICIES]
+            raise ValueError(f"must be one of {', '.join(names[:-1])} or {names[-1]}")
+        return v
 
     # ---- derived objects -------------------------------------------------------------------------
 

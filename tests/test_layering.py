@@ -22,8 +22,8 @@ PACKAGE = Path(jahir_sim.__file__).parent
 
 #: Lowest first; each entry is a module or a package (its name covers its submodules).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("jahir_sim", "jahir_sim.errors", "jahir_sim.fileio", "jahir_sim.config", "jahir_sim.seeds",
-                    "jahir_sim.streams", "jahir_sim.dataset")),
+    ("foundation", ("jahir_sim", "jahir_sim.errors", "jahir_sim.plugins", "jahir_sim.fileio", "jahir_sim.config",
+                    "jahir_sim.seeds", "jahir_sim.streams", "jahir_sim.dataset")),
     ("numeric core", ("jahir_sim.robot", "jahir_sim.timing", "jahir_sim.human")),
     ("contracts", ("jahir_sim.scenario", "jahir_sim.result")),
     # the human package is the duration model, but its agent moves the MuJoCo hand

@@ -1,6 +1,7 @@
 """Run episodes by scenario, seed and mode: the entry points the CLI and the sweep call.
 
-- `run_episode(scenario, seed, mode, observers=())` → `EpisodeResult` (one episode).
+- `run_episode(scenario, seed, mode, observers=(), policy=None)` → `EpisodeResult` (one episode);
+  `policy`, a policy of your own (an object or a factory, `episode.policy`), replaces the scenario's.
 - `run_batch(scenario_data, seeds, mode)` → the summaries (`result.SUMMARY_FIELDS`) of every seed
   as columns, each a float64 array with one value per seed, NaN where a value does not exist (the
   sweep's columnar `EpisodeFn` form); the sweep calls it by name, `"jahir_sim.episode:run_batch"`,
@@ -21,9 +22,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from jahir_sim.episode.policy import PolicyFactory, is_policy
 from jahir_sim.errors import InputError, short_repr
 from jahir_sim.result import SUMMARY_FIELDS, EpisodeResult
 from jahir_sim.scenario import Scenario, scenario_from_dict
+from jahir_sim.timing.policies import Policy
 
 __all__ = [
     "MODES",
@@ -122,15 +125,24 @@ def physics_runner() -> Any:
 
 
 def run_episodes(
-    scenario: Scenario, seeds: Sequence[int], mode: str, observers: Sequence[EpisodeObserver] = ()
+    scenario: Scenario, seeds: Sequence[int], mode: str, observers: Sequence[EpisodeObserver] = (),
+    policy: Policy | PolicyFactory | None = None,
 ) -> list[EpisodeResult]:
-    """Episodes for each seed: batched in the timing mode, one after another in physics."""
+    """Episodes for each seed: batched in the timing mode, one after another in physics.
+
+    `policy` replaces the scenario's policy: a factory `(scenario, batch) -> Policy` (called once
+    for the whole batch in timing mode, once per episode with batch = 1 in physics), or, for a single
+    seed, a policy object built for one episode. What it answers is checked (`episode.policy`).
+    """
     _check_mode(mode)
+    if policy is not None and is_policy(policy) and len(seeds) != 1:
+        raise InputError(f"policy: a policy object runs one episode (got {len(seeds)} seeds); "
+                         f"pass a factory (scenario, batch) -> Policy for several")
     check_cell(scenario, mode)
     if mode == "timing":
         from jahir_sim.episode.timing import run_timing_batch
 
-        results = run_timing_batch(scenario, seeds)
+        results = run_timing_batch(scenario, seeds, policy)
         for result in results:
             for obs in observers:
                 for step in result.steps:
@@ -138,12 +150,14 @@ def run_episodes(
                 obs.on_end(result)
         return results
     run = physics_runner()
-    return [run(scenario, int(seed), list(observers)) for seed in seeds]
+    return [run(scenario, int(seed), list(observers), policy) for seed in seeds]
 
 
-def run_episode(scenario: Scenario, seed: int, mode: str, observers: Sequence[EpisodeObserver] = ()) -> EpisodeResult:
-    """One episode of `scenario` with `seed` in `mode` ("physics" or "timing")."""
-    return run_episodes(scenario, [seed], mode, observers)[0]
+def run_episode(scenario: Scenario, seed: int, mode: str, observers: Sequence[EpisodeObserver] = (),
+                policy: Policy | PolicyFactory | None = None) -> EpisodeResult:
+    """One episode of `scenario` with `seed` in `mode` ("physics" or "timing"); `policy` (a policy
+    object for one episode, or a factory `(scenario, batch) -> Policy`) replaces the scenario's."""
+    return run_episodes(scenario, [seed], mode, observers, policy)[0]
 
 
 def run_batch(scenario_data: dict[str, Any], seeds: Sequence[int], mode: str) -> dict[str, FloatArray]:

@@ -387,9 +387,10 @@ class _HandClearance:
         return 0.0 if self.minimum >= 0.0 else -self.minimum
 
 
-def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ()) -> EpisodeResult:
+def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = (), custom: Any = None) -> EpisodeResult:
     """One physics episode of `scenario` with `seed`: the human from `draw.draw_episode` (the same
-    draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
+    draw as the timing-only mode), the scenario's policy (or `custom`, an object or a factory:
+    `episode.timing.make_scenario_policy`), cell, motions and light barrier."""
     from jahir_sim.episode.draw import draw_episode
     from jahir_sim.episode.plan import scenario_cell_plan
     from jahir_sim.episode.timing import barrier_durations, make_scenario_policy
@@ -400,13 +401,14 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
     cfg = cell_config_for(draw.bolts, joins, scenario.cell_options())
     if scenario.experiment:
         return run_experiment_episode(
-            cfg, draw.bolts, draw.durations, joins, make_scenario_policy(scenario, 1, draw.durations[None]), plan,
+            cfg, draw.bolts, draw.durations, joins, make_scenario_policy(scenario, 1, draw.durations[None], custom),
+            plan,
             scenario_name=scenario.name or "scenario", seed=seed, observers=observers,
             record_hz=scenario.physics.record_hz,
         )
-    policy = make_scenario_policy(scenario, 1, barrier_durations(scenario, draw.bolts, draw.durations))
+    policy = make_scenario_policy(scenario, 1, barrier_durations(scenario, draw.bolts, draw.durations), custom)
     tracker = None
-    if scenario.policy == "online":
+    if scenario.policy == "online" and custom is None:
         from jahir_sim.timing.online import OnlinePolicy, StepTracker
         from jahir_sim.timing.tracker import TrackerStream
 

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from jahir_sim.dataset import DurationTable
 from jahir_sim.episode.draw import EpisodeDraws, draw_episodes
+from jahir_sim.episode.policy import PolicyFactory, custom_policy
 from jahir_sim.result import (
     ADAPTATION_STEPS,
     SUMMARY_FIELDS,
@@ -196,10 +197,16 @@ class TimingOnline:
         return out
 
 
-def make_scenario_policy(scenario: Scenario, batch: int, durations: FloatArray | None = None) -> Policy:
+def make_scenario_policy(scenario: Scenario, batch: int, durations: FloatArray | None = None,
+                         policy: Policy | PolicyFactory | None = None) -> Policy:
     """The scenario's policy for `batch` episodes (the timer's parameters only where needed).
     `durations` (batch, K), the steps as the barrier will measure them (`barrier_durations`), are
-    handed to the oracle only, which needs them; the other policies are never given them."""
+    handed to the oracle only, which needs them; the other policies are never given them. `policy`
+    (an object or a factory) replaces the scenario's; a scenario's `module:Factory` is built by
+    `episode.policy.custom_policy`, checked."""
+    custom = custom_policy(scenario, batch, policy)
+    if custom is not None:
+        return custom
     needs_params = scenario.policy in ("kalman", "pooled", "quantile", "online")
     params = scenario.timer_params() if needs_params else _UNUSED_PARAMS
     if scenario.policy == "online":  # its forecast (ẑ); the start is decided during the step
@@ -213,20 +220,22 @@ def make_scenario_policy(scenario: Scenario, batch: int, durations: FloatArray |
 _UNUSED_PARAMS = KalmanParams(x0=np.zeros(2), Q=np.eye(2), r=1.0)  # fixed/reactive/oracle ignore the timer
 
 
-def _batch_events(scenario: Scenario, seeds: list[int]) -> tuple[EpisodeDraws, StepEvents]:
+def _batch_events(scenario: Scenario, seeds: list[int],
+                  custom: Policy | PolicyFactory | None = None) -> tuple[EpisodeDraws, StepEvents]:
     draws = draw_episodes(scenario, seeds)
     if scenario.experiment:
-        return draws, experiment_events(scenario, draws)
+        return draws, experiment_events(scenario, draws, custom)
     timing = cell_timing(scenario)
     measured = barrier_durations(scenario, draws.bolts, draws.durations)
-    policy: Policy = (TimingOnline(scenario, draws, seeds) if scenario.policy == "online"
-                      else make_scenario_policy(scenario, len(seeds), measured))
+    policy: Policy = (TimingOnline(scenario, draws, seeds) if scenario.policy == "online" and custom is None
+                      else make_scenario_policy(scenario, len(seeds), measured, custom))
     return draws, simulate_steps(draws.bolts, measured, policy, timing)
 
 
-def run_timing_events(scenario: Scenario, seeds: Sequence[int]) -> StepEvents:
+def run_timing_events(scenario: Scenario, seeds: Sequence[int],
+                      policy: Policy | PolicyFactory | None = None) -> StepEvents:
     """The per-step events of `run_timing_batch` as (B, K) arrays (no per-episode records)."""
-    return _batch_events(scenario, [int(s) for s in seeds])[1]
+    return _batch_events(scenario, [int(s) for s in seeds], policy)[1]
 
 
 #: hand_durations' floor tables per (cell plan, most bolts, joins, experiment); the plan is kept to
@@ -267,8 +276,10 @@ def _floored(scenario: Scenario, bolts_in: FloatArray, durations: FloatArray) ->
     return np.asarray(np.maximum(np.atleast_2d(durations), table[bolts, level[None, :]]), dtype=np.float64)
 
 
-def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeResult]:
+def run_timing_batch(scenario: Scenario, seeds: Sequence[int],
+                     policy: Policy | PolicyFactory | None = None) -> list[EpisodeResult]:
     """B episodes (one per seed) in the timing-only mode; in experiment mode without the robot.
+    `policy` (an object for B episodes, or a factory) replaces the scenario's (`make_scenario_policy`).
 
     `wall_time` of each is the batch's wall time divided by B.
     """
@@ -276,7 +287,7 @@ def run_timing_batch(scenario: Scenario, seeds: Sequence[int]) -> list[EpisodeRe
     seeds = [int(s) for s in seeds]
     if not seeds:
         return []
-    draws, events = _batch_events(scenario, seeds)
+    draws, events = _batch_events(scenario, seeds, policy)
     summaries = summarize(events, costs=scenario.costs)
     stats = timing_stats(scenario)
     wall = (time.perf_counter() - start) / len(seeds)
@@ -334,13 +345,14 @@ def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str
     return summary_columns(sums, timing_stats(scenario), wall, costs=scenario.costs)
 
 
-def experiment_events(scenario: Scenario, draws: EpisodeDraws) -> StepEvents:
+def experiment_events(scenario: Scenario, draws: EpisodeDraws,
+                      custom: Policy | PolicyFactory | None = None) -> StepEvents:
     """The section-2 experiment as events: grasps at the slide back to back, no robot."""
     d = hand_durations(scenario, draws)
     n_ep, n_steps = d.shape
     t_finish = np.cumsum(d, axis=1)
     t_pick = t_finish - d
-    policy = make_scenario_policy(scenario, n_ep, d)
+    policy = make_scenario_policy(scenario, n_ep, d, custom)
     predicted, sigma, sigma_total, q05, q95 = (np.empty_like(d) for _ in range(5))
     for k in range(n_steps):
         fc = policy.forecast(draws.bolts[:, k])
