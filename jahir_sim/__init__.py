@@ -1,6 +1,124 @@
-"""jahir_sim: a MuJoCo simulation of the JAHIR hand-over cell (Huber et al., "When to assist?")."""
+"""jahir_sim: a MuJoCo simulation of the JAHIR hand-over cell (Huber et al., "When to assist?").
+
+The public Python API (docs/python-api.md), `import jahir_sim as js`:
+
+Scenarios and episodes
+    `load_scenario(path, overrides)` → `Scenario`; `scenario_from_dict(data)`;
+    `run_episode(scenario, seed, mode, observers=(), policy=None)` → `EpisodeResult`;
+    `run_episodes(scenario, seeds, mode, observers=(), policy=None)` → a list of them
+    (mode "timing": discrete events, batched; "physics": MuJoCo).
+Policies (when the robot delivers)
+    `Policy` (the protocol a policy of your own implements), `Forecast` (its answer per step),
+    `PolicyFactory` ((scenario, batch) → Policy), `make_policy(name, …)` and the shipped classes
+    `KalmanPolicy`, `PooledPolicy`, `FixedPolicy`, `ReactivePolicy`, `OraclePolicy`, `RobustPolicy`,
+    `QuantilePolicy`; `KalmanTimer`, `KalmanParams` (the paper's timer, to build on).
+The cell
+    `CellConfig`, `build_cell(config)` → the MuJoCo cell (model, data, handles).
+Many episodes
+    `sweep` (the package), `load_sweep(path)`, `run_sweep(plan, out)`, `read_results(out)`.
+
+Names are loaded on first use (PEP 562): `import jahir_sim` alone loads only this file, so the
+numeric core stays free of MuJoCo, and MuJoCo is imported only when a physics name is used.
+"""
 
 from __future__ import annotations
 
-__all__ = ["__version__"]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the names below, for type checkers; at run time `__getattr__` loads them
+    from jahir_sim import sweep
+    from jahir_sim.cell import CellConfig, build_cell
+    from jahir_sim.episode import run_episode, run_episodes
+    from jahir_sim.episode.policy import PolicyFactory
+    from jahir_sim.result import EpisodeResult
+    from jahir_sim.scenario import Scenario, load_scenario, scenario_from_dict
+    from jahir_sim.sweep import load_sweep, read_results, run_sweep
+    from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
+    from jahir_sim.timing.policies import (
+        FixedPolicy,
+        Forecast,
+        KalmanPolicy,
+        OraclePolicy,
+        Policy,
+        PooledPolicy,
+        QuantilePolicy,
+        ReactivePolicy,
+        RobustPolicy,
+        make_policy,
+    )
+
 __version__ = "0.1.0"
+
+#: public name -> the module that defines it (a module itself when the name is that module's)
+_HOMES: dict[str, str] = {
+    "load_scenario": "jahir_sim.scenario",
+    "scenario_from_dict": "jahir_sim.scenario",
+    "Scenario": "jahir_sim.scenario",
+    "run_episode": "jahir_sim.episode",
+    "run_episodes": "jahir_sim.episode",
+    "EpisodeResult": "jahir_sim.result",
+    "Policy": "jahir_sim.timing.policies",
+    "Forecast": "jahir_sim.timing.policies",
+    "PolicyFactory": "jahir_sim.episode.policy",
+    "make_policy": "jahir_sim.timing.policies",
+    "KalmanPolicy": "jahir_sim.timing.policies",
+    "PooledPolicy": "jahir_sim.timing.policies",
+    "FixedPolicy": "jahir_sim.timing.policies",
+    "ReactivePolicy": "jahir_sim.timing.policies",
+    "OraclePolicy": "jahir_sim.timing.policies",
+    "RobustPolicy": "jahir_sim.timing.policies",
+    "QuantilePolicy": "jahir_sim.timing.policies",
+    "KalmanTimer": "jahir_sim.timing.kalman",
+    "KalmanParams": "jahir_sim.timing.kalman",
+    "CellConfig": "jahir_sim.cell",
+    "build_cell": "jahir_sim.cell",
+    "sweep": "jahir_sim.sweep",
+    "load_sweep": "jahir_sim.sweep",
+    "run_sweep": "jahir_sim.sweep",
+    "read_results": "jahir_sim.sweep",
+}
+
+__all__ = [
+    "CellConfig",
+    "EpisodeResult",
+    "FixedPolicy",
+    "Forecast",
+    "KalmanParams",
+    "KalmanPolicy",
+    "KalmanTimer",
+    "OraclePolicy",
+    "Policy",
+    "PolicyFactory",
+    "PooledPolicy",
+    "QuantilePolicy",
+    "ReactivePolicy",
+    "RobustPolicy",
+    "Scenario",
+    "__version__",
+    "build_cell",
+    "load_scenario",
+    "load_sweep",
+    "make_policy",
+    "read_results",
+    "run_episode",
+    "run_episodes",
+    "run_sweep",
+    "scenario_from_dict",
+    "sweep",
+]
+
+
+def __getattr__(name: str) -> Any:
+    """Load a public name from its module on first use (then it is an ordinary attribute)."""
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'jahir_sim' has no attribute {name!r}")
+    module = importlib.import_module(home)
+    value = module if home == f"jahir_sim.{name}" else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -7,6 +7,14 @@ the whole import graph has no cycle (so within a layer, too, imports run one way
 dm_control are imported only from `MUJOCO_FROM` up. Every module of the package must be placed in a
 layer, so a new module is a conscious decision. The static check reads the source (`ast`); the
 subprocess check imports the numeric core in a fresh interpreter and looks at `sys.modules`.
+
+One exception: the package's own `__init__` (the public API, `import jahir_sim as js`) sits in the
+lowest layer, since every submodule import runs it first, yet names things of every layer
+(`js.run_episode`, `js.build_cell`). It loads them lazily (PEP 562 `__getattr__`) and imports them
+only under `if TYPE_CHECKING:` for type checkers, so those imports never run: they are exempt from
+the layer rule (`FACADE`). What keeps this honest is checked instead: at run time `import jahir_sim`
+loads no other module of the package and no MuJoCo, the TYPE_CHECKING names are exactly `__all__`,
+and each resolves to the object of its home module (`test_the_public_api_loads_lazily`).
 """
 
 from __future__ import annotations
@@ -15,6 +23,8 @@ import ast
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 import jahir_sim
 
@@ -37,6 +47,8 @@ MUJOCO_FROM = "cell (MuJoCo)"
 NUMERIC_CORE = ("jahir_sim.timing", "jahir_sim.human.durations", "jahir_sim.robot", "jahir_sim.seeds",
                 "jahir_sim.streams", "jahir_sim.dataset")
 MUJOCO_PACKAGES = ("mujoco", "dm_control")
+#: The package whose `if TYPE_CHECKING:` imports may name any layer (the module docstring).
+FACADE = "jahir_sim"
 LAYER_NAMES = [name for name, _ in LAYERS]
 
 
@@ -92,14 +104,28 @@ def imports_of(module: str, path: Path, known: set[str]) -> list[tuple[int, str]
     return sorted(set(found))
 
 
+def type_checking_lines(path: Path) -> set[int]:
+    """Lines of the imports inside `if TYPE_CHECKING:` blocks (never run)."""
+    lines: set[int] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            lines.update(n.lineno for stmt in node.body for n in ast.walk(stmt)
+                         if isinstance(n, ast.Import | ast.ImportFrom))
+    return lines
+
+
 def violations(files: dict[str, Path]) -> list[str]:
-    """Every import that runs upward or brings MuJoCo below `MUJOCO_FROM`, one line each."""
+    """Every import that runs upward or brings MuJoCo below `MUJOCO_FROM`, one line each (the
+    facade's TYPE_CHECKING imports excepted)."""
     known = set(files)
     problems = []
     mujoco_floor = LAYER_NAMES.index(MUJOCO_FROM)
     for module, path in files.items():
         mine = layer_of(module)
+        exempt = type_checking_lines(path) if module == FACADE else set()
         for line, target in imports_of(module, path, known):
+            if line in exempt:
+                continue
             where = f"{path.relative_to(path.parents[len(module.split('.')) - 1])}:{line}"
             if target in MUJOCO_PACKAGES:
                 if mine < mujoco_floor:
@@ -167,10 +193,11 @@ def _fake_package(tmp_path: Path, files: dict[str, str]) -> dict[str, Path]:
 
 
 def test_the_checks_catch_violations(tmp_path: Path) -> None:
-    """The checks fail where they should: an upward import (also a lazy or a relative one), MuJoCo
-    in the numeric core, a cycle."""
+    """The checks fail where they should: an upward import (also a lazy or a relative one, or the
+    facade's outside TYPE_CHECKING), MuJoCo in the numeric core, a cycle."""
     files = _fake_package(tmp_path, {
-        "jahir_sim": "",
+        "jahir_sim": ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from jahir_sim.cli import main\n"
+                      "from jahir_sim.episode.physics import run_cell_episode\n"),
         "jahir_sim.timing": "",
         "jahir_sim.timing.kalman": "def f():\n    from jahir_sim.episode.physics import run_cell_episode\n",
         "jahir_sim.timing.policies": "import mujoco\nfrom . import kalman\n",
@@ -183,9 +210,11 @@ def test_the_checks_catch_violations(tmp_path: Path) -> None:
     assert any("jahir_sim.timing.kalman (numeric core) imports jahir_sim.episode.physics (episode)" in p for p in found)
     assert any("jahir_sim.timing.policies (numeric core) imports mujoco" in p for p in found)
     assert any("jahir_sim.errors (foundation) imports jahir_sim.cli" in p for p in found)
+    assert any(p.endswith("jahir_sim (foundation) imports jahir_sim.episode.physics (episode), a higher layer")
+               for p in found), found
     assert not any(p.split(": ", 1)[1].startswith(("jahir_sim.episode.physics ", "jahir_sim.timing.schedule ",
                                                    "jahir_sim.cli ")) for p in found), found
-    assert len(found) == 3
+    assert len(found) == 4
     assert cycle(files) == ["jahir_sim.cli", "jahir_sim.errors", "jahir_sim.cli"]
 
 
@@ -202,3 +231,37 @@ def test_the_numeric_core_loads_no_mujoco() -> None:
     with_mujoco = code.replace("import importlib, sys", "import importlib, sys, mujoco")
     proc = subprocess.run([sys.executable, "-c", with_mujoco], capture_output=True, text=True, check=True)
     assert "'mujoco'" in proc.stdout
+
+
+def test_the_public_api_loads_lazily() -> None:
+    """`import jahir_sim` loads no other module of the package and no MuJoCo; every name of
+    `__all__` resolves (in a fresh interpreter, MuJoCo only once a cell name is used) to the object
+    its home module defines; the facade's TYPE_CHECKING imports name exactly `__all__`."""
+    code = ("import sys, jahir_sim as js\n"
+            "print(sorted(m for m in sys.modules if m.startswith('jahir_sim') or m.split('.')[0] in "
+            f"{MUJOCO_PACKAGES!r}))\n"
+            "js.run_episode, js.Policy, js.load_scenario, js.run_sweep\n"
+            f"print(sorted(m for m in sys.modules if m.split('.')[0] in {MUJOCO_PACKAGES!r}))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    first, second = proc.stdout.strip().splitlines()
+    assert first == "['jahir_sim']", f"import jahir_sim loaded {first}"
+    assert second == "[]", f"the episode, policy, scenario and sweep names loaded {second}"
+    import importlib
+
+    homes = jahir_sim._HOMES  # type: ignore[attr-defined]
+    assert set(homes) | {"__version__"} == set(jahir_sim.__all__)
+    for name in jahir_sim.__all__:
+        value = getattr(jahir_sim, name)
+        assert value is not None, name
+        if name != "__version__":
+            home = importlib.import_module(homes[name])
+            assert value is (home if homes[name] == f"jahir_sim.{name}" else getattr(home, name)), name
+    assert set(dir(jahir_sim)) >= set(jahir_sim.__all__)
+    with pytest.raises(AttributeError, match="has no attribute 'run_episdoe'"):
+        jahir_sim.run_episdoe  # type: ignore[attr-defined]  # noqa: B018
+    path = PACKAGE / "__init__.py"
+    typed = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.lineno in type_checking_lines(path):
+            typed.update(a.asname or a.name for a in node.names)
+    assert typed | {"__version__"} == set(jahir_sim.__all__)
