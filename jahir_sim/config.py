@@ -62,28 +62,33 @@ def load_toml(path: str | Path) -> dict[str, Any]:
                          "is it the right file?") from None
 
 
-def _parse_value(text: str) -> Any:
-    """A `--set` value is a TOML value (`2.5`, `true`, `[1, 2]`, `"x"`); a bare word is a string."""
+def _parse_value(text: str, arg: str = "overrides") -> Any:
+    """An override's value is a TOML value (`2.5`, `true`, `[1, 2]`, `"x"`); a bare word is a string."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
     except RecursionError:
-        raise InputError(f"--set: value nested too deeply to read ({short_repr(text, 40)})") from None
+        raise InputError(f"{arg}: value nested too deeply to read ({short_repr(text, 40)})") from None
 
 
-def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
-    """Apply `key.path=value` overrides to a nested dict (a copy); the result is validated later."""
+def apply_overrides(data: dict[str, Any], overrides: Iterable[str], arg: str = "overrides") -> dict[str, Any]:
+    """Apply `key.path=value` overrides to a nested dict (a copy); the result is validated later.
+
+    `arg` is how errors name the overrides: the argument (`overrides 'x': …`) by default; the command
+    line passes its flag, `--set`, so they read `--set 'x': …, e.g. --set human.noise_sd=2`.
+    """
     out: dict[str, Any] = deep_copy(data)
+    example = f"{arg} human.noise_sd=2" if arg.startswith("-") else "'human.noise_sd=2'"
     for item in overrides:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise InputError(f"--set {item!r}: expected key.path=value, e.g. --set human.noise_sd=2")
+            raise InputError(f"{arg} {item!r}: expected key.path=value, e.g. {example}")
         try:
-            set_dotted(out, key, _parse_value(value.strip()))
+            set_dotted(out, key, _parse_value(value.strip(), arg))
         except NotATableError as err:
-            raise InputError(f"--set {item!r}: {err.path} is a value, not a table") from None
+            raise InputError(f"{arg} {item!r}: {err.path} is a value, not a table") from None
     return out
 
 

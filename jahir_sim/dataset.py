@@ -276,7 +276,7 @@ def write_csv(
     path: str | Path,
     table: DurationTable,
     columns: dict[str, NDArray[np.float64]] | None = None,
-    flag: str = "--out",
+    flag: str = "path",
 ) -> None:
     """Write `table` and the numeric `columns` to `path`, atomically (temp file + rename).
 
@@ -289,7 +289,7 @@ def write_csv(
             the whole file has been written.
         table: the rows.
         columns: more columns, one value per row (NaN is written as `nan`).
-        flag: the CLI flag the path came from, named in a write error's message.
+        flag: what a write error's message calls the path: the argument ("path"), or the CLI flag.
 
     Raises:
         ValueError: a column has the wrong length or would replace a required column.

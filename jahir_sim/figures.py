@@ -157,15 +157,16 @@ def fig7(result: ReplicationResult) -> Figure:
     return fig
 
 
-def write_figures(result: ReplicationResult, folder: str | Path) -> list[Path]:
-    """Write the four PNGs into `folder` (created if needed); returns their paths."""
+def write_figures(result: ReplicationResult, folder: str | Path, flag: str = "folder") -> list[Path]:
+    """Write the four PNGs into `folder` (created if needed); returns their paths. `flag` is what
+    error messages call the folder: the argument by default; the command line passes `--figures`."""
     from jahir_sim.fileio import atomic_path, check_output_dir
 
-    folder = check_output_dir(folder, "--figures")
+    folder = check_output_dir(folder, flag)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InputError(f"--figures {folder}: cannot create the folder ({err.strerror})") from None
+        raise InputError(f"{flag} {folder}: cannot create the folder ({err.strerror})") from None
     paths = []
     for name, make in (
         ("fig3_duration_vs_bolts.png", fig3),
@@ -176,7 +177,7 @@ def write_figures(result: ReplicationResult, folder: str | Path) -> list[Path]:
         fig = make(result)
         path = folder / name
         try:
-            with atomic_path(path, "--figures") as tmp:
+            with atomic_path(path, flag) as tmp:
                 fig.savefig(tmp, format="png")
         finally:
             plt.close(fig)

@@ -15,7 +15,8 @@ says so, and in every case the old file is unchanged.
 
 `check_output_path` / `check_output_dir` find an unusable output path (a directory, a path below
 a regular file, an unwritable or read-only folder, one of the command's inputs) BEFORE a command
-does its long work, naming the flag the path came from.
+does its long work. Messages name where the path came from (`flag`): the argument by default
+(`path out.csv: is a directory …`); the command layer passes its flag (`--out out.csv: …`).
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def _check_parents(out: Path, flag: str) -> None:
         raise InputError(f"{flag} {out}: cannot write in {parent} ({why}); choose a writable path")
 
 
-def check_output_path(path: str | Path, flag: str = "--out", inputs: tuple[str | Path, ...] = ()) -> Path:
+def check_output_path(path: str | Path, flag: str = "path", inputs: tuple[str | Path, ...] = ()) -> Path:
     """Refuse an output file path that cannot be written, before any work is done.
 
     Refused: a directory; a path below a regular file; a folder that is read-only or not writable;
@@ -82,7 +83,7 @@ def check_output_path(path: str | Path, flag: str = "--out", inputs: tuple[str |
 
     Args:
         path: the output file.
-        flag: the CLI flag the path came from, named in the message.
+        flag: what the message calls the path: the argument ("path"), or the CLI flag it came from.
         inputs: the command's input files; writing over one of them would lose it.
 
     Returns:
@@ -225,7 +226,7 @@ def _write_directly(src: Path, target: Path) -> None:
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | Path, flag: str = "--out") -> Iterator[Path]:
+def atomic_path(path: str | Path, flag: str = "path") -> Iterator[Path]:
     """A temporary path to write `path`'s content to; moved onto `path` when the block succeeds.
 
     For writers that take a file name (matplotlib, Rerun, MuJoCo). The temporary file exists
@@ -266,13 +267,13 @@ def atomic_path(path: str | Path, flag: str = "--out") -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | Path, mode: str = "w", flag: str = "--out") -> Iterator[IO[Any]]:
+def atomic_open(path: str | Path, mode: str = "w", flag: str = "path") -> Iterator[IO[Any]]:
     """Open a temporary file for writing `path`; it replaces `path` when the block succeeds.
 
     Args:
         path: the destination; its parent directories are created.
         mode: "w" (text, UTF-8, newline="" so `csv` controls line endings) or "wb".
-        flag: the CLI flag the path came from, named in error messages.
+        flag: what error messages call the path: the argument ("path"), or the CLI flag it came from.
 
     Yields:
         The open temporary file. If the block raises, `path` is left as it was.

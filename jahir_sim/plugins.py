@@ -4,7 +4,8 @@
 not of that form, a module that cannot be imported or an attribute it lacks is a `ValueError` saying
 which and what to do (the scenario validator turns it into the `policy: …` problem). The module must
 be importable where the episodes run: installed, or on `sys.path` / `PYTHONPATH` (a sweep's spawned
-worker processes inherit the parent's `sys.path`; Dask workers need it themselves).
+worker processes and local Dask cluster inherit the parent's `sys.path`; a remote cluster's workers need it
+installed).
 """
 
 from __future__ import annotations

@@ -268,9 +268,9 @@ class EpisodeResult:
                 "steps": self.steps, "summary": self.summary, **self.extra}
 
 
-def write_json(path: str | Path, data: dict[str, Any], flag: str = "--json") -> None:
+def write_json(path: str | Path, data: dict[str, Any], flag: str = "path") -> None:
     """Write JSON atomically (temp file + rename), so a crash never leaves half a file; `flag` is
-    named in a write error's message."""
+    what a write error's message calls the path (the argument by default; the CLI passes `--json`)."""
     with atomic_open(path, flag=flag) as fh:
         json.dump(data, fh, indent=1, allow_nan=False)
         fh.write("\n")

@@ -1012,15 +1012,16 @@ def load_scenario_data(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
-    """TOML file → `--set` overrides → validated Scenario (relative paths against the file's folder).
+def load_scenario(path: str | Path, overrides: Iterable[str] = (), *, overrides_arg: str = "overrides") -> Scenario:
+    """TOML file → `key.path=value` overrides → validated Scenario (relative paths against the file's
+    folder). `overrides_arg` names the overrides in errors (the command line passes `--set`).
 
     Raises:
         InputError: the file cannot be read or parsed (file:line:col), or lists every problem.
     """
     path = Path(path)
     data = _resolve_paths(load_toml(path), path.resolve().parent)
-    data = apply_overrides(data, list(overrides))
+    data = apply_overrides(data, list(overrides), overrides_arg)
     return scenario_from_dict(data, source=str(path), name=path.stem)
 
 

@@ -41,10 +41,13 @@ def test_overrides_go_through_the_same_validation() -> None:
     assert cfg.human.noise_sd == 2.5 and cfg.policy == "reactive"
     with pytest.raises(InputError, match=r"human.noise_sd: must be ≥ 0 \(got -3\)"):
         validate(Demo, apply_overrides({}, ["human.noise_sd=-3"]), "s.toml")
-    with pytest.raises(InputError, match=r"--set 'human': expected key.path=value"):
+    # the library names its argument; the command line passes its flag (tests/test_timing_mode.py)
+    with pytest.raises(InputError, match=r"^overrides 'human': expected key.path=value, e.g. 'human.noise_sd=2'$"):
         apply_overrides({}, ["human"])
-    with pytest.raises(InputError, match=r"--set 'policy.x=1': policy is a value, not a table"):
+    with pytest.raises(InputError, match=r"^overrides 'policy.x=1': policy is a value, not a table$"):
         apply_overrides({"policy": "kalman"}, ["policy.x=1"])
+    with pytest.raises(InputError, match=r"^--set 'human': expected key.path=value, e.g. --set human.noise_sd=2$"):
+        apply_overrides({}, ["human"], "--set")
 
 
 def test_toml_syntax_errors_name_file_line_and_column(tmp_path: Path) -> None:

@@ -118,7 +118,7 @@ def run_fit(args: argparse.Namespace) -> int:
     for warning in result.warnings if args.method == "paper" else []:  # mle: they concern its start only
         print(f"jahir-sim fit: warning: {args.data}: {warning}", file=sys.stderr)
     doc: dict[str, Any] = {**result.to_dict(), "data": str(args.data)}
-    with atomic_open(out) as fh:
+    with atomic_open(out, flag="--out") as fh:
         fh.write(json.dumps(doc, indent=2) + "\n")
 
     p = result.params
@@ -187,7 +187,7 @@ def run_predict(args: argparse.Namespace) -> int:
         columns["predicted"][rows] = filtered.predicted[b, : len(rows)]
         columns["sigma"][rows] = filtered.sigma[b, : len(rows)]
         columns["sigma_total"][rows] = filtered.sigma_total[b, : len(rows)]
-    write_csv(out, table, columns)
+    write_csv(out, table, columns, flag="--out")
 
     rms = float(np.sqrt(np.mean((columns["predicted"] - table.duration) ** 2)))
     print(

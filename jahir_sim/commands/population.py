@@ -64,7 +64,7 @@ def run_fit_population(args: argparse.Namespace) -> int:
             "calibration": {**report, "data": str(args.data), "base": args.base},
         }
     )
-    with atomic_open(out) as fh:
+    with atomic_open(out, flag="--out") as fh:
         fh.write(json.dumps(preset.model_dump(), indent=2) + "\n")
     pop = preset.population
     print(

@@ -81,7 +81,7 @@ def run_cohort(args: argparse.Namespace) -> int:
     table = cohort.to_table()
     table.extra["strategy_phase"] = [str(int(v)) for v in cohort.strategy_phase.reshape(-1)]
     columns = {name: getattr(cohort, name).reshape(-1) for name in ("learning", "noise", "disturbance")}
-    write_csv(args.out, table, columns=columns)
+    write_csv(args.out, table, columns=columns, flag="--out")
     print(f"wrote {args.out}: {n_subjects} subjects × {preset.n_trials} towers × {preset.n_steps} steps "
           f"(preset {preset.name}, seed {args.seed})")
     return 0
@@ -109,6 +109,6 @@ def run_replicate(args: argparse.Namespace) -> int:
     if args.figures is not None:
         from jahir_sim.figures import write_figures
 
-        for path in write_figures(result, args.figures):
+        for path in write_figures(result, args.figures, flag="--figures"):
             print(f"wrote {path}")
     return 0

@@ -79,12 +79,12 @@ def run_validate(args: argparse.Namespace) -> int:
     from jahir_sim.episode import check_cell
     from jahir_sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    scenario = load_scenario(args.scenario, args.overrides, overrides_arg="--set")
     if scenario.policy in ("kalman", "pooled"):
         scenario.timer_params()  # a broken params file is an error here too
     if scenario.policy == "robust":
         scenario.robust_params()
-    check_cell(scenario, scenario.mode)  # the arm reaches every pose, the hand crosses the beam
+    check_cell(scenario, scenario.mode, mode_arg="--mode")  # the arm reaches every pose, the hand crosses the beam
     print(f"ok: {args.scenario}: {_describe(scenario)}")
     return 0
 
@@ -154,7 +154,7 @@ def format_summary(result: Any) -> str:
 
 def run_run(args: argparse.Namespace) -> int:
     """`jahir-sim run`: one episode; progress, summary, and the requested output files."""
-    from jahir_sim.episode import run_episode
+    from jahir_sim.episode import check_cell, run_episode
     from jahir_sim.fileio import check_output_path
     from jahir_sim.result import write_json
     from jahir_sim.scenario import load_scenario
@@ -163,7 +163,7 @@ def run_run(args: argparse.Namespace) -> int:
     paths = {f: check_output_path(p, f, inputs=(args.scenario,)) for f, p in outputs.items() if p is not None}
     if args.seed is not None and args.seed < 0:
         raise InputError(f"--seed: must be a whole number ≥ 0 (got {args.seed})")
-    scenario = load_scenario(args.scenario, args.overrides)
+    scenario = load_scenario(args.scenario, args.overrides, overrides_arg="--set")
     seed = scenario.seed if args.seed is None else args.seed
     mode = args.mode or scenario.mode
     if "--csv" in paths and not scenario.experiment:
@@ -177,6 +177,7 @@ def run_run(args: argparse.Namespace) -> int:
             from jahir_sim.viz.observer import RerunObserver
 
             observers.append(RerunObserver(paths["--rerun"], scenario))
+    check_cell(scenario, mode, mode_arg="--mode")  # its messages name the flags (run_episode checks it again)
     result = run_episode(scenario, seed, mode, observers)
     print(format_summary(result))
     if "--rerun" in paths:

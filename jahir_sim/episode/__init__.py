@@ -55,11 +55,13 @@ def _check_mode(mode: str) -> None:
         raise InputError(f"mode: must be one of {', '.join(MODES)} (got {mode!r})")
 
 
-def check_cell(scenario: Scenario, mode: str = "timing") -> None:
+def check_cell(scenario: Scenario, mode: str = "timing", mode_arg: str = "mode") -> None:
     """Check that the scenario's cell works: it builds, the arm reaches every pose of its motions and
     the hand's final reach crosses the light barrier (`episode.plan.scenario_cell_plan`, which both
     modes use; cached, so the run that follows reuses it). Compiles the cell once (MuJoCo). In
-    physics mode also: a tower's cubes fit on the chute (the runner queues them there).
+    physics mode also: a tower's cubes fit on the chute (the runner queues them there). `mode_arg`
+    is how a message suggests the timing mode: `mode="timing"` (the argument) by default; the
+    command line passes its flag, `--mode`.
 
     Raises:
         InputError: the layout keys ([cell], `barrier.height_offset`, `physics.timestep`) do not work
@@ -86,7 +88,7 @@ def check_cell(scenario: Scenario, mode: str = "timing") -> None:
         reason = str(err)
     else:
         if mode == "physics":
-            _check_chute(scenario)
+            _check_chute(scenario, f"{mode_arg} timing" if mode_arg.startswith("-") else f'{mode_arg}="timing"')
         return
     given = [f"cell.{k}" for k in scenario.cell.options()]
     if "height_offset" in scenario.barrier.model_fields_set:
@@ -97,7 +99,7 @@ def check_cell(scenario: Scenario, mode: str = "timing") -> None:
     )
 
 
-def _check_chute(scenario: Scenario) -> None:
+def _check_chute(scenario: Scenario, timing_mode: str) -> None:
     from jahir_sim.cell import CellConfig
 
     cfg = CellConfig(**scenario.cell_options())
@@ -106,14 +108,14 @@ def _check_chute(scenario: Scenario) -> None:
         raise InputError(
             f"task.cubes_per_tower: physics mode needs a tower's cubes to fit on the chute: at most "
             f"{cfg.slide_capacity} with cell.slide_length {cfg.slide_length} m and cell.cube_size {cfg.cube_size} m "
-            f"(got {n}); use fewer, a longer cell.slide_length, or --mode timing"
+            f"(got {n}); use fewer, a longer cell.slide_length, or {timing_mode}"
         )
     towers, places = scenario.task.towers, cfg.magazine_capacity
     if towers * n > places:
         raise InputError(
             f"task.towers: physics mode parks every cube in the magazine under the table, which has "
             f"{places} places (got {towers} towers × {n} cubes = {towers * n}); use at most "
-            f"{places // n} towers, or --mode timing"
+            f"{places // n} towers, or {timing_mode}"
         )
 
 
@@ -150,6 +152,8 @@ def run_episodes(
                 obs.on_end(result)
         return results
     run = physics_runner()
+    if policy is None:  # the runner's signature: (scenario, seed, observers[, policy])
+        return [run(scenario, int(seed), list(observers)) for seed in seeds]
     return [run(scenario, int(seed), list(observers), policy) for seed in seeds]
 
 
