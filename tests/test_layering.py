@@ -256,7 +256,7 @@ def test_the_public_api_loads_lazily() -> None:
         if name != "__version__":
             home = importlib.import_module(homes[name])
             assert value is (home if homes[name] == f"jahir_sim.{name}" else getattr(home, name)), name
-    assert set(dir(jahir_sim)) >= set(jahir_sim.__all__)
+    assert dir(jahir_sim) == sorted(jahir_sim.__all__)
     with pytest.raises(AttributeError, match="has no attribute 'run_episdoe'"):
         jahir_sim.run_episdoe  # type: ignore[attr-defined]  # noqa: B018
     path = PACKAGE / "__init__.py"
