@@ -18,7 +18,7 @@ Many episodes
     `sweep` (the package), `load_sweep(path)`, `run_sweep(plan, out)`, `read_results(out)`.
 
 Names are loaded on first use (PEP 562): `import jahir_sim` alone loads only this file, so the
-numeric core stays free of MuJoCo, and MuJoCo is imported only when a physics name is used.
+numeric core stays free of MuJoCo, which is imported only when a cell is built or an episode runs.
 """
 
 from __future__ import annotations
