@@ -1,6 +1,7 @@
 """Run episodes by scenario, seed and mode: the entry points the CLI and the sweep call.
 
-- `run_episode(scenario, seed, mode, observers=())` → `EpisodeResult` (one episode).
+- `run_episode(scenario, seed, mode, observers=(), policy=None)` → `EpisodeResult` (one episode);
+  `policy`, a policy of your own (an object or a factory, `episode.policy`), replaces the scenario's.
 - `run_batch(scenario_data, seeds, mode)` → the summaries (`result.SUMMARY_FIELDS`) of every seed
   as columns, each a float64 array with one value per seed, NaN where a value does not exist (the
   sweep's columnar `EpisodeFn` form); the sweep calls it by name, `"jahir_sim.episode:run_batch"`,
@@ -21,9 +22,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from jahir_sim.episode.policy import PolicyFactory, is_policy
 from jahir_sim.errors import InputError, short_repr
 from jahir_sim.result import SUMMARY_FIELDS, EpisodeResult
 from jahir_sim.scenario import Scenario, scenario_from_dict
+from jahir_sim.timing.policies import Policy
 
 __all__ = [
     "MODES",
@@ -52,11 +55,13 @@ def _check_mode(mode: str) -> None:
         raise InputError(f"mode: must be one of {', '.join(MODES)} (got {mode!r})")
 
 
-def check_cell(scenario: Scenario, mode: str = "timing") -> None:
+def check_cell(scenario: Scenario, mode: str = "timing", mode_arg: str = "mode") -> None:
     """Check that the scenario's cell works: it builds, the arm reaches every pose of its motions and
     the hand's final reach crosses the light barrier (`episode.plan.scenario_cell_plan`, which both
     modes use; cached, so the run that follows reuses it). Compiles the cell once (MuJoCo). In
-    physics mode also: a tower's cubes fit on the chute (the runner queues them there).
+    physics mode also: a tower's cubes fit on the chute (the runner queues them there). `mode_arg`
+    is how a message suggests the timing mode: `mode="timing"` (the argument) by default; the
+    command line passes its flag, `--mode`.
 
     Raises:
         InputError: the layout keys ([cell], `barrier.height_offset`, `physics.timestep`) do not work
@@ -83,7 +88,7 @@ def check_cell(scenario: Scenario, mode: str = "timing") -> None:
         reason = str(err)
     else:
         if mode == "physics":
-            _check_chute(scenario)
+            _check_chute(scenario, f"{mode_arg} timing" if mode_arg.startswith("-") else f'{mode_arg}="timing"')
         return
     given = [f"cell.{k}" for k in scenario.cell.options()]
     if "height_offset" in scenario.barrier.model_fields_set:
@@ -94,7 +99,7 @@ def check_cell(scenario: Scenario, mode: str = "timing") -> None:
     )
 
 
-def _check_chute(scenario: Scenario) -> None:
+def _check_chute(scenario: Scenario, timing_mode: str) -> None:
     from jahir_sim.cell import CellConfig
 
     cfg = CellConfig(**scenario.cell_options())
@@ -103,14 +108,14 @@ def _check_chute(scenario: Scenario) -> None:
         raise InputError(
             f"task.cubes_per_tower: physics mode needs a tower's cubes to fit on the chute: at most "
             f"{cfg.slide_capacity} with cell.slide_length {cfg.slide_length} m and cell.cube_size {cfg.cube_size} m "
-            f"(got {n}); use fewer, a longer cell.slide_length, or --mode timing"
+            f"(got {n}); use fewer, a longer cell.slide_length, or {timing_mode}"
         )
     towers, places = scenario.task.towers, cfg.magazine_capacity
     if towers * n > places:
         raise InputError(
             f"task.towers: physics mode parks every cube in the magazine under the table, which has "
             f"{places} places (got {towers} towers × {n} cubes = {towers * n}); use at most "
-            f"{places // n} towers, or --mode timing"
+            f"{places // n} towers, or {timing_mode}"
         )
 
 
@@ -122,15 +127,24 @@ def physics_runner() -> Any:
 
 
 def run_episodes(
-    scenario: Scenario, seeds: Sequence[int], mode: str, observers: Sequence[EpisodeObserver] = ()
+    scenario: Scenario, seeds: Sequence[int], mode: str, observers: Sequence[EpisodeObserver] = (),
+    policy: Policy | PolicyFactory | None = None,
 ) -> list[EpisodeResult]:
-    """Episodes for each seed: batched in the timing mode, one after another in physics."""
+    """Episodes for each seed: batched in the timing mode, one after another in physics.
+
+    `policy` replaces the scenario's policy: a factory `(scenario, batch) -> Policy` (called once
+    for the whole batch in timing mode, once per episode with batch = 1 in physics), or, for a single
+    seed, a policy object built for one episode. What it answers is checked (`episode.policy`).
+    """
     _check_mode(mode)
+    if policy is not None and is_policy(policy) and len(seeds) != 1:
+        raise InputError(f"policy: a policy object runs one episode (got {len(seeds)} seeds); "
+                         f"pass a factory (scenario, batch) -> Policy for several")
     check_cell(scenario, mode)
     if mode == "timing":
         from jahir_sim.episode.timing import run_timing_batch
 
-        results = run_timing_batch(scenario, seeds)
+        results = run_timing_batch(scenario, seeds, policy)
         for result in results:
             for obs in observers:
                 for step in result.steps:
@@ -138,12 +152,16 @@ def run_episodes(
                 obs.on_end(result)
         return results
     run = physics_runner()
-    return [run(scenario, int(seed), list(observers)) for seed in seeds]
+    if policy is None:  # the runner's signature: (scenario, seed, observers[, policy])
+        return [run(scenario, int(seed), list(observers)) for seed in seeds]
+    return [run(scenario, int(seed), list(observers), policy) for seed in seeds]
 
 
-def run_episode(scenario: Scenario, seed: int, mode: str, observers: Sequence[EpisodeObserver] = ()) -> EpisodeResult:
-    """One episode of `scenario` with `seed` in `mode` ("physics" or "timing")."""
-    return run_episodes(scenario, [seed], mode, observers)[0]
+def run_episode(scenario: Scenario, seed: int, mode: str, observers: Sequence[EpisodeObserver] = (),
+                policy: Policy | PolicyFactory | None = None) -> EpisodeResult:
+    """One episode of `scenario` with `seed` in `mode` ("physics" or "timing"); `policy` (a policy
+    object for one episode, or a factory `(scenario, batch) -> Policy`) replaces the scenario's."""
+    return run_episodes(scenario, [seed], mode, observers, policy)[0]
 
 
 def run_batch(scenario_data: dict[str, Any], seeds: Sequence[int], mode: str) -> dict[str, FloatArray]:

@@ -387,12 +387,13 @@ class _HandClearance:
         return 0.0 if self.minimum >= 0.0 else -self.minimum
 
 
-def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ()) -> EpisodeResult:
+def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = (), custom: Any = None) -> EpisodeResult:
     """One physics episode of `scenario` with `seed`: the human from `draw.draw_episode` (the same
-    draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
+    draw as the timing-only mode), the scenario's policy (or `custom`, an object or a factory:
+    `episode.timing.make_scenario_policy`), cell, motions and light barrier."""
     from jahir_sim.episode.draw import draw_episode
     from jahir_sim.episode.plan import scenario_cell_plan
-    from jahir_sim.episode.timing import make_scenario_policy
+    from jahir_sim.episode.timing import barrier_durations, make_scenario_policy
 
     draw = draw_episode(scenario, seed)
     plan = scenario_cell_plan(scenario)
@@ -400,13 +401,14 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
     cfg = cell_config_for(draw.bolts, joins, scenario.cell_options())
     if scenario.experiment:
         return run_experiment_episode(
-            cfg, draw.bolts, draw.durations, joins, make_scenario_policy(scenario, 1), plan,
+            cfg, draw.bolts, draw.durations, joins, make_scenario_policy(scenario, 1, draw.durations[None], custom),
+            plan,
             scenario_name=scenario.name or "scenario", seed=seed, observers=observers,
             record_hz=scenario.physics.record_hz,
         )
-    policy = make_scenario_policy(scenario, 1)
+    policy = make_scenario_policy(scenario, 1, barrier_durations(scenario, draw.bolts, draw.durations), custom)
     tracker = None
-    if scenario.policy == "online":
+    if scenario.policy == "online" and custom is None:
         from jahir_sim.timing.online import OnlinePolicy, StepTracker
         from jahir_sim.timing.tracker import TrackerStream
 
@@ -662,11 +664,6 @@ def run_cell_episode(
     ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
     ev["late"] = np.zeros((1, n_steps))
 
-    # what an oracle policy knows: the step as the barrier will measure it (the hand's floor and the
-    # debounce included), as the timing-only mode hands it to the policy
-    floors = agent.floor_table(int(u.max()), joins)[u.astype(np.int64), np.arange(n_steps) % joins]
-    known = np.maximum(dur, floors) + (debounce_ticks - 1) * dt
-
     # --- state ------------------------------------------------------------------------------------
     act_adr = h.arm_act_adr
     if not np.array_equal(act_adr, np.arange(act_adr[0], act_adr[0] + 6)):
@@ -813,7 +810,7 @@ def run_cell_episode(
             h.hand_grasp(m, data, cube_in_hand)
             held_geom = cube_geom[cube_in_hand]
             t_pick = t
-            fc = policy.forecast(u[k : k + 1], known[k : k + 1])
+            fc = policy.forecast(u[k : k + 1])
             robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.arrival))[0]))
             ev["t_pick"][0, k] = t
             ev["predicted"][0, k] = fc.predicted[0]
@@ -952,7 +949,7 @@ def run_experiment_episode(
         t = tick * dt
         r_hand = data.xmat[h.hand_body_id].reshape(3, 3)
         offset = r_hand.T @ (data.xpos[h.cube_body_ids[cube]] - data.site_xpos[grasp_site])
-        fc = policy.forecast(u[k : k + 1], dur[k : k + 1])
+        fc = policy.forecast(u[k : k + 1])
         ev["t_pick"][0, k] = t
         ev["predicted"][0, k], ev["sigma"][0, k], ev["sigma_total"][0, k] = fc.predicted[0], fc.sigma[0], \
             fc.sigma_total[0]
