@@ -176,7 +176,7 @@ def run_run(args: argparse.Namespace) -> int:
         if mode == "physics":
             from jahir_sim.viz.observer import RerunObserver
 
-            observers.append(RerunObserver(paths["--rerun"], scenario))
+            observers.append(RerunObserver(paths["--rerun"], scenario, flag="--rerun"))
     check_cell(scenario, mode, mode_arg="--mode")  # its messages name the flags (run_episode checks it again)
     result = run_episode(scenario, seed, mode, observers)
     print(format_summary(result))
@@ -213,4 +213,4 @@ def _write_timing_rrd(path: Any, scenario: Any, seed: int, result: Any) -> None:
 
     bolts = draw_episode(scenario, seed).bolts[: scenario.task.joins]
     config = CellConfig.from_bolts([int(b) for b in bolts], **scenario.cell_options())
-    write_rrd(path, build_cell(config).model, None, result.to_dict())
+    write_rrd(path, build_cell(config).model, None, result.to_dict(), flag="--rerun")

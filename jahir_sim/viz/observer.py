@@ -29,13 +29,15 @@ class RerunObserver:
     Args:
         path: the `.rrd` file.
         scenario: the episode's scenario (recording rate `physics.record_hz`, joint velocity limits).
+        flag: what a write error's message calls the path (the command line passes its flag).
     """
 
-    def __init__(self, path: str | Path, scenario: Any) -> None:
+    def __init__(self, path: str | Path, scenario: Any, flag: str = "path") -> None:
         from jahir_sim.viz.rerun_recorder import require_rerun
 
         require_rerun()
         self.path = Path(path)
+        self.flag = flag
         self.rate = float(scenario.physics.record_hz)
         self.vel_limit = list(scenario.joint_limits().velocity)
         self.recorder: FrameRecorder | None = None
@@ -77,4 +79,4 @@ class RerunObserver:
         t_end = float(self.data.time)
         rec = self.recorder
         frames = rec.frames_with(t_end, self.data, True) if t_end > rec.frames_end() + 1e-9 else rec.frames()
-        self.written = write_rrd(self.path, self.model, frames, record, online=self.online)
+        self.written = write_rrd(self.path, self.model, frames, record, online=self.online, flag=self.flag)

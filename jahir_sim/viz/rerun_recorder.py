@@ -630,7 +630,7 @@ def write_rrd(
     *,
     geom_groups: Sequence[int] = DEFAULT_GEOM_GROUPS,
     application_id: str = "jahir_sim",
-    flag: str = "--rerun",
+    flag: str = "path",
     online: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write one episode as a Rerun recording with its default blueprint.
@@ -644,7 +644,7 @@ def write_rrd(
         result: the episode JSON (`jahir_sim.result.EpisodeResult.to_dict()`).
         geom_groups: which geom groups are drawn.
         application_id: Rerun's application id (the blueprint is stored per application).
-        flag: the CLI flag named in a write error's message.
+        flag: what a write error's message calls `path` (the command line passes `--rerun`).
         online: the `online` policy's `timing.online.StepTracker.record()`: the tracker samples
             (points at `world/tracker/samples`), the second module's probability with its threshold
             (`plots/online/{probability,threshold}`); its decisions are `decision` events.
