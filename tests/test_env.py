@@ -104,6 +104,32 @@ def test_online_agent_reward_is_minus_cost_total(seed: int) -> None:
     assert abs(kalman - total) > 0.1
 
 
+@pytest.mark.parametrize("seed", [1, 42])
+def test_agent_on_the_online_observations_is_online(seed: int) -> None:
+    """The second module's observations are what `online` decides on: an agent that starts at the
+    first tick with online_start = robot_ready = 1 (a decision every tick) is `online` (to 1e-9), and
+    online_start is the rule P(r, Δ) ≥ q* with the hold cap, on the observed probabilities."""
+    scenario = load_scenario(ROOT / "scenarios" / "policy_online.toml")
+    env = jenv.make(scenario, seed=seed)
+    ts = env.reset()
+    total, p_values = 0.0, []
+    while not ts.last():
+        o = ts.observation
+        assert 0.0 <= o["online_probability"] <= 1.0 and 0.0 <= o["online_hold_probability"] <= 1.0
+        assert o["online_probability"] <= o["online_hold_probability"] + 1e-12  # a longer horizon
+        assert o["online_remaining_sd"] > 0
+        q = float(o["online_threshold"])
+        assert q == pytest.approx(scenario.costs[1] / sum(scenario.costs))
+        rule = o["online_probability"] >= q and o["online_hold_probability"] >= 1 - scenario.online.hold_risk
+        assert bool(o["online_start"]) == rule
+        p_values.append(float(o["online_probability"]))
+        ts = env.step(int(o["online_start"] * o["robot_ready"]))
+        total += ts.reward
+    cost = run_episode(scenario, seed, "timing").summary["cost_total"]
+    assert cost > 0.1 and total == pytest.approx(-cost, abs=1e-9)
+    assert min(p_values) < 0.05 and max(p_values) > 0.5  # it moves within the steps
+
+
 def test_reactive_agent_is_reactive_policy_and_seeds_follow_on() -> None:
     """Never starting = the `reactive` policy (the barrier override alone); episode n is seed + n."""
     scenario = load_scenario(NOMINAL, ["task.towers=2"])

@@ -1,5 +1,6 @@
 """scripts/learn_start.py in a small configuration (CI): it trains on the timing-mode environment
-and its learned policy beats `kalman` on held-out seeds, paired (a learning run, ~20 s)."""
+and its learned policy beats `kalman` on held-out seeds, paired, and costs at most 1.05 × `online`
+(a learning run, ~25 s of CPU)."""
 
 from __future__ import annotations
 
@@ -24,11 +25,16 @@ def test_learned_policy_beats_kalman_on_held_out_seeds(tmp_path: Path) -> None:
     saved = json.loads(out.read_text())
     assert len(saved["theta"]) == len(saved["features"])
     rows = {r["policy"]: r for r in saved["table"]}
-    assert set(rows) == {"learned", "kalman", "quantile", "online"}
+    assert set(rows) == {"learned", "initial", "kalman", "quantile", "online"}
+    assert saved["settings"]["init"] == "online"
     learned = rows["learned"]
     # paired over the 40 held-out seeds: lower cost than kalman by more than two standard errors
     assert learned["minus_kalman"] < -2 * learned["minus_kalman_se"] < 0
     assert rows["kalman"]["minus_kalman"] == 0.0
+    # issue 13's target, ≤ 1.05 × online's cost, in this configuration too (measured 0.73 ×), and paired
+    # over the same seeds the learned rule is cheaper than online by more than two standard errors
+    assert learned["over_online"] <= 1.05
+    assert learned["minus_online"] < -2 * learned["minus_online_se"] < 0
 
 
 def test_bad_flag_exits_2(tmp_path: Path) -> None:

@@ -40,6 +40,27 @@ Observations (float64, a dict; `observation_spec()` names and bounds them):
     robot_at_handover  1 while the robot is at the hand-over position (at the pick tick)
     barrier         1 if the previous step's delivery was started by the light barrier
 
+The second module's own quantities (`timing.online`, the `online` policy's posterior; added for
+learners, see docs/learning.md), at each decision tick from what the module's last update knew (its
+tray-visit pace, the line timer across steps, the return reach's fit; `timing.online.on_update_grid`),
+so exactly what `online` decides on at that tick:
+
+    online_probability       P(r, Δ): the module's probability that the light barrier fires (the
+                             hand is back) within the delivery time Δ (`timing.arrival`) from now,
+                             given that it has not fired yet (`timing.online.probability`)
+    online_hold_probability  P(r, Δ + online.max_hold): that the robot, starting now, would hold the
+                             cube no longer than `online.max_hold` (1 with max_hold = inf)
+    online_threshold         q* = cost.hold / (cost.wait + cost.hold), the cost-optimal threshold on
+                             online_probability (constant for a scenario)
+    online_remaining         the module's posterior mean of the step's duration D minus `elapsed`, s
+                             (its predicted time to the barrier; may be < 0 when the hand is late)
+    online_remaining_sd      the posterior's sd of D, s
+    online_start             1 where the `online` policy's rule says start now (`timing.online.start_rule`:
+                             online_probability ≥ q* and the hold cap); it does not look at the robot:
+                             an agent that starts at the first tick with online_start = robot_ready = 1
+                             is `online` (tests/test_env.py)
+
+In the final observation (nothing is left to decide) the six are 0.
 The tracker samples are the ones `TimingOnline` (the `online` policy in timing mode) reads: the hand
 plan the physics runner would play, through the episode's `TrackerStream`.
 """
@@ -57,8 +78,7 @@ from numpy.typing import NDArray
 from jahir_sim.episode.draw import draw_episodes
 from jahir_sim.episode.timing import TimingOnline, cell_timing, hand_durations, online_settings
 from jahir_sim.scenario import Scenario
-from jahir_sim.timing.online import features
-from jahir_sim.timing.policies import KalmanPolicy
+from jahir_sim.timing.online import _posterior, features, on_update_grid, probability, start_rule
 from jahir_sim.timing.schedule import StepSimulator, StepStart
 
 __all__ = ["OBSERVATION_KEYS", "VELOCITY_SPAN", "HandoverTimingEnv"]
@@ -70,8 +90,11 @@ VELOCITY_SPAN = 0.1
 OBSERVATION_KEYS: tuple[str, ...] = (
     "bolts", "elapsed", "z_hat", "sigma_total", "hand_position", "hand_velocity", "bolts_seen", "return_seen",
     "robot_ready", "robot_moving", "robot_at_handover", "barrier",
+    "online_probability", "online_hold_probability", "online_threshold", "online_remaining", "online_remaining_sd",
+    "online_start",
 )
 _FLAGS = ("return_seen", "robot_ready", "robot_moving", "robot_at_handover", "barrier")
+_ONLINE_UNIT = ("online_probability", "online_hold_probability", "online_threshold", "online_start")
 
 
 class HandoverTimingEnv(dm_env.Environment):
@@ -123,7 +146,9 @@ class HandoverTimingEnv(dm_env.Environment):
         durations = hand_durations(self.scenario, draws) + self.delay
         self._tracker = TimingOnline(self.scenario, draws, [seed])  # its tracker samples and step outlines
         self._bolts = draws.bolts[0].astype(np.float64)
-        self._sim = StepSimulator(draws.bolts, durations, KalmanPolicy(self.params, 1), self.timing)
+        # the module's prior (the paper's timer, then its line timer): ẑ, σ and σ_total are KalmanPolicy's
+        self._online = self._tracker.policy
+        self._sim = StepSimulator(draws.bolts, durations, self._online, self.timing)
         self._last_pos, self._last_vel = self.hand_rest.copy(), np.zeros(3)
         self._last_barrier = 0.0
         self._k = 0
@@ -144,6 +169,7 @@ class HandoverTimingEnv(dm_env.Environment):
             return dm_env.transition(0.0, self._observation(), 1.0)
         # the decision closes: the start now, or the barrier's (inf: the override at t_finish)
         assert self._sim is not None
+        self._online.learn_pace(0, self._feats, self._outline)  # what the step's pace showed (before `observe`)
         rows = self._sim.end(np.array([tick * self.control_dt if a else math.inf]))
         cost = self.costs[0] * float(rows["human_wait"][0]) + self.costs[1] * float(rows["robot_hold"][0])
         self._last_barrier = float(rows["barrier_triggered"][0])
@@ -167,7 +193,11 @@ class HandoverTimingEnv(dm_env.Environment):
         }
         for name in _FLAGS:
             out[name] = specs.BoundedArray((), np.float64, 0.0, 1.0, name)
-        return out
+        for name in _ONLINE_UNIT:
+            out[name] = specs.BoundedArray((), np.float64, 0.0, 1.0, name)
+        out["online_remaining"] = specs.Array((), np.float64, "online_remaining")
+        out["online_remaining_sd"] = specs.BoundedArray((), np.float64, 0.0, inf, "online_remaining_sd")
+        return {k: out[k] for k in OBSERVATION_KEYS}
 
     def action_spec(self) -> specs.DiscreteArray:
         return specs.DiscreteArray(2, dtype=np.int64, name="start")
@@ -210,7 +240,7 @@ class HandoverTimingEnv(dm_env.Environment):
         self._bolts_k = np.float64(self._bolts[k])
         self._barrier = np.float64(self._last_barrier)
         n = max(self._tick_finish - self._tick_pick, 1)
-        r = np.arange(n) * dt  # elapsed at each tick of the step
+        r: FloatArray = np.asarray(np.arange(n) * dt, dtype=np.float64)  # elapsed at each tick of the step
         self._elapsed = r
         # the tracker: samples of [t_pick, t_finish], each seen `latency` s after it was taken
         t_s, samples = self._tracker.step_samples(0, k, t_pick, t_finish)
@@ -239,6 +269,19 @@ class HandoverTimingEnv(dm_env.Environment):
         self._ready = (ticks >= self._tick_ready).astype(np.float64)
         self._at_handover = (ticks == self._tick_pick).astype(np.float64)
         self._moving = 1.0 - self._ready - self._at_handover
+        # the second module at each tick, from what its last update knew (as `online` decides)
+        st = self.settings
+        self._feats, self._outline = feats, outline
+        prior = self._online.prior(0)
+        known = on_update_grid(feats, t_pick, st)
+        ok, p = start_rule(prior, known, outline, st, r)
+        self._p = p
+        self._p_hold = (probability(prior, known, outline, st, r, st.deliver + st.max_hold)
+                        if math.isfinite(st.max_hold) else np.ones(n))
+        m, sd = _posterior(prior, known, outline, st, r)
+        self._remaining, self._remaining_sd = m - r, sd
+        self._start_ok = ok.astype(np.float64)
+        self._threshold = np.float64(st.threshold)
 
     def _observation(self) -> dict[str, Any]:
         j = self._j
@@ -255,6 +298,12 @@ class HandoverTimingEnv(dm_env.Environment):
             "robot_moving": self._moving[j],
             "robot_at_handover": self._at_handover[j],
             "barrier": self._barrier,
+            "online_probability": self._p[j],
+            "online_hold_probability": self._p_hold[j],
+            "online_threshold": self._threshold,
+            "online_remaining": self._remaining[j],
+            "online_remaining_sd": self._remaining_sd[j],
+            "online_start": self._start_ok[j],
         }
 
     def _final_observation(self) -> dict[str, Any]:
@@ -274,4 +323,10 @@ class HandoverTimingEnv(dm_env.Environment):
             "robot_moving": np.float64(0.0),
             "robot_at_handover": np.float64(1.0),
             "barrier": np.float64(self._last_barrier),
+            "online_probability": np.float64(0.0),
+            "online_hold_probability": np.float64(0.0),
+            "online_threshold": np.float64(0.0),
+            "online_remaining": np.float64(0.0),
+            "online_remaining_sd": np.float64(0.0),
+            "online_start": np.float64(0.0),
         }
