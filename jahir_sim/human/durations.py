@@ -257,8 +257,13 @@ def _step_terms(
     disturbance's size and the jumps are only computed where a disturbance / a change happens
     (elsewhere they are never used): the same numbers, element for element, for less work.
     """
-    radius = np.sqrt(-2.0 * np.log1p(-np.asarray(u[..., 0], dtype=np.float64)))
-    angle = 2.0 * np.pi * np.asarray(u[..., 1], dtype=np.float64)
+    # the arithmetic of `_box_muller`, in place (issue 16: fewer temporaries; the same numbers)
+    u0 = np.asarray(u[..., 0], dtype=np.float64)
+    radius = np.negative(u0, out=np.empty(u0.shape))
+    np.log1p(radius, out=radius)
+    np.multiply(radius, -2.0, out=radius)
+    np.sqrt(radius, out=radius)
+    angle = np.multiply(np.asarray(u[..., 1], dtype=np.float64), 2.0 * np.pi, out=np.empty(u0.shape))
     occurs = u[..., 2] < pop.disturbance_rate
     disturbance = np.zeros(occurs.shape)
     if occurs.any():
@@ -270,8 +275,11 @@ def _step_terms(
         jump_offset, jump_slope = pop.strategy_offset_sd * n_jump_a, pop.strategy_slope_sd * n_jump_b
     else:  # no change anywhere: the jumps are never read (a forced change brings its own)
         jump_offset, jump_slope = np.zeros(change.shape), np.zeros(change.shape)
+    noise = np.cos(angle, out=angle)  # noise_sd · (radius · cos(angle))
+    np.multiply(noise, radius, out=noise)
+    np.multiply(noise, noise_sd, out=noise)
     return {
-        "noise": np.asarray(noise_sd) * (radius * np.cos(angle)),
+        "noise": noise,
         "learning": np.asarray(learning_amplitude) * np.exp(-(k - 1.0) / pop.learning_decay),
         "disturbance": disturbance,
         "change": change,
@@ -284,13 +292,15 @@ def _tower_from_uniforms(u: FloatArray, bolt_min: int, bolt_max: int) -> IntArra
     """Bolt counts of towers from uniforms (..., n_joins + 1); see the module docstring."""
     levels = bolt_max - bolt_min + 1
     n_joins = u.shape[-1] - 1
-    idx = np.minimum(np.floor(u[..., :n_joins] * levels).astype(np.int64), levels - 1)
+    scaled = np.multiply(u[..., :n_joins], levels)
+    idx = np.floor(scaled, out=scaled).astype(np.int64)  # a new array: changed in place below
+    np.minimum(idx, levels - 1, out=idx)
     if n_joins >= 2:
         constant = np.all(idx == idx[..., :1], axis=-1)
         shift = 1 + np.minimum(np.floor(u[..., n_joins] * (levels - 1)).astype(np.int64), levels - 2)
-        last = np.where(constant, (idx[..., -1] + shift) % levels, idx[..., -1])
-        idx = np.concatenate([idx[..., :-1], last[..., None]], axis=-1)
-    return idx + bolt_min
+        idx[..., -1] = np.where(constant, (idx[..., -1] + shift) % levels, idx[..., -1])
+    idx += bolt_min
+    return idx
 
 
 def sample_tower(rng: UniformSource, n_joins: int = 5, bolt_min: int = 1, bolt_max: int = 5) -> IntArray:
@@ -363,10 +373,12 @@ def cohort_from_uniforms(
     p = population.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])
     towers = uniforms[:, UNIFORMS_PER_SUBJECT:].reshape(n_s, n_trials, per_tower)
     bolts = _tower_from_uniforms(towers[..., : n_steps + 1], population.bolt_min, population.bolt_max)
-    u_steps = towers[..., n_steps + 1 :].reshape(n_s, n_trials * n_steps, UNIFORMS_PER_STEP)
+    # (S, towers, joins, 6): a view (no copy of the steps' uniforms); the terms come out (S, towers, joins)
+    u_steps = towers[..., n_steps + 1 :].reshape(n_s, n_trials, n_steps, UNIFORMS_PER_STEP)
     n_seq = n_trials * n_steps
-    k = np.arange(1, n_seq + 1, dtype=np.float64)
-    terms = _step_terms(population, u_steps, p["learning_amplitude"][:, None], p["noise_sd"][:, None], k[None, :])
+    k = np.arange(1, n_seq + 1, dtype=np.float64).reshape(1, n_trials, n_steps)
+    terms = {name: v.reshape(n_s, n_seq) for name, v in _step_terms(
+        population, u_steps, p["learning_amplitude"][:, None, None], p["noise_sd"][:, None, None], k).items()}
     disturbance = terms["disturbance"]
     for step, extra in (forced_disturbances or {}).items():
         if 1 <= step <= n_seq:
@@ -390,15 +402,21 @@ def cohort_from_uniforms(
     else:  # nobody changes strategy (the common case): the same numbers without the jumps
         phase = np.zeros((n_s, n_seq), dtype=bool)
         offset, slope = p["offset"][:, None], p["slope"][:, None]
-    u_seq = bolts.reshape(n_s, n_seq).astype(np.float64)
-    base = offset + slope * u_seq
-    duration = np.maximum(population.min_duration, base + terms["learning"] + terms["noise"] + disturbance)
+    base = bolts.reshape(n_s, n_seq).astype(np.float64)  # offset + slope · u, in place
+    np.multiply(base, slope, out=base)
+    np.add(base, offset, out=base)
+    duration = np.add(base, terms["learning"])  # max(min_duration, base + learning + noise + disturbance)
+    np.add(duration, terms["noise"], out=duration)
+    np.add(duration, disturbance, out=duration)
+    np.maximum(duration, population.min_duration, out=duration)
     shape = (n_s, n_trials, n_steps)
+    learning = terms["learning"]  # a new (S, steps) array already, unless the amplitudes were scalar
     return Cohort(
         bolts=bolts,
         duration=duration.reshape(shape),
         base=base.reshape(shape),
-        learning=np.broadcast_to(terms["learning"], (n_s, n_seq)).reshape(shape).copy(),
+        learning=(learning if learning.shape == (n_s, n_seq) else np.broadcast_to(learning, (n_s, n_seq)).copy())
+        .reshape(shape),
         noise=terms["noise"].reshape(shape),
         disturbance=disturbance.reshape(shape),
         strategy_phase=phase.astype(np.int64).reshape(shape),
