@@ -128,9 +128,32 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     if scenario.task.bolts != "random" or scenario.human.data is not None:
         draws = [draw_episode(scenario, int(s)) for s in seeds]
         return _stack(draws)
+    from jahir_sim.human.durations import uniforms_per_subject_block
+
+    # a chunk of seeds at a time, its uniforms cache-sized (issue 16: the whole batch's block, 1.8 kB an
+    # episode, went to memory and back between drawing and transforming it; chunked, the draw took
+    # ~0.6× the time): every episode's numbers are its own, so the result is the same
+    rows = max(64, _CHUNK_BYTES // (8 * uniforms_per_subject_block(scenario.task.towers, scenario.task.joins)))
+    pop = scenario.subject_population()
+    if len(seeds) <= rows:
+        return _draw_block(scenario, pop, seeds, details)
+    parts = [_draw_block(scenario, pop, seeds[lo : lo + rows], details) for lo in range(0, len(seeds), rows)]
+    return EpisodeDraws(
+        bolts=np.concatenate([d.bolts for d in parts]),
+        durations=np.concatenate([d.durations for d in parts]),
+        subject={k: np.concatenate([d.subject[k] for d in parts]) for k in parts[0].subject},
+        components={k: np.concatenate([d.components[k] for d in parts]) for k in parts[0].components},
+    )
+
+
+#: bytes of uniforms drawn and transformed at a time (about half a core's L2 cache here)
+_CHUNK_BYTES = 3 << 19
+
+
+def _draw_block(scenario: Scenario, pop: Any, seeds: Sequence[int], details: bool) -> EpisodeDraws:
+    """`draw_episodes` of random bolts for one chunk of seeds (`pop`: the scenario's subject population)."""
     from jahir_sim.human.durations import UNIFORMS_PER_SUBJECT, cohort_from_uniforms, uniforms_per_subject_block
 
-    pop = scenario.subject_population()
     towers, joins = scenario.task.towers, scenario.task.joins
     block = uniforms_per_subject_block(towers, joins)
     uniforms = uniform_block(seeds, block)

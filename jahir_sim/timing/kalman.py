@@ -184,14 +184,23 @@ class KalmanTimer:
         z_hat, ph0, ph1, hph = self._predict(bolts)
         self._forecast = (bolts, z_hat, ph0, ph1, hph)
         clamped = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
-        return z_hat, np.sqrt(clamped), np.sqrt(clamped + self.params.r)
+        sigma_total = np.add(clamped, self.params.r)
+        return z_hat, np.sqrt(clamped, out=clamped), np.sqrt(sigma_total, out=sigma_total)
 
     def _predict(self, bolts: ArrayLike) -> tuple[FloatArray, ...]:
         """ẑ = H x̂, P Hᵀ = (ph0, ph1) and H P Hᵀ of the prior, for H = [1, u]."""
         u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
         p00, p01, p11 = self._prior
-        ph0, ph1 = p00 + p01 * u, p01 + p11 * u
-        return self._x[0] + self._x[1] * u, ph0, ph1, ph0 + ph1 * u
+        # p00 + p01·u, p01 + p11·u, x0 + x1·u and ph0 + ph1·u, each product's array reused for its sum
+        ph0 = np.multiply(p01, u)
+        ph0 += p00
+        ph1 = np.multiply(p11, u)
+        ph1 += p01
+        z_hat = np.multiply(self._x[1], u)
+        z_hat += self._x[0]
+        hph = np.multiply(ph1, u)
+        hph += ph0
+        return z_hat, ph0, ph1, hph
 
     def update(self, bolts: ArrayLike, durations: ArrayLike) -> None:
         """Advance one step: P ← P + Q, then the measurement update with the measured durations."""

@@ -123,6 +123,9 @@ class StepEvents:
     q95: FloatArray | None = None
 
 
+_COUNTS = ("n_wait", "n_hold", "n_err", "n_err_adapted")
+
+
 class StepSums:
     """Per-episode sums over the steps, added one step after the other, in step order (so an
     episode's sums do not depend on how many episodes are in its batch): what the summaries need
@@ -136,11 +139,34 @@ class StepSums:
         self.adaptation_steps = adaptation_steps
         self.steps = 0
         self.human_wait, self.robot_hold, self.barrier = np.zeros(n_ep), np.zeros(n_ep), np.zeros(n_ep)
-        self.n_wait, self.n_hold = np.zeros(n_ep), np.zeros(n_ep)
-        self.sq_err, self.n_err = np.zeros(n_ep), np.zeros(n_ep)  # (predicted − measured)², over finite ones
-        self.sq_err_adapted, self.n_err_adapted = np.zeros(n_ep), np.zeros(n_ep)  # the same from step 3 on
+        self.sq_err = np.zeros(n_ep)  # (predicted − measured)², over finite ones
+        self.sq_err_adapted = np.zeros(n_ep)  # the same from step 3 on
         self.makespan = np.zeros(n_ep)
         self._scratch = np.empty(n_ep)
+        # the counts (`n_wait`, `n_hold`, `n_err`, `n_err_adapted`): per-episode arrays for steps where
+        # some value was not finite, plus a count shared by all episodes for steps where all were
+        # (issue 16: a Python int instead of a pass over the batch per step; the same whole numbers)
+        self._counts = {name: np.zeros(n_ep) for name in _COUNTS}
+        self._common = dict.fromkeys(_COUNTS, 0)
+
+    @property
+    def n_wait(self) -> FloatArray:
+        return self._count("n_wait")
+
+    @property
+    def n_hold(self) -> FloatArray:
+        return self._count("n_hold")
+
+    @property
+    def n_err(self) -> FloatArray:
+        return self._count("n_err")
+
+    @property
+    def n_err_adapted(self) -> FloatArray:
+        return self._count("n_err_adapted")
+
+    def _count(self, name: str) -> FloatArray:
+        return np.asarray(self._counts[name] + float(self._common[name]), dtype=np.float64)
 
     def add(self, human_wait: FloatArray, robot_hold: FloatArray, barrier: NDArray[np.bool_],
             predicted: FloatArray, measured: FloatArray, t_finish: FloatArray | None,
@@ -149,15 +175,15 @@ class StepSums:
         only: it becomes the makespan, and that step's wait and hold do not count (no delivery after
         it). `finite=True`: the caller knows wait and hold are finite (no check)."""
         if t_finish is None:
-            for total, count, value in ((self.human_wait, self.n_wait, human_wait),
-                                        (self.robot_hold, self.n_hold, robot_hold)):
+            for total, name, value in ((self.human_wait, "n_wait", human_wait),
+                                       (self.robot_hold, "n_hold", robot_hold)):
                 ok = None if finite else np.isfinite(value)
                 if ok is None or ok.all():
                     total += value
-                    count += 1.0
+                    self._common[name] += 1
                 else:
                     total += np.where(ok, value, 0.0)
-                    count += ok
+                    self._counts[name] += ok
         else:
             self.makespan = t_finish.copy()
         self.barrier += barrier
@@ -166,17 +192,17 @@ class StepSums:
         if ok.all():
             err *= err
             self.sq_err += err
-            self.n_err += 1.0
+            self._common["n_err"] += 1
             if self.steps >= self.adaptation_steps:
                 self.sq_err_adapted += err
-                self.n_err_adapted += 1.0
+                self._common["n_err_adapted"] += 1
         else:
             sq = np.where(ok, err, 0.0) ** 2
             self.sq_err += sq
-            self.n_err += ok
+            self._counts["n_err"] += ok
             if self.steps >= self.adaptation_steps:
                 self.sq_err_adapted += sq
-                self.n_err_adapted += ok
+                self._counts["n_err_adapted"] += ok
         self.steps += 1
 
     @classmethod
