@@ -39,6 +39,7 @@ from jahir_sim.result import (
     summary_columns,
 )
 from jahir_sim.scenario import Scenario
+from jahir_sim.timing import online as onl
 from jahir_sim.timing.kalman import KalmanParams
 from jahir_sim.timing.online import OnlinePolicy, OnlineSettings
 from jahir_sim.timing.policies import Forecast, Policy, forecast_quantiles, make_policy
@@ -127,8 +128,10 @@ class TimingOnline:
     `TrackerStream` (seeded from the episode's seed), and `OnlinePolicy.start_time` decides."""
 
     name = "online"
+    GROUP = 32  # episodes per array pass of the batch path
 
-    def __init__(self, scenario: Scenario, draws: EpisodeDraws, seeds: Sequence[int]) -> None:
+    def __init__(self, scenario: Scenario, draws: EpisodeDraws, seeds: Sequence[int],
+                 reference: bool = False) -> None:
         from jahir_sim.episode.plan import scenario_cell_plan
         from jahir_sim.human.agent import GRASP_ABOVE, HumanAgent
 
@@ -141,12 +144,18 @@ class TimingOnline:
         self.policy = OnlinePolicy(scenario.timer_params(), len(seeds), self.settings)
         self.agent = HumanAgent(plan.hand, plan.timing.control_dt)
         self.grasp = np.array([0.0, 0.0, -GRASP_ABOVE])
+        self.scenario = scenario
         self.draws = draws
         self.joins = scenario.task.joins
         self.pause = scenario.human.pause_fraction
         self.streams = [TrackerStream(self.settings.tracker, int(s)) for s in seeds]
         self._outlines: dict[tuple[int, int], Any] = {}
-        self.decisions: list[list[Any]] = [[] for _ in seeds]  # per episode, per step: (start, features)
+        self._tables: dict[int, tuple[onl.OutlineTable, FloatArray, FloatArray]] = {}
+        self._hands: dict[int, dict[str, Any]] = {}
+        self.max_bolts = int(draws.bolts.max(initial=0))
+        self.reference = reference
+        self._decisions: list[list[Any]] = [[] for _ in seeds]  # the reference's (start, features) per step
+        self._steps: list[tuple[FloatArray, onl.BatchFeatures]] = []  # the batch path's, per step
 
     def forecast(self, bolts: FloatArray, true_duration: FloatArray) -> Forecast:
         return self.policy.forecast(bolts, true_duration)
@@ -180,6 +189,42 @@ class TimingOnline:
         return np.arange(i0, i1) / st.tracker.rate_hz - t_pick, samples
 
     def online_starts(self, k: int, t_pick: FloatArray, t_ready: FloatArray, t_finish: FloatArray) -> FloatArray:
+        """The start ticks of step k of every episode (t_pick + the first tick the module decides on;
+        inf: none, the barrier decides): the whole batch in array passes (`_batch_samples`,
+        `online.batch_features`, `online.batch_start_ticks`); `online_starts_reference` is the same
+        per episode, the definition it is tested against."""
+        if self.reference:
+            return self.online_starts_reference(k, t_pick, t_ready, t_finish)
+        st, dt = self.settings, self.settings.control_dt
+        bolts = self.draws.bolts[:, k].astype(np.int64)
+        tower_cubes = 1 + k % self.joins
+        table, tray, up = self._outline_table(tower_cubes)
+        parts = []
+        for g in range(0, t_pick.shape[0], self.GROUP):  # groups small enough for the caches
+            sl = slice(g, g + self.GROUP)
+            t_s, xyz, count = self._batch_samples(k, t_pick[sl], t_finish[sl], sl)
+            parts.append(onl.batch_features(t_s, xyz, count, tray, up, bolts[sl], st))
+        feats = onl.BatchFeatures.concatenate(parts, int(bolts.max(initial=0)))
+        r_ready, r_finish = t_ready - t_pick, t_finish - t_pick
+        n0 = np.ceil(r_ready / dt - 1e-9).astype(np.int64)
+        n1 = np.ceil(r_finish / dt - 1e-9).astype(np.int64)
+        prior = self.policy.batch_prior()
+        tick = onl.batch_start_ticks(prior, onl.batch_on_update_grid(feats, t_pick, st), table, bolts, st, n0, n1)
+        start = np.where(tick >= 0, tick * dt, np.inf)
+        self._steps.append((start, feats))
+        self.policy.batch_learn_pace(feats, table, bolts)
+        return np.asarray(t_pick + start, dtype=np.float64)
+
+    @property
+    def decisions(self) -> list[list[tuple[float, onl.Features]]]:
+        """Per episode, per step so far: (start since the pick, inf: none; the step's `Features`)."""
+        if self.reference:
+            return self._decisions
+        return [[(float(s[b]), f.episode(b)) for s, f in self._steps] for b in range(len(self.streams))]
+
+    def online_starts_reference(self, k: int, t_pick: FloatArray, t_ready: FloatArray,
+                                t_finish: FloatArray) -> FloatArray:
+        """`online_starts` one episode at a time (`step_samples`, `OnlinePolicy.start_time`)."""
         out = np.full(t_pick.shape, np.inf)
         for b in range(t_pick.shape[0]):
             tp = float(t_pick[b])
@@ -190,9 +235,142 @@ class TimingOnline:
                 float(t_ready[b]) - tp, float(t_finish[b]) - tp, tp,
             )
             out[b] = tp + start
-            self.decisions[b].append((start, feats))
+            self._decisions[b].append((start, feats))
             self.policy.learn_pace(b, feats, self.outline(bolts, 1 + k % self.joins))
         return out
+
+    def _outline_table(self, tower_cubes: int) -> tuple[onl.OutlineTable, FloatArray, FloatArray]:
+        got = self._tables.get(tower_cubes)
+        if got is None:
+            outlines = [self.outline(b, tower_cubes) for b in range(self.max_bolts + 1)]
+            got = (onl.OutlineTable.of(outlines), outlines[0].tray, outlines[0].up)
+            for o in outlines:  # the tray and the return's start do not depend on the bolt count
+                assert np.array_equal(o.tray, got[1]) and np.array_equal(o.up, got[2])
+            self._tables[tower_cubes] = got
+        return got
+
+    def _hand_table(self, tower_cubes: int) -> dict[str, Any]:
+        """The hand plan's reaches at a tower level for bolt counts 0..max_bolts (`HumanAgent.plan_step`):
+        the reaches of the most bolts (a step with fewer has zero-length bolt reaches: adding 0.0
+        leaves its reach start times as they are), and each bolt count's sums, as plan_step adds them."""
+        got = self._hands.get(tower_cubes)
+        if got is not None:
+            return got
+        from jahir_sim.human.agent import UNPACED, _rotate
+
+        q_turn = np.array([1.0, 0.0, 0.0, 0.0]) if self.turn is None else np.asarray(self.turn, dtype=np.float64)
+        cube = _rotate(q_turn, self.grasp)
+        g = self.agent.g
+        per_b = []
+        for b in range(self.max_bolts + 1):
+            segs = self.agent._segments(b, tower_cubes, cube)
+            fixed = sum(d for *_, d, c in segs if not c) + g.crossing_time
+            flexible = sum(d for *_, d, c in segs if c)
+            paced = sum(d for name, *_, d, c in segs if c and name not in UNPACED)
+            per_b.append((fixed, flexible, paced, self.agent.minimum_duration(b, tower_cubes)))
+        segs = self.agent._segments(self.max_bolts, tower_cubes, cube)
+        reaches: list[tuple[str, FloatArray, FloatArray, float, bool]] = []
+        for name, a, b_, d, c in segs:
+            if name == "return":
+                reaches.append(("dwell", a, a, 0.0, False))
+            reaches.append((name, a, b_, d, c))
+        reaches.append(("approach", g.approach, g.handover, g.approach_time, False))
+        got = {
+            "reaches": reaches,
+            "fixed": np.array([x[0] for x in per_b]), "flexible": np.array([x[1] for x in per_b]),
+            "paced": np.array([x[2] for x in per_b]), "floor": np.array([x[3] for x in per_b]),
+            "a": np.array([r[1] for r in reaches]), "delta": np.array([r[2] - r[1] for r in reaches]),
+        }
+        self._hands[tower_cubes] = got
+        return got
+
+    def _batch_samples(self, k: int, t_pick: FloatArray, t_end: FloatArray, which: slice = slice(None)
+                       ) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+        """`step_samples` of every episode at once: sample times since the pick (B, S), samples
+        coordinate-major (3, B, S) and the number of each row's samples (the rest is padding). The hand's grasp site
+        is the plan's position of it (`plan_step` subtracts the grasp offset for the mocap, the
+        reference adds it back: equal to the last bits or so)."""
+        from jahir_sim.human.agent import MIN_COMPRESSION, UNPACED
+
+        dt, rate = self.settings.control_dt, self.settings.tracker.rate_hz
+        n_ep = t_pick.shape[0]
+        tower_cubes = 1 + k % self.joins
+        hand = self._hand_table(tower_cubes)
+        bolts = self.draws.bolts[which, k].astype(np.int64)
+        duration = self.draws.durations[which, k]
+        line = self.draws.components["base"][which, k]
+        streams = self.streams[which]
+        fixed, flexible, paced = hand["fixed"][bolts], hand["flexible"][bolts], hand["paced"][bolts]
+        # plan_step's stretch factors and dwell, as it computes them (visible_factor with a line)
+        total_d = np.maximum(duration, hand["floor"][bolts])
+        room = total_d - fixed
+        f = np.where(flexible <= room, 1.0, np.maximum(0.05, room / flexible))
+        room_v = room - (flexible - paced)
+        if self.pause == 1.0:
+            visible = paced
+        else:
+            visible = np.maximum(MIN_COMPRESSION * paced, paced + (1.0 - self.pause) * (total_d - line))
+        f_vis = np.where(visible <= room_v, visible / paced, np.maximum(0.05, room_v / paced))
+        f_paced = np.where(f < 1.0, f, f_vis)
+        dwell = np.maximum(0.0, room - f_paced * paced - f * (flexible - paced))
+        reaches = hand["reaches"]
+        dur = np.empty((n_ep, len(reaches) + 1))
+        dur[:, 0] = 0.0
+        for j, (name, _, _, d, c) in enumerate(reaches):
+            if name == "dwell":
+                dur[:, j + 1] = dwell
+            elif not c:
+                dur[:, j + 1] = d
+            else:
+                dur[:, j + 1] = d * (f if name in UNPACED else f_paced)
+                if name.startswith("bolt"):
+                    dur[:, j + 1] = np.where(int(name[4:].split("_")[0]) < bolts, dur[:, j + 1], 0.0)
+        starts = np.cumsum(dur, axis=1)  # (B, reaches + 1): plan_step's `starts`
+        total = starts[:, -1]
+        n_rows = np.maximum(1, np.ceil(total / dt - 1e-9)).astype(np.int64)
+        tick0 = np.rint(t_pick / dt).astype(np.int64)
+        i0 = np.ceil(t_pick * rate - 1e-9).astype(np.int64)
+        i1 = np.floor(t_end * rate + 1e-9).astype(np.int64) + 1
+        count = np.maximum(i1 - i0, 0)
+        n_s = int(count.max(initial=0))
+        col = np.arange(n_s)
+        t_abs = (i0[:, None] + col) / rate
+        t_s = t_abs - t_pick[:, None]
+        rows = np.floor(t_abs / dt + 1e-9).astype(np.int64) - tick0[:, None] - 1
+        before = rows < 0  # the pick tick itself: the hand still at rest
+        r_eff = np.minimum(np.maximum(rows, 0), (n_rows - 1)[:, None])
+        tt = (r_eff + 1) * dt
+        # the reach of each row: the first plan row of reach j is the first r with (r + 1)·dt ≥ starts[j]
+        s0 = starts[:, :-1]
+        first = np.ceil(s0 / dt) - 1.0
+        first = np.where(first * dt >= s0, first - 1.0, first)
+        first = np.where((first + 1.0) * dt < s0, first + 1.0, first)
+        first = np.maximum(first, 0.0).astype(np.int64)
+        n_reach = s0.shape[1]
+        span = np.int64(1) << 40
+        keys = (np.arange(n_ep)[:, None] * span + first).ravel()
+        j = np.searchsorted(keys, (np.arange(n_ep)[:, None] * span + r_eff).ravel(), side="right").reshape(r_eff.shape)
+        j -= 1 + np.arange(n_ep)[:, None] * n_reach
+        np.clip(j, 0, n_reach - 1, out=j)
+        flat = (j + np.arange(n_ep)[:, None] * n_reach).ravel()
+        ts = np.take(s0, flat).reshape(j.shape)
+        d = np.take(dur[:, 1:], flat).reshape(j.shape)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tau = np.clip((tt - ts) / d, 0.0, 1.0)
+        sv = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))  # robot.motion.quintic's s(τ)
+        rest = before | (tt >= total[:, None])
+        handover = self.agent.g.handover
+        samples = np.full((3, n_ep, n_s), np.nan)  # coordinate-major: x, y, z rows
+        pos = np.empty((n_ep, n_s))
+        for axis in range(3):
+            np.add(np.take(hand["a"][:, axis], j), np.take(hand["delta"][:, axis], j) * sv, out=pos)
+            pos[rest] = handover[axis]
+            samples[axis] = pos
+        for b in range(n_ep):
+            n = int(count[b])
+            if n:
+                streams[b].observe_into(int(i0[b]), samples[:, b, :n], samples[:, b, :n])
+        return t_s, samples, count
 
 
 def make_scenario_policy(scenario: Scenario, batch: int) -> Policy:

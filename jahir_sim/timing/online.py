@@ -394,6 +394,25 @@ class OnlinePolicy:
         dev_mean = float(self.dev_sum[b] / self.dev_n[b])
         return StepPrior(float(self.line[0][b]), sd, math.sqrt(sd * sd + self.r), dev_mean)
 
+    def batch_prior(self) -> BatchPrior:
+        """`prior(b)` of every episode, as arrays."""
+        seen = self.dev_n > 0
+        sd = self.line[1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return BatchPrior(np.where(seen, self.line[0], self.last.predicted), np.where(seen, sd, self.last.sigma),
+                              np.where(seen, np.sqrt(sd * sd + self.r), self.last.sigma_total),
+                              np.where(seen, self.dev_sum / np.where(seen, self.dev_n, 1.0), 0.0))
+
+    def batch_learn_pace(self, feats: BatchFeatures, table: OutlineTable, bolts: NDArray[np.int64]) -> None:
+        """`learn_pace` of every episode (its latest tray visit's pace)."""
+        c = 1.0 - self.settings.assumed_pause_fraction
+        if c <= 0 or feats.tray.shape[1] == 0:
+            return
+        y, _ = batch_pace(feats, table, bolts)
+        got = feats.n_tray > 0
+        last = np.take_along_axis(y, np.maximum(feats.n_tray - 1, 0)[:, None], axis=1)[:, 0]
+        self.dev_hat = np.where(got, last / c, self.dev_hat)
+
     def learn_pace(self, b: int, feats: Features, outline: Any) -> None:
         """Remember the deviation δ̂ = y / (1 − p) the pace of this step showed (the latest tray visit)."""
         c = 1.0 - self.settings.assumed_pause_fraction
@@ -532,3 +551,301 @@ class StepTracker:
         self.policy.learn_pace(0, feats, self.outline)
         self.outline = None
         return feats
+
+
+# --- the same module over a batch of episodes (the timing mode) ---------------------------------
+
+
+@dataclass
+class BatchFeatures:
+    """`Features` of one step of B episodes as arrays (times in s since each episode's pick): the
+    first `n_tray[b]` columns of `tray`/`tray_seen` are episode b's tray visits (NaN / inf after)."""
+
+    tray: FloatArray  # (B, M)
+    tray_seen: FloatArray  # (B, M)
+    n_tray: NDArray[np.int64]  # (B,)
+    return_a: FloatArray  # (B,)
+    return_b: FloatArray
+    return_seen: FloatArray
+
+    @classmethod
+    def concatenate(cls, parts: list[BatchFeatures], m: int) -> BatchFeatures:
+        """The rows of `parts` one after the other, with m visit columns."""
+        def wide(a: FloatArray, fill: float) -> FloatArray:
+            return np.concatenate([a, np.full((a.shape[0], m - a.shape[1]), fill)], axis=1)
+
+        return cls(np.concatenate([wide(p.tray, np.nan) for p in parts]),
+                   np.concatenate([wide(p.tray_seen, np.inf) for p in parts]),
+                   np.concatenate([p.n_tray for p in parts]), np.concatenate([p.return_a for p in parts]),
+                   np.concatenate([p.return_b for p in parts]), np.concatenate([p.return_seen for p in parts]))
+
+    def episode(self, b: int) -> Features:
+        """Episode b's `Features` (what `features` gives on its samples)."""
+        n = int(self.n_tray[b])
+        return Features([float(x) for x in self.tray[b, :n]], [float(x) for x in self.tray_seen[b, :n]],
+                        float(self.return_a[b]), float(self.return_b[b]), float(self.return_seen[b]))
+
+
+def batch_features(t: FloatArray, xyz: FloatArray, count: NDArray[np.int64], tray: FloatArray, up: FloatArray,
+                   bolts: NDArray[np.int64], settings: OnlineSettings) -> BatchFeatures:
+    """`features` for B episodes at once: `t` (B, S) sample times since each pick, `xyz` (3, B, S)
+    the samples coordinate-major (NaN lost; a row's samples after its `count` are padding, NaN),
+    `tray`, `up` (3,) the outlines' tray and return start (the same for every bolt count), `bolts`
+    (B,). The same arithmetic in the same order as `features` on each row: equal value for value
+    (tested against it)."""
+    n_ep, n_s = t.shape
+    m_max = int(bolts.max(initial=0))
+    nan, inf = np.full(n_ep, np.nan), np.full(n_ep, np.inf)
+    out = BatchFeatures(np.full((n_ep, m_max), np.nan), np.full((n_ep, m_max), np.inf), np.zeros(n_ep, np.int64),
+                        nan, nan.copy(), inf)
+    w = settings.window
+    if w is None or n_s == 0:
+        return out
+    col = np.arange(n_s)
+    lag = (w - 1) / (2.0 * settings.tracker.rate_hz)
+    # `_smooth`, row by row: running sums from the step's first sample, differences over the window
+    ok = ~np.isnan(xyz[0])
+    csum = np.zeros((3, n_ep, n_s + 1))
+    np.cumsum(np.where(ok, xyz, 0.0), axis=2, out=csum[:, :, 1:])
+    n = np.zeros((n_ep, n_s + 1), np.int64)
+    np.cumsum(ok, axis=1, out=n[:, 1:])
+    if w == 1:  # lo = j: the count is 0 or 1, and a division by 1 changes nothing
+        sm = csum[:, :, 1:] - csum[:, :, :-1]
+        sm[:, ~ok] = np.nan
+    else:
+        lo = np.maximum(col - w + 1, 0)
+        cnt = n[:, col + 1] - n[:, lo]
+        sm = (csum[:, :, col + 1] - csum[:, :, lo]) / np.maximum(cnt, 1)
+        sm[:, cnt < max(1, w // 2)] = np.nan
+    tray, up = np.asarray(tray, dtype=np.float64), np.asarray(up, dtype=np.float64)
+
+    def dist(p: FloatArray) -> FloatArray:  # np.linalg.norm(sm - p, axis=1), one coordinate at a time
+        dx, dy, dz = sm[0] - p[0], sm[1] - p[1], sm[2] - p[2]
+        return np.asarray(np.sqrt(dx * dx + dy * dy + dz * dz), dtype=np.float64)
+
+    with np.errstate(invalid="ignore"):
+        d_tray = dist(tray)
+        rise = sm[2] - up[2]
+        rising = rise >= RETURN_A
+        # tray visits: entering TRAY_RADIUS after having been beyond TRAY_EXIT (hysteresis)
+        inside, beyond = d_tray < TRAY_RADIUS, d_tray > TRAY_EXIT
+    last = np.maximum.accumulate(np.where(inside | beyond, col, -1), axis=1)
+    rows = np.arange(n_ep)
+    state_in = (last >= 0) & inside[rows[:, None], np.maximum(last, 0)]
+    entry = state_in.copy()
+    entry[:, 1:] &= ~state_in[:, :-1]
+    er, ec = np.nonzero(entry)  # row-major: each row's entries in sample order
+    start = np.searchsorted(er, rows)
+    rank = np.arange(er.size) - start[er]
+    n_found = np.minimum(np.bincount(er, minlength=n_ep), bolts)
+    out.n_tray = n_found.astype(np.int64)
+    keep = rank < bolts[er]
+    er, ec, rank = er[keep], ec[keep], rank[keep]
+    out.tray[er, rank] = t[er, ec] - lag
+    out.tray_seen[er, rank] = t[er, ec] + settings.tracker.latency
+    j0 = np.zeros(n_ep, np.int64)
+    done = rank == bolts[er] - 1
+    j0[er[done]] = ec[done] + 1
+    go = (bolts == 0) | (n_found >= bolts)  # every bolt's visit seen (or none to see)
+    span = max(n_s - SUSTAIN + 1, 0)
+    run = np.zeros((n_ep, n_s), dtype=bool)
+    run[:, :span] = rising[:, :span]
+    for i in range(1, SUSTAIN):  # RETURN_A held for SUSTAIN samples (the padding never rises)
+        run[:, :span] &= rising[:, i : span + i]
+    run &= col >= j0[:, None]
+    ja = np.argmax(run, axis=1)
+    has_a = go & run[rows, ja]
+    out.return_a = np.where(has_a, t[rows, ja] - lag, np.nan)
+    seen_a = t[rows, np.minimum(ja + SUSTAIN - 1, n_s - 1)] + settings.tracker.latency
+    out.return_seen = np.where(has_a & (bolts > 0), seen_a, np.inf)
+    blind = np.flatnonzero(has_a & (bolts == 0))  # no pace: a second point of the return reach
+    if blind.size:
+        with np.errstate(invalid="ignore"):
+            sub = sm[:, blind]
+            dx, dy, dz = sub[0] - up[0], sub[1] - up[1], sub[2] - up[2]
+            away = np.where(rising[blind], np.sqrt(dx * dx + dy * dy + dz * dz), 0.0)
+            far = (away >= RETURN_B) & (col >= ja[blind, None])
+        jb = np.argmax(far, axis=1)
+        has_b = far[np.arange(blind.size), jb]
+        rb = blind[has_b]
+        out.return_b[rb] = t[rb, jb[has_b]] - lag
+        out.return_seen[rb] = t[rb, np.maximum(jb[has_b], ja[rb] + SUSTAIN - 1)] + settings.tracker.latency
+    return out
+
+
+def batch_on_update_grid(feats: BatchFeatures, t_pick: FloatArray, settings: OnlineSettings) -> BatchFeatures:
+    """`on_update_grid` of each row (t_pick (B,))."""
+    dt, m = settings.control_dt, settings.update_ticks
+
+    def grid(seen: FloatArray, tp: FloatArray) -> FloatArray:
+        fin = np.isfinite(seen)
+        tick = np.ceil((tp + np.where(fin, seen, 0.0)) / dt - 1e-9).astype(np.int64)
+        return np.where(fin, (-(-tick // m) * m) * dt - tp, seen)
+
+    return BatchFeatures(feats.tray, grid(feats.tray_seen, t_pick[:, None]), feats.n_tray, feats.return_a,
+                         feats.return_b, grid(feats.return_seen, t_pick))
+
+
+@dataclass(frozen=True)
+class BatchPrior:
+    """`StepPrior` of B episodes (arrays (B,))."""
+
+    z_hat: FloatArray
+    sigma: FloatArray
+    sigma_total: FloatArray
+    dev_mean: FloatArray
+
+    @property
+    def mean(self) -> FloatArray:
+        return np.asarray(self.z_hat + self.dev_mean, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class OutlineTable:
+    """What `_posterior` reads of the step outlines, per bolt count (index) at one tower level."""
+
+    pre: FloatArray  # (bolts,)
+    visible: FloatArray
+    nominal: FloatArray  # (M,): `_entry_nominal` of visit j (the same for every bolt count)
+    ua: FloatArray  # (bolts,) nominal time into the return at RETURN_A, RETURN_B
+    ub: FloatArray
+    return_nominal: FloatArray
+    final: FloatArray
+
+    @classmethod
+    def of(cls, outlines: list[Any]) -> OutlineTable:
+        """From the outlines for bolts 0, 1, …, len − 1 (one tower level)."""
+        m = len(outlines) - 1
+        full = outlines[-1]
+        nominal = np.array([_entry_nominal(full, j) for j in range(m)])
+        for b, o in enumerate(outlines):  # the visits' nominal times do not depend on the bolt count
+            assert all(_entry_nominal(o, j) == nominal[j] for j in range(b))
+
+        def col(fn: Any) -> FloatArray:
+            return np.array([float(fn(o)) for o in outlines])
+
+        return cls(col(lambda o: o.pre), col(lambda o: o.visible), nominal,
+                   col(lambda o: np.interp(RETURN_A, o.return_dist, o.return_t)),
+                   col(lambda o: np.interp(RETURN_B, o.return_dist, o.return_t)),
+                   col(lambda o: o.return_nominal), col(lambda o: o.final))
+
+
+def batch_pace(feats: BatchFeatures, table: OutlineTable, bolts: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
+    """`pace` of every row after each of its visits j (columns): y, σ_y (B, M); NaN where no visit."""
+    n_ep, m = feats.tray.shape
+    y, sy = np.full((n_ep, m), np.nan), np.full((n_ep, m), np.nan)
+    visible = table.visible[bolts]
+    nr = np.zeros(n_ep)
+    for j in range(m):
+        n = table.nominal[: j + 1]
+        ss = float(n @ n)
+        # n @ r over visits 0..j, as a running sum (the reference's dot product of j + 1 terms)
+        nr = nr + table.nominal[j] * (feats.tray[:, j] - table.pre[bolts])
+        has = j < feats.n_tray
+        y[:, j] = np.where(has, (nr / ss - 1.0) * visible, np.nan)
+        sy[:, j] = np.where(has, SIGMA_T * visible / math.sqrt(ss), np.nan)
+    return y, sy
+
+
+def _log_survival_ratio(m: FloatArray, s: FloatArray, r: FloatArray, horizon: float) -> FloatArray:
+    log_s_now = log_ndtr((m - r) / s)
+    log_s_then = log_ndtr((m - r - horizon) / s)
+    return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
+
+
+def batch_start_ticks(prior: BatchPrior, feats: BatchFeatures, table: OutlineTable, bolts: NDArray[np.int64],
+                      settings: OnlineSettings, n0: NDArray[np.int64], n1: NDArray[np.int64]) -> NDArray[np.int64]:
+    """`OnlinePolicy.start_time`'s decision for B episodes: the first tick index n in [n0, n1) (r =
+    n·dt since the pick) at which `start_rule` holds, from `feats` on the update grid; −1 if none.
+
+    m and s of the posterior change only where a feature is seen, and between two such moments
+    P(r, Δ) (and the hold cap's P(r, Δ + max_hold)) rise with r (the normal's hazard rate rises), so
+    the first tick of each piece is found by bisection: the same formula at the same ticks as the
+    reference's scan of every tick, a few dozen evaluations instead of hundreds."""
+    st, dt = settings, settings.control_dt
+    n_ep, m = feats.tray.shape
+    c = 1.0 - st.assumed_pause_fraction
+    mean = prior.mean
+    st2 = prior.sigma_total**2
+    var_dev = np.maximum(st2 - prior.sigma**2, 1e-9)
+    # the posterior on each piece: prior, after visit j (columns 1..m), after the return (column m + 1)
+    pm = np.empty((n_ep, m + 2))
+    ps = np.empty((n_ep, m + 2))
+    pm[:, 0], ps[:, 0] = mean, prior.sigma_total
+    # piece boundaries as times since the pick (seen times; inf: never)
+    bound = np.full((n_ep, m + 2), np.inf)
+    if c > 0 and m > 0:
+        y, sy = batch_pace(feats, table, bolts)
+        with np.errstate(invalid="ignore"):
+            gain = c * var_dev[:, None] / (c * c * var_dev[:, None] + sy * sy)
+            pm[:, 1 : m + 1] = mean[:, None] + gain * (y - c * prior.dev_mean[:, None])
+            ps[:, 1 : m + 1] = np.sqrt(np.maximum(st2[:, None] - gain * c * var_dev[:, None], 1e-6))
+        bound[:, 1 : m + 1] = feats.tray_seen
+    has_ret = np.isfinite(feats.return_seen)
+    paced = feats.n_tray > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f_r = np.where(paced, 1.0, (feats.return_b - feats.return_a) / (table.ub[bolts] - table.ua[bolts]))
+        ret_ok = has_ret & (0.05 < f_r) & (f_r < 20.0)
+        r0 = feats.return_a - f_r * table.ua[bolts]
+        cross = r0 + f_r * table.return_nominal[bolts] + table.final[bolts] + st.delay
+    pm[:, m + 1], ps[:, m + 1] = cross, SIGMA_C
+    bound[:, m + 1] = feats.return_seen
+    informed_always = st.window is not None and st.assumed_pause_fraction < 1.0
+    capped = math.isfinite(st.max_hold)
+
+    def first_tick(x: FloatArray) -> FloatArray:
+        """The first tick index n with n·dt ≥ x − 1e-9 (the reference's `r >= x - 1e-9`), as float."""
+        fin = np.isfinite(x)
+        xx = np.where(fin, x, 0.0) - 1e-9
+        k = np.ceil(xx / dt)
+        k = np.where((k - 1.0) * dt >= xx, k - 1.0, k)
+        k = np.where(k * dt < xx, k + 1.0, k)
+        return np.where(fin, k, np.inf)
+
+    tick_bound = first_tick(bound)
+    tick_bound[:, 0] = -np.inf
+
+    def piece_of(n: FloatArray) -> NDArray[np.int64]:
+        """The piece whose posterior holds at tick n: the last tray visit seen, then the return."""
+        k_tray = (tick_bound[:, : m + 1] <= n[:, None]).sum(axis=1) - 1  # 0: the prior; j + 1: visit j
+        return np.where(ret_ok & (tick_bound[:, m + 1] <= n), m + 1, k_tray)
+
+    rows = np.arange(n_ep)
+
+    def ok(n: FloatArray, piece: NDArray[np.int64]) -> NDArray[np.bool_]:
+        r = n * dt
+        mm, ss = pm[rows, piece], ps[rows, piece]
+        good = _log_survival_ratio(mm, ss, r, st.deliver) >= st.threshold
+        if capped:
+            hold_ok = _log_survival_ratio(mm, ss, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
+            good &= hold_ok if informed_always else (hold_ok | (r < feats.return_seen - 1e-9))
+        return np.asarray(good, dtype=bool)
+
+    # every tick where the piece (or `informed`) may change, in order, within [n0, n1)
+    cuts = np.concatenate([tick_bound[:, 1:], n0[:, None].astype(np.float64), n1[:, None].astype(np.float64)], axis=1)
+    cuts = np.sort(np.clip(cuts, n0[:, None], n1[:, None]), axis=1)
+    result = np.full(n_ep, -1, dtype=np.int64)
+    undecided = n1 > n0
+    for p in range(cuts.shape[1] - 1):
+        lo, hi = cuts[:, p], cuts[:, p + 1]
+        live = undecided & (hi > lo)
+        if not live.any():
+            continue
+        lo_s = np.where(live, lo, 0.0)
+        piece = piece_of(lo_s)
+        last = np.where(live, hi - 1.0, 0.0)
+        hit = live & ok(last, piece)
+        if not hit.any():
+            continue
+        a, b = lo_s.copy(), last.copy()  # first True in [a, b] (b is True)
+        while True:
+            open_ = hit & (a < b)
+            if not open_.any():
+                break
+            mid = np.floor((a + b) / 2.0)
+            good = ok(np.where(open_, mid, b), piece)
+            b = np.where(open_ & good, mid, b)
+            a = np.where(open_ & ~good, mid + 1.0, a)
+        result[hit] = b[hit].astype(np.int64)
+        undecided &= ~hit
+    return result

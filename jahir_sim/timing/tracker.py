@@ -62,18 +62,43 @@ class TrackerStream:
         self.spec = spec
         self.seed = int(seed)
         self._chunks: dict[int, tuple[FloatArray, NDArray[np.bool_]]] = {}
+        self._by_axis: dict[int, tuple[FloatArray, NDArray[np.bool_]]] = {}  # `observe_into`'s blocks
 
     def _chunk(self, c: int) -> tuple[FloatArray, NDArray[np.bool_]]:
         got = self._chunks.get(c)
         if got is None:
-            rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(TRACKER_STREAM, c)))
-            noise = rng.standard_normal((CHUNK, 3)) * self.spec.noise
-            lost = rng.random(CHUNK) < self.spec.dropout
-            got = (noise, lost)
+            got = self._draw(c)
             self._chunks[c] = got
             if len(self._chunks) > 4:  # a step needs at most two blocks; keep memory flat
                 del self._chunks[min(self._chunks)]
         return got
+
+    def _draw(self, c: int) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Block c: the noise of its samples (CHUNK, 3), then which are lost."""
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(TRACKER_STREAM, c)))
+        noise = rng.standard_normal((CHUNK, 3)) * self.spec.noise
+        # the losses are the block's last draws: with no dropout they need not be drawn
+        lost = rng.random(CHUNK) < self.spec.dropout if self.spec.dropout > 0 else np.zeros(CHUNK, dtype=bool)
+        return noise, lost
+
+    def observe_into(self, i0: int, positions: FloatArray, out: FloatArray) -> None:
+        """`observe` coordinate-major: positions and out (3, n), out[:, j] = sample i0 + j."""
+        n = positions.shape[1]
+        i = i0
+        while i < i0 + n:
+            c, j = divmod(i, CHUNK)
+            take = min(CHUNK - j, i0 + n - i)
+            got = self._by_axis.get(c)
+            if got is None:  # blocks are read in order: keep this one and the one before
+                noise, lost = self._chunks[c] if c in self._chunks else self._draw(c)
+                got = (np.ascontiguousarray(noise.T), lost)
+                self._by_axis = {k: v for k, v in self._by_axis.items() if k == c - 1}
+                self._by_axis[c] = got
+            sl = slice(i - i0, i - i0 + take)
+            np.add(positions[:, sl], got[0][:, j : j + take], out=out[:, sl])
+            if self.spec.dropout > 0:
+                out[:, sl][:, got[1][j : j + take]] = np.nan
+            i += take
 
     def observe_one(self, i: int, position: FloatArray, out: FloatArray) -> None:
         """Sample i of the true position (3,) into `out` (3,): what `observe` gives, without arrays."""

@@ -1,0 +1,91 @@
+"""The `online` policy's timing mode over a whole batch (array passes) against its definition, the
+per-episode loop kept as `TimingOnline(reference=True)`: the same samples, features and decisions."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jahir_sim.episode.draw import draw_episodes
+from jahir_sim.episode.timing import TimingOnline, cell_timing, hand_durations, timing_summary_columns
+from jahir_sim.scenario import load_scenario
+from jahir_sim.timing.schedule import StepEvents, simulate_steps
+
+ROOT = Path(__file__).resolve().parents[1]
+EVENTS = ("t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "barrier_triggered")
+
+
+def _run(overrides: list[str], seeds: list[int], reference: bool) -> tuple[TimingOnline, StepEvents]:
+    sc = load_scenario(ROOT / "scenarios/policy_online.toml", ["task.towers=2", *overrides])
+    draws = draw_episodes(sc, seeds, details=True)
+    timing = cell_timing(sc)
+    policy = TimingOnline(sc, draws, seeds, reference=reference)
+    durations = hand_durations(sc, draws) + (sc.barrier.debounce_ticks - 1) * timing.control_dt
+    return policy, simulate_steps(draws.bolts, durations, policy, timing)
+
+
+CASES = [
+    [],  # the defaults: 5 mm, no smoothing (window 1), pause fraction 0.5
+    ["tracker.noise=0.02", "tracker.dropout=0.3"],  # window 16, lost samples
+    ["human.pause_fraction=0"],
+    ["human.pause_fraction=1"],  # the pace tells nothing: the hold cap only from the return on
+    ["tracker.noise=10"],  # blind: the prior only
+    ["task.bolts=[[0, 2, 0, 1, 3], [1, 0, 0, 0, 2]]"],  # steps without a tray visit: the return's own speed
+    ["cost.hold=1.0", "tracker.latency=0.07", "online.update_hz=25", "online.max_hold=1.5"],
+]
+
+
+@pytest.mark.parametrize("overrides", CASES, ids=lambda o: " ".join(o) or "defaults")
+def test_batch_path_decides_as_the_per_episode_reference(overrides: list[str]) -> None:
+    seeds = [3, 11, 12, 40, 77, 1234]
+    ref_pol, ref = _run(overrides, seeds, reference=True)
+    new_pol, new = _run(overrides, seeds, reference=False)
+    for name in EVENTS:  # every event on the same tick: equal, not close
+        np.testing.assert_array_equal(getattr(new, name), getattr(ref, name), err_msg=name)
+    n_feats = 0
+    for b in range(len(seeds)):
+        for (s_ref, f_ref), (s_new, f_new) in zip(ref_pol.decisions[b], new_pol.decisions[b], strict=True):
+            assert s_new == s_ref
+            assert len(f_new.tray) == len(f_ref.tray)
+            np.testing.assert_allclose(f_new.tray, f_ref.tray, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(f_new.tray_seen, f_ref.tray_seen, rtol=0, atol=1e-12)
+            for key in ("return_a", "return_b", "return_seen"):
+                a, r = getattr(f_new, key), getattr(f_ref, key)
+                assert (math.isnan(a) and math.isnan(r)) or a == pytest.approx(r, abs=1e-12), key
+            n_feats += len(f_ref.tray) + math.isfinite(f_ref.return_seen)
+    assert n_feats > 0 or "tracker.noise=10" in overrides
+    # the line timer learnt the same deviations from the pace
+    np.testing.assert_allclose(new_pol.policy.dev_sum, ref_pol.policy.dev_sum, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(new_pol.policy.dev_n, ref_pol.policy.dev_n)
+
+
+def test_batch_samples_are_the_reference_samples() -> None:
+    """The hand plan sampled for the whole batch equals `plan_step` + `TrackerStream.observe` per
+    episode (the grasp site to the last bits: plan_step subtracts the grasp offset, the reference
+    adds it back), lost samples in the same places."""
+    seeds = [5, 6, 7]
+    pol, ev = _run(["tracker.dropout=0.1"], seeds, reference=False)
+    fresh = TimingOnline(pol.scenario, pol.draws, seeds)
+    for k in (0, 3, 7):
+        t_s, xyz, count = fresh._batch_samples(k, ev.t_pick[:, k], ev.t_finish[:, k])
+        for b in range(len(seeds)):
+            t_ref, pos_ref = pol.step_samples(b, k, float(ev.t_pick[b, k]), float(ev.t_finish[b, k]))
+            assert count[b] == t_ref.size
+            np.testing.assert_array_equal(t_s[b, : count[b]], t_ref)
+            got = xyz[:, b, : count[b]].T
+            np.testing.assert_array_equal(np.isnan(got), np.isnan(pos_ref))
+            np.testing.assert_allclose(np.nan_to_num(got), np.nan_to_num(pos_ref), rtol=0, atol=1e-12)
+
+
+def test_batch_path_episodes_do_not_depend_on_the_batch() -> None:
+    """Across the groups of the batch path (`TimingOnline.GROUP`) and padding: the same numbers."""
+    sc = load_scenario(ROOT / "scenarios/policy_online.toml", ["task.towers=1"])
+    seeds = list(range(100, 100 + TimingOnline.GROUP + 9))
+    batch = timing_summary_columns(sc, seeds)
+    for i in (0, TimingOnline.GROUP + 4):
+        alone = timing_summary_columns(sc, [seeds[i]])
+        for key in ("cost_total", "human_wait_total", "robot_hold_total", "makespan"):
+            assert alone[key][0] == batch[key][i], key
