@@ -478,6 +478,10 @@ class OnlineSection(StrictModel):
     update_hz: float = Field(
         default=10.0, gt=0, le=1000, description="how often the second module takes in new tracker samples (Hz)"
     )
+    hold_guard: Literal["model", "hard"] = Field(
+        default="model", description="model: the cap under the module's own posterior; hard: also never "
+        "start before the return reach is seen (no hold beyond the way back, whatever the model believes)"
+    )
 
 
 class CellSection(StrictModel):

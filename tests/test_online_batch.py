@@ -35,6 +35,9 @@ CASES = [
     ["tracker.noise=10"],  # blind: the prior only
     ["task.bolts=[[0, 2, 0, 1, 3], [1, 0, 0, 0, 2]]"],  # steps without a tray visit: the return's own speed
     ["cost.hold=1.0", "tracker.latency=0.07", "online.update_hz=25", "online.max_hold=1.5"],
+    ["online.hold_guard=hard", "online.hold_risk=0.05"],
+    ["online.hold_guard=hard", "human.pause_fraction=1", "task.bolts=[[0, 2, 0, 1, 3], [1, 0, 0, 0, 2]]"],
+    ["online.hold_guard=hard", "tracker.noise=10"],
 ]
 
 
@@ -89,3 +92,60 @@ def test_batch_path_episodes_do_not_depend_on_the_batch() -> None:
         alone = timing_summary_columns(sc, [seeds[i]])
         for key in ("cost_total", "human_wait_total", "robot_hold_total", "makespan"):
             assert alone[key][0] == batch[key][i], key
+
+
+# --- the hold guard -----------------------------------------------------------------------------
+
+
+def _confidently_wrong(policy: TimingOnline, shift: float) -> None:
+    """Make the module's prior line `shift` s early with a 0.1 s sd from the first step on: the
+    confidently wrong line estimate of issue 12's counter-example, built on purpose."""
+    from jahir_sim.timing.online import BatchPrior
+
+    honest = policy.policy.batch_prior
+
+    def wrong() -> BatchPrior:
+        p = honest()
+        return BatchPrior(p.z_hat - shift, np.full_like(p.sigma, 0.1), np.sqrt(0.01 + p.sigma_total**2 - p.sigma**2),
+                          p.dev_mean)
+
+    policy.policy.batch_prior = wrong  # type: ignore[method-assign]
+
+
+def _holds(overrides: list[str], seeds: list[int], shift: float) -> np.ndarray:
+    sc = load_scenario(ROOT / "scenarios/policy_online.toml", ["task.towers=2", *overrides])
+    draws = draw_episodes(sc, seeds, details=True)
+    timing = cell_timing(sc)
+    policy = TimingOnline(sc, draws, seeds)
+    _confidently_wrong(policy, shift)
+    ev = simulate_steps(draws.bolts, hand_durations(sc, draws) + timing.control_dt, policy, timing)
+    return np.asarray(ev.robot_hold[:, :-1])
+
+
+@pytest.mark.parametrize("overrides", [[], ["human.pause_fraction=0"], ["human.pause_fraction=1"],
+                                       ["tracker.noise=0.02", "tracker.dropout=0.2"]], ids=str)
+def test_a_confidently_wrong_line_holds_long_unless_the_guard_is_hard(overrides: list[str]) -> None:
+    seeds = list(range(20))
+    model = _holds(overrides, seeds, shift=3.0)
+    hard = _holds(["online.hold_guard=hard", *overrides], seeds, shift=3.0)
+    if "human.pause_fraction=1" not in overrides:  # p = 1: the cap applies from the return on only
+        assert (model > 3.0).sum() > 0, "the counter-example must be one for the chance constraint alone"
+    # hard: never before the return reach is seen; from then on the hand is at most the way back away
+    assert hard.max() <= 3.0, hard.max()
+    sc = load_scenario(ROOT / "scenarios/policy_online.toml")
+    from jahir_sim.episode.timing import online_settings
+
+    st = online_settings(sc)
+    pol = TimingOnline(sc, draw_episodes(sc, [1], details=True), [1])
+    way_back = max(pol.outline(b, c).return_nominal + pol.outline(b, c).final for b in range(4) for c in range(1, 6))
+    assert hard.max() <= max(0.0, way_back + st.delay - st.deliver) + 0.05, (hard.max(), way_back)
+
+
+def test_the_hard_guard_with_a_blind_tracker_is_the_barrier() -> None:
+    seeds = list(range(10))
+    sc = load_scenario(ROOT / "scenarios/policy_online.toml", ["task.towers=1", "online.hold_guard=hard",
+                                                                "tracker.noise=10"])
+    rc = load_scenario(ROOT / "scenarios/policy_online.toml", ["task.towers=1", "policy=reactive"])
+    got, ref = timing_summary_columns(sc, seeds), timing_summary_columns(rc, seeds)
+    for key in ("cost_total", "human_wait_total", "robot_hold_total"):
+        np.testing.assert_array_equal(got[key], ref[key])

@@ -110,6 +110,7 @@ def online_settings(scenario: Scenario) -> OnlineSettings:
         max_hold=scenario.online.max_hold,
         hold_risk=scenario.online.hold_risk,
         update_ticks=max(1, round(1.0 / (scenario.online.update_hz * timing.control_dt))),
+        hold_guard=scenario.online.hold_guard,
     )
 
 

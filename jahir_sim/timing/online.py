@@ -106,6 +106,15 @@ LINE_R = 0.25  # s²: measurement noise of the line the pace reveals (D − δ̂
 LINE_Q_SCALE = 0.003
 
 
+#: How the hold cap is kept (`online.hold_guard`): `model` (default), the chance constraint under the
+#: module's own posterior — a confidently wrong posterior (e.g. the line timer's line seconds off)
+#: passes it; `hard` moreover never starts before the return reach is seen, whatever the tracker and
+#: the model: from then on the hand is at most the way back from the beam (unpaced: never slower than
+#: nominal), so no hold can exceed max(0, way back − Δ) unless the return was detected falsely. With
+#: a tracker too noisy to see the return, `hard` is the barrier's (reactive) timing.
+HOLD_GUARDS = ("model", "hard")
+
+
 def smoothing_window(noise: float) -> int | None:
     """Samples averaged so that the smoothed noise is NEAR_RADIUS / 4; None: too noisy to use."""
     w = max(1, math.ceil((4.0 * noise / NEAR_RADIUS) ** 2 - 1e-9))
@@ -130,6 +139,7 @@ class OnlineSettings:
     max_hold: float = 3.0  # s: ... and start only if P(robot holds longer than this) ≤ hold_risk
     hold_risk: float = 0.01
     update_ticks: int = 10  # the module takes in new samples every this many control ticks (absolute)
+    hold_guard: str = "model"  # how the hold cap is kept: see HOLD_GUARDS
 
     @property
     def threshold(self) -> float:
@@ -324,6 +334,8 @@ def start_rule(prior: StepPrior, feats: Features, outline: Any, settings: Online
     if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
         capped = probability(prior, feats, outline, st, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
         ok &= capped | ~informed(feats, st, r)
+    if st.hold_guard == "hard":  # and never before the return reach is seen
+        ok &= r >= feats.return_seen - 1e-9
     return np.asarray(ok, dtype=bool), p
 
 
@@ -765,21 +777,28 @@ def batch_start_ticks(prior: BatchPrior, feats: BatchFeatures, table: OutlineTab
     st, dt = settings, settings.control_dt
     n_ep, m = feats.tray.shape
     c = 1.0 - st.assumed_pause_fraction
-    mean = prior.mean
-    st2 = prior.sigma_total**2
-    var_dev = np.maximum(st2 - prior.sigma**2, 1e-9)
-    # the posterior on each piece: prior, after visit j (columns 1..m), after the return (column m + 1)
-    pm = np.empty((n_ep, m + 2))
-    ps = np.empty((n_ep, m + 2))
-    pm[:, 0], ps[:, 0] = mean, prior.sigma_total
+    pace_seen = c > 0 and m > 0
+    y, sy = batch_pace(feats, table, bolts) if pace_seen else (None, None)
+
+    def pieces(prior: BatchPrior) -> tuple[FloatArray, FloatArray]:
+        """The posterior on each piece: prior, after visit j (columns 1..m), after the return (m + 1)."""
+        mean = prior.mean
+        st2 = prior.sigma_total**2
+        var_dev = np.maximum(st2 - prior.sigma**2, 1e-9)
+        pm = np.empty((n_ep, m + 2))
+        ps = np.empty((n_ep, m + 2))
+        pm[:, 0], ps[:, 0] = mean, prior.sigma_total
+        if y is not None and sy is not None:
+            with np.errstate(invalid="ignore"):
+                gain = c * var_dev[:, None] / (c * c * var_dev[:, None] + sy * sy)
+                pm[:, 1 : m + 1] = mean[:, None] + gain * (y - c * prior.dev_mean[:, None])
+                ps[:, 1 : m + 1] = np.sqrt(np.maximum(st2[:, None] - gain * c * var_dev[:, None], 1e-6))
+        return pm, ps
+
+    pm, ps = pieces(prior)
     # piece boundaries as times since the pick (seen times; inf: never)
     bound = np.full((n_ep, m + 2), np.inf)
-    if c > 0 and m > 0:
-        y, sy = batch_pace(feats, table, bolts)
-        with np.errstate(invalid="ignore"):
-            gain = c * var_dev[:, None] / (c * c * var_dev[:, None] + sy * sy)
-            pm[:, 1 : m + 1] = mean[:, None] + gain * (y - c * prior.dev_mean[:, None])
-            ps[:, 1 : m + 1] = np.sqrt(np.maximum(st2[:, None] - gain * c * var_dev[:, None], 1e-6))
+    if pace_seen:
         bound[:, 1 : m + 1] = feats.tray_seen
     has_ret = np.isfinite(feats.return_seen)
     paced = feats.n_tray > 0
@@ -792,6 +811,7 @@ def batch_start_ticks(prior: BatchPrior, feats: BatchFeatures, table: OutlineTab
     bound[:, m + 1] = feats.return_seen
     informed_always = st.window is not None and st.assumed_pause_fraction < 1.0
     capped = math.isfinite(st.max_hold)
+    hard = st.hold_guard == "hard"
 
     def first_tick(x: FloatArray) -> FloatArray:
         """The first tick index n with n·dt ≥ x − 1e-9 (the reference's `r >= x - 1e-9`), as float."""
@@ -819,6 +839,8 @@ def batch_start_ticks(prior: BatchPrior, feats: BatchFeatures, table: OutlineTab
         if capped:
             hold_ok = _log_survival_ratio(mm, ss, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
             good &= hold_ok if informed_always else (hold_ok | (r < feats.return_seen - 1e-9))
+        if hard:
+            good &= r >= feats.return_seen - 1e-9
         return np.asarray(good, dtype=bool)
 
     # every tick where the piece (or `informed`) may change, in order, within [n0, n1)
