@@ -149,3 +149,46 @@ def test_the_hard_guard_with_a_blind_tracker_is_the_barrier() -> None:
     got, ref = timing_summary_columns(sc, seeds), timing_summary_columns(rc, seeds)
     for key in ("cost_total", "human_wait_total", "robot_hold_total"):
         np.testing.assert_array_equal(got[key], ref[key])
+
+
+# --- the physics runner's incremental features ---------------------------------------------------
+
+
+@pytest.mark.parametrize("overrides", [[], ["tracker.noise=0.02", "tracker.dropout=0.3"],
+                                       ["task.bolts=[[0, 2, 0, 1, 3], [1, 0, 0, 0, 2]]"]], ids=str)
+def test_the_runners_incremental_features_are_those_of_every_prefix(overrides: list[str]) -> None:
+    """`StepTracker` feeds `Detector` the smoothed samples as the module's updates see them: at every
+    update its `Features` equal `features` on the samples seen so far, value for value."""
+    from jahir_sim.timing import online as onl
+
+    pol, ev = _run(overrides, [21, 22], reference=False)
+    checked = 0
+    for b in range(2):
+        for k in range(10):
+            t_pick, t_end = float(ev.t_pick[b, k]), float(ev.t_finish[b, k])
+            t_s, samples = pol.step_samples(b, k, t_pick, t_end)
+            bolts = int(pol.draws.bolts[b, k])
+            tracker = onl.StepTracker(pol.policy, pol.streams[b], lambda nb, c: pol.outline(nb, c))
+            rows = iter(samples)
+
+            class Replay:
+                def observe_one(self, i: int, position: np.ndarray, out: np.ndarray) -> None:
+                    out[:] = next(rows)
+
+            tracker.stream = Replay()
+            tracker.begin(t_pick, bolts, 1 + k % pol.joins)
+            tick0 = round(t_pick / pol.settings.control_dt)
+            for tick in range(tick0, tick0 + t_s.size):
+                tracker.take(tick, np.zeros(3))
+                if tick % 10 == 0 or tick == tick0 + t_s.size - 1:
+                    r = (tick + 1) * pol.settings.control_dt - t_pick
+                    got = tracker._features(r)
+                    n = int(np.searchsorted(t_s, r - pol.settings.tracker.latency + 1e-9, side="right"))
+                    want = onl.features(t_s[:n], samples[:n], tracker.outline, pol.settings, bolts)
+                    assert (got.tray, got.tray_seen) == (want.tray, want.tray_seen)
+                    assert got.return_seen == want.return_seen
+                    for key in ("return_a", "return_b"):
+                        a, w = getattr(got, key), getattr(want, key)
+                        assert (math.isnan(a) and math.isnan(w)) or a == w, key
+                    checked += math.isfinite(want.return_seen)
+    assert checked > 0

@@ -449,6 +449,82 @@ class OnlinePolicy:
         return (float(r[hit[0]]) if hit.size else math.inf), feats
 
 
+class Detector:
+    """`features` kept up to date one smoothed sample at a time (the physics runner): the same first
+    crossings with the same arithmetic, per sample in Python instead of over the step in numpy, so
+    each of the module's updates costs the new samples only (tested equal to `features` on every
+    prefix)."""
+
+    def __init__(self, outline: Any, settings: OnlineSettings, bolts: int) -> None:
+        self.tray_at = tuple(float(v) for v in outline.tray)
+        self.up_at = tuple(float(v) for v in outline.up)
+        self.bolts = bolts
+        w = settings.window
+        self.usable = w is not None
+        self.lag = ((w or 1) - 1) / (2.0 * settings.tracker.rate_hz)
+        self.latency = settings.tracker.latency
+        self.n = 0  # samples taken in
+        self.inside = False  # the hysteresis state: last decided label was "at the tray"
+        self.entries: list[int] = []
+        self.j0 = 0 if bolts == 0 else -1  # the first sample the return reach may start at (−1: not yet)
+        self.streak = 0  # samples in a row RETURN_A above `up`, from j0 on
+        self.ja = -1
+        self.jb = -1
+        self.away: list[float] = []  # per sample, without a tray visit: for jb's search from ja on
+
+    def take(self, j: int, x: float, y: float, z: float) -> None:
+        """Smoothed sample j (NaN: none) — samples come in order."""
+        tx, ty, tz = self.tray_at
+        dx, dy, dz = x - tx, y - ty, z - tz
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)  # NaN for a missing sample: neither label
+        if d < TRAY_RADIUS:
+            if not self.inside:
+                self.entries.append(j)
+                if len(self.entries) == self.bolts:
+                    self.j0 = j + 1
+            self.inside = True
+        elif d > TRAY_EXIT:
+            self.inside = False
+        ux, uy, uz = self.up_at
+        rising = z - uz >= RETURN_A
+        if self.bolts == 0:
+            ex, ey, ez = x - ux, y - uy, z - uz
+            self.away.append(math.sqrt(ex * ex + ey * ey + ez * ez) if rising else 0.0)
+        if 0 <= self.j0 <= j and self.ja < 0:
+            self.streak = self.streak + 1 if rising else 0
+            if self.streak == SUSTAIN:
+                self.ja = j - SUSTAIN + 1
+                if self.bolts == 0:
+                    self._find_b(self.ja, j + 1)
+        elif self.ja >= 0 and self.bolts == 0 and self.jb < 0:
+            self._find_b(j, j + 1)
+        self.n = j + 1
+
+    def _find_b(self, lo: int, hi: int) -> None:
+        for i in range(lo, hi):
+            if self.away[i] >= RETURN_B:
+                self.jb = i
+                return
+
+    def features(self, t: FloatArray) -> Features:
+        """`features(t[:n], …)` for the n samples taken in (`t` their times since the pick)."""
+        feats = Features()
+        if not self.usable or self.n == 0:
+            return feats
+        found = self.entries[: self.bolts]
+        feats.tray = [float(t[e] - self.lag) for e in found]
+        feats.tray_seen = [float(t[e] + self.latency) for e in found]
+        if self.ja < 0:
+            return feats
+        feats.return_a = float(t[self.ja] - self.lag)
+        if self.bolts > 0:
+            feats.return_seen = float(t[self.ja + SUSTAIN - 1] + self.latency)
+        elif self.jb >= 0:
+            feats.return_b = float(t[self.jb] - self.lag)
+            feats.return_seen = float(t[max(self.jb, self.ja + SUSTAIN - 1)] + self.latency)
+        return feats
+
+
 class StepTracker:
     """The `online` policy in a loop that runs tick by tick (the physics runner): collects the tracker
     samples of the current step from the hand body's position at each control tick, and decides at
@@ -464,6 +540,7 @@ class StepTracker:
         self.t_pick = math.nan
         self.bolts = 0
         self.outline: Any = None
+        self.detector: Detector | None = None
         self.next_i = 0
         self.n = 0
         self.w = policy.settings.window
@@ -487,6 +564,7 @@ class StepTracker:
         """A step starts (the pick at t_pick): its samples are those taken from t_pick on."""
         self.t_pick, self.bolts = t_pick, bolts
         self.outline = self.outline_of(bolts, tower_cubes)
+        self.detector = Detector(self.outline, self.policy.settings, bolts)
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
         self.n = 0
         self.csum[0] = 0.0
@@ -527,7 +605,14 @@ class StepTracker:
     def _features(self, r: float) -> Features:
         t_s = self.t_s[: self.n]
         n = int(np.searchsorted(t_s, r - self.policy.settings.tracker.latency + 1e-9, side="right"))
-        return features(t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
+        det = self.detector
+        if det is None or n < det.n:  # (the module's updates only move forward: not in a run)
+            return features(t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
+        if det.usable:
+            for j, (x, y, z) in enumerate(self.sm[det.n : n].tolist(), start=det.n):
+                det.take(j, x, y, z)
+        det.n = n
+        return det.features(t_s)
 
     def decide(self, t: float) -> bool:
         """Start the delivery at tick time t? (the robot is ready, the barrier has not fired). The
