@@ -154,6 +154,16 @@ def test_the_hard_guard_with_a_blind_tracker_is_the_barrier() -> None:
 # --- the physics runner's incremental features ---------------------------------------------------
 
 
+class _Replay:
+    """A tracker stream that hands back samples already drawn, in order."""
+
+    def __init__(self, samples: np.ndarray) -> None:
+        self.rows = iter(samples)
+
+    def observe_one(self, i: int, position: np.ndarray, out: np.ndarray) -> None:
+        out[:] = next(self.rows)
+
+
 @pytest.mark.parametrize("overrides", [[], ["tracker.noise=0.02", "tracker.dropout=0.3"],
                                        ["task.bolts=[[0, 2, 0, 1, 3], [1, 0, 0, 0, 2]]"]], ids=str)
 def test_the_runners_incremental_features_are_those_of_every_prefix(overrides: list[str]) -> None:
@@ -169,13 +179,7 @@ def test_the_runners_incremental_features_are_those_of_every_prefix(overrides: l
             t_s, samples = pol.step_samples(b, k, t_pick, t_end)
             bolts = int(pol.draws.bolts[b, k])
             tracker = onl.StepTracker(pol.policy, pol.streams[b], lambda nb, c: pol.outline(nb, c))
-            rows = iter(samples)
-
-            class Replay:
-                def observe_one(self, i: int, position: np.ndarray, out: np.ndarray) -> None:
-                    out[:] = next(rows)
-
-            tracker.stream = Replay()
+            tracker.stream = _Replay(samples)
             tracker.begin(t_pick, bolts, 1 + k % pol.joins)
             tick0 = round(t_pick / pol.settings.control_dt)
             for tick in range(tick0, tick0 + t_s.size):

@@ -547,8 +547,8 @@ class StepTracker:
         self.t_s = np.empty(0)
         self.pos = np.empty((0, 3))
         self.sm = np.empty((0, 3))
-        self.csum = np.zeros((1, 3))  # running sums of the step's samples (lost ones as 0) and counts
-        self.cnt = np.zeros(1, dtype=np.int64)
+        self.csum: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]  # running sums of the step's samples
+        self.cnt: list[int] = [0]  # (lost ones as 0) and counts
         self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
         self._until: int | None = None
         self._from = 0
@@ -567,8 +567,8 @@ class StepTracker:
         self.detector = Detector(self.outline, self.policy.settings, bolts)
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
         self.n = 0
-        self.csum[0] = 0.0
-        self.cnt[0] = 0
+        self.csum = [(0.0, 0.0, 0.0)]
+        self.cnt = [0]
         self.curve = []
         self._until = None
 
@@ -583,22 +583,27 @@ class StepTracker:
                 self.t_s = np.concatenate([self.t_s, np.empty(1024)])
                 self.pos = np.concatenate([self.pos, np.empty((1024, 3))])
                 self.sm = np.concatenate([self.sm, np.empty((1024, 3))])
-                self.csum = np.concatenate([self.csum, np.empty((1024, 3))])
-                self.cnt = np.concatenate([self.cnt, np.empty(1024, dtype=np.int64)])
             self.t_s[j] = self.next_i / self.rate - self.t_pick
             p = self.pos[j]
             self.stream.observe_one(self.next_i, hand_pos, p)
-            # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window)
-            ok = not math.isnan(p[0])
-            np.add(self.csum[j], p if ok else 0.0, out=self.csum[j + 1])
-            self.cnt[j + 1] = self.cnt[j] + ok
+            # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
+            # in Python floats: the same IEEE operations as numpy's, without its per-call cost
+            x, y, z = p.tolist()
+            cx, cy, cz = self.csum[j]
+            if x == x:  # not lost
+                self.csum.append((cx + x, cy + y, cz + z))
+                self.cnt.append(self.cnt[j] + 1)
+            else:
+                self.csum.append((cx + 0.0, cy + 0.0, cz + 0.0))
+                self.cnt.append(self.cnt[j])
             if self.w is not None:
                 lo = max(j - self.w + 1, 0)
-                count = int(self.cnt[j + 1] - self.cnt[lo])
+                count = self.cnt[j + 1] - self.cnt[lo]
                 if count < max(1, self.w // 2):
                     self.sm[j] = np.nan
                 else:
-                    np.divide(self.csum[j + 1] - self.csum[lo], max(count, 1), out=self.sm[j])
+                    (ax, ay, az), (bx, by, bz), d = self.csum[j + 1], self.csum[lo], max(count, 1)
+                    self.sm[j] = ((ax - bx) / d, (ay - by) / d, (az - bz) / d)
             self.n += 1
             self.next_i += 1
 
