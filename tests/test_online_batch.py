@@ -30,6 +30,7 @@ def _run(overrides: list[str], seeds: list[int], reference: bool) -> tuple[Timin
 CASES = [
     [],  # the defaults: 5 mm, no smoothing (window 1), pause fraction 0.5
     ["tracker.noise=0.02", "tracker.dropout=0.3"],  # window 16, lost samples
+    ["tracker.dropout=0.2"],  # window 1, lost samples
     ["human.pause_fraction=0"],
     ["human.pause_fraction=1"],  # the pace tells nothing: the hold cap only from the return on
     ["tracker.noise=10"],  # blind: the prior only

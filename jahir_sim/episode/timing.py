@@ -348,25 +348,31 @@ class TimingOnline:
         first = np.where((first + 1.0) * dt < s0, first + 1.0, first)
         first = np.maximum(first, 0.0).astype(np.int64)
         n_reach = s0.shape[1]
+        # the sample (column) at which each reach begins: the first with r_eff ≥ its first row (r_eff
+        # rises along a row); a sample's reach is then the number of reaches begun by it, minus one
+        ep = np.arange(n_ep)[:, None]
         span = np.int64(1) << 40
-        keys = (np.arange(n_ep)[:, None] * span + first).ravel()
-        j = np.searchsorted(keys, (np.arange(n_ep)[:, None] * span + r_eff).ravel(), side="right").reshape(r_eff.shape)
-        j -= 1 + np.arange(n_ep)[:, None] * n_reach
-        np.clip(j, 0, n_reach - 1, out=j)
-        flat = (j + np.arange(n_ep)[:, None] * n_reach).ravel()
-        ts = np.take(s0, flat).reshape(j.shape)
-        d = np.take(dur[:, 1:], flat).reshape(j.shape)
+        row_of = np.repeat(np.arange(n_ep), n_reach)
+        begins = np.searchsorted((ep * span + r_eff).ravel(), (ep * span + first).ravel()) - row_of * n_s
+        marks = np.bincount(row_of * (n_s + 1) + begins, minlength=n_ep * (n_s + 1)).reshape(n_ep, n_s + 1)
+        seg = np.cumsum(marks[:, :n_s], axis=1)
+        seg -= 1
+        flat = (seg + ep * n_reach).ravel()
+        ts = np.take(s0, flat).reshape(seg.shape)
+        d = np.take(dur[:, 1:], flat).reshape(seg.shape)
         with np.errstate(invalid="ignore", divide="ignore"):
             tau = np.clip((tt - ts) / d, 0.0, 1.0)
         sv = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))  # robot.motion.quintic's s(τ)
         rest = before | (tt >= total[:, None])
+        pad = col >= count[:, None]
         handover = self.agent.g.handover
-        samples = np.full((3, n_ep, n_s), np.nan)  # coordinate-major: x, y, z rows
-        pos = np.empty((n_ep, n_s))
+        samples = np.empty((3, n_ep, n_s))  # coordinate-major: x, y, z rows
         for axis in range(3):
-            np.add(np.take(hand["a"][:, axis], j), np.take(hand["delta"][:, axis], j) * sv, out=pos)
+            pos = samples[axis]
+            np.multiply(np.take(hand["delta"][:, axis], seg), sv, out=pos)
+            pos += np.take(hand["a"][:, axis], seg)  # a + (b − a)·s, as plan_step adds it
             pos[rest] = handover[axis]
-            samples[axis] = pos
+            pos[pad] = np.nan
         for b in range(n_ep):
             n = int(count[b])
             if n:

@@ -706,15 +706,20 @@ def batch_features(t: FloatArray, xyz: FloatArray, count: NDArray[np.int64], tra
     col = np.arange(n_s)
     lag = (w - 1) / (2.0 * settings.tracker.rate_hz)
     # `_smooth`, row by row: running sums from the step's first sample, differences over the window
-    ok = ~np.isnan(xyz[0])
     csum = np.zeros((3, n_ep, n_s + 1))
-    np.cumsum(np.where(ok, xyz, 0.0), axis=2, out=csum[:, :, 1:])
-    n = np.zeros((n_ep, n_s + 1), np.int64)
-    np.cumsum(ok, axis=1, out=n[:, 1:])
-    if w == 1:  # lo = j: the count is 0 or 1, and a division by 1 changes nothing
+    if w == 1 and settings.tracker.dropout == 0:  # nothing lost: NaN only in the padding, after a row's own
+        np.cumsum(xyz, axis=2, out=csum[:, :, 1:])
+        sm = csum[:, :, 1:] - csum[:, :, :-1]  # lo = j, count 1: a division by 1 changes nothing
+    elif w == 1:
+        ok = ~np.isnan(xyz[0])
+        np.cumsum(np.where(ok, xyz, 0.0), axis=2, out=csum[:, :, 1:])
         sm = csum[:, :, 1:] - csum[:, :, :-1]
         sm[:, ~ok] = np.nan
     else:
+        ok = ~np.isnan(xyz[0])
+        np.cumsum(np.where(ok, xyz, 0.0), axis=2, out=csum[:, :, 1:])
+        n = np.zeros((n_ep, n_s + 1), np.int64)
+        np.cumsum(ok, axis=1, out=n[:, 1:])
         lo = np.maximum(col - w + 1, 0)
         cnt = n[:, col + 1] - n[:, lo]
         sm = (csum[:, :, col + 1] - csum[:, :, lo]) / np.maximum(cnt, 1)
