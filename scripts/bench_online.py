@@ -41,7 +41,7 @@ MOVED = {"dropped_bolt": ["disturbance.steps=[4]"], "strategy_change": ["strateg
 
 
 class _ModuleClock:
-    """Wall time spent inside `StepTracker`'s methods (the second module in the physics loop)."""
+    """CPU time spent inside `StepTracker`'s methods (the second module in the physics loop)."""
 
     NAMES = ("begin", "take", "decide", "finish")
 
@@ -53,11 +53,11 @@ class _ModuleClock:
     def __enter__(self) -> _ModuleClock:
         for name, fn in self._orig.items():
             def timed(tracker: Any, *a: Any, _fn: Any = fn, _take: bool = name == "take", **k: Any) -> Any:
-                t = time.perf_counter()
+                t = time.process_time()
                 try:
                     return _fn(tracker, *a, **k)
                 finally:
-                    self.total += time.perf_counter() - t
+                    self.total += time.process_time() - t
                     self.ticks += _take
             setattr(onl.StepTracker, name, timed)
         return self
@@ -145,8 +145,9 @@ def main() -> None:
           f"paired ratios {min(ratios):.3f}–{max(ratios):.3f}); CPU time of this process (less sensitive to a shared "
           f"machine) {cm['kalman']:.2f} / {cm['online']:.2f} s → {cm['online'] / cm['kalman']:.3f}×")
     m = statistics.median(module)
-    print(f"  the second module inside the online episode: {m * 1e3:.0f} ms = {100 * m / w['online']:.1f} % of it, "
-          f"{1e6 * m / max(ticks, 1):.1f} µs per control tick ({ticks} ticks); load average {os.getloadavg()[0]:.2f}")
+    print(f"  the second module inside the online episode: {m * 1e3:.0f} ms CPU = {100 * m / cm['online']:.1f} % of "
+          f"its CPU time, {1e6 * m / max(ticks, 1):.1f} µs per control tick ({ticks} ticks); load average "
+          f"{os.getloadavg()[0]:.2f}")
     worst_all = 0.0
     for path in sorted((ROOT / "scenarios").glob("*.toml")):
         if path.stem == "experiment":

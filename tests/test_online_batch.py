@@ -53,16 +53,15 @@ def test_batch_path_decides_as_the_per_episode_reference(overrides: list[str]) -
     for b in range(len(seeds)):
         for (s_ref, f_ref), (s_new, f_new) in zip(ref_pol.decisions[b], new_pol.decisions[b], strict=True):
             assert s_new == s_ref
-            assert len(f_new.tray) == len(f_ref.tray)
-            np.testing.assert_allclose(f_new.tray, f_ref.tray, rtol=0, atol=1e-12)
-            np.testing.assert_allclose(f_new.tray_seen, f_ref.tray_seen, rtol=0, atol=1e-12)
+            assert (f_new.tray, f_new.tray_seen) == (f_ref.tray, f_ref.tray_seen)  # equal, not close
             for key in ("return_a", "return_b", "return_seen"):
                 a, r = getattr(f_new, key), getattr(f_ref, key)
-                assert (math.isnan(a) and math.isnan(r)) or a == pytest.approx(r, abs=1e-12), key
+                assert (math.isnan(a) and math.isnan(r)) or a == r, key
             n_feats += len(f_ref.tray) + math.isfinite(f_ref.return_seen)
     assert n_feats > 0 or "tracker.noise=10" in overrides
-    # the line timer learnt the same deviations from the pace
-    np.testing.assert_allclose(new_pol.policy.dev_sum, ref_pol.policy.dev_sum, rtol=0, atol=1e-12)
+    # the line timer learnt the same deviations from the pace, to the last bit
+    np.testing.assert_array_equal(new_pol.policy.dev_sum, ref_pol.policy.dev_sum)
+    np.testing.assert_array_equal(new_pol.policy.line_timer.x, ref_pol.policy.line_timer.x)
     np.testing.assert_array_equal(new_pol.policy.dev_n, ref_pol.policy.dev_n)
 
 

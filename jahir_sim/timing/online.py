@@ -47,8 +47,16 @@ of `policies.cost_optimal_arrival`, with F conditioned on D > r). A chance const
 from coming absurdly early: it also waits until P(r, Δ + max_hold) ≥ 1 − hold_risk (the module's
 probability that the robot holds longer than `online.max_hold`, default 3 s, is at most
 `online.hold_risk`, default 1 %) wherever the module can know more than the prior (a usable
-tracker and p < 1: the whole step; p = 1: once the return reach is seen); `max_hold = inf` turns it
-off. Knowing only the prior (a blind tracker) the rule is `quantile`'s.
+tracker and p < 1: the whole step; p = 1: once the return reach is seen). Knowing only the prior (a
+blind tracker) the rule is `quantile`'s. The chance constraint is only as good as the posterior: a
+confidently wrong one (the line timer's line seconds off) passes it and the robot holds long. No
+bound on the hold can hold before the return reach is seen (until then the model's pause and pace
+are unbounded); `online.hold_guard = "hard"` therefore also waits for the return reach
+(`HOLD_GUARDS`): a guarantee, at the price of a wait in every step.
+
+**Batches** (the timing mode). `batch_features`, `batch_start_ticks` and `OnlinePolicy.batch_prior`
+are the same rule over B episodes' steps at once (arrays; tested equal to the per-episode functions,
+event for event); `Detector` is `features` kept up to date one sample at a time (the physics runner).
 
 **The line timer.** Across steps the module learns the subject's line from what the pace showed: a
 second Kalman filter (the paper's x0 and P0, Q·LINE_Q_SCALE, r = LINE_R) is fed ℓ̂ = D − δ̂ after each
@@ -669,6 +677,7 @@ class BatchFeatures:
     return_a: FloatArray  # (B,)
     return_b: FloatArray
     return_seen: FloatArray
+    pace_cache: dict[int, tuple[FloatArray, FloatArray]] = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def concatenate(cls, parts: list[BatchFeatures], m: int) -> BatchFeatures:
@@ -790,7 +799,7 @@ def batch_on_update_grid(feats: BatchFeatures, t_pick: FloatArray, settings: Onl
         return np.where(fin, (-(-tick // m) * m) * dt - tp, seen)
 
     return BatchFeatures(feats.tray, grid(feats.tray_seen, t_pick[:, None]), feats.n_tray, feats.return_a,
-                         feats.return_b, grid(feats.return_seen, t_pick))
+                         feats.return_b, grid(feats.return_seen, t_pick), feats.pace_cache)
 
 
 @dataclass(frozen=True)
@@ -839,18 +848,23 @@ class OutlineTable:
 
 def batch_pace(feats: BatchFeatures, table: OutlineTable, bolts: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
     """`pace` of every row after each of its visits j (columns): y, σ_y (B, M); NaN where no visit."""
+    got = feats.pace_cache.get(id(table))
+    if got is not None:
+        return got
     n_ep, m = feats.tray.shape
     y, sy = np.full((n_ep, m), np.nan), np.full((n_ep, m), np.nan)
     visible = table.visible[bolts]
-    nr = np.zeros(n_ep)
+    r = feats.tray - table.pre[bolts][:, None]
     for j in range(m):
         n = table.nominal[: j + 1]
         ss = float(n @ n)
-        # n @ r over visits 0..j, as a running sum (the reference's dot product of j + 1 terms)
-        nr = nr + table.nominal[j] * (feats.tray[:, j] - table.pre[bolts])
-        has = j < feats.n_tray
-        y[:, j] = np.where(has, (nr / ss - 1.0) * visible, np.nan)
-        sy[:, j] = np.where(has, SIGMA_T * visible / math.sqrt(ss), np.nan)
+        rows = np.flatnonzero(j < feats.n_tray)
+        # n @ r over visits 0..j: numpy's dot product, row by row, as `pace` computes it (a sum
+        # written out differs in the last bits: the dot product may fuse multiply and add)
+        nr = np.array([float(n @ r_b) for r_b in r[rows, : j + 1]])
+        y[rows, j] = (nr / ss - 1.0) * visible[rows]
+        sy[rows, j] = SIGMA_T * visible[rows] / math.sqrt(ss)
+    feats.pace_cache[id(table)] = (y, sy)
     return y, sy
 
 
