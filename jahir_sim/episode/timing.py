@@ -363,20 +363,25 @@ class TimingOnline:
         with np.errstate(invalid="ignore", divide="ignore"):
             tau = np.clip((tt - ts) / d, 0.0, 1.0)
         sv = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))  # robot.motion.quintic's s(τ)
-        rest = before | (tt >= total[:, None])
-        pad = col >= count[:, None]
         handover = self.agent.g.handover
         samples = np.empty((3, n_ep, n_s))  # coordinate-major: x, y, z rows
         for axis in range(3):
             pos = samples[axis]
             np.multiply(np.take(hand["delta"][:, axis], seg), sv, out=pos)
             pos += np.take(hand["a"][:, axis], seg)  # a + (b − a)·s, as plan_step adds it
-            pos[rest] = handover[axis]
-            pos[pad] = np.nan
+        # the hand at rest: before the plan's first row (the pick tick; the hold keeps it there
+        # anyway) and from its end on (a suffix of each row), as plan_step sets it; then the padding
+        past = np.argmax(tt >= total[:, None], axis=1)
+        past[~(tt[np.arange(n_ep), past] >= total)] = n_s
+        first_row = np.argmax(~before, axis=1)
         for b in range(n_ep):
             n = int(count[b])
+            row = samples[:, b]
+            row[:, : first_row[b]] = handover[:, None]
+            row[:, past[b] : n] = handover[:, None]
+            row[:, n:] = np.nan
             if n:
-                streams[b].observe_into(int(i0[b]), samples[:, b, :n], samples[:, b, :n])
+                streams[b].observe_into(int(i0[b]), row[:, :n], row[:, :n])
         return t_s, samples, count
 
 
