@@ -196,3 +196,37 @@ def test_the_runners_incremental_features_are_those_of_every_prefix(overrides: l
                         assert (math.isnan(a) and math.isnan(w)) or a == w, key
                     checked += math.isfinite(want.return_seen)
     assert checked > 0
+
+
+@pytest.mark.parametrize("overrides", [[], ["tracker.noise=0.02", "tracker.dropout=0.3"],
+                                       ["online.hold_guard=hard"], ["human.pause_fraction=1"]], ids=str)
+def test_the_runners_tick_by_tick_decision_is_the_whole_step_one(overrides: list[str]) -> None:
+    """`StepTracker.decide`, tick by tick on the samples seen so far (its posterior computed once
+    per update), starts at the very tick `OnlinePolicy.start_time` finds on the whole step."""
+    from jahir_sim.timing import online as onl
+
+    pol, ev = _run(overrides, [31, 32], reference=True)
+    dt = pol.settings.control_dt
+    compared = 0
+    for b in range(2):
+        for k in range(10):
+            t_pick, t_end = float(ev.t_pick[b, k]), float(ev.t_finish[b, k])
+            t_ready = t_pick + cell_timing(pol.scenario).fetch
+            t_s, samples = pol.step_samples(b, k, t_pick, t_end)
+            bolts = int(pol.draws.bolts[b, k])
+            one = onl.OnlinePolicy(pol.scenario.timer_params(), 1, pol.settings)
+            one.forecast(np.array([float(bolts)]), np.array([0.0]))
+            whole, _ = one.start_time(one.prior(0), t_s, samples, pol.outline(bolts, 1 + k % pol.joins), bolts,
+                                      math.ceil(t_ready / dt - 1e-9) * dt - t_pick, t_end - t_pick, t_pick)
+            tracker = onl.StepTracker(one, _Replay(samples), lambda nb, c: pol.outline(nb, c))
+            tracker.begin(t_pick, bolts, 1 + k % pol.joins)
+            tick0, started = round(t_pick / dt), math.inf
+            for tick in range(tick0, round(t_end / dt)):
+                tracker.take(tick, np.zeros(3))
+                t = tick * dt
+                if t >= t_ready - 1e-9 and tracker.decide(t):
+                    started = t - t_pick
+                    break
+            assert started == pytest.approx(whole, abs=1e-9) or started == whole == math.inf, (b, k)
+            compared += math.isfinite(whole)
+    assert compared > 0

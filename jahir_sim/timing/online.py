@@ -321,9 +321,7 @@ def probability(prior: StepPrior, feats: Features, outline: Any, settings: Onlin
     """P(D ≤ r + horizon | D > r, what was seen by r) at times r (s since the pick)."""
     r = np.asarray(r, dtype=np.float64)
     m, s = _posterior(prior, feats, outline, settings, r)
-    log_s_now = log_ndtr((m - r) / s)
-    log_s_then = log_ndtr((m - r - horizon) / s)
-    return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
+    return _log_survival_ratio(m, s, r, horizon)
 
 
 def start_ok(
@@ -336,11 +334,19 @@ def start_ok(
 def start_rule(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
                r: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     """`start_ok` and P(r, Δ) at times r since the pick."""
+    r = np.asarray(r, dtype=np.float64)
+    m, s = _posterior(prior, feats, outline, settings, r)
+    return _rule(m, s, feats, settings, r)
+
+
+def _rule(m: FloatArray | float, s: FloatArray | float, feats: Features, settings: OnlineSettings,
+          r: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+    """The decision at times r from the posterior N(m, s²) there (arrays like r, or one for all)."""
     st = settings
-    p = probability(prior, feats, outline, st, r, st.deliver)
+    p = _log_survival_ratio(m, s, r, st.deliver)
     ok = p >= st.threshold
     if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
-        capped = probability(prior, feats, outline, st, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
+        capped = _log_survival_ratio(m, s, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
         ok &= capped | ~informed(feats, st, r)
     if st.hold_guard == "hard":  # and never before the return reach is seen
         ok &= r >= feats.return_seen - 1e-9
@@ -640,7 +646,10 @@ class StepTracker:
             self._from, self._until = tick, update + m
             r = np.asarray((np.arange(tick, update + m) * self.dt) - self.t_pick, dtype=np.float64)
             r = np.round(r / self.dt) * self.dt
-            self._ok, self._p = start_rule(self.policy.prior(0), feats, self.outline, st, r)
+            # every feature known by this update was seen by r[0] (`on_update_grid`): the posterior
+            # is the same at all of these ticks, computed once (what `start_rule` would find at each)
+            mean, sd = _posterior(self.policy.prior(0), feats, self.outline, st, r[:1])
+            self._ok, self._p = _rule(float(mean[0]), float(sd[0]), feats, st, r)
         i = tick - self._from
         self.curve.append((t, float(self._p[i])))
         self.history_curve.append((t, float(self._p[i])))
@@ -868,7 +877,8 @@ def batch_pace(feats: BatchFeatures, table: OutlineTable, bolts: NDArray[np.int6
     return y, sy
 
 
-def _log_survival_ratio(m: FloatArray, s: FloatArray, r: FloatArray, horizon: float) -> FloatArray:
+def _log_survival_ratio(m: FloatArray | float, s: FloatArray | float, r: FloatArray, horizon: float) -> FloatArray:
+    """P(D ≤ r + horizon | D > r) for D ~ N(m, s²): 1 − S(r + horizon) / S(r), in logs."""
     log_s_now = log_ndtr((m - r) / s)
     log_s_then = log_ndtr((m - r - horizon) / s)
     return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
