@@ -115,6 +115,10 @@ def test_tracker_samples_do_not_depend_on_how_they_are_read() -> None:
     for i in range(pos.shape[0]):  # what the physics runner calls, tick by tick
         pieces.observe_one(5 + i, pos[i], singles[i])
     np.testing.assert_array_equal(np.nan_to_num(singles), np.nan_to_num(whole))
+    floats = TrackerStream(spec, 42)  # the physics runner's: Python floats, None for a lost sample
+    got = [floats.sample_one(5 + i, *pos[i].tolist()) for i in range(pos.shape[0])]
+    np.testing.assert_array_equal([g is None for g in got], np.isnan(whole[:, 0]))
+    np.testing.assert_array_equal(np.array([g for g in got if g is not None]), whole[~np.isnan(whole[:, 0])])
     np.testing.assert_array_equal(np.nan_to_num(whole), np.nan_to_num(one_by_one))
     lost = np.isnan(whole[:, 0])
     assert np.isnan(whole[lost]).all()
@@ -230,9 +234,10 @@ def test_the_runners_running_smoothing_equals_the_batched_one() -> None:
         def __init__(self) -> None:
             self.i = 0
 
-        def observe_one(self, i: int, position: np.ndarray, out: np.ndarray) -> None:
-            out[:] = samples[self.i]
+        def sample_one(self, i: int, x: float, y: float, z: float) -> tuple[float, float, float] | None:
+            row = samples[self.i].tolist()
             self.i += 1
+            return None if math.isnan(row[0]) else (row[0], row[1], row[2])
 
     tracker.stream = Replay()
     tracker.begin(40.0, int(pol.draws.bolts[0, k]), 1 + k % 5)

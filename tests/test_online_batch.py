@@ -160,8 +160,9 @@ class _Replay:
     def __init__(self, samples: np.ndarray) -> None:
         self.rows = iter(samples)
 
-    def observe_one(self, i: int, position: np.ndarray, out: np.ndarray) -> None:
-        out[:] = next(self.rows)
+    def sample_one(self, i: int, x: float, y: float, z: float) -> tuple[float, float, float] | None:
+        row = next(self.rows).tolist()
+        return None if math.isnan(row[0]) else (row[0], row[1], row[2])
 
 
 @pytest.mark.parametrize("overrides", [[], ["tracker.noise=0.02", "tracker.dropout=0.3"],

@@ -571,8 +571,8 @@ class StepTracker:
         self.history_samples: list[tuple[float, float, float, float]] = []
         self.history_curve: list[tuple[float, float]] = []
         self.decisions: list[tuple[float, float]] = []
-        self._ok = np.zeros(0, dtype=bool)
-        self._p = np.zeros(0)
+        self._ok: list[bool] = []
+        self._p: list[float] = []
 
     def begin(self, t_pick: float, bolts: int, tower_cubes: int) -> None:
         """A step starts (the pick at t_pick): its samples are those taken from t_pick on."""
@@ -591,20 +591,23 @@ class StepTracker:
         the tracked point of the hand, its grasp site)."""
         if self.outline is None:
             return
+        hx = hy = hz = math.nan
         while math.floor(self.next_i / self.rate / self.dt + 1e-9) <= tick:
+            if hx != hx:
+                hx, hy, hz = hand_pos.tolist()
             j = self.n
             if j == self.t_s.size:  # grow by blocks: no per-tick allocation
                 self.t_s = np.concatenate([self.t_s, np.empty(1024)])
                 self.pos = np.concatenate([self.pos, np.empty((1024, 3))])
                 self.sm = np.concatenate([self.sm, np.empty((1024, 3))])
             self.t_s[j] = self.next_i / self.rate - self.t_pick
-            p = self.pos[j]
-            self.stream.observe_one(self.next_i, hand_pos, p)
+            got = self.stream.sample_one(self.next_i, hx, hy, hz)
+            x, y, z = (math.nan, math.nan, math.nan) if got is None else got
+            self.pos[j] = x, y, z
             # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
             # in Python floats: the same IEEE operations as numpy's, without its per-call cost
-            x, y, z = p.tolist()
             cx, cy, cz = self.csum[j]
-            if x == x:  # not lost
+            if got is not None:
                 self.csum.append((cx + x, cy + y, cz + z))
                 self.cnt.append(self.cnt[j] + 1)
             else:
@@ -649,13 +652,15 @@ class StepTracker:
             # every feature known by this update was seen by r[0] (`on_update_grid`): the posterior
             # is the same at all of these ticks, computed once (what `start_rule` would find at each)
             mean, sd = _posterior(self.policy.prior(0), feats, self.outline, st, r[:1])
-            self._ok, self._p = _rule(float(mean[0]), float(sd[0]), feats, st, r)
+            ok, p = _rule(float(mean[0]), float(sd[0]), feats, st, r)
+            self._ok, self._p = ok.tolist(), p.tolist()
         i = tick - self._from
-        self.curve.append((t, float(self._p[i])))
-        self.history_curve.append((t, float(self._p[i])))
+        p_i = self._p[i]
+        self.curve.append((t, p_i))
+        self.history_curve.append((t, p_i))
         if self._ok[i]:
-            self.decisions.append((t, float(self._p[i])))
-        return bool(self._ok[i])
+            self.decisions.append((t, p_i))
+        return self._ok[i]
 
     def record(self) -> dict[str, Any]:
         """The episode's tracker samples, probability curve, threshold and decisions (for Rerun)."""
