@@ -127,12 +127,14 @@ def main() -> None:
     cpu: dict[str, list[float]] = {p: [] for p in scen}
     module: list[float] = []
     ticks = 0
+    steps: dict[str, int] = {}
     for _ in range(args.repeat):
         for p, s in scen.items():
             with _ModuleClock() as clock:
                 t0, c0 = time.perf_counter(), time.process_time()
-                run_episode(s, s.seed, "physics")
+                res = run_episode(s, s.seed, "physics")
                 wall[p].append(time.perf_counter() - t0)
+                steps[p] = int(res.summary["physics_steps"])
                 cpu[p].append(time.process_time() - c0)
             if p == "online":
                 module.append(clock.total)
@@ -148,6 +150,9 @@ def main() -> None:
     print(f"  the second module inside the online episode: {m * 1e3:.0f} ms CPU = {100 * m / cm['online']:.1f} % of "
           f"its CPU time, {1e6 * m / max(ticks, 1):.1f} µs per control tick ({ticks} ticks); load average "
           f"{os.getloadavg()[0]:.2f}")
+    rest = (cm["online"] - m) / steps["online"] / (cm["kalman"] / steps["kalman"])
+    print(f"  the rest of the online episode per physics step against kalman's: {rest:.3f}× (CPU; "
+          f"{steps['online']} / {steps['kalman']} steps: the two policies' episodes differ in length and contacts)")
     worst_all = 0.0
     for path in sorted((ROOT / "scenarios").glob("*.toml")):
         if path.stem == "experiment":
