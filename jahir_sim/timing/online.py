@@ -71,6 +71,7 @@ function on a prefix of a step's samples (the physics runner, tick by tick) and 
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 from dataclasses import dataclass, field
@@ -286,6 +287,21 @@ def pace(feats: Features, outline: Any, i: int) -> tuple[float, float]:
     return got
 
 
+_MARKS: dict[int, tuple[Any, float, float]] = {}
+
+
+def _return_marks(outline: Any) -> tuple[float, float]:
+    """Nominal times into the return reach at RETURN_A and RETURN_B from `up` (cached per outline)."""
+    got = _MARKS.get(id(outline))
+    if got is None or got[0] is not outline:
+        got = (outline, float(np.interp(RETURN_A, outline.return_dist, outline.return_t)),
+               float(np.interp(RETURN_B, outline.return_dist, outline.return_t)))
+        if len(_MARKS) > 1024:
+            _MARKS.clear()
+        _MARKS[id(outline)] = got
+    return got[1], got[2]
+
+
 def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
                r: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The module's N(m, s²) of D at times r (s since the pick), from the features seen by then."""
@@ -301,11 +317,10 @@ def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: Online
             m[now] = prior.mean + gain * (y - c * prior.dev_mean)
             s[now] = math.sqrt(max(prior.sigma_total**2 - gain * c * var_dev, 1e-6))
     if math.isfinite(feats.return_seen):
-        ua = float(np.interp(RETURN_A, outline.return_dist, outline.return_t))
+        ua, ub = _return_marks(outline)
         if feats.tray:  # the pace does not stretch the way back (`human.agent.UNPACED`)
             f_r = 1.0
         else:
-            ub = float(np.interp(RETURN_B, outline.return_dist, outline.return_t))
             f_r = (feats.return_b - feats.return_a) / (ub - ua)
         if 0.05 < f_r < 20.0:
             r0 = feats.return_a - f_r * ua
@@ -343,10 +358,17 @@ def _rule(m: FloatArray | float, s: FloatArray | float, feats: Features, setting
           r: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     """The decision at times r from the posterior N(m, s²) there (arrays like r, or one for all)."""
     st = settings
-    p = _log_survival_ratio(m, s, r, st.deliver)
+    cap = math.isfinite(st.max_hold)
+    # `_log_survival_ratio` for Δ and Δ + max_hold, its log-survivals in one ufunc call (elementwise:
+    # the same values)
+    x = m - r
+    z = np.stack([x / s, (x - st.deliver) / s, (x - (st.deliver + st.max_hold)) / s] if cap
+                 else [x / s, (x - st.deliver) / s])
+    ls = log_ndtr(z)
+    p = np.asarray(-np.expm1(ls[1] - ls[0]), dtype=np.float64)
     ok = p >= st.threshold
-    if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
-        capped = _log_survival_ratio(m, s, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
+    if cap:  # the cap, where the module knows more than the prior
+        capped = -np.expm1(ls[2] - ls[0]) >= 1.0 - st.hold_risk
         ok &= capped | ~informed(feats, st, r)
     if st.hold_guard == "hard":  # and never before the return reach is seen
         ok &= r >= feats.return_seen - 1e-9
@@ -520,7 +542,7 @@ class Detector:
                 self.jb = i
                 return
 
-    def features(self, t: FloatArray) -> Features:
+    def features(self, t: FloatArray | list[float]) -> Features:
         """`features(t[:n], …)` for the n samples taken in (`t` their times since the pick)."""
         feats = Features()
         if not self.usable or self.n == 0:
@@ -558,9 +580,11 @@ class StepTracker:
         self.next_i = 0
         self.n = 0
         self.w = policy.settings.window
-        self.t_s = np.empty(0)
-        self.pos = np.empty((0, 3))
-        self.sm = np.empty((0, 3))
+        # the step's samples: times since the pick, positions (NaN rows lost), smoothed; Python lists
+        # (appending is cheaper than writing numpy rows), as arrays through `t_s`, `pos`, `sm`
+        self._t: list[float] = []
+        self._pos: list[tuple[float, float, float]] = []
+        self._sm: list[tuple[float, float, float]] = []
         self.csum: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]  # running sums of the step's samples
         self.cnt: list[int] = [0]  # (lost ones as 0) and counts
         self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
@@ -581,6 +605,7 @@ class StepTracker:
         self.detector = Detector(self.outline, self.policy.settings, bolts)
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
         self.n = 0
+        self._t, self._pos, self._sm = [], [], []
         self.csum = [(0.0, 0.0, 0.0)]
         self.cnt = [0]
         self.curve = []
@@ -596,14 +621,10 @@ class StepTracker:
             if hx != hx:
                 hx, hy, hz = hand_pos.tolist()
             j = self.n
-            if j == self.t_s.size:  # grow by blocks: no per-tick allocation
-                self.t_s = np.concatenate([self.t_s, np.empty(1024)])
-                self.pos = np.concatenate([self.pos, np.empty((1024, 3))])
-                self.sm = np.concatenate([self.sm, np.empty((1024, 3))])
-            self.t_s[j] = self.next_i / self.rate - self.t_pick
+            self._t.append(self.next_i / self.rate - self.t_pick)
             got = self.stream.sample_one(self.next_i, hx, hy, hz)
             x, y, z = (math.nan, math.nan, math.nan) if got is None else got
-            self.pos[j] = x, y, z
+            self._pos.append((x, y, z))
             # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
             # in Python floats: the same IEEE operations as numpy's, without its per-call cost
             cx, cy, cz = self.csum[j]
@@ -617,24 +638,41 @@ class StepTracker:
                 lo = max(j - self.w + 1, 0)
                 count = self.cnt[j + 1] - self.cnt[lo]
                 if count < max(1, self.w // 2):
-                    self.sm[j] = np.nan
+                    self._sm.append((math.nan, math.nan, math.nan))
                 else:
                     (ax, ay, az), (bx, by, bz), d = self.csum[j + 1], self.csum[lo], max(count, 1)
-                    self.sm[j] = ((ax - bx) / d, (ay - by) / d, (az - bz) / d)
+                    self._sm.append(((ax - bx) / d, (ay - by) / d, (az - bz) / d))
+            else:
+                self._sm.append((math.nan, math.nan, math.nan))
             self.n += 1
             self.next_i += 1
 
+    @property
+    def t_s(self) -> FloatArray:
+        """The step's sample times since the pick (n,)."""
+        return np.array(self._t, dtype=np.float64)
+
+    @property
+    def pos(self) -> FloatArray:
+        """The step's samples (n, 3), NaN rows lost."""
+        return np.array(self._pos, dtype=np.float64).reshape(-1, 3)
+
+    @property
+    def sm(self) -> FloatArray:
+        """The step's smoothed samples (n, 3): `_smooth(pos, window)`, row by row."""
+        return np.array(self._sm, dtype=np.float64).reshape(-1, 3)
+
     def _features(self, r: float) -> Features:
-        t_s = self.t_s[: self.n]
-        n = int(np.searchsorted(t_s, r - self.policy.settings.tracker.latency + 1e-9, side="right"))
+        n = bisect.bisect_right(self._t, r - self.policy.settings.tracker.latency + 1e-9)
         det = self.detector
         if det is None or n < det.n:  # (the module's updates only move forward: not in a run)
-            return features(t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
+            return features(self.t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
         if det.usable:
-            for j, (x, y, z) in enumerate(self.sm[det.n : n].tolist(), start=det.n):
+            for j in range(det.n, n):
+                x, y, z = self._sm[j]
                 det.take(j, x, y, z)
         det.n = n
-        return det.features(t_s)
+        return det.features(self._t)
 
     def decide(self, t: float) -> bool:
         """Start the delivery at tick time t? (the robot is ready, the barrier has not fired). The
@@ -670,8 +708,8 @@ class StepTracker:
     def finish(self, t: float) -> Features:
         """The barrier fired at t: what the step's samples showed (the pace is remembered)."""
         feats = self._features(t - self.t_pick + 1e9)  # every sample of the step
-        n = self.n
-        self.history_samples.extend(zip((self.t_s[:n] + self.t_pick).tolist(), *self.pos[:n].T.tolist(), strict=True))
+        tp = self.t_pick
+        self.history_samples.extend((t + tp, x, y, z) for t, (x, y, z) in zip(self._t, self._pos, strict=True))
         self.policy.learn_pace(0, feats, self.outline)
         self.outline = None
         return feats
