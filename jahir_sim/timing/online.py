@@ -597,6 +597,8 @@ class StepTracker:
         self.decisions: list[tuple[float, float]] = []
         self._ok: list[bool] = []
         self._p: list[float] = []
+        self._post_key: tuple[Any, ...] | None = None  # the features the cached posterior is of
+        self._post = (math.nan, math.nan)
 
     def begin(self, t_pick: float, bolts: int, tower_cubes: int) -> None:
         """A step starts (the pick at t_pick): its samples are those taken from t_pick on."""
@@ -606,6 +608,7 @@ class StepTracker:
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
         self.n = 0
         self._t, self._pos, self._sm = [], [], []
+        self._post_key = None  # a new step, a new prior
         self.csum = [(0.0, 0.0, 0.0)]
         self.cnt = [0]
         self.curve = []
@@ -688,9 +691,13 @@ class StepTracker:
             r = np.asarray((np.arange(tick, update + m) * self.dt) - self.t_pick, dtype=np.float64)
             r = np.round(r / self.dt) * self.dt
             # every feature known by this update was seen by r[0] (`on_update_grid`): the posterior
-            # is the same at all of these ticks, computed once (what `start_rule` would find at each)
-            mean, sd = _posterior(self.policy.prior(0), feats, self.outline, st, r[:1])
-            ok, p = _rule(float(mean[0]), float(sd[0]), feats, st, r)
+            # (what `start_rule` would find at each tick) is the same at all of these ticks, and at
+            # every update until a new feature is seen
+            key = (len(feats.tray), feats.return_seen, feats.return_a, feats.return_b)
+            if key != self._post_key:
+                mean, sd = _posterior(self.policy.prior(0), feats, self.outline, st, r[:1])
+                self._post_key, self._post = key, (float(mean[0]), float(sd[0]))
+            ok, p = _rule(*self._post, feats, st, r)
             self._ok, self._p = ok.tolist(), p.tolist()
         i = tick - self._from
         p_i = self._p[i]
