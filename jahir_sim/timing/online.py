@@ -47,8 +47,16 @@ of `policies.cost_optimal_arrival`, with F conditioned on D > r). A chance const
 from coming absurdly early: it also waits until P(r, Δ + max_hold) ≥ 1 − hold_risk (the module's
 probability that the robot holds longer than `online.max_hold`, default 3 s, is at most
 `online.hold_risk`, default 1 %) wherever the module can know more than the prior (a usable
-tracker and p < 1: the whole step; p = 1: once the return reach is seen); `max_hold = inf` turns it
-off. Knowing only the prior (a blind tracker) the rule is `quantile`'s.
+tracker and p < 1: the whole step; p = 1: once the return reach is seen). Knowing only the prior (a
+blind tracker) the rule is `quantile`'s. The chance constraint is only as good as the posterior: a
+confidently wrong one (the line timer's line seconds off) passes it and the robot holds long. No
+bound on the hold can hold before the return reach is seen (until then the model's pause and pace
+are unbounded); `online.hold_guard = "hard"` therefore also waits for the return reach
+(`HOLD_GUARDS`): a guarantee, at the price of a wait in every step.
+
+**Batches** (the timing mode). `batch_features`, `batch_start_ticks` and `OnlinePolicy.batch_prior`
+are the same rule over B episodes' steps at once (arrays; tested equal to the per-episode functions,
+event for event); `Detector` is `features` kept up to date one sample at a time (the physics runner).
 
 **The line timer.** Across steps the module learns the subject's line from what the pace showed: a
 second Kalman filter (the paper's x0 and P0, Q·LINE_Q_SCALE, r = LINE_R) is fed ℓ̂ = D − δ̂ after each
@@ -63,6 +71,7 @@ function on a prefix of a step's samples (the physics runner, tick by tick) and 
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 from dataclasses import dataclass, field
@@ -106,6 +115,15 @@ LINE_R = 0.25  # s²: measurement noise of the line the pace reveals (D − δ̂
 LINE_Q_SCALE = 0.003
 
 
+#: How the hold cap is kept (`online.hold_guard`): `model` (default), the chance constraint under the
+#: module's own posterior — a confidently wrong posterior (e.g. the line timer's line seconds off)
+#: passes it; `hard` moreover never starts before the return reach is seen, whatever the tracker and
+#: the model: from then on the hand is at most the way back from the beam (unpaced: never slower than
+#: nominal), so no hold can exceed max(0, way back − Δ) unless the return was detected falsely. With
+#: a tracker too noisy to see the return, `hard` is the barrier's (reactive) timing.
+HOLD_GUARDS = ("model", "hard")
+
+
 def smoothing_window(noise: float) -> int | None:
     """Samples averaged so that the smoothed noise is NEAR_RADIUS / 4; None: too noisy to use."""
     w = max(1, math.ceil((4.0 * noise / NEAR_RADIUS) ** 2 - 1e-9))
@@ -130,6 +148,7 @@ class OnlineSettings:
     max_hold: float = 3.0  # s: ... and start only if P(robot holds longer than this) ≤ hold_risk
     hold_risk: float = 0.01
     update_ticks: int = 10  # the module takes in new samples every this many control ticks (absolute)
+    hold_guard: str = "model"  # how the hold cap is kept: see HOLD_GUARDS
 
     @property
     def threshold(self) -> float:
@@ -268,6 +287,21 @@ def pace(feats: Features, outline: Any, i: int) -> tuple[float, float]:
     return got
 
 
+_MARKS: dict[int, tuple[Any, float, float]] = {}
+
+
+def _return_marks(outline: Any) -> tuple[float, float]:
+    """Nominal times into the return reach at RETURN_A and RETURN_B from `up` (cached per outline)."""
+    got = _MARKS.get(id(outline))
+    if got is None or got[0] is not outline:
+        got = (outline, float(np.interp(RETURN_A, outline.return_dist, outline.return_t)),
+               float(np.interp(RETURN_B, outline.return_dist, outline.return_t)))
+        if len(_MARKS) > 1024:
+            _MARKS.clear()
+        _MARKS[id(outline)] = got
+    return got[1], got[2]
+
+
 def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
                r: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The module's N(m, s²) of D at times r (s since the pick), from the features seen by then."""
@@ -283,11 +317,10 @@ def _posterior(prior: StepPrior, feats: Features, outline: Any, settings: Online
             m[now] = prior.mean + gain * (y - c * prior.dev_mean)
             s[now] = math.sqrt(max(prior.sigma_total**2 - gain * c * var_dev, 1e-6))
     if math.isfinite(feats.return_seen):
-        ua = float(np.interp(RETURN_A, outline.return_dist, outline.return_t))
+        ua, ub = _return_marks(outline)
         if feats.tray:  # the pace does not stretch the way back (`human.agent.UNPACED`)
             f_r = 1.0
         else:
-            ub = float(np.interp(RETURN_B, outline.return_dist, outline.return_t))
             f_r = (feats.return_b - feats.return_a) / (ub - ua)
         if 0.05 < f_r < 20.0:
             r0 = feats.return_a - f_r * ua
@@ -303,9 +336,7 @@ def probability(prior: StepPrior, feats: Features, outline: Any, settings: Onlin
     """P(D ≤ r + horizon | D > r, what was seen by r) at times r (s since the pick)."""
     r = np.asarray(r, dtype=np.float64)
     m, s = _posterior(prior, feats, outline, settings, r)
-    log_s_now = log_ndtr((m - r) / s)
-    log_s_then = log_ndtr((m - r - horizon) / s)
-    return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
+    return _log_survival_ratio(m, s, r, horizon)
 
 
 def start_ok(
@@ -318,12 +349,29 @@ def start_ok(
 def start_rule(prior: StepPrior, feats: Features, outline: Any, settings: OnlineSettings,
                r: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     """`start_ok` and P(r, Δ) at times r since the pick."""
+    r = np.asarray(r, dtype=np.float64)
+    m, s = _posterior(prior, feats, outline, settings, r)
+    return _rule(m, s, feats, settings, r)
+
+
+def _rule(m: FloatArray | float, s: FloatArray | float, feats: Features, settings: OnlineSettings,
+          r: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+    """The decision at times r from the posterior N(m, s²) there (arrays like r, or one for all)."""
     st = settings
-    p = probability(prior, feats, outline, st, r, st.deliver)
+    cap = math.isfinite(st.max_hold)
+    # `_log_survival_ratio` for Δ and Δ + max_hold, its log-survivals in one ufunc call (elementwise:
+    # the same values)
+    x = m - r
+    z = np.stack([x / s, (x - st.deliver) / s, (x - (st.deliver + st.max_hold)) / s] if cap
+                 else [x / s, (x - st.deliver) / s])
+    ls = log_ndtr(z)
+    p = np.asarray(-np.expm1(ls[1] - ls[0]), dtype=np.float64)
     ok = p >= st.threshold
-    if math.isfinite(st.max_hold):  # the cap, where the module knows more than the prior
-        capped = probability(prior, feats, outline, st, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
+    if cap:  # the cap, where the module knows more than the prior
+        capped = -np.expm1(ls[2] - ls[0]) >= 1.0 - st.hold_risk
         ok &= capped | ~informed(feats, st, r)
+    if st.hold_guard == "hard":  # and never before the return reach is seen
+        ok &= r >= feats.return_seen - 1e-9
     return np.asarray(ok, dtype=bool), p
 
 
@@ -394,6 +442,25 @@ class OnlinePolicy:
         dev_mean = float(self.dev_sum[b] / self.dev_n[b])
         return StepPrior(float(self.line[0][b]), sd, math.sqrt(sd * sd + self.r), dev_mean)
 
+    def batch_prior(self) -> BatchPrior:
+        """`prior(b)` of every episode, as arrays."""
+        seen = self.dev_n > 0
+        sd = self.line[1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return BatchPrior(np.where(seen, self.line[0], self.last.predicted), np.where(seen, sd, self.last.sigma),
+                              np.where(seen, np.sqrt(sd * sd + self.r), self.last.sigma_total),
+                              np.where(seen, self.dev_sum / np.where(seen, self.dev_n, 1.0), 0.0))
+
+    def batch_learn_pace(self, feats: BatchFeatures, table: OutlineTable, bolts: NDArray[np.int64]) -> None:
+        """`learn_pace` of every episode (its latest tray visit's pace)."""
+        c = 1.0 - self.settings.assumed_pause_fraction
+        if c <= 0 or feats.tray.shape[1] == 0:
+            return
+        y, _ = batch_pace(feats, table, bolts)
+        got = feats.n_tray > 0
+        last = np.take_along_axis(y, np.maximum(feats.n_tray - 1, 0)[:, None], axis=1)[:, 0]
+        self.dev_hat = np.where(got, last / c, self.dev_hat)
+
     def learn_pace(self, b: int, feats: Features, outline: Any) -> None:
         """Remember the deviation δ̂ = y / (1 − p) the pace of this step showed (the latest tray visit)."""
         c = 1.0 - self.settings.assumed_pause_fraction
@@ -418,6 +485,82 @@ class OnlinePolicy:
         return (float(r[hit[0]]) if hit.size else math.inf), feats
 
 
+class Detector:
+    """`features` kept up to date one smoothed sample at a time (the physics runner): the same first
+    crossings with the same arithmetic, per sample in Python instead of over the step in numpy, so
+    each of the module's updates costs the new samples only (tested equal to `features` on every
+    prefix)."""
+
+    def __init__(self, outline: Any, settings: OnlineSettings, bolts: int) -> None:
+        self.tray_at = tuple(float(v) for v in outline.tray)
+        self.up_at = tuple(float(v) for v in outline.up)
+        self.bolts = bolts
+        w = settings.window
+        self.usable = w is not None
+        self.lag = ((w or 1) - 1) / (2.0 * settings.tracker.rate_hz)
+        self.latency = settings.tracker.latency
+        self.n = 0  # samples taken in
+        self.inside = False  # the hysteresis state: last decided label was "at the tray"
+        self.entries: list[int] = []
+        self.j0 = 0 if bolts == 0 else -1  # the first sample the return reach may start at (−1: not yet)
+        self.streak = 0  # samples in a row RETURN_A above `up`, from j0 on
+        self.ja = -1
+        self.jb = -1
+        self.away: list[float] = []  # per sample, without a tray visit: for jb's search from ja on
+
+    def take(self, j: int, x: float, y: float, z: float) -> None:
+        """Smoothed sample j (NaN: none) — samples come in order."""
+        tx, ty, tz = self.tray_at
+        dx, dy, dz = x - tx, y - ty, z - tz
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)  # NaN for a missing sample: neither label
+        if d < TRAY_RADIUS:
+            if not self.inside:
+                self.entries.append(j)
+                if len(self.entries) == self.bolts:
+                    self.j0 = j + 1
+            self.inside = True
+        elif d > TRAY_EXIT:
+            self.inside = False
+        ux, uy, uz = self.up_at
+        rising = z - uz >= RETURN_A
+        if self.bolts == 0:
+            ex, ey, ez = x - ux, y - uy, z - uz
+            self.away.append(math.sqrt(ex * ex + ey * ey + ez * ez) if rising else 0.0)
+        if 0 <= self.j0 <= j and self.ja < 0:
+            self.streak = self.streak + 1 if rising else 0
+            if self.streak == SUSTAIN:
+                self.ja = j - SUSTAIN + 1
+                if self.bolts == 0:
+                    self._find_b(self.ja, j + 1)
+        elif self.ja >= 0 and self.bolts == 0 and self.jb < 0:
+            self._find_b(j, j + 1)
+        self.n = j + 1
+
+    def _find_b(self, lo: int, hi: int) -> None:
+        for i in range(lo, hi):
+            if self.away[i] >= RETURN_B:
+                self.jb = i
+                return
+
+    def features(self, t: FloatArray | list[float]) -> Features:
+        """`features(t[:n], …)` for the n samples taken in (`t` their times since the pick)."""
+        feats = Features()
+        if not self.usable or self.n == 0:
+            return feats
+        found = self.entries[: self.bolts]
+        feats.tray = [float(t[e] - self.lag) for e in found]
+        feats.tray_seen = [float(t[e] + self.latency) for e in found]
+        if self.ja < 0:
+            return feats
+        feats.return_a = float(t[self.ja] - self.lag)
+        if self.bolts > 0:
+            feats.return_seen = float(t[self.ja + SUSTAIN - 1] + self.latency)
+        elif self.jb >= 0:
+            feats.return_b = float(t[self.jb] - self.lag)
+            feats.return_seen = float(t[max(self.jb, self.ja + SUSTAIN - 1)] + self.latency)
+        return feats
+
+
 class StepTracker:
     """The `online` policy in a loop that runs tick by tick (the physics runner): collects the tracker
     samples of the current step from the hand body's position at each control tick, and decides at
@@ -433,14 +576,17 @@ class StepTracker:
         self.t_pick = math.nan
         self.bolts = 0
         self.outline: Any = None
+        self.detector: Detector | None = None
         self.next_i = 0
         self.n = 0
         self.w = policy.settings.window
-        self.t_s = np.empty(0)
-        self.pos = np.empty((0, 3))
-        self.sm = np.empty((0, 3))
-        self.csum = np.zeros((1, 3))  # running sums of the step's samples (lost ones as 0) and counts
-        self.cnt = np.zeros(1, dtype=np.int64)
+        # the step's samples: times since the pick, positions (NaN rows lost), smoothed; Python lists
+        # (appending is cheaper than writing numpy rows), as arrays through `t_s`, `pos`, `sm`
+        self._t: list[float] = []
+        self._pos: list[tuple[float, float, float]] = []
+        self._sm: list[tuple[float, float, float]] = []
+        self.csum: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]  # running sums of the step's samples
+        self.cnt: list[int] = [0]  # (lost ones as 0) and counts
         self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
         self._until: int | None = None
         self._from = 0
@@ -449,17 +595,22 @@ class StepTracker:
         self.history_samples: list[tuple[float, float, float, float]] = []
         self.history_curve: list[tuple[float, float]] = []
         self.decisions: list[tuple[float, float]] = []
-        self._ok = np.zeros(0, dtype=bool)
-        self._p = np.zeros(0)
+        self._ok: list[bool] = []
+        self._p: list[float] = []
+        self._post_key: tuple[Any, ...] | None = None  # the features the cached posterior is of
+        self._post = (math.nan, math.nan)
 
     def begin(self, t_pick: float, bolts: int, tower_cubes: int) -> None:
         """A step starts (the pick at t_pick): its samples are those taken from t_pick on."""
         self.t_pick, self.bolts = t_pick, bolts
         self.outline = self.outline_of(bolts, tower_cubes)
+        self.detector = Detector(self.outline, self.policy.settings, bolts)
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
         self.n = 0
-        self.csum[0] = 0.0
-        self.cnt[0] = 0
+        self._t, self._pos, self._sm = [], [], []
+        self._post_key = None  # a new step, a new prior
+        self.csum = [(0.0, 0.0, 0.0)]
+        self.cnt = [0]
         self.curve = []
         self._until = None
 
@@ -468,35 +619,63 @@ class StepTracker:
         the tracked point of the hand, its grasp site)."""
         if self.outline is None:
             return
+        hx = hy = hz = math.nan
         while math.floor(self.next_i / self.rate / self.dt + 1e-9) <= tick:
+            if hx != hx:
+                hx, hy, hz = hand_pos.tolist()
             j = self.n
-            if j == self.t_s.size:  # grow by blocks: no per-tick allocation
-                self.t_s = np.concatenate([self.t_s, np.empty(1024)])
-                self.pos = np.concatenate([self.pos, np.empty((1024, 3))])
-                self.sm = np.concatenate([self.sm, np.empty((1024, 3))])
-                self.csum = np.concatenate([self.csum, np.empty((1024, 3))])
-                self.cnt = np.concatenate([self.cnt, np.empty(1024, dtype=np.int64)])
-            self.t_s[j] = self.next_i / self.rate - self.t_pick
-            p = self.pos[j]
-            self.stream.observe_one(self.next_i, hand_pos, p)
-            # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window)
-            ok = not math.isnan(p[0])
-            np.add(self.csum[j], p if ok else 0.0, out=self.csum[j + 1])
-            self.cnt[j + 1] = self.cnt[j] + ok
+            self._t.append(self.next_i / self.rate - self.t_pick)
+            got = self.stream.sample_one(self.next_i, hx, hy, hz)
+            x, y, z = (math.nan, math.nan, math.nan) if got is None else got
+            self._pos.append((x, y, z))
+            # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
+            # in Python floats: the same IEEE operations as numpy's, without its per-call cost
+            cx, cy, cz = self.csum[j]
+            if got is not None:
+                self.csum.append((cx + x, cy + y, cz + z))
+                self.cnt.append(self.cnt[j] + 1)
+            else:
+                self.csum.append((cx + 0.0, cy + 0.0, cz + 0.0))
+                self.cnt.append(self.cnt[j])
             if self.w is not None:
                 lo = max(j - self.w + 1, 0)
-                count = int(self.cnt[j + 1] - self.cnt[lo])
+                count = self.cnt[j + 1] - self.cnt[lo]
                 if count < max(1, self.w // 2):
-                    self.sm[j] = np.nan
+                    self._sm.append((math.nan, math.nan, math.nan))
                 else:
-                    np.divide(self.csum[j + 1] - self.csum[lo], max(count, 1), out=self.sm[j])
+                    (ax, ay, az), (bx, by, bz), d = self.csum[j + 1], self.csum[lo], max(count, 1)
+                    self._sm.append(((ax - bx) / d, (ay - by) / d, (az - bz) / d))
+            else:
+                self._sm.append((math.nan, math.nan, math.nan))
             self.n += 1
             self.next_i += 1
 
+    @property
+    def t_s(self) -> FloatArray:
+        """The step's sample times since the pick (n,)."""
+        return np.array(self._t, dtype=np.float64)
+
+    @property
+    def pos(self) -> FloatArray:
+        """The step's samples (n, 3), NaN rows lost."""
+        return np.array(self._pos, dtype=np.float64).reshape(-1, 3)
+
+    @property
+    def sm(self) -> FloatArray:
+        """The step's smoothed samples (n, 3): `_smooth(pos, window)`, row by row."""
+        return np.array(self._sm, dtype=np.float64).reshape(-1, 3)
+
     def _features(self, r: float) -> Features:
-        t_s = self.t_s[: self.n]
-        n = int(np.searchsorted(t_s, r - self.policy.settings.tracker.latency + 1e-9, side="right"))
-        return features(t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
+        n = bisect.bisect_right(self._t, r - self.policy.settings.tracker.latency + 1e-9)
+        det = self.detector
+        if det is None or n < det.n:  # (the module's updates only move forward: not in a run)
+            return features(self.t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
+        if det.usable:
+            for j in range(det.n, n):
+                x, y, z = self._sm[j]
+                det.take(j, x, y, z)
+        det.n = n
+        return det.features(self._t)
 
     def decide(self, t: float) -> bool:
         """Start the delivery at tick time t? (the robot is ready, the barrier has not fired). The
@@ -511,13 +690,22 @@ class StepTracker:
             self._from, self._until = tick, update + m
             r = np.asarray((np.arange(tick, update + m) * self.dt) - self.t_pick, dtype=np.float64)
             r = np.round(r / self.dt) * self.dt
-            self._ok, self._p = start_rule(self.policy.prior(0), feats, self.outline, st, r)
+            # every feature known by this update was seen by r[0] (`on_update_grid`): the posterior
+            # (what `start_rule` would find at each tick) is the same at all of these ticks, and at
+            # every update until a new feature is seen
+            key = (len(feats.tray), feats.return_seen, feats.return_a, feats.return_b)
+            if key != self._post_key:
+                mean, sd = _posterior(self.policy.prior(0), feats, self.outline, st, r[:1])
+                self._post_key, self._post = key, (float(mean[0]), float(sd[0]))
+            ok, p = _rule(*self._post, feats, st, r)
+            self._ok, self._p = ok.tolist(), p.tolist()
         i = tick - self._from
-        self.curve.append((t, float(self._p[i])))
-        self.history_curve.append((t, float(self._p[i])))
+        p_i = self._p[i]
+        self.curve.append((t, p_i))
+        self.history_curve.append((t, p_i))
         if self._ok[i]:
-            self.decisions.append((t, float(self._p[i])))
-        return bool(self._ok[i])
+            self.decisions.append((t, p_i))
+        return self._ok[i]
 
     def record(self) -> dict[str, Any]:
         """The episode's tracker samples, probability curve, threshold and decisions (for Rerun)."""
@@ -527,8 +715,328 @@ class StepTracker:
     def finish(self, t: float) -> Features:
         """The barrier fired at t: what the step's samples showed (the pace is remembered)."""
         feats = self._features(t - self.t_pick + 1e9)  # every sample of the step
-        n = self.n
-        self.history_samples.extend(zip((self.t_s[:n] + self.t_pick).tolist(), *self.pos[:n].T.tolist(), strict=True))
+        tp = self.t_pick
+        self.history_samples.extend((t + tp, x, y, z) for t, (x, y, z) in zip(self._t, self._pos, strict=True))
         self.policy.learn_pace(0, feats, self.outline)
         self.outline = None
         return feats
+
+
+# --- the same module over a batch of episodes (the timing mode) ---------------------------------
+
+
+@dataclass
+class BatchFeatures:
+    """`Features` of one step of B episodes as arrays (times in s since each episode's pick): the
+    first `n_tray[b]` columns of `tray`/`tray_seen` are episode b's tray visits (NaN / inf after)."""
+
+    tray: FloatArray  # (B, M)
+    tray_seen: FloatArray  # (B, M)
+    n_tray: NDArray[np.int64]  # (B,)
+    return_a: FloatArray  # (B,)
+    return_b: FloatArray
+    return_seen: FloatArray
+    pace_cache: dict[int, tuple[FloatArray, FloatArray]] = field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def concatenate(cls, parts: list[BatchFeatures], m: int) -> BatchFeatures:
+        """The rows of `parts` one after the other, with m visit columns."""
+        def wide(a: FloatArray, fill: float) -> FloatArray:
+            return np.concatenate([a, np.full((a.shape[0], m - a.shape[1]), fill)], axis=1)
+
+        return cls(np.concatenate([wide(p.tray, np.nan) for p in parts]),
+                   np.concatenate([wide(p.tray_seen, np.inf) for p in parts]),
+                   np.concatenate([p.n_tray for p in parts]), np.concatenate([p.return_a for p in parts]),
+                   np.concatenate([p.return_b for p in parts]), np.concatenate([p.return_seen for p in parts]))
+
+    def episode(self, b: int) -> Features:
+        """Episode b's `Features` (what `features` gives on its samples)."""
+        n = int(self.n_tray[b])
+        return Features([float(x) for x in self.tray[b, :n]], [float(x) for x in self.tray_seen[b, :n]],
+                        float(self.return_a[b]), float(self.return_b[b]), float(self.return_seen[b]))
+
+
+def batch_features(t: FloatArray, xyz: FloatArray, count: NDArray[np.int64], tray: FloatArray, up: FloatArray,
+                   bolts: NDArray[np.int64], settings: OnlineSettings) -> BatchFeatures:
+    """`features` for B episodes at once: `t` (B, S) sample times since each pick, `xyz` (3, B, S)
+    the samples coordinate-major (NaN lost; a row's samples after its `count` are padding, NaN),
+    `tray`, `up` (3,) the outlines' tray and return start (the same for every bolt count), `bolts`
+    (B,). The same arithmetic in the same order as `features` on each row: equal value for value
+    (tested against it)."""
+    n_ep, n_s = t.shape
+    m_max = int(bolts.max(initial=0))
+    nan, inf = np.full(n_ep, np.nan), np.full(n_ep, np.inf)
+    out = BatchFeatures(np.full((n_ep, m_max), np.nan), np.full((n_ep, m_max), np.inf), np.zeros(n_ep, np.int64),
+                        nan, nan.copy(), inf)
+    w = settings.window
+    if w is None or n_s == 0:
+        return out
+    col = np.arange(n_s)
+    lag = (w - 1) / (2.0 * settings.tracker.rate_hz)
+    # `_smooth`, row by row: running sums from the step's first sample, differences over the window
+    csum = np.zeros((3, n_ep, n_s + 1))
+    if w == 1 and settings.tracker.dropout == 0:  # nothing lost: NaN only in the padding, after a row's own
+        np.cumsum(xyz, axis=2, out=csum[:, :, 1:])
+        sm = csum[:, :, 1:] - csum[:, :, :-1]  # lo = j, count 1: a division by 1 changes nothing
+    elif w == 1:
+        ok = ~np.isnan(xyz[0])
+        np.cumsum(np.where(ok, xyz, 0.0), axis=2, out=csum[:, :, 1:])
+        sm = csum[:, :, 1:] - csum[:, :, :-1]
+        sm[:, ~ok] = np.nan
+    else:
+        ok = ~np.isnan(xyz[0])
+        np.cumsum(np.where(ok, xyz, 0.0), axis=2, out=csum[:, :, 1:])
+        n = np.zeros((n_ep, n_s + 1), np.int64)
+        np.cumsum(ok, axis=1, out=n[:, 1:])
+        lo = np.maximum(col - w + 1, 0)
+        cnt = n[:, col + 1] - n[:, lo]
+        sm = (csum[:, :, col + 1] - csum[:, :, lo]) / np.maximum(cnt, 1)
+        sm[:, cnt < max(1, w // 2)] = np.nan
+    tray, up = np.asarray(tray, dtype=np.float64), np.asarray(up, dtype=np.float64)
+
+    def dist(p: FloatArray) -> FloatArray:  # np.linalg.norm(sm - p, axis=1), one coordinate at a time
+        dx, dy, dz = sm[0] - p[0], sm[1] - p[1], sm[2] - p[2]
+        return np.asarray(np.sqrt(dx * dx + dy * dy + dz * dz), dtype=np.float64)
+
+    with np.errstate(invalid="ignore"):
+        d_tray = dist(tray)
+        rise = sm[2] - up[2]
+        rising = rise >= RETURN_A
+        # tray visits: entering TRAY_RADIUS after having been beyond TRAY_EXIT (hysteresis)
+        inside, beyond = d_tray < TRAY_RADIUS, d_tray > TRAY_EXIT
+    last = np.maximum.accumulate(np.where(inside | beyond, col, -1), axis=1)
+    rows = np.arange(n_ep)
+    state_in = (last >= 0) & inside[rows[:, None], np.maximum(last, 0)]
+    entry = state_in.copy()
+    entry[:, 1:] &= ~state_in[:, :-1]
+    er, ec = np.nonzero(entry)  # row-major: each row's entries in sample order
+    start = np.searchsorted(er, rows)
+    rank = np.arange(er.size) - start[er]
+    n_found = np.minimum(np.bincount(er, minlength=n_ep), bolts)
+    out.n_tray = n_found.astype(np.int64)
+    keep = rank < bolts[er]
+    er, ec, rank = er[keep], ec[keep], rank[keep]
+    out.tray[er, rank] = t[er, ec] - lag
+    out.tray_seen[er, rank] = t[er, ec] + settings.tracker.latency
+    j0 = np.zeros(n_ep, np.int64)
+    done = rank == bolts[er] - 1
+    j0[er[done]] = ec[done] + 1
+    go = (bolts == 0) | (n_found >= bolts)  # every bolt's visit seen (or none to see)
+    span = max(n_s - SUSTAIN + 1, 0)
+    run = np.zeros((n_ep, n_s), dtype=bool)
+    run[:, :span] = rising[:, :span]
+    for i in range(1, SUSTAIN):  # RETURN_A held for SUSTAIN samples (the padding never rises)
+        run[:, :span] &= rising[:, i : span + i]
+    run &= col >= j0[:, None]
+    ja = np.argmax(run, axis=1)
+    has_a = go & run[rows, ja]
+    out.return_a = np.where(has_a, t[rows, ja] - lag, np.nan)
+    seen_a = t[rows, np.minimum(ja + SUSTAIN - 1, n_s - 1)] + settings.tracker.latency
+    out.return_seen = np.where(has_a & (bolts > 0), seen_a, np.inf)
+    blind = np.flatnonzero(has_a & (bolts == 0))  # no pace: a second point of the return reach
+    if blind.size:
+        with np.errstate(invalid="ignore"):
+            sub = sm[:, blind]
+            dx, dy, dz = sub[0] - up[0], sub[1] - up[1], sub[2] - up[2]
+            away = np.where(rising[blind], np.sqrt(dx * dx + dy * dy + dz * dz), 0.0)
+            far = (away >= RETURN_B) & (col >= ja[blind, None])
+        jb = np.argmax(far, axis=1)
+        has_b = far[np.arange(blind.size), jb]
+        rb = blind[has_b]
+        out.return_b[rb] = t[rb, jb[has_b]] - lag
+        out.return_seen[rb] = t[rb, np.maximum(jb[has_b], ja[rb] + SUSTAIN - 1)] + settings.tracker.latency
+    return out
+
+
+def batch_on_update_grid(feats: BatchFeatures, t_pick: FloatArray, settings: OnlineSettings) -> BatchFeatures:
+    """`on_update_grid` of each row (t_pick (B,))."""
+    dt, m = settings.control_dt, settings.update_ticks
+
+    def grid(seen: FloatArray, tp: FloatArray) -> FloatArray:
+        fin = np.isfinite(seen)
+        tick = np.ceil((tp + np.where(fin, seen, 0.0)) / dt - 1e-9).astype(np.int64)
+        return np.where(fin, (-(-tick // m) * m) * dt - tp, seen)
+
+    return BatchFeatures(feats.tray, grid(feats.tray_seen, t_pick[:, None]), feats.n_tray, feats.return_a,
+                         feats.return_b, grid(feats.return_seen, t_pick), feats.pace_cache)
+
+
+@dataclass(frozen=True)
+class BatchPrior:
+    """`StepPrior` of B episodes (arrays (B,))."""
+
+    z_hat: FloatArray
+    sigma: FloatArray
+    sigma_total: FloatArray
+    dev_mean: FloatArray
+
+    @property
+    def mean(self) -> FloatArray:
+        return np.asarray(self.z_hat + self.dev_mean, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class OutlineTable:
+    """What `_posterior` reads of the step outlines, per bolt count (index) at one tower level."""
+
+    pre: FloatArray  # (bolts,)
+    visible: FloatArray
+    nominal: FloatArray  # (M,): `_entry_nominal` of visit j (the same for every bolt count)
+    ua: FloatArray  # (bolts,) nominal time into the return at RETURN_A, RETURN_B
+    ub: FloatArray
+    return_nominal: FloatArray
+    final: FloatArray
+
+    @classmethod
+    def of(cls, outlines: list[Any]) -> OutlineTable:
+        """From the outlines for bolts 0, 1, …, len − 1 (one tower level)."""
+        m = len(outlines) - 1
+        full = outlines[-1]
+        nominal = np.array([_entry_nominal(full, j) for j in range(m)])
+        for b, o in enumerate(outlines):  # the visits' nominal times do not depend on the bolt count
+            assert all(_entry_nominal(o, j) == nominal[j] for j in range(b))
+
+        def col(fn: Any) -> FloatArray:
+            return np.array([float(fn(o)) for o in outlines])
+
+        return cls(col(lambda o: o.pre), col(lambda o: o.visible), nominal,
+                   col(lambda o: np.interp(RETURN_A, o.return_dist, o.return_t)),
+                   col(lambda o: np.interp(RETURN_B, o.return_dist, o.return_t)),
+                   col(lambda o: o.return_nominal), col(lambda o: o.final))
+
+
+def batch_pace(feats: BatchFeatures, table: OutlineTable, bolts: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
+    """`pace` of every row after each of its visits j (columns): y, σ_y (B, M); NaN where no visit."""
+    got = feats.pace_cache.get(id(table))
+    if got is not None:
+        return got
+    n_ep, m = feats.tray.shape
+    y, sy = np.full((n_ep, m), np.nan), np.full((n_ep, m), np.nan)
+    visible = table.visible[bolts]
+    r = feats.tray - table.pre[bolts][:, None]
+    for j in range(m):
+        n = table.nominal[: j + 1]
+        ss = float(n @ n)
+        rows = np.flatnonzero(j < feats.n_tray)
+        # n @ r over visits 0..j: numpy's dot product, row by row, as `pace` computes it (a sum
+        # written out differs in the last bits: the dot product may fuse multiply and add)
+        nr = np.array([float(n @ r_b) for r_b in r[rows, : j + 1]])
+        y[rows, j] = (nr / ss - 1.0) * visible[rows]
+        sy[rows, j] = SIGMA_T * visible[rows] / math.sqrt(ss)
+    feats.pace_cache[id(table)] = (y, sy)
+    return y, sy
+
+
+def _log_survival_ratio(m: FloatArray | float, s: FloatArray | float, r: FloatArray, horizon: float) -> FloatArray:
+    """P(D ≤ r + horizon | D > r) for D ~ N(m, s²): 1 − S(r + horizon) / S(r), in logs."""
+    log_s_now = log_ndtr((m - r) / s)
+    log_s_then = log_ndtr((m - r - horizon) / s)
+    return np.asarray(-np.expm1(log_s_then - log_s_now), dtype=np.float64)
+
+
+def batch_start_ticks(prior: BatchPrior, feats: BatchFeatures, table: OutlineTable, bolts: NDArray[np.int64],
+                      settings: OnlineSettings, n0: NDArray[np.int64], n1: NDArray[np.int64]) -> NDArray[np.int64]:
+    """`OnlinePolicy.start_time`'s decision for B episodes: the first tick index n in [n0, n1) (r =
+    n·dt since the pick) at which `start_rule` holds, from `feats` on the update grid; −1 if none.
+
+    m and s of the posterior change only where a feature is seen, and between two such moments
+    P(r, Δ) (and the hold cap's P(r, Δ + max_hold)) rise with r (the normal's hazard rate rises), so
+    the first tick of each piece is found by bisection: the same formula at the same ticks as the
+    reference's scan of every tick, a few dozen evaluations instead of hundreds."""
+    st, dt = settings, settings.control_dt
+    n_ep, m = feats.tray.shape
+    c = 1.0 - st.assumed_pause_fraction
+    pace_seen = c > 0 and m > 0
+    y, sy = batch_pace(feats, table, bolts) if pace_seen else (None, None)
+
+    def pieces(prior: BatchPrior) -> tuple[FloatArray, FloatArray]:
+        """The posterior on each piece: prior, after visit j (columns 1..m), after the return (m + 1)."""
+        mean = prior.mean
+        st2 = prior.sigma_total**2
+        var_dev = np.maximum(st2 - prior.sigma**2, 1e-9)
+        pm = np.empty((n_ep, m + 2))
+        ps = np.empty((n_ep, m + 2))
+        pm[:, 0], ps[:, 0] = mean, prior.sigma_total
+        if y is not None and sy is not None:
+            with np.errstate(invalid="ignore"):
+                gain = c * var_dev[:, None] / (c * c * var_dev[:, None] + sy * sy)
+                pm[:, 1 : m + 1] = mean[:, None] + gain * (y - c * prior.dev_mean[:, None])
+                ps[:, 1 : m + 1] = np.sqrt(np.maximum(st2[:, None] - gain * c * var_dev[:, None], 1e-6))
+        return pm, ps
+
+    pm, ps = pieces(prior)
+    # piece boundaries as times since the pick (seen times; inf: never)
+    bound = np.full((n_ep, m + 2), np.inf)
+    if pace_seen:
+        bound[:, 1 : m + 1] = feats.tray_seen
+    has_ret = np.isfinite(feats.return_seen)
+    paced = feats.n_tray > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f_r = np.where(paced, 1.0, (feats.return_b - feats.return_a) / (table.ub[bolts] - table.ua[bolts]))
+        ret_ok = has_ret & (0.05 < f_r) & (f_r < 20.0)
+        r0 = feats.return_a - f_r * table.ua[bolts]
+        cross = r0 + f_r * table.return_nominal[bolts] + table.final[bolts] + st.delay
+    pm[:, m + 1], ps[:, m + 1] = cross, SIGMA_C
+    bound[:, m + 1] = feats.return_seen
+    informed_always = st.window is not None and st.assumed_pause_fraction < 1.0
+    capped = math.isfinite(st.max_hold)
+    hard = st.hold_guard == "hard"
+
+    def first_tick(x: FloatArray) -> FloatArray:
+        """The first tick index n with n·dt ≥ x − 1e-9 (the reference's `r >= x - 1e-9`), as float."""
+        fin = np.isfinite(x)
+        xx = np.where(fin, x, 0.0) - 1e-9
+        k = np.ceil(xx / dt)
+        k = np.where((k - 1.0) * dt >= xx, k - 1.0, k)
+        k = np.where(k * dt < xx, k + 1.0, k)
+        return np.where(fin, k, np.inf)
+
+    tick_bound = first_tick(bound)
+    tick_bound[:, 0] = -np.inf
+
+    def piece_of(n: FloatArray) -> NDArray[np.int64]:
+        """The piece whose posterior holds at tick n: the last tray visit seen, then the return."""
+        k_tray = (tick_bound[:, : m + 1] <= n[:, None]).sum(axis=1) - 1  # 0: the prior; j + 1: visit j
+        return np.where(ret_ok & (tick_bound[:, m + 1] <= n), m + 1, k_tray)
+
+    rows = np.arange(n_ep)
+
+    def ok(n: FloatArray, piece: NDArray[np.int64]) -> NDArray[np.bool_]:
+        r = n * dt
+        mm, ss = pm[rows, piece], ps[rows, piece]
+        good = _log_survival_ratio(mm, ss, r, st.deliver) >= st.threshold
+        if capped:
+            hold_ok = _log_survival_ratio(mm, ss, r, st.deliver + st.max_hold) >= 1.0 - st.hold_risk
+            good &= hold_ok if informed_always else (hold_ok | (r < feats.return_seen - 1e-9))
+        if hard:
+            good &= r >= feats.return_seen - 1e-9
+        return np.asarray(good, dtype=bool)
+
+    # every tick where the piece (or `informed`) may change, in order, within [n0, n1)
+    cuts = np.concatenate([tick_bound[:, 1:], n0[:, None].astype(np.float64), n1[:, None].astype(np.float64)], axis=1)
+    cuts = np.sort(np.clip(cuts, n0[:, None], n1[:, None]), axis=1)
+    result = np.full(n_ep, -1, dtype=np.int64)
+    undecided = n1 > n0
+    for p in range(cuts.shape[1] - 1):
+        lo, hi = cuts[:, p], cuts[:, p + 1]
+        live = undecided & (hi > lo)
+        if not live.any():
+            continue
+        lo_s = np.where(live, lo, 0.0)
+        piece = piece_of(lo_s)
+        last = np.where(live, hi - 1.0, 0.0)
+        hit = live & ok(last, piece)
+        if not hit.any():
+            continue
+        a, b = lo_s.copy(), last.copy()  # first True in [a, b] (b is True)
+        while True:
+            open_ = hit & (a < b)
+            if not open_.any():
+                break
+            mid = np.floor((a + b) / 2.0)
+            good = ok(np.where(open_, mid, b), piece)
+            b = np.where(open_ & good, mid, b)
+            a = np.where(open_ & ~good, mid + 1.0, a)
+        result[hit] = b[hit].astype(np.int64)
+        undecided &= ~hit
+    return result
