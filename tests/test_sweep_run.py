@@ -372,3 +372,20 @@ def test_the_episode_functions_old_name_still_resolves() -> None:
     assert canonical_episode_fn("jahir_sim.episodes:run_batch") == DEFAULT_EPISODE_FN
     assert resolve_episode_fn("jahir_sim.episodes:run_batch") is run_batch
     assert canonical_episode_fn("my.module:fn") == "my.module:fn"
+
+
+def test_a_kalman_sweep_worker_does_not_import_scipy_special() -> None:
+    """`scipy.special` costs ~0.2 s of every worker's start-up; only the policies that evaluate a
+    normal CDF (quantile, robust, online) load it (`timing.special`), and then give the same numbers."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom jahir_sim.episode import run_batch\nfrom jahir_sim.scenario import load_scenario\n"
+            "import jahir_sim.episode.timing, jahir_sim.sweep.tasks\n"
+            "print('scipy.special' in sys.modules)\n"
+            "from jahir_sim.timing.special import ndtr, log_ndtr\n"
+            "import numpy as np, scipy.special as sp\n"
+            "x = np.linspace(-40, 8, 97)\n"
+            "print(np.array_equal(ndtr(x), sp.ndtr(x)) and np.array_equal(log_ndtr(x), sp.log_ndtr(x)))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "True"]

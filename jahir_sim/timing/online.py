@@ -79,10 +79,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import log_ndtr
 
 from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
 from jahir_sim.timing.policies import Forecast
+from jahir_sim.timing.special import log_ndtr
 from jahir_sim.timing.tracker import TrackerSpec
 
 __all__ = [

@@ -26,10 +26,10 @@ from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import ndtr
 
 from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
 from jahir_sim.timing.robust import RobustParams, RobustTimer
+from jahir_sim.timing.special import ndtr
 
 __all__ = [
     "POLICY_NAMES",

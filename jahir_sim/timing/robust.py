@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import ndtr
 
 from jahir_sim.errors import InputError
 from jahir_sim.timing.kalman import KalmanParams
+from jahir_sim.timing.special import ndtr
 
 __all__ = ["RobustParams", "RobustTimer", "fit_robust", "mixture_quantile", "robust_loglik"]
 
