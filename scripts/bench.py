@@ -23,6 +23,11 @@
 4. Where a physics step's time goes: MuJoCo's own timers (`data.timer`, mjTIMER_*) of the recording
    run and of the bare replay, µs per physics step, and their contacts and constraint rows.
 
+The physics figures are medians of `--repeats` interleaved (episode, bare replay) pairs, by wall
+clock and by this process's CPU time (the machine may be shared); the ratios printed (in-run mj_step
+/ bare replay per physics step, the real-time factor) are measured in the same run.
+`--physics-only` skips sections 2 and 3.
+
 Prints measured figures only; targets are compared in docs/benchmarks.md, never asserted in tests.
 """
 
@@ -197,10 +202,11 @@ def main() -> None:
     parser.add_argument("--scenario", default="scenarios/nominal.toml")
     parser.add_argument("--towers", type=int, default=6)
     parser.add_argument("--episodes", type=int, default=100_000, help="timing-mode batch size")
-    parser.add_argument("--repeats", type=int, default=2, help="physics runs (best is reported)")
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved physics runs and bare replays (medians)")
     parser.add_argument("--batch-size", type=int, default=5000, help="timing per worker: seeds per task")
     parser.add_argument("--timing-repeats", type=int, default=15, help="timing per worker: interleaved repetitions")
     parser.add_argument("--timing-only", action="store_true", help="only the timing mode per worker (section 3)")
+    parser.add_argument("--physics-only", action="store_true", help="only the physics figures (sections 1 and 4)")
     args = parser.parse_args()
     if args.timing_only:
         _timing_per_worker(args.batch_size, args.timing_repeats)
@@ -216,13 +222,6 @@ def main() -> None:
         def on_profile(self, mj_step_time: float, wall_time: float) -> None:
             profiles.append((wall_time, mj_step_time))
 
-    result = None
-    for _ in range(args.repeats):
-        result = run_physics_episode(scenario, seed, [_Profile()])
-    assert result is not None
-    wall, in_loop = min(profiles)
-    steps = result.summary["physics_steps"]
-
     rec = _Commands()
     scenario_rec = scenario.model_copy(deep=True)
     scenario_rec.physics.record_hz = 1.0 / scenario.physics.control_dt
@@ -230,7 +229,25 @@ def main() -> None:
     run_physics_episode(scenario_rec, seed, [rec])
     episode_module.DISTANCE_EVERY = saved
     ctrl, mocap = np.array(rec.ctrl), np.array(rec.mocap)
-    bare = min(_bare(rec.model, rec.start, ctrl, mocap, n_sub) for _ in range(args.repeats))
+
+    # interleaved: episode, bare replay, episode, ... (the machine is shared: medians, and CPU time beside wall)
+    result = None
+    cpu_runs: list[float] = []
+    bares: list[float] = []
+    bare_cpus: list[float] = []
+    for _ in range(args.repeats):
+        c0 = time.process_time()
+        result = run_physics_episode(scenario, seed, [_Profile()])
+        cpu_runs.append(time.process_time() - c0)
+        c0 = time.process_time()
+        bares.append(_bare(rec.model, rec.start, ctrl, mocap, n_sub))
+        bare_cpus.append(time.process_time() - c0)
+    assert result is not None
+    wall = statistics.median(p[0] for p in profiles)
+    in_loop = statistics.median(p[1] for p in profiles)
+    bare = statistics.median(bares)
+    steps = result.summary["physics_steps"]
+    step_ratios = [p[1] / steps / (b / (ctrl.shape[0] * n_sub)) for p, b in zip(profiles, bares, strict=True)]
     run_timers = _timers(rec.data)
     bare_timers, bare_ncon, bare_nefc = _bare_profiled(rec.model, rec.start, ctrl, mocap, n_sub)
     print(f"physics episode: {len(result.steps)} steps, {result.summary['makespan']:.1f} s simulated, "
@@ -242,9 +259,15 @@ def main() -> None:
     print(f"  mj_step inside the run {in_loop:8.3f} s  (the same steps on the same states)")
     print(f"  episode / its mj_step  {wall / in_loop:8.3f}×   (target ≤ 1.10×)")
     print(f"  episode / bare replay  {wall / bare:8.3f}×   (replay without welds, teleports: less contact work)")
-    per_bare = bare / (ctrl.shape[0] * n_sub)
-    print(f"  in-run mj_step / bare replay, per physics step: {in_loop / steps / per_bare:.3f}× (target ≤ 1.3×)")
+    print(f"  in-run mj_step / bare replay, per physics step: {statistics.median(step_ratios):.3f}× (target ≤ 1.3×; "
+          f"median of {len(step_ratios)} interleaved pairs, range {min(step_ratios):.3f}–{max(step_ratios):.3f})")
+    cpu = statistics.median(cpu_runs)
+    print(f"  real-time factor       {result.summary['makespan'] / wall:.1f}× by wall clock, "
+          f"{result.summary['makespan'] / cpu:.1f}× by CPU time ({cpu:.3f} s) (target ≥ 80× on one core); "
+          f"bare replay {statistics.median(bare_cpus):.3f} s CPU; load average {os.getloadavg()[0]:.2f}")
     _profile_table(run_timers, bare_timers, (float(np.mean(rec.ncon)), bare_ncon, float(np.mean(rec.nefc)), bare_nefc))
+    if args.physics_only:
+        return
 
     seeds = list(range(args.episodes))
     timing_summaries(scenario, seeds[:10])  # warm up

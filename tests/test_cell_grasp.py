@@ -150,5 +150,11 @@ def test_hand_takes_sleeping_cube_from_slide_and_next_cube_slides_in(cell: Cell)
         mujoco.mj_step(m, data)
     _hold(cell, data, 0.5)
     np.testing.assert_allclose(h.cube_pos(data, 0) - start, [0.0, 0.0, 0.15], atol=2e-3)
-    assert np.linalg.norm(h.cube_pos(data, 1) - data.site_xpos[h.site["slide_pick"]]) < 2e-3
+    # the next cube is at the pick position: against the end stop and on the chute's floor (2 mm), and
+    # between the rails, which leave it 4 mm play either side (where in that play it ends depends on
+    # rounding: a 1e-9 m change of its start moves it ~1 mm across)
+    pick = data.site_xmat[h.site["slide_pick"]].reshape(3, 3)
+    up_chute, across, normal = (pick.T @ (h.cube_pos(data, 1) - data.site_xpos[h.site["slide_pick"]]))
+    assert abs(up_chute) < 2e-3 and abs(normal) < 2e-3
+    assert abs(across) < 0.004
     assert warnings_of(data) == {}

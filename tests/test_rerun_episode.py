@@ -160,8 +160,8 @@ def test_bolts_show_in_the_holes_while_the_human_builds(episode: tuple) -> None:
     assert frames.geom_matid is not None and len(frames.material_geoms) > 0
     shown: list[float] = []
     for name in frames.material_geoms:
-        cube = name.split("_top_hole_")[0]
-        t, colours = _rows(chunks[f"{_entity(cube)}/{name}"], "Cylinders3D:colors")
+        holes = name.split("_top_hole_")[0] + "_holes"  # the cube's holes are geoms of a child body of it
+        t, colours = _rows(chunks[f"{_entity(holes)}/{name}"], "Cylinders3D:colors")
         assert t[0] == 0.0 and len(set(colours[1:])) <= 1  # the hole's colour, then at most one change
         shown.extend(t[1:])
     assert len(shown) == sum(int(s["bolts"]) for s in steps)  # every bolt, once

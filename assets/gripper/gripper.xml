@@ -23,7 +23,7 @@
       <joint type="slide" range="0 0.04" armature="0.01" damping="2"/>
       <default class="gripper_collision">
         <!-- Cubes have contype 2: pads and palm only ever check pairs with cubes. -->
-        <geom contype="4" conaffinity="2" group="0" condim="4" friction="1.2 0.02 0.001"
+        <geom contype="4" conaffinity="2" group="0" condim="3" friction="1.2 0.02 0.001"
               solref="0.004 1" solimp="0.95 0.99 0.001" solmix="1000" material="gripper/pad"/>
       </default>
     </default>

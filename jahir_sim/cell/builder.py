@@ -252,10 +252,13 @@ def _cube(spec: mujoco.MjSpec, cfg: CellConfig, n: int, pos: FloatArray, quat: l
     # stiff wood-on-wood contacts: a 6-cube tower compresses < 0.2 mm per layer (default solref sinks ~0.7 mm)
     g.solref = [max(0.004, 2 * cfg.timestep), 1.0]
     g.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+    # the holes are drawn by geoms of a massless child body: MuJoCo's broad phase bounds every geom of
+    # a body that collides, at every physics step, so decoration on the cube's own body costs time
+    holes = body.add_body(name=f"cube_{n}_holes")
     for face, count in ((1, c.top_holes), (-1, c.bottom_holes)):
         tag = "top" if face > 0 else "bottom"
         for k, (hx, hy) in enumerate(hole_layout(count, s)):
-            _geom(body, f"cube_{n}_{tag}_hole_{k}", _CYL, [0.0042, 0.0008], "hole",
+            _geom(holes, f"cube_{n}_{tag}_hole_{k}", _CYL, [0.0042, 0.0008], "hole",
                   pos=[hx, hy, face * (s / 2 - 0.0007)])
     body.add_site(name=f"cube_{n}_center", size=[0.004, 0, 0], group=_SITE_GROUP)
 
@@ -273,13 +276,15 @@ def _tray(spec: mujoco.MjSpec, cfg: CellConfig, bolts: int) -> None:
         ("tray_wall_right", [0, -hy + wall, 0.015], [hx, wall, 0.015]),
     ):
         _geom(tray, name, _BOX, size, "tray", _STATIC, pos=pos)
-    # Bolts lie in the tray in rows (decoration: 8 mm × 30 mm dowels, no collision).
+    # Bolts lie in the tray in rows (decoration: 8 mm × 30 mm dowels, no collision), on a body of their
+    # own: the broad phase bounds every geom of a body that collides (the tray's), at every physics step.
     cols, rows = 3, 9
+    loose = tray.add_body(name="bolt_tray_bolts")
     for k in range(min(bolts, cols * rows)):
         i, j = divmod(k, rows)
         x = -0.04 + 0.04 * i
         y = -0.048 + 0.012 * j
-        _geom(tray, f"bolt_{k}", _CYL, [0.004, 0.015], "bolt", pos=[x, y, 0.0105],
+        _geom(loose, f"bolt_{k}", _CYL, [0.004, 0.015], "bolt", pos=[x, y, 0.0105],
               quat=_quat_axis((0, 1, 0), math.pi / 2))
 
 
