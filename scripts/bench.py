@@ -23,9 +23,11 @@
 4. Where a physics step's time goes: MuJoCo's own timers (`data.timer`, mjTIMER_*) of the recording
    run and of the bare replay, µs per physics step, and their contacts and constraint rows.
 
-The physics figures are medians of `--repeats` interleaved (episode, bare replay) pairs, by wall
-clock and by this process's CPU time (the machine may be shared); the ratios printed (in-run mj_step
-/ bare replay per physics step, the real-time factor) are measured in the same run.
+The physics figures are medians of `--repeats` interleaved (episode, bare replay) pairs, timed by
+this thread's CPU time (the runner's own clock is pointed at it; wall clock beside it): on a shared
+machine another job's time slices do not count. The ratios printed (in-run mj_step / bare replay per
+physics step, the real-time factor) are measured in the same run. MuJoCo's timers (section 4) run on
+the wall clock.
 `--physics-only` skips sections 2 and 3.
 
 Prints measured figures only; targets are compared in docs/benchmarks.md, never asserted in tests.
@@ -115,15 +117,24 @@ def _bare_profiled(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray,
     return _timers(data), ncon / ctrl.shape[0], nefc / ctrl.shape[0]
 
 
-def _bare(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray, n_sub: int) -> float:
+def _bare(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray, n_sub: int) -> tuple[float, float]:
+    """The bare replay: (wall seconds, this thread's CPU seconds)."""
     data = mujoco.MjData(model)
     mujoco.mj_copyData(data, model, start)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for i in range(ctrl.shape[0]):
         data.ctrl[:] = ctrl[i]
         data.mocap_pos[:] = mocap[i]
         mujoco.mj_step(model, data, n_sub)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.thread_time() - c0
+
+
+class _CpuClock:
+    """Stands in for the `time` module in `episode.physics` so that the runner's own clock (its sum of
+    the time inside mj_step, its wall_time) reads this thread's CPU time: on a shared machine another
+    job's time slices do not count."""
+
+    perf_counter = staticmethod(time.thread_time)
 
 
 def _timing_per_worker(batch: int, repeats: int) -> None:
@@ -232,39 +243,41 @@ def main() -> None:
 
     # interleaved: episode, bare replay, episode, ... (the machine is shared: medians, and CPU time beside wall)
     result = None
-    cpu_runs: list[float] = []
-    bares: list[float] = []
-    bare_cpus: list[float] = []
+    walls: list[float] = []
+    bares: list[tuple[float, float]] = []
     for _ in range(args.repeats):
-        c0 = time.process_time()
-        result = run_physics_episode(scenario, seed, [_Profile()])
-        cpu_runs.append(time.process_time() - c0)
-        c0 = time.process_time()
+        episode_module.time = _CpuClock  # type: ignore[assignment]  # the runner's clock: CPU time
+        w0 = time.perf_counter()
+        try:
+            result = run_physics_episode(scenario, seed, [_Profile()])
+        finally:
+            episode_module.time = time
+        walls.append(time.perf_counter() - w0)
         bares.append(_bare(rec.model, rec.start, ctrl, mocap, n_sub))
-        bare_cpus.append(time.process_time() - c0)
     assert result is not None
-    wall = statistics.median(p[0] for p in profiles)
-    in_loop = statistics.median(p[1] for p in profiles)
-    bare = statistics.median(bares)
+    wall = statistics.median(walls)
+    cpu = statistics.median(p[0] for p in profiles)  # the episode's CPU time
+    in_loop = statistics.median(p[1] for p in profiles)  # ... of which inside mj_step
+    bare_wall = statistics.median(b[0] for b in bares)
+    bare = statistics.median(b[1] for b in bares)
     steps = result.summary["physics_steps"]
-    step_ratios = [p[1] / steps / (b / (ctrl.shape[0] * n_sub)) for p, b in zip(profiles, bares, strict=True)]
+    n_bare = ctrl.shape[0] * n_sub
+    step_ratios = [p[1] / steps / (b[1] / n_bare) for p, b in zip(profiles, bares, strict=True)]
     run_timers = _timers(rec.data)
     bare_timers, bare_ncon, bare_nefc = _bare_profiled(rec.model, rec.start, ctrl, mocap, n_sub)
     print(f"physics episode: {len(result.steps)} steps, {result.summary['makespan']:.1f} s simulated, "
-          f"{steps} physics steps")
-    print(f"  episode wall time      {wall:8.3f} s  ({wall / steps * 1e6:.1f} µs per physics step, "
-          f"real-time factor {result.summary['makespan'] / wall:.1f}×)")
-    print(f"  bare mj_step replay    {bare:8.3f} s  ({bare / (ctrl.shape[0] * n_sub) * 1e6:.1f} µs per physics step, "
-          f"{ctrl.shape[0] * n_sub} steps)")
-    print(f"  mj_step inside the run {in_loop:8.3f} s  (the same steps on the same states)")
-    print(f"  episode / its mj_step  {wall / in_loop:8.3f}×   (target ≤ 1.10×)")
-    print(f"  episode / bare replay  {wall / bare:8.3f}×   (replay without welds, teleports: less contact work)")
+          f"{steps} physics steps; medians of {args.repeats} interleaved (episode, bare replay) pairs, "
+          f"CPU time of this thread (wall clock beside it); load average {os.getloadavg()[0]:.2f}")
+    print(f"  episode                {cpu:8.3f} s CPU ({cpu / steps * 1e6:.1f} µs per physics step)   "
+          f"wall {wall:.3f} s")
+    print(f"  mj_step inside the run {in_loop:8.3f} s CPU ({in_loop / steps * 1e6:.1f} µs per physics step)")
+    print(f"  bare mj_step replay    {bare:8.3f} s CPU ({bare / n_bare * 1e6:.1f} µs per physics step, {n_bare} steps)"
+          f"   wall {bare_wall:.3f} s")
+    print(f"  episode / its mj_step  {cpu / in_loop:8.3f}×   (target ≤ 1.10×)")
     print(f"  in-run mj_step / bare replay, per physics step: {statistics.median(step_ratios):.3f}× (target ≤ 1.3×; "
-          f"median of {len(step_ratios)} interleaved pairs, range {min(step_ratios):.3f}–{max(step_ratios):.3f})")
-    cpu = statistics.median(cpu_runs)
-    print(f"  real-time factor       {result.summary['makespan'] / wall:.1f}× by wall clock, "
-          f"{result.summary['makespan'] / cpu:.1f}× by CPU time ({cpu:.3f} s) (target ≥ 80× on one core); "
-          f"bare replay {statistics.median(bare_cpus):.3f} s CPU; load average {os.getloadavg()[0]:.2f}")
+          f"range {min(step_ratios):.3f}–{max(step_ratios):.3f}; the replay has no welds or teleports)")
+    print(f"  real-time factor       {result.summary['makespan'] / cpu:.1f}× by CPU time, "
+          f"{result.summary['makespan'] / wall:.1f}× by wall clock (target ≥ 80× on one core)")
     _profile_table(run_timers, bare_timers, (float(np.mean(rec.ncon)), bare_ncon, float(np.mean(rec.nefc)), bare_nefc))
     if args.physics_only:
         return
@@ -275,7 +288,7 @@ def main() -> None:
     timing_summaries(scenario, seeds)
     t_wall = time.perf_counter() - t0
     timing_rate = args.episodes / t_wall
-    physics_rate = 1.0 / wall
+    physics_rate = 1.0 / cpu
     print(f"timing-only mode: {args.episodes} episodes in {t_wall:.2f} s = {timing_rate:,.0f} episodes/s")
     print(f"  physics mode           {physics_rate:.4f} episodes/s")
     print(f"  timing / physics       {timing_rate / physics_rate:,.0f}×   (target ≥ 10⁴×)")

@@ -34,13 +34,16 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, CellConfig, build_cell
+from jahir_sim.cell.handles import CellHandles
 from jahir_sim.human.agent import HandGeometry
 from jahir_sim.robot.motion import JointLimits, JointTrajectory, MotionKind, limit_ratios, plan_motion
 from jahir_sim.timing.schedule import CellTiming
@@ -71,6 +74,15 @@ GRIPPER_TIME = 0.3
 SERVO_VELOCITY_MARGIN = 0.995
 #: Fraction of a gripper wait over which its command ramps (smoothstep) to the new opening.
 GRIP_RAMP = 1.0
+#: Closing on a cube (`_Builder.grip` with `touch`): the command comes fast to GRIP_APPROACH (m per
+#: pad) short of the cube's faces in APPROACH_SHARE of the ramp, creeps at constant speed to
+#: GRIP_CREEP_PAST beyond them in CREEP_SHARE (with the default 0.3 s: the pads touch at 22 mm/s, a
+#: tenth of the approach's peak), then squeezes. A pad that meets the cube at speed jolts the arm (a
+#: cube off the chute's centre line is touched by one pad first).
+GRIP_APPROACH = 0.0015
+GRIP_CREEP_PAST = 0.0005
+APPROACH_SHARE = 0.35
+CREEP_SHARE = 0.3
 PICK_LIFT = 0.12
 #: The gripper takes a cube this far (m) from its centre towards the flange: the pads on the upper part
 #: of its faces, so that the jaws' tips stay above the chute's guide rails (8 mm) and floor at the
@@ -162,7 +174,7 @@ class _Builder:
         self.t = 0.0
         self.q = np.asarray(q0, dtype=np.float64)
         self.q0 = self.q.copy()
-        self.ramps: list[tuple[float, float, float, float]] = []
+        self.ramps: list[tuple[float, float, float, float, bool]] = []  # t0, t1, from, to, linear?
         self.gripper = gripper
         self.lateness = 0.0
 
@@ -172,20 +184,40 @@ class _Builder:
         self.q = np.asarray(traj.q1, dtype=np.float64)
         self.lateness += traj.lateness
 
-    def grip(self, value: float, wait: float) -> None:
+    def grip(self, value: float, wait: float, touch: float | None = None) -> None:
         """Drive the gripper to `value` and hold the arm for `wait` s. The command moves there on a
-        smoothstep ramp over GRIP_RAMP of the wait, so the pads meet the cube slowly (a stepped
-        command slams them onto it and jolts the arm)."""
-        self.ramps.append((self.t, self.t + GRIP_RAMP * wait, self.gripper, value))
+        smoothstep ramp over GRIP_RAMP of the wait (a stepped command slams the pads onto the cube
+        and jolts the arm). Closing on a cube whose faces the pads reach at command `touch`, the
+        ramp is in three parts so that the pads meet the cube slowly: smoothstep to GRIP_APPROACH
+        short of the faces (APPROACH_SHARE of the wait), a creep at constant speed past the touch
+        (CREEP_SHARE), then smoothstep on to `value`, which builds the squeeze."""
+        t0, t1 = self.t, self.t + GRIP_RAMP * wait
+        if touch is None:
+            self.ramps.append((t0, t1, self.gripper, value, False))
+        else:
+            ta = t0 + APPROACH_SHARE * (t1 - t0)
+            tc = ta + CREEP_SHARE * (t1 - t0)
+            near, past = touch + GRIP_APPROACH, touch - GRIP_CREEP_PAST
+            self.ramps.append((t0, ta, self.gripper, near, False))
+            self.ramps.append((ta, tc, near, past, True))
+            self.ramps.append((tc, t1, past, value, False))
         self.gripper = value
         self.segments.append((self.t, None, self.q, value))
         self.t += wait
 
-    def build(self, kv_over_kp: FloatArray) -> RobotSchedule:
+    def move_gripping(self, traj: JointTrajectory, value: float) -> None:
+        """A motion during which the gripper's command ramps (smoothstep) to `value`."""
+        self.ramps.append((self.t, self.t + traj.duration, self.gripper, value, False))
+        self.gripper = value
+        self.move(traj)
+
+    def build(self, kv_over_kp: FloatArray, inertia_over_kp: Callable[[FloatArray], FloatArray] | None = None
+              ) -> RobotSchedule:
         n = max(1, math.ceil(self.t / self.dt - 1e-9))
         times = (np.arange(n) + 1) * self.dt
         q = np.repeat(self.q[None, :], n, axis=0)
         qd = np.zeros((n, 6))
+        qdd = np.zeros((n, 6))
         grip = np.full(n, self.gripper)
         starts = [s[0] for s in self.segments] + [math.inf]
         for i, (t0, traj, q_hold, g) in enumerate(self.segments):
@@ -194,13 +226,15 @@ class _Builder:
             if traj is None:
                 q[sel] = q_hold
             else:
-                qs, qds, _ = traj.sample(times[sel] - t0)
-                q[sel], qd[sel] = qs, qds
-        for t0, t1, g0, g1 in self.ramps:
+                qs, qds, qdds = traj.sample(times[sel] - t0)
+                q[sel], qd[sel], qdd[sel] = qs, qds, qdds
+        for t0, t1, g0, g1, linear in self.ramps:
             sel = (times > t0 - 1e-12) & (times < t1 - 1e-12)
             x = (times[sel] - t0) / (t1 - t0)
-            grip[sel] = g0 + (g1 - g0) * x
+            grip[sel] = g0 + (g1 - g0) * (x if linear else x * x * (3.0 - 2.0 * x))
         ctrl = q + kv_over_kp[None, :] * qd
+        if inertia_over_kp is not None:  # acceleration feed-forward (see `_inertia_over_kp`)
+            ctrl += inertia_over_kp(q) * qdd
         start = self.q0.copy()
         rate = np.diff(np.vstack([start[None, :], ctrl]), axis=0) / self.dt
         for a in (q, ctrl, grip, rate, start):
@@ -280,31 +314,32 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
 
     dt = s.control_dt
     kv_over_kp = h.arm_kv / h.arm_kp
+    ff = functools.partial(_inertia_over_kp, m, h)
     # first: from pick_above (gripper open) to ready holding cube 1
     fb = _Builder(joints["pick_above"], GRIPPER_OPEN, dt)
+    touch = cfg.cube_size / 2  # the gripper's command (half the pads' gap) at which the pads reach the cube
     descend = plan("pick_above", "pick_at", joints["pick_above"])
     fb.move(descend)
-    fb.grip(GRIPPER_CLOSED, s.gripper_time)
+    fb.grip(GRIPPER_CLOSED, s.gripper_time, touch)
     lift = plan("pick_at", "pick_lift", fb.q)
     fb.move(lift)
     to_ready = plan("pick_lift", "ready", fb.q)
     fb.move(to_ready)
-    first = fb.build(kv_over_kp)
+    first = fb.build(kv_over_kp, ff)
     # deliver
     db = _Builder(joints["ready"], GRIPPER_CLOSED, dt)
     db.move(plan("ready", "handover", joints["ready"], s.delivery_time))
-    deliver = db.build(kv_over_kp)
+    deliver = db.build(kv_over_kp, ff)
     # fetch: release, retreat, back to the chute, pick, ready
     kb = _Builder(joints["handover"], GRIPPER_CLOSED, dt)
     kb.grip(GRIPPER_RELEASE, s.gripper_time)
     kb.move(plan("handover", "retreat", kb.q))
-    kb.gripper = GRIPPER_OPEN
-    kb.move(plan("retreat", "pick_above", kb.q))
+    kb.move_gripping(plan("retreat", "pick_above", kb.q), GRIPPER_OPEN)
     kb.move(plan("pick_above", "pick_at", kb.q))
-    kb.grip(GRIPPER_CLOSED, s.gripper_time)
+    kb.grip(GRIPPER_CLOSED, s.gripper_time, touch)
     kb.move(plan("pick_at", "pick_lift", kb.q))
     kb.move(plan("pick_lift", "ready", kb.q))
-    fetch = kb.build(kv_over_kp)
+    fetch = kb.build(kv_over_kp, ff)
     if not np.allclose(fetch.q[-1], first.q[-1], atol=1e-9):
         raise ValueError("the fetch motion ends in another IK branch than the first one; report the cell config")
 
@@ -327,6 +362,26 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
         timing=timing,
         limit_ratios=(float(ratios[0]), float(ratios[1]), float(ratios[2])),
     )
+
+
+def _inertia_over_kp(m: mujoco.MjModel, h: CellHandles, q: FloatArray) -> FloatArray:
+    """(n, 6) each arm joint's inertia (the diagonal of MuJoCo's mass matrix, rotor armature included)
+    at the poses q, over its servo's kp. The servo's set-point q + kv/kp·qd + I/kp·qdd makes the
+    servo supply the torque I·qdd that the planned acceleration needs: without that term the arm
+    lags the plan through its servo's second-order response, which overshoots the plan's jerk where
+    it switches (1.7× the jerk limit on joint 3 in the fetch, no contact)."""
+    data = mujoco.MjData(m)
+    full = np.zeros((m.nv, m.nv))
+    out = np.empty_like(q)
+    dofs = np.asarray(h.arm_dof_adr)
+    for i, row in enumerate(q):
+        data.qpos[h.arm_qpos_adr] = row
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_comPos(m, data)
+        mujoco.mj_crb(m, data)
+        mujoco.mj_fullM(m, data, full)
+        out[i] = full[dofs, dofs]
+    return out / h.arm_kp[None, :]
 
 
 def _seen(deliver: RobotSchedule, base: FloatArray, tool: FloatArray, dt: float) -> tuple[float, float]:
