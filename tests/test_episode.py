@@ -148,8 +148,9 @@ def test_nominal_hand_keeps_out_of_the_scenery_and_its_own_body(nominal: Any) ->
     assert 0 <= physics.summary["hand_scenery_penetration_max"] < 0.002
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 5.0 (contact "
-                   "jolts when the gripper takes and lifts a cube at the chute; docs/cell-and-motion.md)")
+@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 3.8 (contact "
+                   "jolts when the gripper lifts a cube off the chute, the queue behind it pushing against "
+                   "it; docs/cell-and-motion.md)")
 def test_nominal_simulated_jerk_is_within_1_5_of_the_limit(nominal: Any) -> None:
     _, physics, _, _ = nominal
     assert physics.summary["limit_ratio_jerk"] <= 1.5

@@ -22,7 +22,9 @@
       <site group="4" rgba="0.2 0.8 0.2 1" size="0.006"/>
       <joint type="slide" range="0 0.04" armature="0.01" damping="2"/>
       <default class="gripper_collision">
-        <!-- Cubes have contype 2: pads and palm only ever check pairs with cubes. -->
+        <!-- Cubes have contype 2: pads and palm only ever check pairs with cubes. condim 3: a pad
+             touches a cube face at 4 points (box on box), whose spread carries the twist about the
+             pad's normal; torsional friction (condim 4) is for single-point contacts. -->
         <geom contype="4" conaffinity="2" group="0" condim="3" friction="1.2 0.02 0.001"
               solref="0.004 1" solimp="0.95 0.99 0.001" solmix="1000" material="gripper/pad"/>
       </default>

@@ -19,6 +19,9 @@ Collision bits (contype / conaffinity), chosen so only pairs that can physically
     arm links, other gripper parts                                 0 / 1   (the static parts; the robot's
                                                                             base is excluded from the table)
     hand, bolts, beam, decoration                                  0 / 0   (never)
+Decoration on a part that collides sits on a massless child body of its own (a cube's bolt holes:
+`cube_<n>_holes`; the tray's bolts: `bolt_tray_bolts`): MuJoCo's broad phase bounds every geom of a
+body that collides, at every physics step, asleep or not (325 geoms for 86 that collide, before).
 The robot's contacts with the static parts are reported at every physics step by contact sensors
 (`sensors.SceneryContacts`); its planned motions keep ≥ 5 mm from them (tests/test_cell_collisions.py).
 The light barrier (`jahir_sim.cell.sensors.LightBarrier`) sees every geom but its own housings and posts;
