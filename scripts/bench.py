@@ -23,6 +23,13 @@
 4. Where a physics step's time goes: MuJoCo's own timers (`data.timer`, mjTIMER_*) of the recording
    run and of the bare replay, µs per physics step, and their contacts and constraint rows.
 
+The physics figures are medians of `--repeats` interleaved (episode, bare replay) pairs, timed by
+this thread's CPU time (the runner's own clock is pointed at it; wall clock beside it): on a shared
+machine another job's time slices do not count. The ratios printed (in-run mj_step / bare replay per
+physics step, the real-time factor) are measured in the same run. MuJoCo's timers (section 4) run on
+the wall clock.
+`--physics-only` skips sections 2 and 3.
+
 Prints measured figures only; targets are compared in docs/benchmarks.md, never asserted in tests.
 """
 
@@ -110,15 +117,24 @@ def _bare_profiled(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray,
     return _timers(data), ncon / ctrl.shape[0], nefc / ctrl.shape[0]
 
 
-def _bare(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray, n_sub: int) -> float:
+def _bare(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray, n_sub: int) -> tuple[float, float]:
+    """The bare replay: (wall seconds, this thread's CPU seconds)."""
     data = mujoco.MjData(model)
     mujoco.mj_copyData(data, model, start)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for i in range(ctrl.shape[0]):
         data.ctrl[:] = ctrl[i]
         data.mocap_pos[:] = mocap[i]
         mujoco.mj_step(model, data, n_sub)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.thread_time() - c0
+
+
+class _CpuClock:
+    """Stands in for the `time` module in `episode.physics` so that the runner's own clock (its sum of
+    the time inside mj_step, its wall_time) reads this thread's CPU time: on a shared machine another
+    job's time slices do not count."""
+
+    perf_counter = staticmethod(time.thread_time)
 
 
 def _timing_per_worker(batch: int, repeats: int) -> None:
@@ -197,10 +213,11 @@ def main() -> None:
     parser.add_argument("--scenario", default="scenarios/nominal.toml")
     parser.add_argument("--towers", type=int, default=6)
     parser.add_argument("--episodes", type=int, default=100_000, help="timing-mode batch size")
-    parser.add_argument("--repeats", type=int, default=2, help="physics runs (best is reported)")
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved physics runs and bare replays (medians)")
     parser.add_argument("--batch-size", type=int, default=5000, help="timing per worker: seeds per task")
     parser.add_argument("--timing-repeats", type=int, default=15, help="timing per worker: interleaved repetitions")
     parser.add_argument("--timing-only", action="store_true", help="only the timing mode per worker (section 3)")
+    parser.add_argument("--physics-only", action="store_true", help="only the physics figures (sections 1 and 4)")
     args = parser.parse_args()
     if args.timing_only:
         _timing_per_worker(args.batch_size, args.timing_repeats)
@@ -216,13 +233,6 @@ def main() -> None:
         def on_profile(self, mj_step_time: float, wall_time: float) -> None:
             profiles.append((wall_time, mj_step_time))
 
-    result = None
-    for _ in range(args.repeats):
-        result = run_physics_episode(scenario, seed, [_Profile()])
-    assert result is not None
-    wall, in_loop = min(profiles)
-    steps = result.summary["physics_steps"]
-
     rec = _Commands()
     scenario_rec = scenario.model_copy(deep=True)
     scenario_rec.physics.record_hz = 1.0 / scenario.physics.control_dt
@@ -230,21 +240,47 @@ def main() -> None:
     run_physics_episode(scenario_rec, seed, [rec])
     episode_module.DISTANCE_EVERY = saved
     ctrl, mocap = np.array(rec.ctrl), np.array(rec.mocap)
-    bare = min(_bare(rec.model, rec.start, ctrl, mocap, n_sub) for _ in range(args.repeats))
+
+    # interleaved: episode, bare replay, episode, ... (the machine is shared: medians, and CPU time beside wall)
+    result = None
+    walls: list[float] = []
+    bares: list[tuple[float, float]] = []
+    for _ in range(args.repeats):
+        episode_module.time = _CpuClock  # type: ignore[assignment]  # the runner's clock: CPU time
+        w0 = time.perf_counter()
+        try:
+            result = run_physics_episode(scenario, seed, [_Profile()])
+        finally:
+            episode_module.time = time
+        walls.append(time.perf_counter() - w0)
+        bares.append(_bare(rec.model, rec.start, ctrl, mocap, n_sub))
+    assert result is not None
+    wall = statistics.median(walls)
+    cpu = statistics.median(p[0] for p in profiles)  # the episode's CPU time
+    in_loop = statistics.median(p[1] for p in profiles)  # ... of which inside mj_step
+    bare_wall = statistics.median(b[0] for b in bares)
+    bare = statistics.median(b[1] for b in bares)
+    steps = result.summary["physics_steps"]
+    n_bare = ctrl.shape[0] * n_sub
+    step_ratios = [p[1] / steps / (b[1] / n_bare) for p, b in zip(profiles, bares, strict=True)]
     run_timers = _timers(rec.data)
     bare_timers, bare_ncon, bare_nefc = _bare_profiled(rec.model, rec.start, ctrl, mocap, n_sub)
     print(f"physics episode: {len(result.steps)} steps, {result.summary['makespan']:.1f} s simulated, "
-          f"{steps} physics steps")
-    print(f"  episode wall time      {wall:8.3f} s  ({wall / steps * 1e6:.1f} µs per physics step, "
-          f"real-time factor {result.summary['makespan'] / wall:.1f}×)")
-    print(f"  bare mj_step replay    {bare:8.3f} s  ({bare / (ctrl.shape[0] * n_sub) * 1e6:.1f} µs per physics step, "
-          f"{ctrl.shape[0] * n_sub} steps)")
-    print(f"  mj_step inside the run {in_loop:8.3f} s  (the same steps on the same states)")
-    print(f"  episode / its mj_step  {wall / in_loop:8.3f}×   (target ≤ 1.10×)")
-    print(f"  episode / bare replay  {wall / bare:8.3f}×   (replay without welds, teleports: less contact work)")
-    per_bare = bare / (ctrl.shape[0] * n_sub)
-    print(f"  in-run mj_step / bare replay, per physics step: {in_loop / steps / per_bare:.3f}× (target ≤ 1.3×)")
+          f"{steps} physics steps; medians of {args.repeats} interleaved (episode, bare replay) pairs, "
+          f"CPU time of this thread (wall clock beside it); load average {os.getloadavg()[0]:.2f}")
+    print(f"  episode                {cpu:8.3f} s CPU ({cpu / steps * 1e6:.1f} µs per physics step)   "
+          f"wall {wall:.3f} s")
+    print(f"  mj_step inside the run {in_loop:8.3f} s CPU ({in_loop / steps * 1e6:.1f} µs per physics step)")
+    print(f"  bare mj_step replay    {bare:8.3f} s CPU ({bare / n_bare * 1e6:.1f} µs per physics step, {n_bare} steps)"
+          f"   wall {bare_wall:.3f} s")
+    print(f"  episode / its mj_step  {cpu / in_loop:8.3f}×   (target ≤ 1.10×)")
+    print(f"  in-run mj_step / bare replay, per physics step: {statistics.median(step_ratios):.3f}× (target ≤ 1.3×; "
+          f"range {min(step_ratios):.3f}–{max(step_ratios):.3f}; the replay has no welds or teleports)")
+    print(f"  real-time factor       {result.summary['makespan'] / cpu:.1f}× by CPU time, "
+          f"{result.summary['makespan'] / wall:.1f}× by wall clock (target ≥ 80× on one core)")
     _profile_table(run_timers, bare_timers, (float(np.mean(rec.ncon)), bare_ncon, float(np.mean(rec.nefc)), bare_nefc))
+    if args.physics_only:
+        return
 
     seeds = list(range(args.episodes))
     timing_summaries(scenario, seeds[:10])  # warm up
@@ -252,7 +288,7 @@ def main() -> None:
     timing_summaries(scenario, seeds)
     t_wall = time.perf_counter() - t0
     timing_rate = args.episodes / t_wall
-    physics_rate = 1.0 / wall
+    physics_rate = 1.0 / cpu
     print(f"timing-only mode: {args.episodes} episodes in {t_wall:.2f} s = {timing_rate:,.0f} episodes/s")
     print(f"  physics mode           {physics_rate:.4f} episodes/s")
     print(f"  timing / physics       {timing_rate / physics_rate:,.0f}×   (target ≥ 10⁴×)")
