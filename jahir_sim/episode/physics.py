@@ -56,12 +56,16 @@ from jahir_sim.timing.ticks import substeps
 __all__ = [
     "SLIDE_QUEUE",
     "EpisodeObserver",
+    "ExperimentEpisode",
+    "PhysicsEpisode",
     "RobotController",
     "cell_config_for",
     "experiment_table_physics",
     "run_cell_episode",
     "run_experiment_episode",
     "run_physics_episode",
+    "run_to_end",
+    "scenario_episode",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -390,6 +394,14 @@ class _HandClearance:
 def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ()) -> EpisodeResult:
     """One physics episode of `scenario` with `seed`: the human from `draw.draw_episode` (the same
     draw as the timing-only mode), the scenario's policy, cell, motions and light barrier."""
+    return run_to_end(scenario_episode(scenario, seed, observers))
+
+
+def scenario_episode(scenario: Any, seed: int, observers: Sequence[Any] = (), *, policy: Policy | None = None,
+                     decision_ticks: int | None = None) -> PhysicsEpisode | ExperimentEpisode:
+    """The steppable episode `run_physics_episode` runs (`PhysicsEpisode`, or `ExperimentEpisode`
+    for task.robot = false), not begun. `policy`: instead of the scenario's (batch 1);
+    `decision_ticks`: the delivery's start is decided from outside (`PhysicsEpisode`)."""
     from jahir_sim.episode.draw import draw_episode
     from jahir_sim.episode.plan import scenario_cell_plan
     from jahir_sim.episode.timing import make_scenario_policy
@@ -398,15 +410,14 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
     plan = scenario_cell_plan(scenario)
     joins = scenario.task.joins
     cfg = cell_config_for(draw.bolts, joins, scenario.cell_options())
+    name = scenario.name or "scenario"
+    if policy is None:
+        policy = make_scenario_policy(scenario, 1)
     if scenario.experiment:
-        return run_experiment_episode(
-            cfg, draw.bolts, draw.durations, joins, make_scenario_policy(scenario, 1), plan,
-            scenario_name=scenario.name or "scenario", seed=seed, observers=observers,
-            record_hz=scenario.physics.record_hz,
-        )
-    policy = make_scenario_policy(scenario, 1)
+        return ExperimentEpisode(cfg, draw.bolts, draw.durations, joins, policy, plan, scenario_name=name,
+                                 seed=seed, observers=observers, record_hz=scenario.physics.record_hz)
     tracker = None
-    if scenario.policy == "online":
+    if scenario.policy == "online" and decision_ticks is None:
         from jahir_sim.timing.online import OnlinePolicy, StepTracker
         from jahir_sim.timing.tracker import TrackerStream
 
@@ -416,7 +427,7 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         agent, turn = HumanAgent(plan.hand, plan.timing.control_dt), presented_turn(plan)
         tracker = StepTracker(policy, TrackerStream(policy.settings.tracker, seed),
                               lambda bolts, cubes: agent.outline(bolts, cubes, turn))
-    return run_cell_episode(
+    return PhysicsEpisode(
         cfg,
         draw.bolts,
         draw.durations,
@@ -424,7 +435,7 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         policy,
         plan,
         debounce_ticks=scenario.barrier.debounce_ticks,
-        scenario_name=scenario.name or "scenario",
+        scenario_name=name,
         seed=seed,
         observers=observers,
         record_hz=scenario.physics.record_hz,
@@ -432,6 +443,7 @@ def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = ())
         lines=draw.components["base"],
         pause_fraction=scenario.human.pause_fraction,
         tracker=tracker,
+        decision_ticks=decision_ticks,
     )
 
 
@@ -468,89 +480,676 @@ def _hooks(observers: Sequence[Any], name: str) -> list[Any]:
     return [fn for obs in observers if (fn := getattr(obs, name, None)) is not None]
 
 
-@dataclass
-class _SetUp:
-    """What both runners start from: checked inputs, the built cell, the hand, the cubes in place."""
+class _Observers:
+    """The observers' methods, looked up once (`EpisodeObserver`): both episodes' wiring."""
 
-    u: FloatArray
-    dur: FloatArray
-    n_steps: int
-    n_towers: int
-    n_sub: int
-    cell: Any
-    m: mujoco.MjModel
-    h: Any
-    data: mujoco.MjData
-    agent: HumanAgent
-    base_of: list[int]
-    order: list[int]
-    layout: _Layout
-    cubes: _Cubes
-    hole_ids: list[list[int]]
-    bolt_mat: int
+    def __init__(self, observers: Sequence[Any], record_hz: float, dt: float) -> None:
+        self.observers = observers
+        self.tick_hooks = _hooks(observers, "on_tick")
+        self.event_hooks = _hooks(observers, "on_event")
+        self.step_hooks = _hooks(observers, "on_step")
+        self.record_every = max(1, round(1.0 / (record_hz * dt)))
 
+    def start(self, cell: Any, data: mujoco.MjData) -> None:
+        for fn in _hooks(self.observers, "on_start"):
+            fn(cell, data)
 
-def _set_up(config: CellConfig, bolts: Any, durations: Any, joins: int, plan: CellPlan) -> _SetUp:
-    """Check the inputs, build the cell and put every cube where an episode starts: each tower's
-    base on the plate (the first) or parked, the first cubes to hand over queued on the chute."""
-    u = np.asarray(bolts, dtype=np.float64)
-    dur = np.asarray(durations, dtype=np.float64)
-    n_steps = len(u)
-    if dur.shape != u.shape or n_steps == 0:
-        raise ValueError(f"bolts and durations must be non-empty and of one length (got {u.shape}, {dur.shape})")
-    if n_steps % joins:
-        raise ValueError(f"{n_steps} steps do not make whole towers of {joins} joins")
-    n_towers = n_steps // joins
-    if len(config.cubes) != n_towers * (joins + 1):
-        raise ValueError(f"the cell has {len(config.cubes)} cubes; {n_towers} towers of {joins + 1} need "
-                         f"{n_towers * (joins + 1)} (use cell_config_for)")
-    dt = plan.timing.control_dt
-    n_sub = substeps(dt, config.timestep)
-    if n_sub is None:
-        raise ValueError(f"control_dt {dt} s is not an integer multiple of the physics timestep {config.timestep} s")
+    def event(self, t: float, kind: str, text: str) -> None:
+        for fn in self.event_hooks:
+            fn(t, kind, text)
 
-    cell = build_cell(config)
-    m, h = cell.model, cell.handles
-    data = cell.make_data()
-    agent = HumanAgent(plan.hand, dt)
-    cubes_per_tower = joins + 1
-    base_of = [t * cubes_per_tower for t in range(n_towers)]
-    order = [t * cubes_per_tower + j + 1 for t in range(n_towers) for j in range(joins)]
-    layout = _layout(cell, data, len(config.cubes), n_towers)
-    cubes = _Cubes(cell, data, layout)
-    parked = iter(range(len(layout.parked)))
-    on_slide = order[:SLIDE_QUEUE]
-    for c in range(len(config.cubes)):
-        if c == base_of[0]:
-            cubes.put(c, layout.plate)
-        elif c in on_slide:
-            cubes.on_slide(c, on_slide.index(c))
-        else:
-            cubes.put(c, layout.parked[next(parked)])
-    hole_ids = [
-        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_top_hole_{i}") for i in range(cc.top_holes)]
-        for c, cc in enumerate(config.cubes)
-    ]
-    bolt_mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
-    return _SetUp(u, dur, n_steps, n_towers, n_sub, cell, m, h, data, agent, base_of, order, layout, cubes,
-                  hole_ids, bolt_mat)
+    def online(self, record: Any) -> None:
+        for fn in _hooks(self.observers, "on_online"):
+            fn(record)
+
+    def end(self, result: EpisodeResult, step_time: float) -> None:
+        for fn in _hooks(self.observers, "on_profile"):
+            fn(step_time, result.summary["wall_time"])
+        for fn in _hooks(self.observers, "on_end"):
+            fn(result)
 
 
-def _finish(result: EpisodeResult, su: _SetUp, step_time: float, observers: Sequence[Any]) -> EpisodeResult:
-    """Record where the cubes ended (the towers), tell the observers, return the result."""
-    data, layout, per_tower = su.data, su.layout, su.n_steps // su.n_towers + 1
-    result.extra["physics"] = {
-        "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in su.h.cube_body_ids],
-        "final_cube_quats": [[float(x) for x in data.xquat[b]] for b in su.h.cube_body_ids],
-        "tower_spots": [[float(x) for x in p] for p in layout.shelf[: su.n_towers - 1]] + [
-            [float(x) for x in layout.plate]],
-        "tower_cubes": [list(range(b, b + per_tower)) for b in su.base_of],
-    }
-    for fn in _hooks(observers, "on_profile"):
-        fn(step_time, result.summary["wall_time"])
-    for fn in _hooks(observers, "on_end"):
-        fn(result)
-    return result
+class _Workplace:
+    """What both episodes share: the checked inputs, the built cell and the hand, and the helper's
+    work on the cubes — every cube in place at the start, the chute refilled from the magazine, a
+    finished tower moved to the shelf, a bolt shown in its hole."""
+
+    def __init__(self, config: CellConfig, bolts: Any, durations: Any, joins: int, plan: CellPlan) -> None:
+        u = np.asarray(bolts, dtype=np.float64)
+        dur = np.asarray(durations, dtype=np.float64)
+        n_steps = len(u)
+        if dur.shape != u.shape or n_steps == 0:
+            raise ValueError(f"bolts and durations must be non-empty and of one length (got {u.shape}, {dur.shape})")
+        if n_steps % joins:
+            raise ValueError(f"{n_steps} steps do not make whole towers of {joins} joins")
+        n_towers = n_steps // joins
+        if len(config.cubes) != n_towers * (joins + 1):
+            raise ValueError(f"the cell has {len(config.cubes)} cubes; {n_towers} towers of {joins + 1} need "
+                             f"{n_towers * (joins + 1)} (use cell_config_for)")
+        dt = plan.timing.control_dt
+        n_sub = substeps(dt, config.timestep)
+        if n_sub is None:
+            raise ValueError(f"control_dt {dt} s is not an integer multiple of the physics timestep "
+                             f"{config.timestep} s")
+        self.u, self.dur, self.n_steps, self.n_towers, self.n_sub, self.joins = u, dur, n_steps, n_towers, n_sub, joins
+        self.cell = build_cell(config)
+        self.m, self.h = self.cell.model, self.cell.handles
+        self.data = self.cell.make_data()
+        self.agent = HumanAgent(plan.hand, dt)
+        cubes_per_tower = joins + 1
+        self.base_of = [t * cubes_per_tower for t in range(n_towers)]
+        #: the cubes in the order they are handed over (or, without the robot, taken from the chute)
+        self.order = [t * cubes_per_tower + j + 1 for t in range(n_towers) for j in range(joins)]
+        self.layout = _layout(self.cell, self.data, len(config.cubes), n_towers)
+        self.cubes = _Cubes(self.cell, self.data, self.layout)
+        self.hole_ids = [
+            [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_top_hole_{i}") for i in range(cc.top_holes)]
+            for c, cc in enumerate(config.cubes)
+        ]
+        self.bolt_mat = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
+        self.slide_next = SLIDE_QUEUE  # index into `order` of the next cube to refill the chute
+        self._place_cubes(len(config.cubes))
+
+    def _place_cubes(self, n_cubes: int) -> None:
+        """Each tower's base on the plate (the first) or parked, the first cubes to hand over on the chute."""
+        cubes, layout = self.cubes, self.layout
+        parked = iter(range(len(layout.parked)))
+        on_slide = self.order[:SLIDE_QUEUE]
+        for c in range(n_cubes):
+            if c == self.base_of[0]:
+                cubes.put(c, layout.plate)
+            elif c in on_slide:
+                cubes.on_slide(c, on_slide.index(c))
+            else:
+                cubes.put(c, layout.parked[next(parked)])
+
+    def new_events(self) -> dict[str, Any]:
+        """The per-step event arrays (`StepEvents`'s fields, (1, K)), NaN until seen."""
+        ev = {name: np.full((1, self.n_steps), np.nan) for name in StepEvents.__dataclass_fields__}
+        ev["barrier_triggered"] = np.zeros((1, self.n_steps), dtype=bool)
+        ev["late"] = np.zeros((1, self.n_steps))
+        return ev
+
+    def refill_chute(self) -> None:
+        """A cube has left the chute: the next parked one goes to its top and slides down."""
+        if self.slide_next < self.n_steps:
+            self.cubes.on_slide(self.order[self.slide_next], SLIDE_QUEUE)
+            self.slide_next += 1
+
+    def hand_actions(self, tick: int, k: int, step_plan: StepPlan, cube_in_hand: int) -> bool:
+        """The hand's actions at `tick` of step k's plan: let go of the cube (True) or insert a bolt
+        (its hole takes the bolt material)."""
+        if tick == step_plan.release_tick:
+            self.h.hand_release(self.data, cube_in_hand)
+            return True
+        if tick in step_plan.bolt_ticks:
+            n_bolt = step_plan.bolt_ticks.index(tick)
+            holes = self.hole_ids[self.base_of[k // self.joins] + k % self.joins]
+            if n_bolt < len(holes):
+                self.m.geom_matid[holes[n_bolt]] = self.bolt_mat
+        return False
+
+    def tower_swap(self, k: int) -> bool:
+        """After step k: if it finished a tower (not the last), move the tower to the shelf and put
+        the next base on the plate (True)."""
+        joins = self.joins
+        if k % joins == joins - 1 and k + 1 < self.n_steps:
+            tw = k // joins
+            self.cubes.stack(range(self.base_of[tw], self.base_of[tw] + joins + 1), self.layout.shelf[tw])
+            self.cubes.put(self.base_of[tw + 1], self.layout.plate)
+            return True
+        return False
+
+    def record_cubes(self, result: EpisodeResult) -> None:
+        """Where the cubes ended (the towers), into `result.extra["physics"]`."""
+        data, layout, per_tower = self.data, self.layout, self.n_steps // self.n_towers + 1
+        result.extra["physics"] = {
+            "final_cube_positions": [[float(x) for x in data.xpos[b]] for b in self.h.cube_body_ids],
+            "final_cube_quats": [[float(x) for x in data.xquat[b]] for b in self.h.cube_body_ids],
+            "tower_spots": [[float(x) for x in p] for p in layout.shelf[: self.n_towers - 1]] + [
+                [float(x) for x in layout.plate]],
+            "tower_cubes": [list(range(b, b + per_tower)) for b in self.base_of],
+        }
+
+
+class PhysicsEpisode:
+    """One physics episode of the cell with the robot, as an object that is stepped:
+
+        episode = PhysicsEpisode(config, bolts, durations, joins, policy, plan, ...)
+        episode.begin()
+        while not episode.done:
+            episode.advance()
+        result = episode.finish()
+
+    `advance()` runs whole control ticks (`_tick`: commands, MuJoCo, senses, the robot, the human,
+    observers) until the next decision point or the end. Without `decision_ticks` (`jahir-sim run`)
+    there is none and one call runs the episode. With `decision_ticks = n` the start of each
+    delivery is decided from outside (a learning environment, `jahir_sim.env.physics`): from each
+    pick on, after every n-th tick while the barrier has not fired and no start was asked for,
+    `advance` returns; `advance(start=True)` schedules the delivery at the coming tick (kept until
+    the robot is ready), `advance()` waits. The policy then only forecasts (its scheduled start is
+    not used); the light barrier's override stays. The arguments are `run_cell_episode`'s.
+    """
+
+    def __init__(self, config: CellConfig, bolts: Sequence[float] | FloatArray, durations: Sequence[float] | FloatArray,
+                 joins: int, policy: Policy, plan: CellPlan, *, debounce_ticks: int = 1, scenario_name: str = "episode",
+                 seed: int = 0, observers: Sequence[Any] = (), record_hz: float = 30.0,
+                 raise_on_warnings: bool = False, costs: tuple[float, float] = DEFAULT_COSTS,
+                 lines: Sequence[float] | FloatArray | None = None, pause_fraction: float = 1.0,
+                 tracker: Any = None, decision_ticks: int | None = None) -> None:
+        self.wall0 = time.perf_counter()
+        if debounce_ticks < 1:
+            raise ValueError(f"debounce_ticks must be ≥ 1 (got {debounce_ticks})")
+        if decision_ticks is not None and (int(decision_ticks) != decision_ticks or decision_ticks < 1):
+            raise ValueError(f"decision_ticks must be a whole number ≥ 1 or None (got {decision_ticks!r})")
+        self.work = w = _Workplace(config, bolts, durations, joins, plan)
+        self.cell, self.m, self.h, self.data, self.agent = w.cell, w.m, w.h, w.data, w.agent
+        self.u, self.dur, self.n_steps, self.n_sub, self.joins = w.u, w.dur, w.n_steps, w.n_sub, joins
+        self.policy, self.plan, self.timing = policy, plan, plan.timing
+        self.dt = plan.timing.control_dt
+        self.scenario_name, self.seed, self.costs = scenario_name, seed, costs
+        self.raise_on_warnings = raise_on_warnings
+        self.lines, self.pause_fraction = lines, pause_fraction
+        self.tracker = tracker
+        self.decision_ticks = None if decision_ticks is None else int(decision_ticks)
+        self.obs = _Observers(observers, record_hz, self.dt)
+        self.debounce_ticks = debounce_ticks
+        self.done = False
+        #: the cost (cost.wait · wait + cost.hold · hold) of the steps finished so far
+        self.cost_accrued = 0.0
+
+    # --- set-up -------------------------------------------------------------------------------------
+
+    def begin(self) -> None:
+        """The arm at the chute, the hand at rest, ids resolved, records allocated, observers started;
+        then `advance`."""
+        self._pose_arm_and_hand()
+        self._resolve_ids()
+        self._allocate()
+        self._init_state()
+        self.obs.start(self.cell, self.data)
+
+    def _pose_arm_and_hand(self) -> None:
+        h, data, plan = self.h, self.data, self.plan
+        q0 = plan.joints["pick_above"]
+        data.qpos[h.arm_qpos_adr] = q0
+        data.qvel[h.arm_dof_adr] = 0.0
+        data.qpos[h.finger_qpos_adr] = GRIPPER_OPEN
+        h.set_arm(data, q0)
+        h.set_gripper(data, GRIPPER_OPEN)
+        self.mid = mid = h.hand_mocap_id
+        data.mocap_quat[mid] = [1.0, 0.0, 0.0, 0.0]
+        data.mocap_pos[mid] = self.agent.rest_mocap()
+        mujoco.mj_forward(self.m, data)
+
+    def _resolve_ids(self) -> None:
+        """Every id and view the loop indexes, and the sensors."""
+        m, h, data = self.m, self.h, self.data
+        arm_act = h.arm_actuator_ids
+        if not np.array_equal(arm_act, np.arange(arm_act[0], arm_act[0] + 6)):
+            raise ValueError("the arm's actuators must be contiguous in the model")
+        act_adr = h.arm_act_adr
+        if not np.array_equal(act_adr, np.arange(act_adr[0], act_adr[0] + 6)):
+            raise ValueError("the arm's actuator activations must be contiguous in the model")
+        self.qa, self.va = qa, va = int(h.arm_qpos_adr[0]), int(h.arm_dof_adr[0])
+        if not (np.array_equal(h.arm_qpos_adr, np.arange(qa, qa + 6))
+                and np.array_equal(h.arm_dof_adr, np.arange(va, va + 6))):
+            raise ValueError("the arm's joints must be contiguous in the model")
+        a0 = int(arm_act[0])
+        self.robot = RobotController(self.plan, slice(a0, a0 + 6), h.gripper_actuator_id, data.act,
+                                     slice(int(act_adr[0]), int(act_adr[0]) + 6))
+        self.cube_body = h.cube_body_ids
+        self.grasp_site, tcp_site = h.site["hand/grasp"], h.site["gripper/tcp"]
+        self.distance = _Distance(m, h.hand_body_id, self.grasp_site, tcp_site)
+        self.hand_clearance = _HandClearance(m, h.hand_body_id)
+        self.barrier = LightBarrier(m)
+        if self.n_sub > self.barrier.samples:
+            raise ValueError(f"a control tick of {self.n_sub} physics steps is longer than the light barrier's "
+                             f"history ({self.barrier.samples} steps); use a shorter physics.control_dt")
+        self.barrier.bind(data, self.n_sub)
+        self.scenery = SceneryContacts(m, data, self.n_sub)  # the robot against the scenery, every physics step
+        self.cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box")
+                          for c in range(len(self.cube_body))]
+        self.fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
+                        and (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").removeprefix(
+                            "hand/").startswith(FINGERS)]
+        # delivery events as the simulation sees them: start = the gripper's TCP has left the ready
+        # pose by START_TOL, arrival = its grasp point (where it holds the cube's centre) is within
+        # ARRIVE_TOL of the hand-over site
+        self.tcp_xpos, self.tcp_xmat = data.site_xpos[tcp_site], data.site_xmat[tcp_site]
+        self.handover_xpos = data.site_xpos[h.site["handover"]].copy()
+
+    def _allocate(self) -> None:
+        """The records of the simulated arm (qpos, qvel after every tick: limit ratios and tracking
+        are measured on these, not on the plan) and of the planned one; the step events."""
+        timing, dur, n_steps, data = self.timing, self.dur, self.n_steps, self.data
+        self.ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (
+            timing.deliver + timing.fetch + timing.take + 4.0) + 10.0) / self.dt)  # + 4 s a step: > the hand's floor
+        self.qref = np.empty((self.ticks_max + 1, 6))
+        self.qref[0] = self.plan.joints["pick_above"]
+        self.qsim = np.empty((self.ticks_max + 1, 6))
+        self.vsim = np.empty((self.ticks_max + 1, 6))
+        self.qsim[0] = data.qpos[self.qa : self.qa + 6]
+        self.vsim[0] = data.qvel[self.va : self.va + 6]
+        self.ev = self.work.new_events()
+        # what an oracle policy knows: the step as the barrier will measure it (the hand's floor and
+        # the debounce included), as the timing-only mode hands it to the policy
+        u, joins = self.u, self.joins
+        floors = self.agent.floor_table(int(u.max()), joins)[u.astype(np.int64), np.arange(n_steps) % joins]
+        self.known = np.maximum(dur, floors) + (self.debounce_ticks - 1) * self.dt
+
+    def _init_state(self) -> None:
+        self.gate = _Debounce(self.debounce_ticks)
+        self.k = -1  # the current step (its cube was taken at pick k)
+        self.cube_next = 0  # index into the hand-over order of the cube the robot brings next
+        self.step_plan: StepPlan | None = None
+        self.t_fire = math.inf  # barrier of the current step (for k = -1: the hand waiting at t = 0)
+        self.t_pick = 0.0
+        self.tick_pick = 0
+        self.tower_cubes = 1
+        self.cube_in_hand = -1
+        self.held_geom = -1  # the cube the hand holds (welded), which may be in the beam
+        self.tick = 0
+        self.t = 0.0
+        self.step_time = 0.0
+        self.robot_steps = 0  # physics steps with something else than the hand or its cube in the beam
+        self.grasp_gaps: list[float] = []
+        self.ready_tcp = np.zeros(3)
+        self.grasp_buf = np.zeros(3)
+        self.leaving = self.arriving = False
+        self.t_arrived = math.nan
+        self.blocked = False
+        self._decide_online = self.tracker is not None and self.decision_ticks is None
+
+    # --- the control tick ---------------------------------------------------------------------------
+
+    def advance(self, start: bool = False) -> None:
+        """Run control ticks until the next decision point or the end (class docstring); `start`:
+        the decision at the point this call resumes from (start the delivery at the coming tick)."""
+        if start and self.decision_due():
+            self.robot.scheduled = (self.tick + 1) * self.dt
+            self.robot._reschedule()
+        tick_once = self._tick
+        external = self.decision_ticks is not None
+        while not self.done:
+            tick_once()
+            if external and self.decision_due():
+                return
+
+    def decision_due(self) -> bool:
+        """At a decision point (`decision_ticks`): a step with a delivery after it, from its pick
+        on, every `decision_ticks` ticks, while the barrier has not fired and nothing was started."""
+        n = self.decision_ticks
+        return (n is not None and not self.done and 0 <= self.k < self.n_steps - 1 and self.t_fire == math.inf
+                and self.robot.scheduled == math.inf and (self.tick - self.tick_pick) % n == 0)
+
+    def _tick(self) -> None:
+        """One control tick: 1. commands, 2. MuJoCo, 3. the hand and the senses, 4. the robot,
+        5. the human takes the cube, 6. observers and the distance checks."""
+        tick = self.tick
+        if tick >= self.ticks_max:
+            raise RuntimeError(f"episode did not finish within {self.ticks_max * self.dt:.0f} s of simulated time")
+        self._write_commands(tick)
+        t_step = time.perf_counter()
+        mujoco.mj_step(self.m, self.data, self.n_sub)
+        self.step_time += time.perf_counter() - t_step
+        self.tick = tick = tick + 1
+        self.t = t = tick * self.dt
+        self.qsim[tick] = self.data.qpos[self.qa : self.qa + 6]
+        self.vsim[tick] = self.data.qvel[self.va : self.va + 6]
+        self._sense(tick, t)
+        self._robot_phase(t)
+        if self.robot.state == RobotController.AT_HANDOVER and self.t_fire < math.inf:
+            self._maybe_take(tick, t)
+        self._watch(tick, t)
+
+    def _write_commands(self, tick: int) -> None:
+        """1. The robot's ctrl row and the hand's mocap row for the tick ending at (tick + 1)·dt."""
+        robot = self.robot
+        robot.write(self.data.ctrl)
+        self.qref[tick + 1] = robot.q_cmd
+        step_plan = self.step_plan
+        if step_plan is not None:
+            i = tick - step_plan.tick0
+            if i < step_plan.mocap.shape[0]:
+                self.data.mocap_pos[self.mid] = step_plan.mocap[i]
+                if step_plan.quat is not None:
+                    self.data.mocap_quat[self.mid] = step_plan.quat[i]
+
+    def _sense(self, tick: int, t: float) -> None:
+        """3. The hand's actions (release, bolts), the tracker's samples, the light barrier and the
+        sensors' counts of this tick's physics steps."""
+        data = self.data
+        if self.step_plan is not None and self.work.hand_actions(tick, self.k, self.step_plan, self.cube_in_hand):
+            self.held_geom = -1
+        if self.tracker is not None:
+            self.tracker.take(tick, data.site_xpos[self.grasp_site])
+        barrier = self.barrier
+        self.blocked = blocked = barrier.last_blocked(data)
+        self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
+        self.scenery.update()
+        if self.gate.update(blocked):
+            self._barrier_fired(t)
+
+    def _barrier_fired(self, t: float) -> None:
+        """The light barrier has fired: step k's end (the policy observes it; a tower may be done)."""
+        self.t_fire = t
+        k = self.k
+        if k >= 0:
+            measured = t - self.t_pick
+            if self.tracker is not None:
+                self.obs.event(t, "tracker", _tracker_note(self.tracker, self.tracker.finish(t)))
+            self._policy_observe(k, measured)
+            ev = self.ev
+            ev["t_finish"][0, k] = t
+            ev["measured_duration"][0, k] = measured
+            ev["barrier_triggered"][0, k] = t < self.robot.scheduled
+            self.obs.event(t, "barrier", f"step {k + 1}: hand back after {measured:.2f} s")
+            if self.work.tower_swap(k):
+                self.tower_cubes = 1
+        self.robot.barrier_fired(t)
+
+    def _robot_phase(self, t: float) -> None:
+        """4. The robot's state machine (the chute refilled when it is back with a cube) and the
+        delivery's start and arrival as the simulation sees them."""
+        robot = self.robot
+        decide = self._decide_online and self.k >= 0 and self.t_fire == math.inf
+        if decide:
+            _online_decide(self.tracker, robot, t, self.obs.event)
+        what = robot.advance(t)
+        if what == "ready":
+            self.work.refill_chute()
+            if decide:
+                _online_decide(self.tracker, robot, t, self.obs.event)
+            what = robot.advance(t)  # a delivery due at once starts at this tick
+        k = self.k
+        if what == "delivery_start":  # commanded now; seen when the gripper has left the ready pose
+            self.ready_tcp[:] = self.tcp_xpos
+            self.leaving = self.arriving = True
+            if k >= 0:
+                self.ev["late"][0, k] = max(0.0, t - min(robot.scheduled, self.t_fire))
+        if self.leaving and _dist2(self.tcp_xpos, self.ready_tcp) > START_TOL * START_TOL:
+            self.leaving = False
+            self.obs.event(t, "delivery_start", f"cube {self.cube_next + 1}")
+            if k >= 0:
+                self.ev["t_robot_start"][0, k] = t
+        near = ARRIVE_TOL * ARRIVE_TOL
+        if self.arriving and not self.leaving and _dist2(self._grasp_point(), self.handover_xpos) <= near:
+            self.arriving = False
+            self.t_arrived = t
+            self.obs.event(t, "arrival", f"cube {self.cube_next + 1} at the hand-over position")
+            if k >= 0:
+                self.ev["t_robot_arrive"][0, k] = t
+
+    def _grasp_point(self) -> FloatArray:
+        """Where the gripper holds a cube's centre: GRIP_DEPTH beyond the TCP along the tool axis."""
+        b, p, r = self.grasp_buf, self.tcp_xpos, self.tcp_xmat
+        b[0] = p[0] + GRIP_DEPTH * r[2]
+        b[1] = p[1] + GRIP_DEPTH * r[5]
+        b[2] = p[2] + GRIP_DEPTH * r[8]
+        return b
+
+    def _finger_gap(self, cube: int) -> float:
+        """The fingers' distance to the cube's faces now (m; < 0: inside it)."""
+        m, data, g = self.m, self.data, self.cube_geom[cube]
+        return min(mujoco.mj_geomDistance(m, data, f, g, 0.05, None) for f in self.fingers)
+
+    def _maybe_take(self, tick: int, t: float) -> None:
+        """5. With the cube at the hand-over and the step's barrier fired: the human takes it once
+        the take time has passed and its fingers are on it; step k + 1 starts."""
+        if t < self.t_fire + self.timing.take - 1e-9:
+            return
+        cube = self.work.order[self.cube_next]
+        gap = self._finger_gap(cube)
+        if gap > GRASP_REACH:
+            return
+        self.grasp_gaps.append(gap)
+        k = self.k
+        if k >= 0:
+            self._close_step(k)
+        self.k = k = k + 1
+        self.cube_in_hand = cube
+        self.cube_next += 1
+        self.h.hand_grasp(self.m, self.data, cube)
+        self.held_geom = self.cube_geom[cube]
+        self.t_pick, self.tick_pick = t, tick
+        scheduled = self._policy_forecast(k, t)
+        self.robot.begin_fetch(math.inf if self.decision_ticks is not None else scheduled)
+        self._plan_hand(k, tick, t, cube)
+        self.tower_cubes += 1
+        self.gate.rearm()
+        self.t_fire = math.inf
+        self.obs.event(t, "pick", f"step {k + 1}: cube {cube} taken, {int(self.u[k])} bolts")
+
+    def _close_step(self, k: int) -> None:
+        """Step k's delivery outcome at the hand-over: the human's wait and the robot's hold."""
+        ev = self.ev
+        arrived = self.t_arrived if not self.arriving else math.nan  # NaN: never within ARRIVE_TOL
+        ev["human_wait"][0, k] = max(0.0, arrived - ev["t_finish"][0, k])
+        ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - arrived)
+        cost = self.costs[0] * ev["human_wait"][0, k] + self.costs[1] * ev["robot_hold"][0, k]
+        if math.isfinite(cost):
+            self.cost_accrued += float(cost)
+        _emit_step(self.obs.step_hooks, ev, k, self.u, self.dur, self.joins, self.n_steps, self.costs)
+
+    def _policy_forecast(self, k: int, t: float) -> float:
+        """The policy's forecast of step k (picked at t) into the events; its scheduled start."""
+        fc = self.policy.forecast(self.u[k : k + 1], self.known[k : k + 1])
+        scheduled = float(self.timing.to_tick(scheduled_start(t, fc.planned, self.timing.arrival))[0])
+        ev = self.ev
+        ev["t_pick"][0, k] = t
+        ev["predicted"][0, k] = fc.predicted[0]
+        ev["sigma"][0, k] = fc.sigma[0]
+        ev["sigma_total"][0, k] = fc.sigma_total[0]
+        ev["q05"][0, k], ev["q95"][0, k] = (q[0] for q in forecast_quantiles(fc))
+        return scheduled
+
+    def _policy_observe(self, k: int, measured: float) -> None:
+        self.policy.observe(self.u[k : k + 1], np.array([measured]))
+
+    def _plan_hand(self, k: int, tick: int, t: float, cube: int) -> None:
+        """The hand's plan of step k from the cube's pose in it (and the tracker's step begins)."""
+        data, grasp_site = self.data, self.grasp_site
+        offset = data.xpos[self.cube_body[cube]] - data.site_xpos[grasp_site]
+        turn = upright_turn(data.xquat[self.cube_body[cube]])
+        if self.tracker is not None:  # the step's samples start with the pick tick's
+            self.tracker.begin(t, int(self.u[k]), self.tower_cubes)
+            self.tracker.take(tick, data.site_xpos[grasp_site])
+        line = None if self.lines is None else float(self.lines[k])
+        self.step_plan = self.agent.plan_step(tick, float(self.dur[k]), int(self.u[k]), self.tower_cubes, offset,
+                                              turn, line, self.pause_fraction)
+
+    def _watch(self, tick: int, t: float) -> None:
+        """6. Observers at the recording rate, the robot–hand distance and the hand's clearance; the
+        end: the last step's barrier has fired and the robot is back at its ready pose."""
+        if tick % self.obs.record_every == 0:
+            for fn in self.obs.tick_hooks:
+                fn(t, self.data, self.blocked)
+        if tick % DISTANCE_EVERY == 0:
+            self.distance.update(self.data)
+        if tick % HAND_EVERY == 0:
+            self.hand_clearance.update(self.data, self.held_geom)
+        if self.k == self.n_steps - 1 and self.t_fire < math.inf and self.robot.t_ready < math.inf:
+            self.done = True
+
+    # --- the end ------------------------------------------------------------------------------------
+
+    def finish(self) -> EpisodeResult:
+        """The last step's record, the physics figures, the result; observers get `on_end`."""
+        if not self.done:
+            raise RuntimeError("finish() before the episode is done: call advance() until done")
+        ev, last = self.ev, self.n_steps - 1
+        # the last step: no delivery follows it (there is no next cube), so its delivery fields stay
+        # NaN (JSON null), in both modes (`result.without_last_delivery`)
+        for name in ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "late"):
+            ev[name][0, last] = math.nan
+        _emit_step(self.obs.step_hooks, ev, last, self.u, self.dur, self.joins, self.n_steps, self.costs)
+        stats = self._physics_stats()
+        result = EpisodeResult.from_events(
+            scenario=self.scenario_name, seed=self.seed, mode="physics", events=StepEvents(**ev), index=0,
+            bolts=self.u, true_duration=self.dur, steps_per_trial=self.joins, physics=stats,
+            wall_time=time.perf_counter() - self.wall0, costs=self.costs,
+        )
+        if self.tracker is not None:
+            self.obs.online(self.tracker.record())
+        self.work.record_cubes(result)
+        self.obs.end(result, self.step_time)
+        return result
+
+    def _physics_stats(self) -> PhysicsStats:
+        n, dt, limits, data = self.tick + 1, self.dt, self.plan.settings.limits, self.data
+        pvr, par, pjr = limit_ratios(self.qref[:n], dt, limits)
+        vr, ar, jr = simulated_limit_ratios(self.vsim[:n], dt, limits)
+        tracking = float(np.abs(self.qsim[:n] - self.qref[:n]).max())
+        warnings = int(sum(w.number for w in data.warning))
+        if self.raise_on_warnings:
+            check_warnings(data)
+        gaps, distance = self.grasp_gaps, self.distance
+        return PhysicsStats(
+            limit_ratio_velocity=vr, limit_ratio_acceleration=ar, limit_ratio_jerk=jr,
+            planned_limit_ratio_velocity=pvr, planned_limit_ratio_acceleration=par, planned_limit_ratio_jerk=pjr,
+            tracking_error_max=tracking,
+            barrier_blocked_by_robot_steps=self.robot_steps,
+            hand_grasp_gap_max=max(gaps) if gaps else None,
+            robot_scenery_contact_steps=self.scenery.steps,
+            robot_scenery_penetration_max=self.scenery.penetration,
+            hand_scenery_penetration_max=self.hand_clearance.penetration,
+            min_robot_hand_distance=None if distance.minimum == math.inf else float(distance.minimum),
+            robot_hand_contacts=distance.contacts,
+            mujoco_warnings=warnings,
+            physics_steps=self.tick * self.n_sub,
+        )
+
+
+class ExperimentEpisode:
+    """The paper's section-2 experiment in physics, as an object that is stepped like
+    `PhysicsEpisode` (`begin`, `advance`, `done`, `finish`): no robot (the arm stays at its home
+    pose); the human takes every cube from the chute, and a step lasts from one grasp at the chute to
+    the next (`run_experiment_episode` has the details). It has no decision points."""
+
+    def __init__(self, config: CellConfig, bolts: Sequence[float] | FloatArray, durations: Sequence[float] | FloatArray,
+                 joins: int, policy: Policy, plan: CellPlan, *, scenario_name: str = "experiment", seed: int = 0,
+                 observers: Sequence[Any] = (), record_hz: float = 30.0) -> None:
+        self.wall0 = time.perf_counter()
+        self.work = w = _Workplace(config, bolts, durations, joins, plan)  # the arm stays at home (keyframe ctrl)
+        self.cell, self.m, self.h, self.data, self.agent = w.cell, w.m, w.h, w.data, w.agent
+        self.u, self.dur, self.n_steps, self.n_sub, self.joins = w.u, w.dur, w.n_steps, w.n_sub, joins
+        self.policy = policy
+        self.dt = plan.timing.control_dt
+        self.scenario_name, self.seed = scenario_name, seed
+        self.obs = _Observers(observers, record_hz, self.dt)
+        self.done = False
+
+    def begin(self) -> None:
+        """The hand on the front cube of the chute, the sampled step ends, the first grasp."""
+        h, data, agent = self.h, self.data, self.agent
+        self.mid = mid = h.hand_mocap_id
+        pos0, quat0 = agent.slide_mocap()
+        data.mocap_pos[mid] = pos0
+        data.mocap_quat[mid] = quat0
+        mujoco.mj_forward(self.m, data)
+        self.grasp_site = h.site["hand/grasp"]
+        self.obs.start(self.cell, data)
+        self.ev = self.work.new_events()
+        # grasp-to-grasp durations, never shorter than the hand can do them (as `episode.timing.hand_durations`)
+        u, joins, n_steps = self.u, self.joins, self.n_steps
+        floors = agent.floor_table(int(u.max()), joins, experiment=True)
+        steps_dur = np.maximum(self.dur, floors[u.astype(np.int64), np.arange(n_steps) % joins])
+        self.ends = np.cumsum(steps_dur)
+        self.barrier = LightBarrier(self.m)
+        self.k, self.tick, self.step_time = 0, 0, 0.0
+        self._grasp(0, 0)
+
+    def _grasp(self, k: int, tick: int) -> None:
+        """The hand takes step k's cube at the chute (weld on), the policy forecasts, the chute is
+        refilled, the hand's plan of the step."""
+        h, data = self.h, self.data
+        cube = self.work.order[k]
+        h.hand_grasp(self.m, data, cube)
+        t = tick * self.dt
+        r_hand = data.xmat[h.hand_body_id].reshape(3, 3)
+        offset = r_hand.T @ (data.xpos[h.cube_body_ids[cube]] - data.site_xpos[self.grasp_site])
+        self._policy_forecast(k, t)
+        self.obs.event(t, "pick", f"step {k + 1}: cube {cube} taken from the chute, {int(self.u[k])} bolts")
+        self.step_plan = self.agent.plan_experiment_step(tick, float(self.ends[k]), int(self.u[k]),
+                                                         1 + k % self.joins, offset)
+        self.cube_in_hand = cube
+        self.work.refill_chute()
+
+    def _policy_forecast(self, k: int, t: float) -> None:
+        fc = self.policy.forecast(self.u[k : k + 1], self.dur[k : k + 1])
+        ev = self.ev
+        ev["t_pick"][0, k] = t
+        ev["predicted"][0, k], ev["sigma"][0, k], ev["sigma_total"][0, k] = fc.predicted[0], fc.sigma[0], \
+            fc.sigma_total[0]
+        ev["q05"][0, k], ev["q95"][0, k] = (q[0] for q in forecast_quantiles(fc))
+
+    def advance(self, start: bool = False) -> None:
+        """Run control ticks to the end (the experiment has no decision points; `start` is ignored)."""
+        while not self.done:
+            self._tick()
+
+    def _tick(self) -> None:
+        step_plan, data = self.step_plan, self.data
+        i = self.tick - step_plan.tick0
+        if i < step_plan.mocap.shape[0]:
+            data.mocap_pos[self.mid] = step_plan.mocap[i]
+            if step_plan.quat is not None:
+                data.mocap_quat[self.mid] = step_plan.quat[i]
+        t_step = time.perf_counter()
+        mujoco.mj_step(self.m, data, self.n_sub)
+        self.step_time += time.perf_counter() - t_step
+        self.tick = tick = self.tick + 1
+        t = tick * self.dt
+        self.work.hand_actions(tick, self.k, step_plan, self.cube_in_hand)
+        if tick % self.obs.record_every == 0:
+            blocked = self.barrier.blocked(data)
+            for fn in self.obs.tick_hooks:
+                fn(t, data, blocked)
+        if tick >= step_plan.end_tick and t >= self.ends[self.k] - 1e-9:
+            self._step_end(tick, t)
+
+    def _step_end(self, tick: int, t: float) -> None:
+        """The hand is back at the chute: step k's measured duration, the next grasp (or the end)."""
+        k, ev = self.k, self.ev
+        measured = t - ev["t_pick"][0, k]
+        self.policy.observe(self.u[k : k + 1], np.array([measured]))
+        ev["t_finish"][0, k] = t
+        ev["measured_duration"][0, k] = measured
+        self.obs.event(t, "barrier", f"step {k + 1}: back at the chute after {measured:.2f} s")
+        _emit_step(self.obs.step_hooks, ev, k, self.u, self.dur, self.joins, self.n_steps)
+        self.work.tower_swap(k)
+        self.k = k = k + 1
+        if k == self.n_steps:
+            self.done = True
+            return
+        self._grasp(k, tick)
+
+    def finish(self) -> EpisodeResult:
+        if not self.done:
+            raise RuntimeError("finish() before the episode is done: call advance() until done")
+        data = self.data
+        stats = PhysicsStats(
+            limit_ratio_velocity=math.nan, limit_ratio_acceleration=math.nan, limit_ratio_jerk=math.nan,
+            min_robot_hand_distance=None, robot_hand_contacts=0,
+            mujoco_warnings=int(sum(w.number for w in data.warning)), physics_steps=self.tick * self.n_sub,
+        )
+        result = EpisodeResult.from_events(
+            scenario=self.scenario_name, seed=self.seed, mode="physics", events=StepEvents(**self.ev), index=0,
+            bolts=self.u, true_duration=self.dur, steps_per_trial=self.joins, physics=stats,
+            wall_time=time.perf_counter() - self.wall0,
+        )
+        self.work.record_cubes(result)
+        self.obs.end(result, self.step_time)
+        return result
+
+
+def run_to_end(episode: PhysicsEpisode | ExperimentEpisode) -> EpisodeResult:
+    """`begin`, `advance` until done, `finish`: the whole episode."""
+    episode.begin()
+    while not episode.done:
+        episode.advance()
+    return episode.finish()
 
 
 def run_cell_episode(
@@ -560,19 +1159,10 @@ def run_cell_episode(
     joins: int,
     policy: Policy,
     plan: CellPlan,
-    *,
-    debounce_ticks: int = 1,
-    scenario_name: str = "episode",
-    seed: int = 0,
-    observers: Sequence[Any] = (),
-    record_hz: float = 30.0,
-    raise_on_warnings: bool = False,
-    costs: tuple[float, float] = DEFAULT_COSTS,
-    lines: Sequence[float] | FloatArray | None = None,
-    pause_fraction: float = 1.0,
-    tracker: Any = None,
+    **options: Any,
 ) -> EpisodeResult:
-    """Run one episode on an explicit cell, human and policy (what `run_physics_episode` wraps).
+    """Run one episode on an explicit cell, human and policy (what `run_physics_episode` wraps):
+    `PhysicsEpisode(...)` run to its end.
 
     Args:
         config: the cell (e.g. `cell_config_for(bolts, joins)`): towers × (joins + 1) cubes.
@@ -581,8 +1171,10 @@ def run_cell_episode(
         policy: a batch-1 policy (`timing.policies.make_policy(..., batch=1)`).
         plan: the robot's motions and the timing (`episode.plan.plan_cell`), for the same control
             tick; its hand geometry must match `config`'s layout.
-        debounce_ticks: control ticks the beam must stay broken before the barrier fires.
-        record_hz: rate of `on_tick` calls to observers.
+        options (keywords):
+        debounce_ticks: control ticks the beam must stay broken before the barrier fires (default 1).
+        scenario_name, seed: for the result; observers: `EpisodeObserver`s.
+        record_hz: rate of `on_tick` calls to observers (default 30).
         raise_on_warnings: raise `PhysicsError` at the end if MuJoCo raised any warning (by default
             they are counted in `summary.mujoco_warnings`).
         costs: (cost.wait, cost.hold) per second, for the summary's cost_total and cost_mean.
@@ -596,301 +1188,7 @@ def run_cell_episode(
         ValueError: the control tick is not a whole number of physics timesteps, or the inputs
             do not fit together.
     """
-    wall0 = time.perf_counter()
-    if debounce_ticks < 1:
-        raise ValueError(f"debounce_ticks must be ≥ 1 (got {debounce_ticks})")
-    su = _set_up(config, bolts, durations, joins, plan)
-    u, dur, n_steps, n_sub = su.u, su.dur, su.n_steps, su.n_sub
-    cell, m, h, data, agent = su.cell, su.m, su.h, su.data, su.agent
-    base_of, deliver_order, layout, cubes = su.base_of, su.order, su.layout, su.cubes
-    hole_ids, bolt_mat = su.hole_ids, su.bolt_mat
-    cubes_per_tower = joins + 1
-    barrier = LightBarrier(m)
-    timing = plan.timing
-    dt = timing.control_dt
-    q0 = plan.joints["pick_above"]
-    data.qpos[h.arm_qpos_adr] = q0
-    data.qvel[h.arm_dof_adr] = 0.0
-    data.qpos[h.finger_qpos_adr] = GRIPPER_OPEN
-    h.set_arm(data, q0)
-    h.set_gripper(data, GRIPPER_OPEN)
-    mid = h.hand_mocap_id
-    data.mocap_quat[mid] = [1.0, 0.0, 0.0, 0.0]
-    data.mocap_pos[mid] = agent.rest_mocap()
-    mujoco.mj_forward(m, data)
-
-    # --- ids resolved once ------------------------------------------------------------------------
-    arm_act = h.arm_actuator_ids
-    if not np.array_equal(arm_act, np.arange(arm_act[0], arm_act[0] + 6)):
-        raise ValueError("the arm's actuators must be contiguous in the model")
-    a0, a1 = int(arm_act[0]), int(arm_act[0]) + 6
-    g_act = h.gripper_actuator_id
-    cube_body = h.cube_body_ids
-    grasp_site, tcp_site = h.site["hand/grasp"], h.site["gripper/tcp"]
-    distance = _Distance(m, h.hand_body_id, grasp_site, tcp_site)
-    hand_clearance = _HandClearance(m, h.hand_body_id)
-    step_time = 0.0
-
-    ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (timing.deliver + timing.fetch
-                     + timing.take + 4.0) + 10.0) / dt)  # + 4 s a step: more than the hand's floor adds
-    qref = np.empty((ticks_max + 1, 6))
-    qref[0] = q0
-    # the simulated arm after every tick (joint angles and qvel): the limit ratios and the tracking
-    # error are measured on these, not on the plan
-    qa = int(h.arm_qpos_adr[0])
-    va = int(h.arm_dof_adr[0])
-    if not (np.array_equal(h.arm_qpos_adr, np.arange(qa, qa + 6))
-            and np.array_equal(h.arm_dof_adr, np.arange(va, va + 6))):
-        raise ValueError("the arm's joints must be contiguous in the model")
-    qsim = np.empty((ticks_max + 1, 6))
-    vsim = np.empty((ticks_max + 1, 6))
-    qsim[0] = data.qpos[qa : qa + 6]
-    vsim[0] = data.qvel[va : va + 6]
-    qpos, qvel = data.qpos, data.qvel
-    tick_hooks = _hooks(observers, "on_tick")
-    event_hooks = _hooks(observers, "on_event")
-    step_hooks = _hooks(observers, "on_step")
-    for fn in _hooks(observers, "on_start"):
-        fn(cell, data)
-    record_every = max(1, round(1.0 / (record_hz * dt)))
-
-    def event(t: float, kind: str, text: str) -> None:
-        for fn in event_hooks:
-            fn(t, kind, text)
-
-    ev = {name: np.full((1, n_steps), np.nan) for name in StepEvents.__dataclass_fields__}
-    ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
-    ev["late"] = np.zeros((1, n_steps))
-
-    # what an oracle policy knows: the step as the barrier will measure it (the hand's floor and the
-    # debounce included), as the timing-only mode hands it to the policy
-    floors = agent.floor_table(int(u.max()), joins)[u.astype(np.int64), np.arange(n_steps) % joins]
-    known = np.maximum(dur, floors) + (debounce_ticks - 1) * dt
-
-    # --- state ------------------------------------------------------------------------------------
-    act_adr = h.arm_act_adr
-    if not np.array_equal(act_adr, np.arange(act_adr[0], act_adr[0] + 6)):
-        raise ValueError("the arm's actuator activations must be contiguous in the model")
-    robot = RobotController(plan, slice(a0, a1), g_act, data.act, slice(int(act_adr[0]), int(act_adr[0]) + 6))
-    gate = _Debounce(debounce_ticks)
-    k = -1  # the current step (its cube was taken at pick k)
-    cube_next = 0  # index into deliver_order of the cube the robot brings next
-    slide_next = SLIDE_QUEUE  # index into deliver_order of the next cube to refill the chute
-    step_plan: StepPlan | None = None
-    t_fire = math.inf  # barrier of the current step (for k = -1: the hand waiting at t = 0)
-    t_pick = 0.0
-    tower_cubes = 1
-    cube_in_hand = -1
-    tick = 0
-    # bound once: the loop below runs ~10⁵ times
-    ctrl, mocap_pos, mocap_quat, mj_step, clock, read_barrier = data.ctrl, data.mocap_pos, data.mocap_quat, \
-        mujoco.mj_step, time.perf_counter, barrier.last_blocked
-    foreign_steps = barrier.foreign_steps
-    if n_sub > barrier.samples:
-        raise ValueError(f"a control tick of {n_sub} physics steps is longer than the light barrier's history "
-                         f"({barrier.samples} steps); use a shorter physics.control_dt")
-    barrier.bind(data, n_sub)
-    scenery = SceneryContacts(m, data, n_sub)  # the robot against the table, chute, posts, ... every physics step
-    cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box") for c in range(len(cube_body))]
-    held_geom = -1  # the cube the hand holds (welded), which may be in the beam
-    fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
-               and (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").removeprefix("hand/").startswith(FINGERS)]
-    grasp_gaps: list[float] = []
-
-    def finger_gap(cube: int) -> float:
-        """The fingers' distance to the cube's faces now (m; < 0: inside it)."""
-        return min(mujoco.mj_geomDistance(m, data, f, cube_geom[cube], 0.05, None) for f in fingers)
-
-    robot_steps = 0  # physics steps with something else than the hand or its cube in the beam
-    # delivery events as the simulation sees them: start = the gripper's TCP has left the ready pose by
-    # START_TOL, arrival = its grasp point (where it holds the cube's centre) is within ARRIVE_TOL of the
-    # hand-over site
-    tcp_xpos = data.site_xpos[tcp_site]
-    tcp_xmat = data.site_xmat[tcp_site]
-    handover_xpos = data.site_xpos[h.site["handover"]].copy()
-    grasp_buf = np.zeros(3)
-
-    def grasp_point() -> FloatArray:
-        """Where the gripper holds a cube's centre: GRIP_DEPTH beyond the TCP along the tool axis."""
-        grasp_buf[0] = tcp_xpos[0] + GRIP_DEPTH * tcp_xmat[2]
-        grasp_buf[1] = tcp_xpos[1] + GRIP_DEPTH * tcp_xmat[5]
-        grasp_buf[2] = tcp_xpos[2] + GRIP_DEPTH * tcp_xmat[8]
-        return grasp_buf
-    ready_tcp = np.zeros(3)
-    leaving = arriving = False
-    t_arrived = math.nan
-    while True:
-        if tick >= ticks_max:
-            raise RuntimeError(f"episode did not finish within {ticks_max * dt:.0f} s of simulated time")
-        # 1. commands for the tick ending at (tick + 1)·dt
-        robot.write(ctrl)
-        qref[tick + 1] = robot.q_cmd
-        if step_plan is not None:
-            i = tick - step_plan.tick0
-            if i < step_plan.mocap.shape[0]:
-                mocap_pos[mid] = step_plan.mocap[i]
-                if step_plan.quat is not None:
-                    mocap_quat[mid] = step_plan.quat[i]
-        # 2. physics
-        t_step = clock()
-        mj_step(m, data, n_sub)
-        step_time += clock() - t_step
-        tick += 1
-        t = tick * dt
-        qsim[tick] = qpos[qa : qa + 6]
-        vsim[tick] = qvel[va : va + 6]
-        # 3. the hand's actions and the light barrier
-        if step_plan is not None:
-            if tick == step_plan.release_tick:
-                h.hand_release(data, cube_in_hand)
-                held_geom = -1
-            elif tick in step_plan.bolt_ticks:
-                n_bolt = step_plan.bolt_ticks.index(tick)
-                holes = hole_ids[base_of[k // joins] + k % joins]
-                if n_bolt < len(holes):
-                    m.geom_matid[holes[n_bolt]] = bolt_mat
-        if tracker is not None:
-            tracker.take(tick, data.site_xpos[grasp_site])
-        blocked = read_barrier(data)
-        robot_steps += foreign_steps(data, n_sub, held_geom)
-        scenery.update()
-        if gate.update(blocked):
-            t_fire = t
-            if k >= 0:
-                measured = t - t_pick
-                if tracker is not None:
-                    event(t, "tracker", _tracker_note(tracker, tracker.finish(t)))
-                policy.observe(u[k : k + 1], np.array([measured]))
-                ev["t_finish"][0, k] = t
-                ev["measured_duration"][0, k] = measured
-                ev["barrier_triggered"][0, k] = t < robot.scheduled
-                event(t, "barrier", f"step {k + 1}: hand back after {measured:.2f} s")
-                if k % joins == joins - 1 and k + 1 < n_steps:
-                    tw = k // joins
-                    cubes.stack(range(base_of[tw], base_of[tw] + cubes_per_tower), layout.shelf[tw])
-                    cubes.put(base_of[tw + 1], layout.plate)
-                    tower_cubes = 1
-            robot.barrier_fired(t)
-        # 4. the robot
-        if tracker is not None and k >= 0 and t_fire == math.inf:
-            _online_decide(tracker, robot, t, event)
-        what = robot.advance(t)
-        if what == "ready":
-            if slide_next < n_steps:
-                cubes.on_slide(deliver_order[slide_next], SLIDE_QUEUE)
-                slide_next += 1
-            if tracker is not None and k >= 0 and t_fire == math.inf:
-                _online_decide(tracker, robot, t, event)
-            what = robot.advance(t)  # a delivery due at once starts at this tick
-        if what == "delivery_start":  # commanded now; seen when the gripper has left the ready pose
-            ready_tcp[:] = tcp_xpos
-            leaving, arriving = True, True
-            if k >= 0:
-                ev["late"][0, k] = max(0.0, t - min(robot.scheduled, t_fire))
-        if leaving and _dist2(tcp_xpos, ready_tcp) > START_TOL * START_TOL:
-            leaving = False
-            event(t, "delivery_start", f"cube {cube_next + 1}")
-            if k >= 0:
-                ev["t_robot_start"][0, k] = t
-        if arriving and not leaving and _dist2(grasp_point(), handover_xpos) <= ARRIVE_TOL * ARRIVE_TOL:
-            arriving = False
-            t_arrived = t
-            event(t, "arrival", f"cube {cube_next + 1} at the hand-over position")
-            if k >= 0:
-                ev["t_robot_arrive"][0, k] = t
-        if (robot.state == robot.AT_HANDOVER and t_fire < math.inf and t >= t_fire + timing.take - 1e-9
-                and (gap := finger_gap(deliver_order[cube_next])) <= GRASP_REACH):
-            # 5. the human takes the cube (its fingers are on it): step k + 1 starts
-            grasp_gaps.append(gap)
-            if k >= 0:
-                arrived = t_arrived if not arriving else math.nan  # NaN: never within ARRIVE_TOL
-                ev["human_wait"][0, k] = max(0.0, arrived - ev["t_finish"][0, k])
-                ev["robot_hold"][0, k] = max(0.0, ev["t_finish"][0, k] - arrived)
-                _emit_step(step_hooks, ev, k, u, dur, joins, n_steps, costs)
-            k += 1
-            cube_in_hand = deliver_order[cube_next]
-            cube_next += 1
-            h.hand_grasp(m, data, cube_in_hand)
-            held_geom = cube_geom[cube_in_hand]
-            t_pick = t
-            fc = policy.forecast(u[k : k + 1], known[k : k + 1])
-            robot.begin_fetch(float(timing.to_tick(scheduled_start(t, fc.planned, timing.arrival))[0]))
-            ev["t_pick"][0, k] = t
-            ev["predicted"][0, k] = fc.predicted[0]
-            ev["sigma"][0, k] = fc.sigma[0]
-            ev["sigma_total"][0, k] = fc.sigma_total[0]
-            ev["q05"][0, k], ev["q95"][0, k] = (q[0] for q in forecast_quantiles(fc))
-            offset = data.xpos[cube_body[cube_in_hand]] - data.site_xpos[grasp_site]
-            turn = upright_turn(data.xquat[cube_body[cube_in_hand]])
-            if tracker is not None:  # the step's samples start with the pick tick's
-                tracker.begin(t, int(u[k]), tower_cubes)
-                tracker.take(tick, data.site_xpos[grasp_site])
-            line = None if lines is None else float(lines[k])
-            step_plan = agent.plan_step(tick, float(dur[k]), int(u[k]), tower_cubes, offset, turn, line, pause_fraction)
-            tower_cubes += 1
-            gate.rearm()
-            t_fire = math.inf
-            event(t, "pick", f"step {k + 1}: cube {cube_in_hand} taken, {int(u[k])} bolts")
-        # 6. observers and the robot–hand distance
-        if tick % record_every == 0:
-            for fn in tick_hooks:
-                fn(t, data, blocked)
-        if tick % DISTANCE_EVERY == 0:
-            distance.update(data)
-        if tick % HAND_EVERY == 0:
-            hand_clearance.update(data, held_geom)
-        if k == n_steps - 1 and t_fire < math.inf and robot.t_ready < math.inf:
-            break
-
-    # the last step: no delivery follows it (there is no next cube), so its delivery fields stay
-    # NaN (JSON null), in both modes (`result.without_last_delivery`)
-    last = n_steps - 1
-    for name in ("t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "late"):
-        ev[name][0, last] = math.nan
-    _emit_step(step_hooks, ev, last, u, dur, joins, n_steps, costs)
-
-    pvr, par, pjr = limit_ratios(qref[: tick + 1], dt, plan.settings.limits)
-    vr, ar, jr = simulated_limit_ratios(vsim[: tick + 1], dt, plan.settings.limits)
-    tracking = float(np.abs(qsim[: tick + 1] - qref[: tick + 1]).max())
-    warnings = int(sum(w.number for w in data.warning))
-    if raise_on_warnings:
-        check_warnings(data)
-    stats = PhysicsStats(
-        limit_ratio_velocity=vr,
-        limit_ratio_acceleration=ar,
-        limit_ratio_jerk=jr,
-        planned_limit_ratio_velocity=pvr,
-        planned_limit_ratio_acceleration=par,
-        planned_limit_ratio_jerk=pjr,
-        tracking_error_max=tracking,
-        barrier_blocked_by_robot_steps=robot_steps,
-        hand_grasp_gap_max=max(grasp_gaps) if grasp_gaps else None,
-        robot_scenery_contact_steps=scenery.steps,
-        robot_scenery_penetration_max=scenery.penetration,
-        hand_scenery_penetration_max=hand_clearance.penetration,
-        min_robot_hand_distance=None if distance.minimum == math.inf else float(distance.minimum),
-        robot_hand_contacts=distance.contacts,
-        mujoco_warnings=warnings,
-        physics_steps=tick * n_sub,
-    )
-    events = StepEvents(**ev)
-    result = EpisodeResult.from_events(
-        scenario=scenario_name,
-        seed=seed,
-        mode="physics",
-        events=events,
-        index=0,
-        bolts=u,
-        true_duration=dur,
-        steps_per_trial=joins,
-        physics=stats,
-        wall_time=time.perf_counter() - wall0,
-        costs=costs,
-    )
-    if tracker is not None:
-        for fn in _hooks(observers, "on_online"):
-            fn(tracker.record())
-    return _finish(result, su, step_time, observers)
+    return run_to_end(PhysicsEpisode(config, bolts, durations, joins, policy, plan, **options))
 
 
 def run_experiment_episode(
@@ -900,14 +1198,11 @@ def run_experiment_episode(
     joins: int,
     policy: Policy,
     plan: CellPlan,
-    *,
-    scenario_name: str = "experiment",
-    seed: int = 0,
-    observers: Sequence[Any] = (),
-    record_hz: float = 30.0,
+    **options: Any,
 ) -> EpisodeResult:
-    """The paper's section-2 experiment in physics: no robot (the arm stays at its home pose); the
-    human takes every cube from the chute, and a step lasts from one grasp at the chute to the next.
+    """The paper's section-2 experiment in physics (`ExperimentEpisode` run to its end): no robot
+    (the arm stays at its home pose); the human takes every cube from the chute, and a step lasts
+    from one grasp at the chute to the next.
 
     The hand grasps the front cube (weld on) at t = 0, builds it in (`HumanAgent.plan_experiment_step`)
     and is back on the next front cube at the sampled durations' cumulative sums (so rounding to the
@@ -915,117 +1210,10 @@ def run_experiment_episode(
     base stands on the plate as in the robot episode (30 grasps build 6 towers of 6). The chute is
     refilled from the magazine after each grasp, finished towers are moved to the shelf. The policy
     forecasts at each grasp and observes the measured duration (as `episode.timing.experiment_events`
-    with the sampled one). Robot fields, wait and hold are null; no robot–hand distance.
+    with the sampled one). Robot fields, wait and hold are null; no robot–hand distance. Options:
+    scenario_name, seed, observers, record_hz.
     """
-    wall0 = time.perf_counter()
-    su = _set_up(config, bolts, durations, joins, plan)  # the arm stays at its home pose (keyframe ctrl)
-    u, dur, n_steps, n_sub = su.u, su.dur, su.n_steps, su.n_sub
-    cell, m, h, data, agent = su.cell, su.m, su.h, su.data, su.agent
-    base_of, order, layout, cubes = su.base_of, su.order, su.layout, su.cubes
-    hole_ids, bolt_mat = su.hole_ids, su.bolt_mat
-    cubes_per_tower = joins + 1
-    dt = plan.timing.control_dt
-    mid = h.hand_mocap_id
-    pos0, quat0 = agent.slide_mocap()
-    data.mocap_pos[mid] = pos0
-    data.mocap_quat[mid] = quat0
-    mujoco.mj_forward(m, data)
-    grasp_site = h.site["hand/grasp"]
-    tick_hooks = _hooks(observers, "on_tick")
-    event_hooks = _hooks(observers, "on_event")
-    step_hooks = _hooks(observers, "on_step")
-    for fn in _hooks(observers, "on_start"):
-        fn(cell, data)
-    record_every = max(1, round(1.0 / (record_hz * dt)))
-    ev = {name: np.full((1, n_steps), np.nan) for name in StepEvents.__dataclass_fields__}
-    ev["barrier_triggered"] = np.zeros((1, n_steps), dtype=bool)
-    ev["late"] = np.zeros((1, n_steps))
-    # grasp-to-grasp durations, never shorter than the hand can do them (as `episode.timing.hand_durations`)
-    floors = agent.floor_table(int(u.max()), joins, experiment=True)
-    steps_dur = np.maximum(dur, floors[u.astype(np.int64), np.arange(n_steps) % joins])
-    ends = np.cumsum(steps_dur)
-    barrier = LightBarrier(m)
-
-    def grasp(k: int, tick: int) -> StepPlan:
-        cube = order[k]
-        h.hand_grasp(m, data, cube)
-        t = tick * dt
-        r_hand = data.xmat[h.hand_body_id].reshape(3, 3)
-        offset = r_hand.T @ (data.xpos[h.cube_body_ids[cube]] - data.site_xpos[grasp_site])
-        fc = policy.forecast(u[k : k + 1], dur[k : k + 1])
-        ev["t_pick"][0, k] = t
-        ev["predicted"][0, k], ev["sigma"][0, k], ev["sigma_total"][0, k] = fc.predicted[0], fc.sigma[0], \
-            fc.sigma_total[0]
-        ev["q05"][0, k], ev["q95"][0, k] = (q[0] for q in forecast_quantiles(fc))
-        for fn in event_hooks:
-            fn(t, "pick", f"step {k + 1}: cube {cube} taken from the chute, {int(u[k])} bolts")
-        return agent.plan_experiment_step(tick, float(ends[k]), int(u[k]), 1 + k % joins, offset)
-
-    k, tick, step_time = 0, 0, 0.0
-    step_plan = grasp(0, 0)
-    slide_next = SLIDE_QUEUE
-    if slide_next < n_steps:
-        cubes.on_slide(order[slide_next], SLIDE_QUEUE)
-        slide_next += 1
-    cube_in_hand = order[0]
-    quat = step_plan.quat
-    while True:
-        i = tick - step_plan.tick0
-        if i < step_plan.mocap.shape[0]:
-            data.mocap_pos[mid] = step_plan.mocap[i]
-            if quat is not None:
-                data.mocap_quat[mid] = quat[i]
-        t_step = time.perf_counter()
-        mujoco.mj_step(m, data, n_sub)
-        step_time += time.perf_counter() - t_step
-        tick += 1
-        t = tick * dt
-        if tick == step_plan.release_tick:
-            h.hand_release(data, cube_in_hand)
-        elif tick in step_plan.bolt_ticks:
-            holes = hole_ids[base_of[k // joins] + k % joins]
-            n_bolt = step_plan.bolt_ticks.index(tick)
-            if n_bolt < len(holes):
-                m.geom_matid[holes[n_bolt]] = bolt_mat
-        if tick % record_every == 0:
-            blocked = barrier.blocked(data)
-            for fn in tick_hooks:
-                fn(t, data, blocked)
-        if tick >= step_plan.end_tick and t >= ends[k] - 1e-9:
-            measured = t - ev["t_pick"][0, k]
-            policy.observe(u[k : k + 1], np.array([measured]))
-            ev["t_finish"][0, k] = t
-            ev["measured_duration"][0, k] = measured
-            for fn in event_hooks:
-                fn(t, "barrier", f"step {k + 1}: back at the chute after {measured:.2f} s")
-            _emit_step(step_hooks, ev, k, u, dur, joins, n_steps)
-            if k % joins == joins - 1 and k + 1 < n_steps:
-                tw = k // joins
-                cubes.stack(range(base_of[tw], base_of[tw] + cubes_per_tower), layout.shelf[tw])
-                cubes.put(base_of[tw + 1], layout.plate)
-            k += 1
-            if k == n_steps:
-                break
-            step_plan = grasp(k, tick)
-            quat = step_plan.quat
-            cube_in_hand = order[k]
-            if slide_next < n_steps:
-                cubes.on_slide(order[slide_next], SLIDE_QUEUE)
-                slide_next += 1
-    stats = PhysicsStats(
-        limit_ratio_velocity=math.nan,
-        limit_ratio_acceleration=math.nan,
-        limit_ratio_jerk=math.nan,
-        min_robot_hand_distance=None,
-        robot_hand_contacts=0,
-        mujoco_warnings=int(sum(w.number for w in data.warning)),
-        physics_steps=tick * n_sub,
-    )
-    result = EpisodeResult.from_events(
-        scenario=scenario_name, seed=seed, mode="physics", events=StepEvents(**ev), index=0, bolts=u,
-        true_duration=dur, steps_per_trial=joins, physics=stats, wall_time=time.perf_counter() - wall0,
-    )
-    return _finish(result, su, step_time, observers)
+    return run_to_end(ExperimentEpisode(config, bolts, durations, joins, policy, plan, **options))
 
 
 def experiment_table_physics(scenario: Any, seed: int, result: EpisodeResult) -> tuple[Any, dict[str, FloatArray]]:
