@@ -8,7 +8,10 @@
 
 `scenario` is a path to a scenario file or a loaded `Scenario`; `overrides` are scenario settings by
 dotted name, `make("s.toml", **{"task.towers": 1})`, or with `__` for the dot, `task__towers=1`.
-Physics mode (a `dm_control.rl.control.Environment`) is not built yet: `mode="physics"` says so.
+- `make(scenario, mode="physics", ...)` → a `dm_control.rl.control.Environment` (`physics`) whose
+  task drives the physics episode `jahir-sim run` runs (`episode.physics.PhysicsEpisode`) and whose
+  physics is the cell's MJCF as a `dm_control.mujoco.Physics`; as a `gymnasium.Env` through Shimmy's
+  `DmControlCompatibilityV0`, registered as `jahir_sim/Handover-v0`.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from jahir_sim.scenario import Scenario
 
 __all__ = ["MODES", "make", "make_gymnasium", "resolve_scenario"]
 
-MODES: tuple[str, ...] = ("timing",)
+MODES: tuple[str, ...] = ("timing", "physics")
 
 
 def resolve_scenario(scenario: str | Path | Scenario, overrides: dict[str, Any] | None = None) -> Scenario:
@@ -42,10 +45,12 @@ def make(scenario: str | Path | Scenario, mode: str = "timing", seed: int | None
     """The learning environment of `scenario` (module docstring). `seed`: the first episode's seed
     (episode n is seed + n; None: the scenario's `seed`); `decision_ticks`: control ticks between
     decisions (`env.decision_dt`)."""
-    if mode == "physics":
-        raise NotImplementedError("mode='physics' is not built yet (issue 13, part 4); use mode='timing'")
     if mode not in MODES:
         raise ValueError(f"mode: must be one of {', '.join(MODES)} (got {mode!r})")
+    if mode == "physics":
+        from jahir_sim.env.physics import make_physics_env
+
+        return make_physics_env(resolve_scenario(scenario, overrides), seed=seed, decision_ticks=decision_ticks)
     from jahir_sim.env.timing import HandoverTimingEnv
 
     return HandoverTimingEnv(resolve_scenario(scenario, overrides), seed=seed, decision_ticks=decision_ticks)
@@ -58,6 +63,10 @@ def make_gymnasium(scenario: str | Path | Scenario | None = None, mode: str = "t
     from jahir_sim.env.gym import GymnasiumEnv, default_scenario
 
     env = make(default_scenario() if scenario is None else scenario, mode, seed, decision_ticks, **overrides)
+    if mode == "physics":
+        from jahir_sim.env.gym import physics_gymnasium
+
+        return physics_gymnasium(env, render_mode)
     return GymnasiumEnv(env, render_mode=render_mode)
 
 

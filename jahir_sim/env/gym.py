@@ -24,9 +24,10 @@ from gymnasium import spaces
 
 from jahir_sim.scenario import Scenario
 
-__all__ = ["TIMING_ID", "GymnasiumEnv", "default_scenario", "register", "space_of"]
+__all__ = ["PHYSICS_ID", "TIMING_ID", "GymnasiumEnv", "default_scenario", "physics_gymnasium", "register", "space_of"]
 
 TIMING_ID = "jahir_sim/HandoverTiming-v0"
+PHYSICS_ID = "jahir_sim/Handover-v0"
 
 
 def default_scenario() -> Scenario:
@@ -84,7 +85,19 @@ class GymnasiumEnv(gymnasium.Env[dict[str, np.ndarray], int]):
         return self._obs(ts.observation), float(ts.reward), bool(ts.last()), False, self._info()
 
 
+def physics_gymnasium(env: Any, render_mode: str | None = None) -> gymnasium.Env[Any, Any]:
+    """The physics-mode environment (a `dm_control.rl.control.Environment`) as a `gymnasium.Env`:
+    Shimmy's `DmControlCompatibilityV0` (its `reset(seed=s)` reseeds `task.random`, which makes the
+    next episode seed s, `jahir_sim.env.physics`); render modes "rgb_array", "depth_array" (dm_control's
+    `physics.render`)."""
+    from shimmy.dm_control_compatibility import DmControlCompatibilityV0
+
+    return DmControlCompatibilityV0(env, render_mode=render_mode)
+
+
 def register() -> None:
-    """Register `TIMING_ID` with Gymnasium (idempotent)."""
+    """Register `TIMING_ID` and `PHYSICS_ID` with Gymnasium (idempotent)."""
     if TIMING_ID not in gymnasium.registry:
         gymnasium.register(id=TIMING_ID, entry_point="jahir_sim.env:make_gymnasium", kwargs={"mode": "timing"})
+    if PHYSICS_ID not in gymnasium.registry:
+        gymnasium.register(id=PHYSICS_ID, entry_point="jahir_sim.env:make_gymnasium", kwargs={"mode": "physics"})

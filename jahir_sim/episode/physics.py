@@ -1,6 +1,10 @@
 """The physics closed loop: one episode of the JAHIR cell in MuJoCo (docs/cell-and-motion.md, "The closed loop").
 
-The runner owns the clock. Each control tick (control_dt, a whole number of physics steps) it
+The episode is an object that is stepped (`PhysicsEpisode`; `ExperimentEpisode` without the robot):
+`begin()`, `advance()` until `done` (one call without decision points; with `decision_ticks` it
+returns at each decision point, for a learning environment), `finish()` → `EpisodeResult`;
+`run_physics_episode` is that loop (`run_to_end`). The episode owns the clock. Each control tick
+(control_dt, a whole number of physics steps) it
 
 1. writes the robot's command (a row of the current precomputed motion table, `episode.plan`: the
    servos' set-point rates, which MuJoCo integrates at every physics step) and the hand's mocap
@@ -85,6 +89,7 @@ SHELF_Y = 0.48
 #: cube's faces, measured with mj_geomDistance in the simulated state.
 GRASP_REACH = 0.002
 FINGERS = ("index", "middle", "ring", "little", "thumb")
+_clock, _mj_step = time.perf_counter, mujoco.mj_step  # bound once: the loop runs ~10⁵ times
 
 
 
@@ -417,15 +422,19 @@ def scenario_episode(scenario: Any, seed: int, observers: Sequence[Any] = (), *,
         return ExperimentEpisode(cfg, draw.bolts, draw.durations, joins, policy, plan, scenario_name=name,
                                  seed=seed, observers=observers, record_hz=scenario.physics.record_hz)
     tracker = None
-    if scenario.policy == "online" and decision_ticks is None:
+    if scenario.policy == "online" or decision_ticks is not None:  # an agent decides on the tracker's samples
         from jahir_sim.timing.online import OnlinePolicy, StepTracker
         from jahir_sim.timing.tracker import TrackerStream
 
-        assert isinstance(policy, OnlinePolicy)
+        online = policy
+        if not isinstance(online, OnlinePolicy):
+            from jahir_sim.episode.timing import online_settings
+
+            online = OnlinePolicy(scenario.timer_params(), 1, online_settings(scenario))
         from jahir_sim.episode.timing import presented_turn
 
         agent, turn = HumanAgent(plan.hand, plan.timing.control_dt), presented_turn(plan)
-        tracker = StepTracker(policy, TrackerStream(policy.settings.tracker, seed),
+        tracker = StepTracker(online, TrackerStream(online.settings.tracker, seed),
                               lambda bolts, cubes: agent.outline(bolts, cubes, turn))
     return PhysicsEpisode(
         cfg,
@@ -729,8 +738,9 @@ class PhysicsEpisode:
         self.qref[0] = self.plan.joints["pick_above"]
         self.qsim = np.empty((self.ticks_max + 1, 6))
         self.vsim = np.empty((self.ticks_max + 1, 6))
-        self.qsim[0] = data.qpos[self.qa : self.qa + 6]
-        self.vsim[0] = data.qvel[self.va : self.va + 6]
+        self.arm_qpos, self.arm_qvel = data.qpos[self.qa : self.qa + 6], data.qvel[self.va : self.va + 6]  # views
+        self.qsim[0] = self.arm_qpos
+        self.vsim[0] = self.arm_qvel
         self.ev = self.work.new_events()
         # what an oracle policy knows: the step as the barrier will measure it (the hand's floor and
         # the debounce included), as the timing-only mode hands it to the policy
@@ -790,13 +800,13 @@ class PhysicsEpisode:
         if tick >= self.ticks_max:
             raise RuntimeError(f"episode did not finish within {self.ticks_max * self.dt:.0f} s of simulated time")
         self._write_commands(tick)
-        t_step = time.perf_counter()
-        mujoco.mj_step(self.m, self.data, self.n_sub)
-        self.step_time += time.perf_counter() - t_step
+        t_step = _clock()
+        _mj_step(self.m, self.data, self.n_sub)
+        self.step_time += _clock() - t_step
         self.tick = tick = tick + 1
         self.t = t = tick * self.dt
-        self.qsim[tick] = self.data.qpos[self.qa : self.qa + 6]
-        self.vsim[tick] = self.data.qvel[self.va : self.va + 6]
+        self.qsim[tick] = self.arm_qpos
+        self.vsim[tick] = self.arm_qvel
         self._sense(tick, t)
         self._robot_phase(t)
         if self.robot.state == RobotController.AT_HANDOVER and self.t_fire < math.inf:
@@ -819,8 +829,9 @@ class PhysicsEpisode:
     def _sense(self, tick: int, t: float) -> None:
         """3. The hand's actions (release, bolts), the tracker's samples, the light barrier and the
         sensors' counts of this tick's physics steps."""
-        data = self.data
-        if self.step_plan is not None and self.work.hand_actions(tick, self.k, self.step_plan, self.cube_in_hand):
+        data, sp = self.data, self.step_plan
+        if (sp is not None and (tick == sp.release_tick or tick in sp.bolt_ticks)
+                and self.work.hand_actions(tick, self.k, sp, self.cube_in_hand)):
             self.held_geom = -1
         if self.tracker is not None:
             self.tracker.take(tick, data.site_xpos[self.grasp_site])

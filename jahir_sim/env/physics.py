@@ -1,0 +1,241 @@
+"""The hand-over decision as a `dm_control.rl.control.Environment` over the physics episode.
+
+`make(scenario, mode="physics")` (`jahir_sim.env`) builds it. Its physics is a
+`dm_control.mujoco.Physics` on the cell `jahir-sim run` builds (the project's MJCF, compiled by
+`cell.build_cell`), so `env.physics.named.data.qpos["robot/j1"]` and `env.physics.render()` work; its
+task (`HandoverTask`) drives the very episode object `jahir-sim run` runs
+(`episode.physics.PhysicsEpisode`, built by `scenario_episode`), not a copy:
+
+- **Decision.** The episode is made with `decision_ticks`: from each pick on, after every
+  `decision_ticks` control ticks while the light barrier has not fired and no start was asked for,
+  `PhysicsEpisode.advance` returns and the agent chooses `start` ∈ {0, 1}; 1 schedules the delivery at
+  the coming tick (kept until the robot is ready). The light barrier's override stays. After a start
+  (or the barrier) the next time step is the next step's first decision tick: the transition covers
+  the ticks in between. The episode's policy is the paper's Kalman timer (`KalmanPolicy`): it gives ẑ
+  and σ_total, its scheduled start is not used.
+- **Observations**: the keys and specs of the timing-mode environment (`env.timing`), measured in the
+  simulation: the tracker's samples are those of the hand's grasp site at each control tick (the
+  `online` policy's `StepTracker`, with the episode seed's `TrackerStream`), seen `tracker.latency`
+  s late; `bolts_seen` and `return_seen` are the online module's detector on the samples seen so far;
+  the robot flags are its state machine's (`robot_at_handover` at the pick tick, as in timing mode).
+- **Reward**: −(cost.wait · human wait + cost.hold · robot hold) of the steps whose hand-over happened
+  in the transition (a step's wait and hold are known when the human takes the cube); summed over an
+  episode, −`cost_total` of the episode's result. Discount 1; the last time step has discount 0 (as
+  `dm_env.termination`), at the episode's end (the last step's barrier and the robot ready: the
+  episode `jahir-sim run` runs to), where `env.task.result` is its `EpisodeResult`.
+- **Seeds.** Episode n of `make(..., seed=s)` is `jahir-sim run --seed s+n`'s. The episode seed comes
+  from the task's `random` (dm_control's `task.random`): a `RandomState(s)` as dm_control's
+  `Task(random=s)` and Shimmy's `reset(seed=s)` make it gives episode s, after which the task takes
+  `RandomState(s + 1)` for the next; any other `RandomState` gives a seed drawn from it. Every random
+  draw of the episode (the human, the tracker's noise and losses) comes from the episode seed.
+
+MuJoCo is stepped by the episode (`mj_step(m, d, n_sub)` per control tick, as in `jahir-sim run`), so
+`CellPhysics.step`, which `control.Environment.step` calls after the task's `before_step`, does
+nothing; `CellPhysics.after_reset` does nothing either (the episode's `begin` has computed the
+state), so an environment's episode is `jahir-sim run`'s tick for tick.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+from dm_control.mujoco import wrapper
+from dm_control.rl import control
+from dm_env import specs
+
+from jahir_sim.env.timing import VELOCITY_SPAN, HandoverTimingEnv
+from jahir_sim.episode.physics import PhysicsEpisode, RobotController, scenario_episode
+from jahir_sim.scenario import Scenario
+from jahir_sim.timing.online import RETURN_A, TRAY_RADIUS, Features, features
+
+__all__ = ["CellPhysics", "HandoverTask", "episode_seed", "make_physics_env"]
+
+#: RandomState's MT19937 has 624 words; a freshly seeded one stands at position 624
+_MT_N = 624
+
+
+class CellPhysics(dm_mujoco.Physics):
+    """The cell's model and data as a dm_control `Physics` (named indexing, rendering). The episode
+    steps MuJoCo itself, so `step` and `after_reset` do nothing (module docstring)."""
+
+    def step(self, nstep: int = 1) -> None:
+        """Nothing: `HandoverTask.before_step` has advanced the episode (its own `mj_step` calls)."""
+
+    def after_reset(self) -> None:
+        """Nothing: the episode's `begin` has posed the cell and run `mj_forward`."""
+
+    def load(self, episode: PhysicsEpisode) -> None:
+        """Point this physics at `episode`'s model and data (a new cell each episode: the cubes' holes
+        are the drawn bolts)."""
+        self._reload_from_data(wrapper.MjData(episode.data))
+
+
+def episode_seed(random: np.random.RandomState) -> int:
+    """The episode seed from a task's `random`: s if it is fresh from `RandomState(s)`, else a seed
+    drawn from it."""
+    state = random.get_state()
+    key, pos = state[1], state[2]
+    s = int(key[0])
+    if pos == _MT_N and np.array_equal(np.random.RandomState(s).get_state()[1], key):
+        return s
+    return int(random.randint(0, 2**31 - 1))
+
+
+class HandoverTask(control.Task):  # type: ignore[misc]
+    """When to start the next delivery, in the physics episode (module docstring)."""
+
+    def __init__(self, scenario: Scenario, seed: int, decision_ticks: int = 1) -> None:
+        self._random = np.random.RandomState(seed)  # the attribute Shimmy's reset(seed=...) replaces
+        self.scenario = scenario
+        self.decision_ticks = decision_ticks
+        self.params = scenario.timer_params()
+        from jahir_sim.episode.timing import online_settings
+
+        self.settings = online_settings(scenario)
+        self._timing = HandoverTimingEnv(scenario, seed=seed, decision_ticks=decision_ticks)  # its specs, checks
+        #: the hand-over position (m, world): the hand's position before any sample is seen
+        self.hand_rest = np.asarray(self._timing.hand_rest)
+        self.episode: PhysicsEpisode | None = None
+        self.episode_seed: int | None = None
+        self.result: Any = None
+
+    def new_episode(self, seed: int) -> PhysicsEpisode:
+        """The episode `jahir-sim run --seed seed` runs, with the start decided by the agent."""
+        from jahir_sim.timing.policies import KalmanPolicy
+
+        episode = scenario_episode(self.scenario, seed, policy=KalmanPolicy(self.params, 1),
+                                   decision_ticks=self.decision_ticks)
+        assert isinstance(episode, PhysicsEpisode)
+        return episode
+
+    @property
+    def random(self) -> np.random.RandomState:
+        """The task's random state (dm_control's `task.random`): it gives the next episode's seed."""
+        return self._random
+
+    # -- dm_control's Task ------------------------------------------------------------------------
+
+    def initialize_episode(self, physics: CellPhysics) -> None:
+        seed = episode_seed(self.random)
+        self._random = np.random.RandomState(seed + 1)  # the next episode's
+        self.episode_seed = seed
+        self.episode = ep = self.new_episode(seed)
+        self.result = None
+        ep.begin()
+        physics.load(ep)
+        self._last_pos, self._last_vel = self.hand_rest.copy(), np.zeros(3)
+        self._cost = 0.0
+        self._feats: Features | None = None
+        self._feats_step: tuple[float, int] = (math.nan, -1)
+        self._feats_n = 0
+        self._advance(False)
+
+    def before_step(self, action: Any, physics: CellPhysics) -> None:
+        a = int(np.asarray(action).reshape(()))
+        if a not in (0, 1):
+            raise ValueError(f"action must be 0 (wait) or 1 (start the delivery now), got {action!r}")
+        self._advance(bool(a))
+
+    def _advance(self, start: bool) -> None:
+        ep = self.episode
+        assert ep is not None
+        before = ep.cost_accrued
+        ep.advance(start)
+        self._cost = ep.cost_accrued - before
+        if ep.done:
+            self.result = ep.finish()
+
+    def get_reward(self, physics: CellPhysics) -> float:
+        return -self._cost
+
+    def get_termination(self, physics: CellPhysics) -> float | None:
+        assert self.episode is not None
+        return 0.0 if self.episode.done else None
+
+    def action_spec(self, physics: CellPhysics) -> specs.DiscreteArray:
+        return specs.DiscreteArray(2, dtype=np.int64, name="start")
+
+    def observation_spec(self, physics: CellPhysics) -> dict[str, specs.Array]:
+        return self._timing.observation_spec()  # the timing-mode environment's keys and specs
+
+    def get_observation(self, physics: CellPhysics) -> dict[str, Any]:
+        ep = self.episode
+        assert ep is not None
+        k = ep.k
+        elapsed = max(0.0, ep.t - ep.t_pick)
+        pos, vel, bolts_seen, return_seen = self._tracked(ep, elapsed)
+        state = ep.robot.state
+        at_handover = float(state == RobotController.AT_HANDOVER or ep.tick == ep.tick_pick)
+        ready = float(state == RobotController.READY and not at_handover)
+        f64 = np.float64
+        return {
+            "bolts": f64(ep.u[k]),
+            "elapsed": f64(elapsed),
+            "z_hat": f64(ep.ev["predicted"][0, k]),
+            "sigma_total": f64(ep.ev["sigma_total"][0, k]),
+            "hand_position": pos,
+            "hand_velocity": vel,
+            "bolts_seen": f64(bolts_seen),
+            "return_seen": f64(return_seen),
+            "robot_ready": f64(ready),
+            "robot_moving": f64(1.0 - ready - at_handover),
+            "robot_at_handover": f64(at_handover),
+            "barrier": f64(bool(ep.ev["barrier_triggered"][0, k - 1]) if k >= 1 else 0.0),
+        }
+
+    def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """The tracker's latest sample seen at `elapsed` (lost ones skipped), the velocity over ≥
+        VELOCITY_SPAN, the tray visits and the return reach the online module has seen."""
+        tr = ep.tracker
+        assert tr is not None
+        latency = self.settings.tracker.latency
+        n = int(np.searchsorted(tr.t_s[: tr.n], elapsed - latency + 1e-9, side="right"))
+        t_s, p = tr.t_s[:n], tr.pos[:n]
+        ok = np.flatnonzero(~np.isnan(p[:, 0]))
+        if ok.size:
+            i = int(ok[-1])
+            self._last_pos = p[i].copy()
+            older = ok[t_s[ok] <= t_s[i] - VELOCITY_SPAN + 1e-9]
+            if older.size:
+                j = int(older[-1])
+                self._last_vel = (p[i] - p[j]) / (t_s[i] - t_s[j])
+        if n == 0 or tr.outline is None:  # nothing seen yet, or the episode's end (the tracker finished)
+            return self._last_pos.copy(), self._last_vel.copy(), 0.0, 0.0
+        feats = self._features(tr, n)
+        seen = float(np.searchsorted(np.asarray(feats.tray_seen), elapsed + 1e-9, side="right"))
+        back = float(elapsed >= feats.return_seen - 1e-9)
+        return self._last_pos.copy(), self._last_vel.copy(), seen, back
+
+    def _features(self, tr: Any, n: int) -> Features:
+        """`timing.online.features` on the step's first n samples. It is causal (a visit or the
+        return reach is found at a sample from that sample and the ones before), and it can only
+        change with a sample within TRAY_RADIUS of the tray or RETURN_A above `up` (smoothed): so it
+        is recomputed only when such a sample has come (tests/test_env_physics.py checks the
+        shortcut against computing it every time)."""
+        step = (tr.t_pick, tr.bolts)
+        if self._feats is None or self._feats_step != step or n < self._feats_n:
+            self._feats, self._feats_step, self._feats_n = None, step, 0
+        new = tr.sm[self._feats_n : n]
+        if self._feats is None or n > self._feats_n and _may_change(new, tr.outline):
+            self._feats = features(tr.t_s[:n], tr.pos[:n], tr.outline, self.settings, tr.bolts, tr.sm[:n])
+        self._feats_n = n
+        return self._feats
+
+
+def _may_change(sm: np.ndarray, outline: Any) -> bool:
+    """Whether smoothed samples `sm` could add a tray visit or the return reach (`_features`)."""
+    with np.errstate(invalid="ignore"):
+        near = np.einsum("ij,ij->i", sm - outline.tray, sm - outline.tray) < TRAY_RADIUS * TRAY_RADIUS
+        return bool(near.any() or (sm[:, 2] - outline.up[2] >= RETURN_A).any())
+
+
+def make_physics_env(scenario: Scenario, seed: int | None = None, decision_ticks: int = 1) -> control.Environment:
+    """The physics-mode environment of `scenario` (module docstring); `seed` None: the scenario's."""
+    first = int(scenario.seed if seed is None else seed)
+    task = HandoverTask(scenario, first, int(decision_ticks))
+    physics = CellPhysics(wrapper.MjData(task.new_episode(first).data))
+    n_sub = int(round(scenario.physics.control_dt / physics.timestep()))
+    return control.Environment(physics, task, n_sub_steps=n_sub * int(decision_ticks), legacy_step=False)

@@ -1,0 +1,176 @@
+"""The physics-mode learning environment (jahir_sim.env.make(..., mode="physics")): dm_env and
+Gymnasium conformance, the same simulation as `jahir-sim run` (an agent that starts when `kalman`
+would gets −cost_total, with the very same events), dm_control's named indexing and rendering, and
+the seeds (all on one tower)."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control is imported: headless rendering
+
+import subprocess
+import sys
+import unittest
+import warnings
+from pathlib import Path
+
+import dm_env
+import gymnasium
+import numpy as np
+from dm_env import test_utils
+from gymnasium.utils.env_checker import check_env
+
+import jahir_sim.env as jenv
+from jahir_sim.env.physics import episode_seed
+from jahir_sim.episode.physics import run_physics_episode
+from jahir_sim.timing.online import features
+
+ROOT = Path(__file__).resolve().parents[1]
+KALMAN = ROOT / "scenarios" / "policy_kalman.toml"
+ONE_TOWER = {"task.towers": 1}
+EVENTS = ("t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "human_wait", "robot_hold", "measured_duration",
+          "predicted", "sigma_total")
+
+#: The warnings `check_env` may give on the physics environment (through Shimmy's wrapper), and why
+#: they are not defects: elapsed time, ẑ, σ_total, the bolts and the hand's tracked position and
+#: velocity have no physical upper (or, for positions, velocities and ẑ, lower) bound, so their Boxes
+#: are unbounded rather than clipped at a made-up value (as in timing mode, tests/test_env.py). Every
+#: other warning fails the test.
+CHECK_ENV_ALLOWED: tuple[str, ...] = (
+    "A Box observation space maximum value is infinity",
+    "A Box observation space minimum value is -infinity",
+)
+
+
+def kalman_agent(env: dm_env.Environment) -> tuple[float, int, list[dict[str, np.ndarray]]]:
+    """Start each delivery at the tick `kalman` would (`scheduled_start` on the tick grid: the first
+    tick at or after t_pick + ẑ − arrival; `advance(start=True)` starts at the coming tick, so the
+    agent says 1 when the coming tick reaches it). The summed reward, the time steps, the observations."""
+    arrival, dt = env.task._timing.timing.arrival, env.task._timing.control_dt
+    ts = env.reset()
+    total, n, seen = 0.0, 0, [ts.observation]
+    while not ts.last():
+        o = ts.observation
+        ts = env.step(int(o["elapsed"] + dt >= o["z_hat"] - arrival - 1e-9))
+        total += ts.reward
+        n += 1
+        seen.append(ts.observation)
+    return total, n, seen
+
+
+def test_kalman_agent_gets_minus_cost_total_of_jahir_sim_run() -> None:
+    """Same simulation: the env's episode and `run_physics_episode` with policy kalman (what
+    `jahir-sim run --policy kalman` runs, physics mode) for the same seed. The issue's tolerance is
+    the 50 ms event tolerance (|Σ reward + cost_total| ≤ (cost.wait + cost.hold) · 0.05 s per step);
+    since the env drives the same episode object tick for tick, the events are in fact identical and
+    the sums agree to float rounding (1e-9), which is asserted too."""
+    scenario = jenv.resolve_scenario(KALMAN, ONE_TOWER)
+    for seed in (1, 2):
+        env = jenv.make(scenario, mode="physics", seed=seed)
+        total, n, _ = kalman_agent(env)
+        run = run_physics_episode(scenario, seed)
+        cost = run.summary["cost_total"]
+        n_steps = len(run.steps)
+        tol = (scenario.costs[0] + scenario.costs[1]) * 0.05 * (n_steps - 1)
+        assert abs(total + cost) <= tol
+        assert abs(total + cost) <= 1e-9
+        got = env.task.result
+        for a, b in zip(got.steps, run.steps, strict=True):
+            for field in EVENTS:
+                assert a[field] == b[field], (seed, a["step"], field)
+        assert n > 100  # a decision every tick
+        # the comparison is not vacuous: kalman started some deliveries itself, before the barrier
+        assert not all(st["barrier_triggered"] for st in run.steps[:-1]), seed
+        assert cost > 0
+
+
+def test_observations_and_the_feature_shortcut() -> None:
+    """Observations lie in their specs; `bolts_seen` and `return_seen` (features recomputed only when
+    a sample could change them) equal `timing.online.features` computed afresh at every time step."""
+    env = jenv.make(KALMAN, mode="physics", seed=3, decision_ticks=2, **ONE_TOWER)
+    spec = env.observation_spec()
+    ts = env.reset()
+    rng = np.random.default_rng(3)
+    task = env.task
+    latency = task.settings.tracker.latency
+    checked = visits = 0
+    while not ts.last():
+        o = ts.observation
+        for key, s in spec.items():
+            s.validate(o[key])
+        tr = task.episode.tracker
+        if tr.outline is not None and tr.n:
+            n = int(np.searchsorted(tr.t_s[: tr.n], o["elapsed"] - latency + 1e-9, side="right"))
+            ref = features(tr.t_s[:n], tr.pos[:n], tr.outline, task.settings, tr.bolts)
+            assert o["bolts_seen"] == np.searchsorted(np.asarray(ref.tray_seen), o["elapsed"] + 1e-9, side="right")
+            assert o["return_seen"] == float(o["elapsed"] >= ref.return_seen - 1e-9)
+            checked += 1
+            visits += int(o["bolts_seen"] > 0)
+        assert o["robot_ready"] + o["robot_moving"] + o["robot_at_handover"] == 1.0
+        ts = env.step(int(rng.random() < 0.004))
+    assert checked > 300 and visits > 30  # the tray visits were seen, and checked
+
+
+class PhysicsEnvConformance(test_utils.EnvironmentTestMixin, unittest.TestCase):
+    """dm_env's own conformance tests, on episodes that end (one tower, a decision every 10 ticks)."""
+
+    def make_object_under_test(self) -> dm_env.Environment:
+        return jenv.make(KALMAN, mode="physics", seed=0, decision_ticks=10, **ONE_TOWER)
+
+    def make_action_sequence(self):  # type: ignore[no-untyped-def]
+        rng = np.random.default_rng(0)
+        for _ in range(120):  # whole episodes: starts early and late
+            yield int(rng.random() < 0.25)
+
+
+def test_seeds_map_as_in_timing_mode() -> None:
+    """Episode n of make(seed=s) is seed s + n; a RandomState(s) put in `task.random` (Shimmy's
+    reset(seed=s)) makes the next episode seed s; another RandomState gives a seed drawn from it."""
+    env = jenv.make(KALMAN, mode="physics", seed=11, **ONE_TOWER)
+    env.reset()
+    assert env.task.episode_seed == 11
+    env.reset()
+    assert env.task.episode_seed == 12
+    gym_env = jenv.make_gymnasium(KALMAN, mode="physics", seed=11, **ONE_TOWER)
+    gym_env.reset(seed=5)
+    assert gym_env.unwrapped._env.task.episode_seed == 5
+    used = np.random.RandomState(5)
+    used.rand()
+    assert episode_seed(used) != 5
+    assert episode_seed(np.random.RandomState(2**31 + 7)) == 2**31 + 7
+
+
+def test_named_indexing_and_render() -> None:
+    """`env.physics` is the cell's own model: named qpos is the episode's arm joint; render() gives
+    pixels (a subprocess, MUJOCO_GL=egl: the GL backend is fixed when dm_control is first imported)."""
+    env = jenv.make(KALMAN, mode="physics", seed=1, **ONE_TOWER)
+    env.reset()
+    for _ in range(50):
+        env.step(0)
+    ep = env.task.episode
+    q = env.physics.named.data.qpos["robot/j1"]
+    assert q.shape == (1,) and float(q[0]) == float(ep.data.qpos[ep.h.arm_qpos_adr[0]])
+    assert env.physics.data.ptr is ep.data  # the episode's MjData itself
+    code = (
+        "import numpy as np, jahir_sim.env as e\n"
+        f"env = e.make({str(KALMAN)!r}, mode='physics', seed=1, **{{'task.towers': 1}})\n"
+        "env.reset()\n"
+        "img = env.physics.render(height=120, width=160)\n"
+        "print(img.shape, img.dtype, float(img.std()))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}, check=True)
+    shape, dtype, std = out.stdout.split(")")[0] + ")", out.stdout.split()[-2], float(out.stdout.split()[-1])
+    assert shape == "(120, 160, 3" + ")" and dtype == "uint8" and std > 5.0
+
+
+def test_gymnasium_check_env_handover_v0() -> None:
+    env = gymnasium.make("jahir_sim/Handover-v0", scenario=KALMAN, seed=1, decision_ticks=20, **ONE_TOWER)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    messages = [str(w.message) for w in caught]
+    unexpected = [m for m in messages if not any(a in m for a in CHECK_ENV_ALLOWED)]
+    assert unexpected == []
+    assert len(caught) > 0  # the allow-list is exercised (the check ran)
