@@ -1,7 +1,14 @@
 """How fast the timing-mode learning environment steps (issue 13's target: ≥ 20,000 decision steps/s
-on one core).
+on one core), and the physics-mode one against `jahir-sim run` (target ≤ 1.15×).
 
     PYTHONPATH=$PWD python scripts/bench_env.py [--scenario scenarios/nominal.toml] [--episodes 5]
+    PYTHONPATH=$PWD python scripts/bench_env.py --physics [--episodes 5]     # physics mode only
+
+Physics mode (`--physics`): one-tower episodes of `make(scenario, mode="physics")` (reset included: it
+builds the episode's cell), a decision every control tick, with the agent that starts when `kalman`
+would, against `run_physics_episode` of the same scenario (policy kalman) and seed — the same
+episode, event for event (tests/test_env_physics.py) — interleaved seed by seed after a warm-up;
+prints each pair's ratio, the median and the ratio of the totals.
 
 Runs whole episodes of `jahir_sim.env.make(scenario)` (a decision every control tick) with an agent
 that starts when `kalman` would (the cheapest agent that still ends every step by a start), and the
@@ -28,7 +35,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios/nominal.toml"))
     ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--physics", action="store_true", help="the physics-mode environment against jahir-sim run")
     args = ap.parse_args()
+    if args.physics:
+        _physics(args.scenario, args.episodes)
+        return
     scenario = load_scenario(args.scenario)
     timing = cell_timing(scenario)
     seeds = list(range(scenario.seed, scenario.seed + args.episodes + 1))
@@ -63,6 +74,45 @@ def main() -> None:
     for s in seeds[1:]:
         run_timing_batch(scenario, [s])
     print(f"jahir-sim run --mode timing: {(time.perf_counter() - w0) / args.episodes * 1e3:.1f} ms an episode")
+
+
+def _physics(path: str, episodes: int) -> None:
+    import os
+    import statistics
+
+    import numpy as np
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from jahir_sim.env import resolve_scenario
+    from jahir_sim.episode.physics import run_physics_episode
+
+    scenario = resolve_scenario(path, {"task.towers": 1, "policy": "kalman"})
+    timing = cell_timing(scenario)
+    arrival, dt = timing.arrival, timing.control_dt
+    env = make(scenario, mode="physics", seed=scenario.seed)
+    pairs = []
+    for i in range(episodes + 1):
+        seed = scenario.seed + i
+        env.task._random = np.random.RandomState(seed)  # this seed's episode
+        w0 = time.perf_counter()
+        ts, n, total = env.reset(), 0, 0.0
+        while not ts.last():
+            o = ts.observation
+            ts = env.step(int(o["elapsed"] + dt >= o["z_hat"] - arrival - 1e-9))
+            n, total = n + 1, total + ts.reward
+        t_env = time.perf_counter() - w0
+        w0 = time.perf_counter()
+        result = run_physics_episode(scenario, seed)
+        t_run = time.perf_counter() - w0
+        same = abs(total + result.summary["cost_total"]) <= 1e-9
+        print(f"seed {seed}: env {t_env:6.2f} s ({n} decisions), run_physics_episode {t_run:6.2f} s, "
+              f"ratio {t_env / t_run:.3f}{'' if same else '  (rewards differ from cost_total!)'}"
+              f"{'  (warm-up)' if i == 0 else ''}")
+        if i:
+            pairs.append((t_env, t_run))
+    ratios = [a / b for a, b in pairs]
+    print(f"physics env / run_physics_episode, one tower: median {statistics.median(ratios):.3f}, "
+          f"totals {sum(a for a, _ in pairs) / sum(b for _, b in pairs):.3f} (target ≤ 1.15)")
 
 
 if __name__ == "__main__":

@@ -145,8 +145,6 @@ def test_bad_arguments() -> None:
         jenv.make(NOMINAL, decision_ticks=0)
     with pytest.raises(ValueError, match="mode"):
         jenv.make(NOMINAL, mode="bogus")
-    with pytest.raises(NotImplementedError, match="physics"):
-        jenv.make(NOMINAL, mode="physics")
     env = jenv.make(NOMINAL, **{"task.towers": 1})
     env.reset()
     with pytest.raises(ValueError, match="action"):

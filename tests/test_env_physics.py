@@ -18,6 +18,7 @@ from pathlib import Path
 import dm_env
 import gymnasium
 import numpy as np
+import pytest
 from dm_env import test_utils
 from gymnasium.utils.env_checker import check_env
 
@@ -122,6 +123,17 @@ class PhysicsEnvConformance(test_utils.EnvironmentTestMixin, unittest.TestCase):
         rng = np.random.default_rng(0)
         for _ in range(120):  # whole episodes: starts early and late
             yield int(rng.random() < 0.25)
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="decision_ticks"):
+        jenv.make(KALMAN, mode="physics", decision_ticks=0)
+    with pytest.raises(ValueError, match="task.robot"):
+        jenv.make(ROOT / "scenarios" / "experiment.toml", mode="physics")
+    env = jenv.make(KALMAN, mode="physics", **ONE_TOWER)
+    env.reset()
+    with pytest.raises(ValueError, match="action"):
+        env.step(2)
 
 
 def test_seeds_map_as_in_timing_mode() -> None:

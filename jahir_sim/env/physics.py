@@ -38,7 +38,7 @@ state), so an environment's episode is `jahir-sim run`'s tick for tick.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from dm_control import mujoco as dm_mujoco
@@ -76,15 +76,15 @@ class CellPhysics(dm_mujoco.Physics):
 def episode_seed(random: np.random.RandomState) -> int:
     """The episode seed from a task's `random`: s if it is fresh from `RandomState(s)`, else a seed
     drawn from it."""
-    state = random.get_state()
+    state = cast(tuple[Any, ...], random.get_state(legacy=True))  # ("MT19937", key, pos, ...)
     key, pos = state[1], state[2]
     s = int(key[0])
-    if pos == _MT_N and np.array_equal(np.random.RandomState(s).get_state()[1], key):
+    if pos == _MT_N and np.array_equal(cast(tuple[Any, ...], np.random.RandomState(s).get_state(legacy=True))[1], key):
         return s
     return int(random.randint(0, 2**31 - 1))
 
 
-class HandoverTask(control.Task):  # type: ignore[misc]
+class HandoverTask(control.Task):
     """When to start the next delivery, in the physics episode (module docstring)."""
 
     def __init__(self, scenario: Scenario, seed: int, decision_ticks: int = 1) -> None:
@@ -219,7 +219,7 @@ class HandoverTask(control.Task):  # type: ignore[misc]
         if self._feats is None or self._feats_step != step or n < self._feats_n:
             self._feats, self._feats_step, self._feats_n = None, step, 0
         new = tr.sm[self._feats_n : n]
-        if self._feats is None or n > self._feats_n and _may_change(new, tr.outline):
+        if self._feats is None or (n > self._feats_n and _may_change(new, tr.outline)):
             self._feats = features(tr.t_s[:n], tr.pos[:n], tr.outline, self.settings, tr.bolts, tr.sm[:n])
         self._feats_n = n
         return self._feats
@@ -237,5 +237,5 @@ def make_physics_env(scenario: Scenario, seed: int | None = None, decision_ticks
     first = int(scenario.seed if seed is None else seed)
     task = HandoverTask(scenario, first, int(decision_ticks))
     physics = CellPhysics(wrapper.MjData(task.new_episode(first).data))
-    n_sub = int(round(scenario.physics.control_dt / physics.timestep()))
+    n_sub = round(scenario.physics.control_dt / physics.timestep())
     return control.Environment(physics, task, n_sub_steps=n_sub * int(decision_ticks), legacy_step=False)
