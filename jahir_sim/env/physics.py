@@ -128,8 +128,9 @@ class HandoverTask(control.Task):
         physics.load(ep)
         self._last_pos, self._last_vel = self.hand_rest.copy(), np.zeros(3)
         self._cost = 0.0
+        self._step: tuple[float, int] = (math.nan, -1)
+        self._scan_n, self._ok_i = 0, -1
         self._feats: Features | None = None
-        self._feats_step: tuple[float, int] = (math.nan, -1)
         self._feats_n = 0
         self._advance(False)
 
@@ -188,19 +189,27 @@ class HandoverTask(control.Task):
 
     def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[np.ndarray, np.ndarray, float, float]:
         """The tracker's latest sample seen at `elapsed` (lost ones skipped), the velocity over ≥
-        VELOCITY_SPAN, the tray visits and the return reach the online module has seen."""
+        VELOCITY_SPAN, the tray visits and the return reach the online module has seen. The step's
+        samples are scanned once each (they only grow within a step)."""
         tr = ep.tracker
         assert tr is not None
-        latency = self.settings.tracker.latency
-        n = int(np.searchsorted(tr.t_s[: tr.n], elapsed - latency + 1e-9, side="right"))
-        t_s, p = tr.t_s[:n], tr.pos[:n]
-        ok = np.flatnonzero(~np.isnan(p[:, 0]))
-        if ok.size:
-            i = int(ok[-1])
+        step = (tr.t_pick, tr.bolts)
+        if step != self._step:  # a new step: its tracker arrays start again
+            self._step, self._scan_n, self._ok_i, self._feats, self._feats_n = step, 0, -1, None, 0
+        n = int(np.searchsorted(tr.t_s[: tr.n], elapsed - self.settings.tracker.latency + 1e-9, side="right"))
+        t_s, p = tr.t_s, tr.pos
+        i = self._ok_i
+        for j in range(self._scan_n, n):
+            if not math.isnan(p[j, 0]):
+                i = j
+        self._scan_n = max(self._scan_n, n)
+        if i != self._ok_i:
+            self._ok_i = i
             self._last_pos = p[i].copy()
-            older = ok[t_s[ok] <= t_s[i] - VELOCITY_SPAN + 1e-9]
-            if older.size:
-                j = int(older[-1])
+            j = int(np.searchsorted(t_s[:i], t_s[i] - VELOCITY_SPAN + 1e-9, side="right")) - 1
+            while j >= 0 and math.isnan(p[j, 0]):
+                j -= 1
+            if j >= 0:
                 self._last_vel = (p[i] - p[j]) / (t_s[i] - t_s[j])
         if n == 0 or tr.outline is None:  # nothing seen yet, or the episode's end (the tracker finished)
             return self._last_pos.copy(), self._last_vel.copy(), 0.0, 0.0
@@ -210,26 +219,36 @@ class HandoverTask(control.Task):
         return self._last_pos.copy(), self._last_vel.copy(), seen, back
 
     def _features(self, tr: Any, n: int) -> Features:
-        """`timing.online.features` on the step's first n samples. It is causal (a visit or the
-        return reach is found at a sample from that sample and the ones before), and it can only
-        change with a sample within TRAY_RADIUS of the tray or RETURN_A above `up` (smoothed): so it
-        is recomputed only when such a sample has come (tests/test_env_physics.py checks the
+        """`timing.online.features` on the step's first n samples, recomputed only when the samples
+        that came since could change it (`_may_change`; tests/test_env_physics.py checks the
         shortcut against computing it every time)."""
-        step = (tr.t_pick, tr.bolts)
-        if self._feats is None or self._feats_step != step or n < self._feats_n:
-            self._feats, self._feats_step, self._feats_n = None, step, 0
-        new = tr.sm[self._feats_n : n]
-        if self._feats is None or (n > self._feats_n and _may_change(new, tr.outline)):
+        if self._feats is None or (n > self._feats_n and _may_change(tr.sm, self._feats_n, n, tr.outline,
+                                                                      self._feats, tr.bolts)):
             self._feats = features(tr.t_s[:n], tr.pos[:n], tr.outline, self.settings, tr.bolts, tr.sm[:n])
-        self._feats_n = n
+        self._feats_n = max(self._feats_n, n)
         return self._feats
 
 
-def _may_change(sm: np.ndarray, outline: Any) -> bool:
-    """Whether smoothed samples `sm` could add a tray visit or the return reach (`_features`)."""
-    with np.errstate(invalid="ignore"):
-        near = np.einsum("ij,ij->i", sm - outline.tray, sm - outline.tray) < TRAY_RADIUS * TRAY_RADIUS
-        return bool(near.any() or (sm[:, 2] - outline.up[2] >= RETURN_A).any())
+def _may_change(sm: np.ndarray, lo: int, hi: int, outline: Any, feats: Features, bolts: int) -> bool:
+    """Whether smoothed samples sm[lo:hi], after sm[:lo] gave `feats`, could change `features`. It is
+    causal: a tray visit is found at a sample within TRAY_RADIUS of the tray (its hysteresis state
+    becomes 1 only there), and while fewer than `bolts` visits are found nothing else counts; after
+    them the return reach is found at a sample RETURN_A above `up` (its sustained run and the second
+    point need such samples); once its `return_seen` is known nothing changes. NaN rows count as
+    neither (as in `features`). The thresholds here are 1 % wider than its: a sample at a threshold
+    recomputes rather than being missed through rounding."""
+    if feats.return_seen < math.inf:
+        return False
+    tray, r2, up, rise = outline.tray, (1.01 * TRAY_RADIUS) ** 2, float(outline.up[2]), 0.99 * RETURN_A
+    want_tray = len(feats.tray) < bolts
+    for j in range(lo, hi):
+        x, y, z = float(sm[j, 0]), float(sm[j, 1]), float(sm[j, 2])
+        if want_tray:
+            if (x - tray[0]) ** 2 + (y - tray[1]) ** 2 + (z - tray[2]) ** 2 < r2:
+                return True
+        elif z - up >= rise:
+            return True
+    return False
 
 
 def make_physics_env(scenario: Scenario, seed: int | None = None, decision_ticks: int = 1) -> control.Environment:
