@@ -8,7 +8,8 @@ Physics mode (`--physics`): one-tower episodes of `make(scenario, mode="physics"
 builds the episode's cell), a decision every control tick, with the agent that starts when `kalman`
 would, against `run_physics_episode` of the same scenario (policy kalman) and seed — the same
 episode, event for event (tests/test_env_physics.py) — interleaved seed by seed after a warm-up;
-prints each pair's ratio, the median and the ratio of the totals.
+prints each pair's ratio of wall time and of this process's CPU time (the machine may be shared:
+CPU time is what the environment costs), their medians and the ratios of the totals.
 
 Runs whole episodes of `jahir_sim.env.make(scenario)` (a decision every control tick) with an agent
 that starts when `kalman` would (the cheapest agent that still ends every step by a start), and the
@@ -94,26 +95,25 @@ def _physics(path: str, episodes: int) -> None:
     for i in range(episodes + 1):
         seed = scenario.seed + i
         env.task._random = np.random.RandomState(seed)  # this seed's episode
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         ts, n, total = env.reset(), 0, 0.0
         while not ts.last():
             o = ts.observation
             ts = env.step(int(o["elapsed"] + dt >= o["z_hat"] - arrival - 1e-9))
             n, total = n + 1, total + ts.reward
-        t_env = time.perf_counter() - w0
-        w0 = time.perf_counter()
+        t_env, c_env = time.perf_counter() - w0, time.process_time() - c0
+        w0, c0 = time.perf_counter(), time.process_time()
         result = run_physics_episode(scenario, seed)
-        t_run = time.perf_counter() - w0
-        same = abs(total + result.summary["cost_total"]) <= 1e-9
-        print(f"seed {seed}: env {t_env:6.2f} s ({n} decisions), run_physics_episode {t_run:6.2f} s, "
-              f"ratio {t_env / t_run:.3f}{'' if same else '  (rewards differ from cost_total!)'}"
-              f"{'  (warm-up)' if i == 0 else ''}")
+        t_run, c_run = time.perf_counter() - w0, time.process_time() - c0
+        note = "" if abs(total + result.summary["cost_total"]) <= 1e-9 else "  (rewards differ from cost_total!)"
+        print(f"seed {seed}: env {t_env:6.2f} s ({n} decisions), run_physics_episode {t_run:6.2f} s: ratio "
+              f"{t_env / t_run:.3f} wall, {c_env / c_run:.3f} CPU{note}{'  (warm-up)' if i == 0 else ''}")
         if i:
-            pairs.append((t_env, t_run))
-    ratios = [a / b for a, b in pairs]
-    print(f"physics env / run_physics_episode, one tower: median {statistics.median(ratios):.3f}, "
-          f"totals {sum(a for a, _ in pairs) / sum(b for _, b in pairs):.3f} (target ≤ 1.15)")
-
+            pairs.append((t_env, t_run, c_env, c_run))
+    for name, a, b in (("wall", 0, 1), ("CPU", 2, 3)):
+        ratios = [p[a] / p[b] for p in pairs]
+        print(f"physics env / run_physics_episode, one tower, {name} time: median {statistics.median(ratios):.3f}, "
+              f"totals {sum(p[a] for p in pairs) / sum(p[b] for p in pairs):.3f} (target ≤ 1.15)")
 
 if __name__ == "__main__":
     main()

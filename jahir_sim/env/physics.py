@@ -196,13 +196,15 @@ class HandoverTask(control.Task):
         step = (tr.t_pick, tr.bolts)
         if step != self._step:  # a new step: its tracker arrays start again
             self._step, self._scan_n, self._ok_i, self._feats, self._feats_n = step, 0, -1, None, 0
-        n = int(np.searchsorted(tr.t_s[: tr.n], elapsed - self.settings.tracker.latency + 1e-9, side="right"))
         t_s, p = tr.t_s, tr.pos
+        limit, n, n_all = elapsed - self.settings.tracker.latency + 1e-9, self._scan_n, tr.n
+        while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
+            n += 1
         i = self._ok_i
         for j in range(self._scan_n, n):
             if not math.isnan(p[j, 0]):
                 i = j
-        self._scan_n = max(self._scan_n, n)
+        self._scan_n = n
         if i != self._ok_i:
             self._ok_i = i
             self._last_pos = p[i].copy()
@@ -214,7 +216,7 @@ class HandoverTask(control.Task):
         if n == 0 or tr.outline is None:  # nothing seen yet, or the episode's end (the tracker finished)
             return self._last_pos.copy(), self._last_vel.copy(), 0.0, 0.0
         feats = self._features(tr, n)
-        seen = float(np.searchsorted(np.asarray(feats.tray_seen), elapsed + 1e-9, side="right"))
+        seen = float(sum(1 for ts in feats.tray_seen if ts <= elapsed + 1e-9))  # at most `bolts` of them
         back = float(elapsed >= feats.return_seen - 1e-9)
         return self._last_pos.copy(), self._last_vel.copy(), seen, back
 
