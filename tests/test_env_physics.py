@@ -128,7 +128,7 @@ class PhysicsEnvConformance(test_utils.EnvironmentTestMixin, unittest.TestCase):
 def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="decision_ticks"):
         jenv.make(KALMAN, mode="physics", decision_ticks=0)
-    with pytest.raises(ValueError, match="task.robot"):
+    with pytest.raises(ValueError, match=r"task\.robot"):
         jenv.make(ROOT / "scenarios" / "experiment.toml", mode="physics")
     env = jenv.make(KALMAN, mode="physics", **ONE_TOWER)
     env.reset()
