@@ -81,8 +81,6 @@ def _physics(path: str, episodes: int) -> None:
     import os
     import statistics
 
-    import numpy as np
-
     os.environ.setdefault("MUJOCO_GL", "egl")
     from jahir_sim.env import resolve_scenario
     from jahir_sim.episode.physics import run_physics_episode
@@ -94,7 +92,7 @@ def _physics(path: str, episodes: int) -> None:
     pairs = []
     for i in range(episodes + 1):
         seed = scenario.seed + i
-        env.task._random = np.random.RandomState(seed)  # this seed's episode
+        env.task.random.seed(seed)  # a freshly seeded task.random: this seed's episode (jahir_sim.env.physics)
         w0, c0 = time.perf_counter(), time.process_time()
         ts, n, total = env.reset(), 0, 0.0
         while not ts.last():

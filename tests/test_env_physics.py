@@ -144,6 +144,9 @@ def test_seeds_map_as_in_timing_mode() -> None:
     assert env.task.episode_seed == 11
     env.reset()
     assert env.task.episode_seed == 12
+    env.task.random.seed(21)  # reseeded in place: fresh, as RandomState(21)
+    env.reset()
+    assert env.task.episode_seed == 21
     gym_env = jenv.make_gymnasium(KALMAN, mode="physics", seed=11, **ONE_TOWER)
     gym_env.reset(seed=5)
     assert gym_env.unwrapped._env.task.episode_seed == 5
