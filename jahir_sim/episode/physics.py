@@ -722,6 +722,9 @@ class PhysicsEpisode:
         self.fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
                         and (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").removeprefix(
                             "hand/").startswith(FINGERS)]
+        # views bound once (an MjData attribute makes a new array object at every access)
+        self.ctrl, self.mocap_pos, self.mocap_quat = data.ctrl, data.mocap_pos, data.mocap_quat
+        self.grasp_xpos = data.site_xpos[self.grasp_site]
         # delivery events as the simulation sees them: start = the gripper's TCP has left the ready
         # pose by START_TOL, arrival = its grasp point (where it holds the cube's centre) is within
         # ARRIVE_TOL of the hand-over site
@@ -816,15 +819,15 @@ class PhysicsEpisode:
     def _write_commands(self, tick: int) -> None:
         """1. The robot's ctrl row and the hand's mocap row for the tick ending at (tick + 1)·dt."""
         robot = self.robot
-        robot.write(self.data.ctrl)
+        robot.write(self.ctrl)
         self.qref[tick + 1] = robot.q_cmd
         step_plan = self.step_plan
         if step_plan is not None:
             i = tick - step_plan.tick0
             if i < step_plan.mocap.shape[0]:
-                self.data.mocap_pos[self.mid] = step_plan.mocap[i]
+                self.mocap_pos[self.mid] = step_plan.mocap[i]
                 if step_plan.quat is not None:
-                    self.data.mocap_quat[self.mid] = step_plan.quat[i]
+                    self.mocap_quat[self.mid] = step_plan.quat[i]
 
     def _sense(self, tick: int, t: float) -> None:
         """3. The hand's actions (release, bolts), the tracker's samples, the light barrier and the
@@ -834,7 +837,7 @@ class PhysicsEpisode:
                 and self.work.hand_actions(tick, self.k, sp, self.cube_in_hand)):
             self.held_geom = -1
         if self.tracker is not None:
-            self.tracker.take(tick, data.site_xpos[self.grasp_site])
+            self.tracker.take(tick, self.grasp_xpos)
         barrier = self.barrier
         self.blocked = blocked = barrier.last_blocked(data)
         self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
