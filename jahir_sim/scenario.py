@@ -78,6 +78,11 @@ FloatArray = NDArray[np.float64]
 MAX_BOLTS = 6
 #: The paper's mean assembly-step duration (s): the default of the `fixed` policy.
 PAPER_MEAN_DURATION = 11.445
+#: How an episode runs: `physics` (MuJoCo) or `timing` (discrete events, batched). The one definition
+#: (the scenario key `mode`, the sweep's `mode`, `run_episode(mode=...)`, `env.make(mode=...)`).
+Mode = Literal["physics", "timing"]
+MODES: tuple[str, ...] = get_args(Mode)
+
 #: The policies a scenario names by name (`timing.policies.PolicyName`); others as `module:Factory`.
 SCENARIO_POLICIES: tuple[str, ...] = get_args(PolicyName)
 #: Keys holding file paths, resolved against the scenario file's folder.
@@ -573,7 +578,7 @@ class Scenario(StrictModel):
 
     name: str | None = Field(default=None, description="scenario name in results; default: the file's stem")
     seed: int = Field(default=0, ge=0, description="default episode seed (`--seed` overrides)")
-    mode: Literal["physics", "timing"] = Field(
+    mode: Mode = Field(
         default="physics", description="`physics` (MuJoCo) or `timing` (discrete events, batched); `--mode` overrides"
     )
     policy: str = Field(

@@ -146,7 +146,7 @@ u = [1, 1]
     assert lines[0] == f"{tmp_path / 'bad.toml'}: 12 problems"
     assert lines[1:] == [
         "  seeds_per_cell: must be > 0 (got 0)",
-        "  mode: must be one of 'timing' or 'physics' (got 'fast')",
+        "  mode: must be one of 'physics' or 'timing' (got 'fast')",
         "  colour: unknown key (allowed: scenario, base, axes, seeds_per_cell, seed, mode, batch_size, paired, "
         "description)",
         '  axes."human.noise_sd": needs at least one value (got [])',

@@ -8,9 +8,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from jahir_sim.errors import InputError
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from jahir_sim.result import EpisodeResult
+    from jahir_sim.scenario import Scenario
 
 __all__ = ["ProgressPrinter", "format_summary", "register"]
 
@@ -60,7 +66,7 @@ def _add_set(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _describe(scenario: Any) -> str:
+def _describe(scenario: Scenario) -> str:
     t = scenario.task
     what = "experiment (no robot)" if scenario.experiment else f"policy {scenario.policy}"
     bolts = "random bolts" if t.bolts == "random" else "given bolts"
@@ -202,7 +208,7 @@ def run_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_timing_rrd(path: Any, scenario: Any, seed: int, result: Any) -> None:
+def _write_timing_rrd(path: Path, scenario: Scenario, seed: int, result: EpisodeResult) -> None:
     """Timing mode: the per-step plots and events over the cell in its rest pose (no motion to record).
 
     The cell shows the episode's first tower: its cubes carry that tower's bolt holes.

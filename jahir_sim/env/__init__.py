@@ -19,11 +19,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from jahir_sim.scenario import Scenario
+from jahir_sim.scenario import MODES, Scenario
 
 __all__ = ["MODES", "make", "make_gymnasium", "resolve_scenario"]
 
-MODES: tuple[str, ...] = ("timing", "physics")
 
 
 def resolve_scenario(scenario: str | Path | Scenario, overrides: dict[str, Any] | None = None) -> Scenario:

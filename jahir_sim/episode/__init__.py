@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from jahir_sim.episode.policy import PolicyFactory, is_policy
 from jahir_sim.errors import InputError, short_repr
 from jahir_sim.result import SUMMARY_FIELDS, EpisodeResult
-from jahir_sim.scenario import Scenario, scenario_from_dict
+from jahir_sim.scenario import MODES, Scenario, scenario_from_dict
 from jahir_sim.timing.policies import Policy
 
 __all__ = [
@@ -38,7 +38,6 @@ __all__ = [
     "run_episodes",
 ]
 
-MODES: tuple[str, ...] = ("physics", "timing")
 FloatArray = NDArray[np.float64]
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +46,9 @@ from jahir_sim.timing.online import OnlinePolicy, OnlineSettings
 from jahir_sim.timing.policies import Forecast, Policy, forecast_quantiles, make_policy
 from jahir_sim.timing.schedule import CellTiming, StepEvents, StepSums, simulate_steps, simulate_sums
 from jahir_sim.timing.tracker import TrackerSpec, TrackerStream, sample_range, sample_ticks
+
+if TYPE_CHECKING:
+    from jahir_sim.episode.plan import CellPlan
 
 __all__ = [
     "TIMING_STATS",
@@ -116,7 +119,7 @@ def online_settings(scenario: Scenario) -> OnlineSettings:
     )
 
 
-def presented_turn(plan: Any) -> FloatArray | None:
+def presented_turn(plan: CellPlan) -> FloatArray | None:
     """The wrist turn that brings a delivered cube upright (`human.agent.upright_turn`), from the cell
     plan: the cube is picked with the tool along −(its hole axis) and presented with the tool as at
     `handover`, so its hole axis is −z of the tool there. What the physics hand does at every pick."""

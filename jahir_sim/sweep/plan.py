@@ -19,6 +19,7 @@ from pydantic import Field, ValidationError
 from jahir_sim.config import NotATableError, StrictModel, deep_copy, format_validation_error, load_toml, set_dotted
 from jahir_sim.errors import InputError, problems_message, short_repr
 from jahir_sim.result import SUMMARY_FIELDS
+from jahir_sim.scenario import Mode
 from jahir_sim.seeds import child_seed, child_seeds
 
 Scalar = bool | int | float | str
@@ -76,7 +77,7 @@ class SweepFile(StrictModel):
     axes: dict[str, Any] = Field(default_factory=dict)
     seeds_per_cell: int = Field(gt=0)
     seed: int = Field(0, ge=0)
-    mode: Literal["timing", "physics"] = "timing"
+    mode: Mode = "timing"
     batch_size: int | None = Field(None, gt=0)
     paired: list[str] = Field(default_factory=lambda: ["policy"])
     description: str = ""

@@ -13,9 +13,15 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from jahir_sim.viz.frames import FrameRecorder
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from jahir_sim.cell import Cell
+    from jahir_sim.scenario import Scenario
 
 __all__ = ["BOLT_HOLE", "RerunObserver"]
 
@@ -32,7 +38,7 @@ class RerunObserver:
         flag: what a write error's message calls the path (the command line passes its flag).
     """
 
-    def __init__(self, path: str | Path, scenario: Any, flag: str = "path") -> None:
+    def __init__(self, path: str | Path, scenario: Scenario, flag: str = "path") -> None:
         from jahir_sim.viz.rerun_recorder import require_rerun
 
         require_rerun()
@@ -46,7 +52,7 @@ class RerunObserver:
         self.written: Path | None = None
         self.online: dict[str, Any] | None = None
 
-    def on_start(self, cell: Any, data: Any) -> None:
+    def on_start(self, cell: Cell, data: mujoco.MjData) -> None:
         self.model = cell.model
         self.data = data
         joints = [f"robot/j{i}" for i in range(1, 7)]
