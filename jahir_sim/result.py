@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -205,6 +206,28 @@ def _clean(v: Any) -> Any:
     return v
 
 
+#: The step fields that are events of the episode (the rest: its index, trial, bolts, true duration, cost).
+EVENT_STEP_FIELDS: tuple[str, ...] = (
+    "measured_duration", "predicted", "sigma", "sigma_total", "t_pick", "t_finish", "t_robot_start",
+    "t_robot_arrive", "barrier_triggered", "human_wait", "robot_hold", "q05", "q95",
+)
+
+
+def step_record(k: int, steps_per_trial: int, bolts: Any, true_duration: Any, event: Callable[[str], Any],
+                costs: tuple[float, float] | None) -> dict[str, Any]:
+    """Step k's record, `STEP_FIELDS` in their order: the one builder of both modes (the episode
+    JSON's steps, the physics runner's `on_step`). `event(name)` is the raw value of an event field
+    at this step (None: not recorded); NaN becomes None; `cost` is cost.wait · wait + cost.hold ·
+    hold (None without `costs`, or where either is undefined)."""
+    rec: dict[str, Any] = {"step": k + 1, "trial": k // steps_per_trial + 1, "bolts": _clean(bolts),
+                           "true_duration": _clean(true_duration)}
+    for name in EVENT_STEP_FIELDS:
+        v = event(name)
+        rec[name] = bool(v) if name == "barrier_triggered" else (None if v is None else _clean(v))
+    rec["cost"] = None if costs is None else _clean(costs[0] * event("human_wait") + costs[1] * event("robot_hold"))
+    return rec
+
+
 @dataclass
 class EpisodeResult:
     scenario: str
@@ -236,28 +259,14 @@ class EpisodeResult:
         `summaries` is `summarize(events)`, computed once for a whole batch (else here, per call).
         """
         i = index
+
+        def event(name: str) -> Any:
+            values = getattr(events, name)
+            return None if values is None else values[i, k]
+
         steps = []
         for k in range(events.t_pick.shape[1]):
-            steps.append({
-                "step": k + 1,
-                "trial": k // steps_per_trial + 1,
-                "bolts": _clean(bolts[k]),
-                "true_duration": _clean(true_duration[k]),
-                "measured_duration": _clean(events.measured_duration[i, k]),
-                "predicted": _clean(events.predicted[i, k]),
-                "sigma": _clean(events.sigma[i, k]),
-                "sigma_total": _clean(events.sigma_total[i, k]),
-                "t_pick": _clean(events.t_pick[i, k]),
-                "t_finish": _clean(events.t_finish[i, k]),
-                "t_robot_start": _clean(events.t_robot_start[i, k]),
-                "t_robot_arrive": _clean(events.t_robot_arrive[i, k]),
-                "barrier_triggered": bool(events.barrier_triggered[i, k]),
-                "human_wait": _clean(events.human_wait[i, k]),
-                "robot_hold": _clean(events.robot_hold[i, k]),
-                "q05": None if events.q05 is None else _clean(events.q05[i, k]),
-                "q95": None if events.q95 is None else _clean(events.q95[i, k]),
-                "cost": _clean(costs[0] * events.human_wait[i, k] + costs[1] * events.robot_hold[i, k]),
-            })
+            steps.append(step_record(k, steps_per_trial, bolts[k], true_duration[k], event, costs))
         if steps:  # the last step has no delivery after it (`without_last_delivery`)
             steps[-1].update({name: None for name in (*DELIVERY_FIELDS, "cost") if name in steps[-1]})
         summary = episode_summary(events, i, physics, wall_time, summaries, costs)

@@ -51,7 +51,7 @@ from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell.sensors import LightBarrier, SceneryContacts
 from jahir_sim.episode.plan import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
-from jahir_sim.result import DEFAULT_COSTS, STEP_FIELDS, EpisodeResult, PhysicsStats
+from jahir_sim.result import DEFAULT_COSTS, EpisodeResult, PhysicsStats, step_record
 from jahir_sim.robot.motion import limit_ratios
 from jahir_sim.timing.policies import Policy, forecast_quantiles
 from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_start
@@ -1249,26 +1249,9 @@ def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur:
                n_steps: int, costs: tuple[float, float] | None = None) -> None:
     if not hooks:
         return
-    step = {
-        "step": k + 1, "trial": k // joins + 1, "bolts": float(u[k]), "true_duration": float(dur[k]),
-        **{name: _py(ev[name][0, k]) for name in ("measured_duration", "predicted", "sigma", "sigma_total", "t_pick",
-                                                  "t_finish", "t_robot_start", "t_robot_arrive", "human_wait",
-                                                  "robot_hold")},
-        "barrier_triggered": bool(ev["barrier_triggered"][0, k]),
-        "q05": _py(ev["q05"][0, k]),
-        "q95": _py(ev["q95"][0, k]),
-    }
-    wait, hold = step["human_wait"], step["robot_hold"]
-    ok = costs is not None and wait is not None and hold is not None
-    step["cost"] = costs[0] * wait + costs[1] * hold if ok else None  # type: ignore[index,operator]
-    step = {name: step[name] for name in STEP_FIELDS if name in step}  # in the contract's order
+    step = step_record(k, joins, u[k], dur[k], lambda name: ev[name][0, k], costs)
     for fn in hooks:
         fn(step, n_steps)
-
-
-def _py(v: Any) -> float | None:
-    f = float(v)
-    return f if math.isfinite(f) else None
 
 
 def _distance_geoms(m: mujoco.MjModel, hand_body: int) -> tuple[list[int], list[int]]:
