@@ -11,8 +11,8 @@
              mujoco_warnings, physics_steps, wall_time, real_time_factor,
              planned_limit_ratio_velocity, planned_limit_ratio_acceleration, planned_limit_ratio_jerk,
              tracking_error_max, barrier_blocked_by_robot_steps, hand_grasp_gap_max,
-             robot_scenery_contact_steps, robot_scenery_penetration_max, hand_scenery_penetration_max,
-             cost_total, cost_mean}}
+             robot_scenery_contact_steps, robot_scenery_penetration_max, robot_cube_contact_steps,
+             robot_cube_penetration_max, hand_scenery_penetration_max, cost_total, cost_mean}}
 ```
 `limit_ratio_*` are of the *simulated* arm (physics mode only; docs/cell-and-motion.md, "Robot motion", says how they
 are measured), `planned_limit_ratio_*` of the planned motions (both modes), `tracking_error_max`
@@ -21,6 +21,9 @@ in which something else than the hand (or the cube in it) was in the light barri
 `hand_grasp_gap_max` the largest distance of the fingers from the cube's faces when the hand took
 a cube (m), `robot_scenery_contact_steps` the physics steps with any contact of the robot and the
 static scenery, `robot_scenery_penetration_max` the deepest of those contacts (m),
+`robot_cube_contact_steps` the physics steps with any contact of the robot and a cube that is not
+the robot's to touch (the tower's, the shelf's, the magazine's: not those on the chute, in the gripper
+or in the hand taking it), `robot_cube_penetration_max` the deepest of those (m),
 `hand_scenery_penetration_max` the hand's deepest overlap with the scenery, the human's own body or
 a cube other than the one it holds (m, sampled every 20th tick).
 `cost_total` = cost.wait · human_wait_total + cost.hold · robot_hold_total (the scenario's `[cost]`
@@ -74,7 +77,8 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "mujoco_warnings", "physics_steps", "wall_time", "real_time_factor",
     "planned_limit_ratio_velocity", "planned_limit_ratio_acceleration", "planned_limit_ratio_jerk",
     "tracking_error_max", "barrier_blocked_by_robot_steps", "hand_grasp_gap_max", "robot_scenery_contact_steps",
-    "robot_scenery_penetration_max", "hand_scenery_penetration_max", "cost_total", "cost_mean",
+    "robot_scenery_penetration_max", "robot_cube_contact_steps", "robot_cube_penetration_max",
+    "hand_scenery_penetration_max", "cost_total", "cost_mean",
 )
 #: The default cost weights (per second of human wait, per second of robot hold): `[cost]` in a scenario.
 DEFAULT_COSTS: tuple[float, float] = (1.0, 0.25)
@@ -103,6 +107,8 @@ class PhysicsStats:
     hand_grasp_gap_max: float | None = None
     robot_scenery_contact_steps: int | None = None
     robot_scenery_penetration_max: float | None = None
+    robot_cube_contact_steps: int | None = None
+    robot_cube_penetration_max: float | None = None
     hand_scenery_penetration_max: float | None = None
 
 

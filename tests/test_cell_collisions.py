@@ -1,5 +1,6 @@
-"""No silent interpenetration: the robot collides with the static scenery in the model, its planned
-motions keep clear of it, and the episode measures its contacts at every physics step."""
+"""No silent interpenetration: the robot collides with the static scenery and with the cubes in the
+model, its planned motions keep clear of the scenery, and the episode measures its contacts with both
+at every physics step (with the cubes: those that are not the robot's to touch)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from swept_motion import swept_poses
 
 from jahir_sim.cell import Cell, CellConfig, build_cell
 from jahir_sim.cell.builder import SCENERY_BODIES
-from jahir_sim.cell.sensors import SceneryContacts
+from jahir_sim.cell.sensors import CubeContacts, SceneryContacts
 from jahir_sim.episode.plan import MotionSettings, plan_cell
 
 
@@ -79,3 +80,51 @@ def test_the_planned_robot_motions_keep_clear_of_the_scenery(cell: Cell) -> None
                 if gap < 0.01:
                     closest = min(closest, mujoco.mj_geomDistance(m, data, r, g, 0.01, None))
     assert 0.003 < closest < 0.01, closest
+
+
+def _cube_geoms(m: mujoco.MjModel) -> list[int]:
+    return [g for g in range(m.ngeom) if _name(m, g).startswith("cube_") and _name(m, g).endswith("_box")]
+
+
+def test_every_robot_geom_can_collide_with_every_cube(cell: Cell) -> None:
+    """Collision bits rule no robot–cube pair out: links, gripper body, jaws, pads and palm."""
+    m = cell.model
+    robot, _ = _robot_and_scenery(cell)
+    cubes = _cube_geoms(m)
+    assert len(cubes) == len(cell.config.cubes)
+    for r in robot:
+        for c in cubes:
+            assert (m.geom_contype[r] & m.geom_conaffinity[c]) or (m.geom_contype[c] & m.geom_conaffinity[r]), \
+                (_name(m, r), _name(m, c))
+
+
+def test_the_arm_driven_into_a_tower_cube_is_counted_at_every_physics_step() -> None:
+    """The set-point put 3 cm into a tower of three cubes: the gripper's housing (a geom the cubes'
+    bits used to rule out) strikes the top cubes, and the cube contact sensors see it — unless those
+    cubes are the robot's own (`skip`)."""
+    cell = build_cell(CellConfig(tower_cubes=3))
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    counted, skipping = CubeContacts(m, data, 5), CubeContacts(m, data, 5)
+    for _ in range(50):  # the tower stands, the arm at its ready pose: nothing touches
+        mujoco.mj_step(m, data, 5)
+        counted.update()
+    assert counted.steps == 0 and counted.penetration == 0.0
+    target = np.eye(4)
+    target[:3, :3] = np.diag([1.0, -1.0, -1.0])  # tool down
+    target[:3, 3] = data.xpos[h.cube_body_ids[2]] + [0.0, 0.0, -0.03]
+    h.set_arm(data, h.ik_tcp(m, data, target, h.arm_q(data)))
+    cube_bodies = {int(b) for b in h.cube_body_ids}
+    new_pairs = set()  # robot geoms with contype 0 (neither pad nor palm) touching a cube
+    for _ in range(300):
+        mujoco.mj_step(m, data, 5)
+        counted.update()
+        skipping.update(range(len(cell.config.cubes)))
+        for c in data.contact[: data.ncon]:
+            for r, o in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+                if int(m.geom_bodyid[o]) in cube_bodies and _name(m, r).startswith(("robot/", "gripper/")) \
+                        and m.geom_contype[r] == 0:
+                    new_pairs.add(_name(m, r))
+    assert "gripper/housing" in new_pairs, new_pairs
+    assert counted.steps > 20 and counted.penetration > 0.001
+    assert skipping.steps == 0 and skipping.penetration == 0.0

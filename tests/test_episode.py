@@ -138,6 +138,9 @@ def test_nominal_has_no_robot_hand_contact_no_warnings_and_respects_the_limits(n
     # no silent interpenetration of the robot: it collides with the scenery and never touches it
     assert summary["robot_scenery_contact_steps"] == 0
     assert summary["robot_scenery_penetration_max"] < 0.0005
+    # nor the tower, the shelf or the magazine (its cubes collide with every robot geom)
+    assert summary["robot_cube_contact_steps"] == 0
+    assert summary["robot_cube_penetration_max"] < 0.0005
 
 
 def test_nominal_hand_keeps_out_of_the_scenery_and_its_own_body(nominal: Any) -> None:

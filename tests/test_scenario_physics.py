@@ -58,6 +58,7 @@ def test_every_shipped_scenario_runs_in_physics_and_agrees_with_the_timing_mode(
         assert summary["limit_ratio_velocity"] <= 1.0 and summary["limit_ratio_acceleration"] <= 1.05
         assert summary["tracking_error_max"] <= 5e-3
         assert summary["robot_scenery_contact_steps"] == 0 and summary["robot_scenery_penetration_max"] < 0.0005
+        assert summary["robot_cube_contact_steps"] == 0 and summary["robot_cube_penetration_max"] < 0.0005
         assert summary["hand_scenery_penetration_max"] < 0.002
     assert physics.summary["mujoco_warnings"] == 0
     assert physics.summary["robot_hand_contacts"] == 0

@@ -16,14 +16,19 @@ Collision bits (contype / conaffinity), chosen so only pairs that can physically
         the light barrier's posts and housings)                    1 / 0
     cubes                                                          2 / 3   (cube–static, cube–cube)
     gripper pads and palm                                          4 / 3   (cubes and the static parts)
-    arm links, other gripper parts                                 0 / 1   (the static parts; the robot's
-                                                                            base is excluded from the table)
+    arm links, other gripper parts                                 0 / 3   (the static parts and the cubes;
+                                                                            the robot's base is excluded
+                                                                            from the table)
     hand, bolts, beam, decoration                                  0 / 0   (never)
 Decoration on a part that collides sits on a massless child body of its own (a cube's bolt holes:
 `cube_<n>_holes`; the tray's bolts: `bolt_tray_bolts`): MuJoCo's broad phase bounds every geom of a
 body that collides, at every physics step, asleep or not (325 geoms for 86 that collide, before).
 The robot's contacts with the static parts are reported at every physics step by contact sensors
 (`sensors.SceneryContacts`); its planned motions keep ≥ 5 mm from them (tests/test_cell_collisions.py).
+Every robot geom collides with every cube too; one contact sensor per cube (`robot_cube_contact_<n>`)
+reports its contacts with the robot at every physics step, and the episode counts those with the
+cubes that are not the robot's to touch (`sensors.CubeContacts`: not the ones on the chute, in the
+gripper or in the hand it hands over to).
 The light barrier (`jahir_sim.cell.sensors.LightBarrier`) sees every geom but its own housings and posts;
 the hand's visible geoms are in group 1 (`sensors.HAND_GROUP`), the only members of that group.
 """
@@ -415,12 +420,13 @@ SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bo
 
 
 def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:
-    """Every arm and gripper geom collides with the static scenery (contype 1), except the robot's base
-    with the table it stands on; the contact sensors `robot_contact_<body>` (found, min distance, with
-    `sensor_history` physics steps of history) see every such contact (`sensors.SceneryContacts`)."""
+    """Every arm and gripper geom collides with the static scenery (contype 1) and the cubes (contype 2),
+    except the robot's base with the table it stands on; the contact sensors `robot_contact_<body>`
+    and `robot_cube_contact_<n>` (found, min distance, with `sensor_history` physics steps of history)
+    see every such contact (`sensors.SceneryContacts`, `sensors.CubeContacts`)."""
     for g in spec.geoms:
         if g.name.startswith(("robot/", "gripper/")):
-            g.conaffinity |= STATIC_BIT
+            g.conaffinity |= STATIC_BIT | CUBE_BIT  # the pads and palm (contype 4) had the cubes already
         elif g.name.startswith(("barrier_emitter", "barrier_receiver")):  # posts, feet, housings: solid
             g.contype, g.conaffinity = _STATIC
     spec.add_exclude(bodyname1="robot/base", bodyname2="table")
@@ -429,6 +435,13 @@ def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:
         spec.add_sensor(name=f"robot_contact_{body}", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="robot/base", reftype=mujoco.mjtObj.mjOBJ_BODY,
                         refname=body, intprm=[9, 1, 1], nsample=samples)  # found + dist, min dist
+    for g in spec.geoms:  # the cubes: one sensor each, the episode decides which it counts
+        if g.name.startswith("cube_") and g.name.endswith("_box"):
+            cube = g.name.removesuffix("_box")
+            spec.add_sensor(name=f"robot_cube_contact_{cube.removeprefix('cube_')}",
+                            type=mujoco.mjtSensor.mjSENS_CONTACT,
+                            objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="robot/base",
+                            reftype=mujoco.mjtObj.mjOBJ_BODY, refname=cube, intprm=[9, 1, 1], nsample=samples)
 
 
 def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:

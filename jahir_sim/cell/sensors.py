@@ -17,12 +17,13 @@ history buffer, so the runner sees every physics step without stepping MuJoCo on
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["HAND_GROUP", "LightBarrier", "SceneryContacts"]
+__all__ = ["HAND_GROUP", "CubeContacts", "LightBarrier", "SceneryContacts"]
 
 #: Geom group of the hand's visible geoms (no other geom of the cell uses it).
 HAND_GROUP = 1
@@ -188,6 +189,22 @@ class LightBarrier:
         return 0 if counted is None else int(counted.sum())
 
 
+def _contact_history(model: mujoco.MjModel, sensors: list[int],
+                     n_steps: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Indices into `data.history` of the contact sensors' (found, dist) samples: two (sensors, steps)
+    arrays. Each sensor must keep exactly a control tick of physics steps."""
+    found, dist = [], []
+    for s in sensors:
+        n = int(model.sensor_history[s, 0])
+        if n_steps != n:
+            raise ValueError(f"the contact sensors keep {n} physics steps of history, a control tick has "
+                             f"{n_steps}: they must match (physics.control_dt = {n} × physics.timestep)")
+        adr = int(model.sensor_historyadr[s]) + 2 + n  # the values: n samples × (found, dist)
+        found.append(adr + 2 * np.arange(n))
+        dist.append(adr + 2 * np.arange(n) + 1)
+    return np.stack(found), np.stack(dist)
+
+
 class SceneryContacts:
     """The robot's contacts with the static scenery at every physics step, from the cell's
     `robot_contact_<body>` contact sensors (found, min distance; `CellConfig.sensor_history` steps of history).
@@ -201,18 +218,8 @@ class SceneryContacts:
                    if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or "").startswith("robot_contact_")]
         if not sensors:
             raise ValueError("the cell has no robot_contact_* sensors; build the cell with jahir_sim.cell.build_cell")
-        found, dist = [], []
-        for s in sensors:
-            n = int(model.sensor_history[s, 0])
-            if n_steps != n:
-                raise ValueError(f"the contact sensors keep {n} physics steps of history, a control tick has "
-                                 f"{n_steps}: they must match (physics.control_dt = {n} × physics.timestep)")
-            adr = int(model.sensor_historyadr[s]) + 2 + n  # the values: n samples × (found, dist)
-            found.append(adr + 2 * np.arange(n))
-            dist.append(adr + 2 * np.arange(n) + 1)
         self._history = data.history
-        self._found = np.stack(found)  # (sensors, steps)
-        self._dist = np.stack(dist)
+        self._found, self._dist = _contact_history(model, sensors, n_steps)  # (sensors, steps)
         self._buf = np.empty(self._found.shape)
         self.steps = 0
         self.penetration = 0.0
@@ -220,6 +227,51 @@ class SceneryContacts:
     def update(self) -> None:
         buf = self._buf
         self._history.take(self._found, out=buf)
+        if buf.max() <= 0.0:
+            return
+        touching = buf.max(axis=0) > 0.0
+        self.steps += int(touching.sum())
+        dist = self._history.take(self._dist)
+        deepest = float(-np.where(buf > 0.0, dist, np.inf).min())
+        self.penetration = max(self.penetration, deepest)
+
+
+class CubeContacts:
+    """The robot's contacts with the cubes it must not touch, at every physics step, from the cell's
+    `robot_cube_contact_<n>` contact sensors (one per cube: any robot geom against cube n; found,
+    min distance; a control tick's physics steps of history).
+
+    `update(skip)` after each control tick adds the tick's physics steps in which the robot touched
+    a cube other than those in `skip` (the cubes that are the robot's to touch in that tick: on the
+    chute, in the gripper, in the hand that is taking it) to `steps`, and their deepest penetration
+    (m, ≥ 0) to `penetration`. The cubes' contacts are in MuJoCo's contact list like any other (the
+    robot's geoms collide with every cube); a tick without any robot–cube contact costs one `take`.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, n_steps: int) -> None:
+        prefix = "robot_cube_contact_"
+        by_cube: dict[int, int] = {}
+        for i in range(model.nsensor):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or ""
+            if name.startswith(prefix):
+                by_cube[int(name.removeprefix(prefix))] = i
+        n_cubes = sum(1 for b in range(model.nbody)
+                      if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or "").removeprefix("cube_").isdigit())
+        if sorted(by_cube) != list(range(n_cubes)) or not by_cube:
+            raise ValueError(f"the cell has robot_cube_contact_* sensors for cubes {sorted(by_cube)}, not for each of "
+                             f"its {n_cubes} cubes; build the cell with jahir_sim.cell.build_cell")
+        self._history = data.history
+        self._found, self._dist = _contact_history(model, [by_cube[c] for c in range(n_cubes)], n_steps)
+        self._buf = np.empty(self._found.shape)  # (cubes, steps)
+        self.steps = 0
+        self.penetration = 0.0
+
+    def update(self, skip: Sequence[int] = ()) -> None:
+        buf = self._buf
+        self._history.take(self._found, out=buf)
+        if buf.max() <= 0.0:
+            return
+        buf[list(skip)] = 0.0
         if buf.max() <= 0.0:
             return
         touching = buf.max(axis=0) > 0.0

@@ -145,7 +145,9 @@ def format_summary(result: Any) -> str:
         f"{s['robot_hand_contacts']}   MuJoCo warnings {s['mujoco_warnings']}",
         f"  physics checks      barrier blocked by robot {_int(s.get('barrier_blocked_by_robot_steps'))} steps   "
         f"robot–scenery contact {_int(s.get('robot_scenery_contact_steps'))} steps, deepest "
-        f"{_mm(s.get('robot_scenery_penetration_max'))}   hand–scenery {_mm(s.get('hand_scenery_penetration_max'))}",
+        f"{_mm(s.get('robot_scenery_penetration_max'))}   robot–cube {_int(s.get('robot_cube_contact_steps'))} "
+        f"steps, deepest {_mm(s.get('robot_cube_penetration_max'))}   "
+        f"hand–scenery {_mm(s.get('hand_scenery_penetration_max'))}",
         f"  wall time           {s['wall_time']:.3g} s   real-time factor "
         + ("–" if rtf is None else f"{rtf:.3g}×"),
     ]

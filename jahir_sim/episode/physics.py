@@ -12,7 +12,8 @@ returns at each decision point, for a learning environment), `finish()` → `Epi
 2. steps MuJoCo n_sub times (`mj_step(m, d, n_sub)`) and records the simulated joints,
 3. reads the light barrier (`sensors.LightBarrier`, debounced over `debounce_ticks` ticks) and
    counts, from the sensors' history, the physics steps in which something else than the hand was in
-   its beam or the robot touched the scenery (`sensors.SceneryContacts`),
+   its beam or the robot touched the scenery (`sensors.SceneryContacts`) or a cube that is not its to
+   touch (`sensors.CubeContacts`),
 4. advances the robot's state machine — first pick → ready → deliver → hold at the hand-over →
    (the human takes the cube) → fetch (release, retreat, pick the next cube) → ready … — starting
    each delivery at `timing.schedule.delivery_start(scheduled, t_barrier, t_ready)`, the rule the
@@ -48,7 +49,7 @@ from numpy.typing import NDArray
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
-from jahir_sim.cell.sensors import LightBarrier, SceneryContacts
+from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts
 from jahir_sim.episode.plan import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import DEFAULT_COSTS, STEP_FIELDS, EpisodeResult, PhysicsStats
@@ -725,6 +726,7 @@ class PhysicsEpisode:
                              f"history ({self.barrier.samples} steps); use a shorter physics.control_dt")
         self.barrier.bind(data, self.n_sub)
         self.scenery = SceneryContacts(m, data, self.n_sub)  # the robot against the scenery, every physics step
+        self.cube_contacts = CubeContacts(m, data, self.n_sub)  # ... and against the cubes not its own
         self.cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box")
                           for c in range(len(self.cube_body))]
         self.fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
@@ -836,6 +838,7 @@ class PhysicsEpisode:
         """3. The hand's actions (release, bolts), the tracker's samples, the light barrier and the
         sensors' counts of this tick's physics steps."""
         data, sp = self.data, self.step_plan
+        self.cube_contacts.update(self._robot_cubes())  # who had which cube during the tick's steps
         if (sp is not None and (tick == sp.release_tick or tick in sp.bolt_ticks)
                 and self.work.hand_actions(tick, self.k, sp, self.cube_in_hand)):
             self.held_geom = -1
@@ -847,6 +850,17 @@ class PhysicsEpisode:
         self.scenery.update()
         if self.gate.update(blocked):
             self._barrier_fired(t)
+
+    def _robot_cubes(self) -> list[int]:
+        """The cubes the robot may touch now: those on the chute and in the gripper (from the next to
+        hand over to the last put on the chute) and the one the hand holds (taken from the gripper; its
+        pads open around it). The tower's, the shelf's and the magazine's are not: the robot's
+        contacts with them are counted (`sensors.CubeContacts`)."""
+        w = self.work
+        cubes = w.order[self.cube_next : w.slide_next]
+        if self.held_geom >= 0:
+            cubes.append(self.cube_in_hand)
+        return cubes
 
     def _barrier_fired(self, t: float) -> None:
         """The light barrier has fired: step k's end (the policy observes it; a tower may be done)."""
@@ -1030,6 +1044,8 @@ class PhysicsEpisode:
             hand_grasp_gap_max=max(gaps) if gaps else None,
             robot_scenery_contact_steps=self.scenery.steps,
             robot_scenery_penetration_max=self.scenery.penetration,
+            robot_cube_contact_steps=self.cube_contacts.steps,
+            robot_cube_penetration_max=self.cube_contacts.penetration,
             hand_scenery_penetration_max=self.hand_clearance.penetration,
             min_robot_hand_distance=None if distance.minimum == math.inf else float(distance.minimum),
             robot_hand_contacts=distance.contacts,

@@ -82,6 +82,8 @@ def run_one(scenario: dict[str, Any], seed: int, mode: str) -> dict[str, Any]:
         "hand_grasp_gap_max": 0.001 if mode == "physics" else None,
         "robot_scenery_contact_steps": 0 if mode == "physics" else None,
         "robot_scenery_penetration_max": 0.0 if mode == "physics" else None,
+        "robot_cube_contact_steps": 0 if mode == "physics" else None,
+        "robot_cube_penetration_max": 0.0 if mode == "physics" else None,
         "hand_scenery_penetration_max": 0.0 if mode == "physics" else None,
         "cost_total": float(wait.sum() + 0.25 * hold.sum()),
         "cost_mean": float(wait.mean() + 0.25 * hold.mean()),
