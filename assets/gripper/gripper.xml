@@ -10,7 +10,8 @@
                       kp * 0.0225 = 45 N on the tendon (about 22 N normal force per pad).
   Site `tcp` is the grasp centre between the pads: a held cube's centre sits there.
   Collision: only the pads and the palm collide, and only with cubes (contype 4 / conaffinity 2); the
-  cell (jahir_sim.cell.builder) adds the static scenery (conaffinity 1) for every gripper geom.
+  cell (jahir_sim.cell.builder) adds the static scenery and the cubes (conaffinity 1 | 2) for every
+  gripper geom.
   All masses are ESTIMATES (see ../rv6sl/README.md).
 -->
 <mujoco model="gripper">

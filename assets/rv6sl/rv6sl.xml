@@ -11,8 +11,8 @@
 
   Stands alone (no floor, no light); scene.xml adds those. Collision: the arm's geoms have
   contype = conaffinity = 0 here (no self contacts); the cell (jahir_sim.cell.builder) makes them
-  collide with its static scenery (conaffinity 1), so that touching the table, chute or posts is a
-  contact that the episode reports, never a silent interpenetration.
+  collide with its static scenery and its cubes (conaffinity 1 | 2), so that touching the table,
+  chute, posts or a tower cube is a contact that the episode reports, never a silent interpenetration.
   Actuators: PD servos on an integrated set-point (dyntype integrator: the activation is the
   set-point, ctrl its rate), so a set-point given as a rate moves smoothly at every physics step.
 -->

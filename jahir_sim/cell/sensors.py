@@ -262,20 +262,26 @@ class CubeContacts:
                              f"its {n_cubes} cubes; build the cell with jahir_sim.cell.build_cell")
         self._history = data.history
         self._found, self._dist = _contact_history(model, [by_cube[c] for c in range(n_cubes)], n_steps)
-        self._buf = np.empty(self._found.shape)  # (cubes, steps)
+        self._skip: tuple[int, ...] = ()
+        self._found_counted, self._dist_counted = self._found, self._dist  # the rows of the cubes counted
+        self._buf = np.empty(self._found.shape)  # (cubes counted, steps)
         self.steps = 0
         self.penetration = 0.0
 
     def update(self, skip: Sequence[int] = ()) -> None:
+        key = tuple(skip)
+        if key != self._skip:  # the robot's cubes change at a pick, a refill, a take: the rows counted
+            self._skip = key
+            rows = np.ones(len(self._found), dtype=bool)
+            rows[list(key)] = False
+            self._found_counted, self._dist_counted = self._found[rows], self._dist[rows]
+            self._buf = np.empty(self._found_counted.shape)
         buf = self._buf
-        self._history.take(self._found, out=buf)
-        if buf.max() <= 0.0:
-            return
-        buf[list(skip)] = 0.0
-        if buf.max() <= 0.0:
+        self._history.take(self._found_counted, out=buf)
+        if buf.size == 0 or buf.max() <= 0.0:
             return
         touching = buf.max(axis=0) > 0.0
         self.steps += int(touching.sum())
-        dist = self._history.take(self._dist)
+        dist = self._history.take(self._dist_counted)
         deepest = float(-np.where(buf > 0.0, dist, np.inf).min())
         self.penetration = max(self.penetration, deepest)
