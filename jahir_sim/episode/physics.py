@@ -59,7 +59,11 @@ from jahir_sim.timing.schedule import StepEvents, delivery_start, scheduled_star
 from jahir_sim.timing.ticks import substeps
 
 if TYPE_CHECKING:
+    from jahir_sim.cell import Cell
+    from jahir_sim.dataset import DurationTable
     from jahir_sim.episode.policy import PolicyFactory
+    from jahir_sim.robot.motion import JointLimits
+    from jahir_sim.scenario import Scenario
 
 __all__ = [
     "SLIDE_QUEUE",
@@ -140,7 +144,7 @@ class _Layout:
     shelf: FloatArray
 
 
-def _layout(cell: Any, data: mujoco.MjData, n_cubes: int, n_towers: int) -> _Layout:
+def _layout(cell: Cell, data: mujoco.MjData, n_cubes: int, n_towers: int) -> _Layout:
     cfg, h = cell.config, cell.handles
     s = cfg.cube_size
     pick = h.site_pose(data, "slide_pick")
@@ -158,7 +162,7 @@ def _layout(cell: Any, data: mujoco.MjData, n_cubes: int, n_towers: int) -> _Lay
 class _Cubes:
     """Teleports cubes (qpos/qvel of their free joints); a woken tree is simulated again."""
 
-    def __init__(self, cell: Any, data: mujoco.MjData, layout: _Layout) -> None:
+    def __init__(self, cell: Cell, data: mujoco.MjData, layout: _Layout) -> None:
         self.h, self.data, self.layout = cell.handles, data, layout
         self.s = cell.config.cube_size
 
@@ -400,14 +404,15 @@ class _HandClearance:
         return 0.0 if self.minimum >= 0.0 else -self.minimum
 
 
-def run_physics_episode(scenario: Any, seed: int, observers: Sequence[Any] = (), custom: Any = None) -> EpisodeResult:
+def run_physics_episode(scenario: Scenario, seed: int, observers: Sequence[Any] = (),
+                        custom: Policy | PolicyFactory | None = None) -> EpisodeResult:
     """One physics episode of `scenario` with `seed`: the human from `draw.draw_episode` (the same
     draw as the timing-only mode), the scenario's policy (or `custom`, an object or a factory:
     `episode.timing.make_scenario_policy`), cell, motions and light barrier."""
     return run_to_end(scenario_episode(scenario, seed, observers, policy=custom))
 
 
-def scenario_episode(scenario: Any, seed: int, observers: Sequence[Any] = (), *,
+def scenario_episode(scenario: Scenario, seed: int, observers: Sequence[Any] = (), *,
                      policy: Policy | PolicyFactory | None = None,
                      decision_ticks: int | None = None) -> PhysicsEpisode | ExperimentEpisode:
     """The steppable episode `run_physics_episode` runs (`PhysicsEpisode`, or `ExperimentEpisode`
@@ -470,7 +475,7 @@ def _dist2(a: FloatArray, b: FloatArray) -> float:
     return float(dx * dx + dy * dy + dz * dz)
 
 
-def simulated_limit_ratios(qvel: FloatArray, dt: float, limits: Any) -> tuple[float, float, float]:
+def simulated_limit_ratios(qvel: FloatArray, dt: float, limits: JointLimits) -> tuple[float, float, float]:
     """Worst |value| / limit of the simulated arm, from its joint velocities (`qvel`) sampled every
     `dt` (the control tick): velocity as sampled, acceleration as the first difference of qvel over
     one tick (dt), jerk as its second difference (over two ticks, dt²)."""
@@ -508,7 +513,7 @@ class _Observers:
         self.step_hooks = _hooks(observers, "on_step")
         self.record_every = max(1, round(1.0 / (record_hz * dt)))
 
-    def start(self, cell: Any, data: mujoco.MjData) -> None:
+    def start(self, cell: Cell, data: mujoco.MjData) -> None:
         for fn in _hooks(self.observers, "on_start"):
             fn(cell, data)
 
@@ -1249,7 +1254,8 @@ def run_experiment_episode(
     return run_to_end(ExperimentEpisode(config, bolts, durations, joins, policy, plan, **options))
 
 
-def experiment_table_physics(scenario: Any, seed: int, result: EpisodeResult) -> tuple[Any, dict[str, FloatArray]]:
+def experiment_table_physics(scenario: Scenario, seed: int,
+                             result: EpisodeResult) -> tuple[DurationTable, dict[str, FloatArray]]:
     """The durations CSV of a physics experiment episode: `episode.timing.experiment_table`'s rows and
     columns (the same format as `jahir-sim cohort`) with the durations measured in physics."""
     from dataclasses import replace
