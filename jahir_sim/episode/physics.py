@@ -64,6 +64,7 @@ if TYPE_CHECKING:
     from jahir_sim.episode.policy import PolicyFactory
     from jahir_sim.robot.motion import JointLimits
     from jahir_sim.scenario import Scenario
+    from jahir_sim.timing.online import Features, StepTracker
 
 __all__ = [
     "SLIDE_QUEUE",
@@ -485,7 +486,7 @@ def simulated_limit_ratios(qvel: FloatArray, dt: float, limits: JointLimits) -> 
     return (float(np.max(np.abs(qvel) / v)), float(np.max(np.abs(d1) / a)), float(np.max(np.abs(d2) / j)))
 
 
-def _online_decide(tracker: Any, robot: RobotController, t: float, event: Any) -> None:
+def _online_decide(tracker: StepTracker, robot: RobotController, t: float, event: Any) -> None:
     """The `online` policy at a control tick: while the robot waits ready with nothing scheduled, ask
     the second module whether to start now; if so, schedule the delivery at this tick."""
     if robot.state == robot.READY and robot.scheduled == math.inf and tracker.decide(t):
@@ -494,7 +495,7 @@ def _online_decide(tracker: Any, robot: RobotController, t: float, event: Any) -
         event(t, "decision", f"online: start, P(back within the delivery) = {tracker.curve[-1][1]:.2f}")
 
 
-def _tracker_note(tracker: Any, feats: Any) -> str:
+def _tracker_note(tracker: StepTracker, feats: Features) -> str:
     ret = "not seen" if feats.return_seen == math.inf else f"at {feats.return_a:.2f} s"
     return f"tracker: {len(feats.tray)} tray visit(s), return reach {ret} (s since the pick)"
 
