@@ -41,7 +41,9 @@ state), so an environment's episode is `jahir-sim run`'s tick for tick.
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections.abc import Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -59,13 +61,15 @@ from jahir_sim.timing.online import (
     Features,
     OnlinePolicy,
     _posterior,
-    features,
     on_update_grid,
     probability,
     start_rule,
 )
 
 __all__ = ["CellPhysics", "HandoverTask", "episode_seed", "make_physics_env"]
+
+#: ticks the online_* observations are evaluated for at once (`HandoverTask._module`)
+MODULE_WINDOW = 64
 
 #: RandomState's MT19937 has 624 words; a freshly seeded one stands at position 624
 _MT_N = 624
@@ -147,7 +151,15 @@ class HandoverTask(control.Task):
         self._scan_n, self._ok_i = 0, -1
         self._feats: Features | None = None
         self._feats_n = 0
+        self._reset_module()
         self._advance(False)
+
+    def _reset_module(self) -> None:
+        """Forget the cached module quantities (a new step: a new prior, new features)."""
+        self._known_src: Features | None = None
+        self._known: Features | None = None
+        self._known_key: tuple[Any, ...] | None = None
+        self._win: tuple[Any, ...] | None = None
 
     def before_step(self, action: Any, physics: CellPhysics) -> None:
         a = int(np.asarray(action).reshape(()))
@@ -212,21 +224,42 @@ class HandoverTask(control.Task):
     def _module(self, ep: PhysicsEpisode, elapsed: float) -> tuple[float, float, float, float, float]:
         """The second module at this tick, from the features its last update knew (as the timing-mode
         environment computes them): P(r, Δ), P(r, Δ + max_hold), the posterior's remaining time and
-        sd, and whether `online`'s rule says start. Zeros once the last step has no delivery after it."""
+        sd, and whether `online`'s rule says start. Zeros once the last step has no delivery after it.
+
+        `start_rule`, `probability` and `_posterior` are elementwise in r, so they are evaluated once
+        for the next `MODULE_WINDOW` ticks and read from there while the features and the prior stay
+        the same (the very values a call at each tick gives: tests/test_env_physics.py)."""
         tr = ep.tracker
         if tr is None or tr.outline is None:
             return 0.0, 0.0, 0.0, 0.0, 0.0
         st = self.settings
-        feats = self._feats if self._feats is not None and self._scan_n > 0 else Features()
-        known = on_update_grid(feats, tr.t_pick, st)
+        src = self._feats if self._feats is not None and self._scan_n > 0 else None
+        if self._known is None or src is not self._known_src:
+            self._known_src, self._known = src, on_update_grid(src or Features(), tr.t_pick, st)
+            known = self._known
+            key: tuple[Any, ...] = (tuple(known.tray), tuple(known.tray_seen), known.return_a, known.return_b,
+                                    known.return_seen)
+            if key != self._known_key:
+                self._known_key, self._win = key, None
         prior = self.online.prior(0)
         # at the coming tick, where a start said now takes effect (`PhysicsEpisode.advance(start=True)`)
-        r = np.array([(round(elapsed / st.control_dt) + 1) * st.control_dt])
-        ok, p = start_rule(prior, known, tr.outline, st, r)
-        p_hold = (probability(prior, known, tr.outline, st, r, st.deliver + st.max_hold)
-                  if math.isfinite(st.max_hold) else np.ones(1))
-        m, sd = _posterior(prior, known, tr.outline, st, r)
-        return float(p[0]), float(p_hold[0]), float(m[0] - r[0]), float(sd[0]), float(ok[0])
+        n = round(elapsed / st.control_dt) + 1
+        win = self._win
+        if win is None or win[0] != prior or not win[1] <= n < win[1] + MODULE_WINDOW:
+            win = self._win = (prior, n, *self._module_window(prior, tr.outline, n))
+        i = n - win[1]
+        return win[2][i], win[3][i], win[4][i], win[5][i], win[6][i]
+
+    def _module_window(self, prior: Any, outline: Any, n: int) -> tuple[list[float], ...]:
+        """The module's quantities at ticks n, n + 1, ... (r = tick · dt since the pick), as lists."""
+        st, known = self.settings, self._known
+        assert known is not None
+        r = np.arange(n, n + MODULE_WINDOW) * st.control_dt
+        ok, p = start_rule(prior, known, outline, st, r)
+        p_hold = (probability(prior, known, outline, st, r, st.deliver + st.max_hold)
+                  if math.isfinite(st.max_hold) else np.ones(r.shape))
+        m, sd = _posterior(prior, known, outline, st, r)
+        return p.tolist(), p_hold.tolist(), (m - r).tolist(), sd.tolist(), ok.astype(np.float64).tolist()
 
     def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[np.ndarray, np.ndarray, float, float]:
         """The tracker's latest sample seen at `elapsed` (lost ones skipped), the velocity over ≥
@@ -237,42 +270,54 @@ class HandoverTask(control.Task):
         step = (tr.t_pick, tr.bolts)
         if step != self._step:  # a new step: its tracker arrays start again
             self._step, self._scan_n, self._ok_i, self._feats, self._feats_n = step, 0, -1, None, 0
-        t_s, p = tr.t_s, tr.pos
+            self._reset_module()
+        t_s, p = tr.sample_times, tr.samples  # the tracker's own lists (no arrays built per tick)
         limit, n, n_all = elapsed - self.settings.tracker.latency + 1e-9, self._scan_n, tr.n
         while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
             n += 1
         i = self._ok_i
         for j in range(self._scan_n, n):
-            if not math.isnan(p[j, 0]):
+            if not math.isnan(p[j][0]):
                 i = j
         self._scan_n = n
         if i != self._ok_i:
             self._ok_i = i
-            self._last_pos = p[i].copy()
-            j = int(np.searchsorted(t_s[:i], t_s[i] - VELOCITY_SPAN + 1e-9, side="right")) - 1
-            while j >= 0 and math.isnan(p[j, 0]):
+            (x, y, z) = p[i]
+            self._last_pos = np.array((x, y, z))
+            j = bisect.bisect_right(t_s, t_s[i] - VELOCITY_SPAN + 1e-9, 0, i) - 1
+            while j >= 0 and math.isnan(p[j][0]):
                 j -= 1
-            if j >= 0:
-                self._last_vel = (p[i] - p[j]) / (t_s[i] - t_s[j])
+            if j >= 0:  # (p[i] − p[j]) / Δt coordinate by coordinate: the same IEEE operations as numpy's
+                (a, b, c), dt = p[j], t_s[i] - t_s[j]
+                self._last_vel = np.array(((x - a) / dt, (y - b) / dt, (z - c) / dt))
         if n == 0 or tr.outline is None:  # nothing seen yet, or the episode's end (the tracker finished)
             return self._last_pos.copy(), self._last_vel.copy(), 0.0, 0.0
-        feats = self._features(tr, n)
+        feats = self._features(tr, n, elapsed)
         seen = float(sum(1 for ts in feats.tray_seen if ts <= elapsed + 1e-9))  # at most `bolts` of them
         back = float(elapsed >= feats.return_seen - 1e-9)
         return self._last_pos.copy(), self._last_vel.copy(), seen, back
 
-    def _features(self, tr: Any, n: int) -> Features:
-        """`timing.online.features` on the step's first n samples, recomputed only when the samples
-        that came since could change it (`_may_change`; tests/test_env_physics.py checks the
-        shortcut against computing it every time)."""
-        if self._feats is None or (n > self._feats_n and _may_change(tr.sm, self._feats_n, n, tr.outline,
+    def _features(self, tr: Any, n: int, elapsed: float) -> Features:
+        """`timing.online.features` on the step's first n samples (those seen at `elapsed`), looked at
+        again only when the samples that came since could change it (`_may_change`), then from the
+        tracker's incremental `Detector` (`StepTracker.seen_features`, equal to `features` on every
+        prefix); kept as the same object while unchanged. tests/test_env_physics.py checks it against
+        computing `features` afresh every time."""
+        if self._feats is None or (n > self._feats_n and _may_change(tr.smoothed, self._feats_n, n, tr.outline,
                                                                       self._feats, tr.bolts)):
-            self._feats = features(tr.t_s[:n], tr.pos[:n], tr.outline, self.settings, tr.bolts, tr.sm[:n])
+            got = tr.seen_features(elapsed)
+            if self._feats is None or _content(got) != _content(self._feats):
+                self._feats = got
         self._feats_n = max(self._feats_n, n)
         return self._feats
 
 
-def _may_change(sm: np.ndarray, lo: int, hi: int, outline: Any, feats: Features, bolts: int) -> bool:
+def _content(f: Features) -> tuple[Any, ...]:
+    return (f.tray, f.tray_seen, f.return_a, f.return_b, f.return_seen)
+
+
+def _may_change(sm: Sequence[tuple[float, float, float]], lo: int, hi: int, outline: Any, feats: Features,
+                bolts: int) -> bool:
     """Whether smoothed samples sm[lo:hi], after sm[:lo] gave `feats`, could change `features`. It is
     causal: a tray visit is found at a sample within TRAY_RADIUS of the tray (its hysteresis state
     becomes 1 only there), and while fewer than `bolts` visits are found nothing else counts; after
@@ -285,7 +330,7 @@ def _may_change(sm: np.ndarray, lo: int, hi: int, outline: Any, feats: Features,
     tray, r2, up, rise = outline.tray, (1.01 * TRAY_RADIUS) ** 2, float(outline.up[2]), 0.99 * RETURN_A
     want_tray = len(feats.tray) < bolts
     for j in range(lo, hi):
-        x, y, z = float(sm[j, 0]), float(sm[j, 1]), float(sm[j, 2])
+        x, y, z = sm[j]
         if want_tray:
             if (x - tray[0]) ** 2 + (y - tray[1]) ** 2 + (z - tray[2]) ** 2 < r2:
                 return True

@@ -665,6 +665,27 @@ class StepTracker:
         """The step's smoothed samples (n, 3): `_smooth(pos, window)`, row by row."""
         return np.array(self._sm, dtype=np.float64).reshape(-1, 3)
 
+    @property
+    def sample_times(self) -> list[float]:
+        """`t_s` as the tracker's own list (not a copy: read it, don't change it)."""
+        return self._t
+
+    @property
+    def samples(self) -> list[tuple[float, float, float]]:
+        """`pos` as the tracker's own list of (x, y, z) (not a copy)."""
+        return self._pos
+
+    @property
+    def smoothed(self) -> list[tuple[float, float, float]]:
+        """`sm` as the tracker's own list of (x, y, z) (not a copy)."""
+        return self._sm
+
+    def seen_features(self, r: float) -> Features:
+        """The features of the step's samples seen by r (s since the pick): `features` on them, kept
+        up to date by the step's `Detector` (calls at r only growing within a step cost the new
+        samples only)."""
+        return self._features(r)
+
     def _features(self, r: float) -> Features:
         n = bisect.bisect_right(self._t, r - self.policy.settings.tracker.latency + 1e-9)
         det = self.detector
