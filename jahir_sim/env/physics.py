@@ -160,9 +160,10 @@ class HandoverTask(control.Task):
         self._known: Features | None = None
         self._known_key: tuple[Any, ...] | None = None
         self._win: tuple[Any, ...] | None = None
+        self._prior_cache: tuple[tuple[Any, ...], Any] | None = None
 
     def before_step(self, action: Any, physics: CellPhysics) -> None:
-        a = int(np.asarray(action).reshape(()))
+        a = action if type(action) is int else int(np.asarray(action).reshape(()))
         if a not in (0, 1):
             raise ValueError(f"action must be 0 (wait) or 1 (start the delivery now), got {action!r}")
         self._advance(bool(a))
@@ -241,7 +242,7 @@ class HandoverTask(control.Task):
                                     known.return_seen)
             if key != self._known_key:
                 self._known_key, self._win = key, None
-        prior = self.online.prior(0)
+        prior = self._prior()
         # at the coming tick, where a start said now takes effect (`PhysicsEpisode.advance(start=True)`)
         n = round(elapsed / st.control_dt) + 1
         win = self._win
@@ -250,11 +251,21 @@ class HandoverTask(control.Task):
         i = n - win[1]
         return win[2][i], win[3][i], win[4][i], win[5][i], win[6][i]
 
+    def _prior(self) -> Any:
+        """`self.online.prior(0)`, made again only when the policy's forecast or learned deviation
+        has changed (`OnlinePolicy.forecast` replaces `last` and `line`; `observe` updates dev_n)."""
+        on = self.online
+        key = (on.last, on.line, float(on.dev_n[0]), float(on.dev_sum[0]))
+        got = self._prior_cache
+        if got is None or got[0][0] is not key[0] or got[0][1] is not key[1] or got[0][2:] != key[2:]:
+            got = self._prior_cache = (key, on.prior(0))
+        return got[1]
+
     def _module_window(self, prior: Any, outline: Any, n: int) -> tuple[list[float], ...]:
         """The module's quantities at ticks n, n + 1, ... (r = tick · dt since the pick), as lists."""
         st, known = self.settings, self._known
         assert known is not None
-        r = np.arange(n, n + MODULE_WINDOW) * st.control_dt
+        r = np.asarray(np.arange(n, n + MODULE_WINDOW) * st.control_dt, dtype=np.float64)
         ok, p = start_rule(prior, known, outline, st, r)
         p_hold = (probability(prior, known, outline, st, r, st.deliver + st.max_hold)
                   if math.isfinite(st.max_hold) else np.ones(r.shape))
@@ -293,7 +304,7 @@ class HandoverTask(control.Task):
         if n == 0 or tr.outline is None:  # nothing seen yet, or the episode's end (the tracker finished)
             return self._last_pos.copy(), self._last_vel.copy(), 0.0, 0.0
         feats = self._features(tr, n, elapsed)
-        seen = float(sum(1 for ts in feats.tray_seen if ts <= elapsed + 1e-9))  # at most `bolts` of them
+        seen = float(bisect.bisect_right(feats.tray_seen, elapsed + 1e-9))  # (increasing) at most `bolts`
         back = float(elapsed >= feats.return_seen - 1e-9)
         return self._last_pos.copy(), self._last_vel.copy(), seen, back
 

@@ -578,6 +578,7 @@ class StepTracker:
         self.outline: Any = None
         self.detector: Detector | None = None
         self.next_i = 0
+        self._due = 0
         self.n = 0
         self.w = policy.settings.window
         # the step's samples: times since the pick, positions (NaN rows lost), smoothed; Python lists
@@ -606,6 +607,7 @@ class StepTracker:
         self.outline = self.outline_of(bolts, tower_cubes)
         self.detector = Detector(self.outline, self.policy.settings, bolts)
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
+        self._due = self._due_tick(self.next_i)  # the tick of sample next_i
         self.n = 0
         self._t, self._pos, self._sm = [], [], []
         self._post_key = None  # a new step, a new prior
@@ -617,10 +619,10 @@ class StepTracker:
     def take(self, tick: int, hand_pos: FloatArray) -> None:
         """After control tick `tick` (the pick tick included): the samples taken at it (`hand_pos`:
         the tracked point of the hand, its grasp site)."""
-        if self.outline is None:
+        if self.outline is None or self._due > tick:
             return
         hx = hy = hz = math.nan
-        while math.floor(self.next_i / self.rate / self.dt + 1e-9) <= tick:
+        while self._due <= tick:
             if hx != hx:
                 hx, hy, hz = hand_pos.tolist()
             j = self.n
@@ -649,6 +651,11 @@ class StepTracker:
                 self._sm.append((math.nan, math.nan, math.nan))
             self.n += 1
             self.next_i += 1
+            self._due = self._due_tick(self.next_i)
+
+    def _due_tick(self, i: int) -> int:
+        """The control tick at which sample i is taken."""
+        return math.floor(i / self.rate / self.dt + 1e-9)
 
     @property
     def t_s(self) -> FloatArray:
