@@ -24,8 +24,9 @@ from gymnasium.utils.env_checker import check_env
 
 import jahir_sim.env as jenv
 from jahir_sim.env.physics import episode_seed
+from jahir_sim.env.timing import VELOCITY_SPAN
 from jahir_sim.episode.physics import run_physics_episode
-from jahir_sim.timing.online import features
+from jahir_sim.timing.online import _posterior, features, on_update_grid, probability, start_rule
 
 ROOT = Path(__file__).resolve().parents[1]
 KALMAN = ROOT / "scenarios" / "policy_kalman.toml"
@@ -212,3 +213,58 @@ def test_an_agent_on_online_start_runs_the_online_policy() -> None:
             for field in ("t_pick", "t_finish", "t_robot_start", "t_robot_arrive"):
                 assert a[field] == pytest.approx(b[field], abs=0.05, nan_ok=True), (seed, a["step"], field)
         assert 0.0 < max(probs) <= 1.0  # the module spoke (the probability rose during the steps)
+
+
+def test_observation_shortcuts_equal_the_functions_at_every_tick() -> None:
+    """The cheap observation (`HandoverTask._tracked` on the tracker's lists, `_module`'s windows of
+    ticks, the cached prior and features) gives, at every decision tick of whole episodes, exactly
+    (==, not approximately) what the module's functions give when called afresh at that tick:
+    `features` on the samples seen, `on_update_grid`, `start_rule`, `probability` and `_posterior`
+    at the coming tick; and the hand's position and velocity from the sample arrays."""
+    scenario = jenv.resolve_scenario(ROOT / "scenarios" / "policy_online.toml", ONE_TOWER)
+    checked = informed = moved = 0
+    for seed in (1, 2):
+        env = jenv.make(scenario, mode="physics", seed=seed)
+        task = env.task
+        st = task.settings
+        dt, latency = st.control_dt, st.tracker.latency
+        rng = np.random.default_rng(seed)
+        ts = env.reset()
+        pos, vel = task.hand_rest.copy(), np.zeros(3)
+        while not ts.last():
+            o = ts.observation
+            tr = task.episode.tracker
+            elapsed = float(o["elapsed"])
+            if tr.outline is not None:
+                t_s, p = tr.t_s, tr.pos
+                n = int(np.searchsorted(t_s, elapsed - latency + 1e-9, side="right"))
+                ok_rows = np.flatnonzero(~np.isnan(p[:n, 0]))
+                if ok_rows.size:
+                    i = int(ok_rows[-1])
+                    pos = p[i].copy()
+                    j = int(np.searchsorted(t_s[:i], t_s[i] - VELOCITY_SPAN + 1e-9, side="right")) - 1
+                    while j >= 0 and np.isnan(p[j, 0]):
+                        j -= 1
+                    if j >= 0:
+                        vel = (p[i] - p[j]) / (t_s[i] - t_s[j])
+                feats = features(t_s[:n], p[:n], tr.outline, st, tr.bolts)
+                known = on_update_grid(feats, tr.t_pick, st)
+                prior = task.online.prior(0)
+                r = np.array([(round(elapsed / dt) + 1) * dt])
+                ok, prob = start_rule(prior, known, tr.outline, st, r)
+                hold = probability(prior, known, tr.outline, st, r, st.deliver + st.max_hold)
+                m, sd = _posterior(prior, known, tr.outline, st, r)
+                assert o["online_probability"] == prob[0]
+                assert o["online_hold_probability"] == hold[0]
+                assert o["online_remaining"] == m[0] - r[0]
+                assert o["online_remaining_sd"] == sd[0]
+                assert o["online_start"] == float(ok[0])
+                np.testing.assert_array_equal(o["hand_position"], pos)
+                np.testing.assert_array_equal(o["hand_velocity"], vel)
+                checked += 1
+                informed += int(sd[0] != prior.sigma_total)
+                moved += int(np.any(vel != 0.0))
+            ready = o["robot_ready"] == 1.0
+            ts = env.step(int(ready and (o["online_start"] == 1.0 or rng.random() < 0.002)))
+    # not vacuous: thousands of ticks, many after the module learned from a tray visit or the return
+    assert checked > 5000 and informed > 1000 and moved > 1000, (checked, informed, moved)

@@ -246,7 +246,7 @@ class HandoverTask(control.Task):
         # at the coming tick, where a start said now takes effect (`PhysicsEpisode.advance(start=True)`)
         n = round(elapsed / st.control_dt) + 1
         win = self._win
-        if win is None or win[0] != prior or not win[1] <= n < win[1] + MODULE_WINDOW:
+        if win is None or win[0] is not prior or not win[1] <= n < win[1] + MODULE_WINDOW:
             win = self._win = (prior, n, *self._module_window(prior, tr.outline, n))
         i = n - win[1]
         return win[2][i], win[3][i], win[4][i], win[5][i], win[6][i]
