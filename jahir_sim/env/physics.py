@@ -161,6 +161,7 @@ class HandoverTask(control.Task):
         self._known_key: tuple[Any, ...] | None = None
         self._win: tuple[Any, ...] | None = None
         self._prior_cache: tuple[tuple[Any, ...], Any] | None = None
+        self._per_step: tuple[Any, ...] | None = None
 
     def before_step(self, action: Any, physics: CellPhysics) -> None:
         a = action if type(action) is int else int(np.asarray(action).reshape(()))
@@ -201,11 +202,17 @@ class HandoverTask(control.Task):
         at_handover = float(state == RobotController.AT_HANDOVER or ep.tick == ep.tick_pick)
         ready = float(state == RobotController.READY and not at_handover)
         f64 = np.float64
+        informed = ep.tracker.outline is not None
+        per_step = self._per_step
+        if per_step is None or per_step[0] != (k, informed):  # the step's constants (immutable scalars)
+            per_step = self._per_step = ((k, informed), f64(ep.u[k]), f64(ep.ev["predicted"][0, k]),
+                                         f64(ep.ev["sigma_total"][0, k]),
+                                         f64(self.settings.threshold if informed else 0.0))
         return {
-            "bolts": f64(ep.u[k]),
+            "bolts": per_step[1],
             "elapsed": f64(elapsed),
-            "z_hat": f64(ep.ev["predicted"][0, k]),
-            "sigma_total": f64(ep.ev["sigma_total"][0, k]),
+            "z_hat": per_step[2],
+            "sigma_total": per_step[3],
             "hand_position": pos,
             "hand_velocity": vel,
             "bolts_seen": f64(bolts_seen),
@@ -216,7 +223,7 @@ class HandoverTask(control.Task):
             "barrier": f64(bool(ep.ev["barrier_triggered"][0, k - 1]) if k >= 1 else 0.0),
             "online_probability": f64(p),
             "online_hold_probability": f64(p_hold),
-            "online_threshold": f64(self.settings.threshold if ep.tracker.outline is not None else 0.0),
+            "online_threshold": per_step[4],
             "online_remaining": f64(remaining),
             "online_remaining_sd": f64(remaining_sd),
             "online_start": f64(start_ok),
