@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_validator
 
+from jahir_sim.cell.config import CellConfig
 from jahir_sim.config import StrictModel, apply_overrides, load_toml, validate
 from jahir_sim.errors import InputError, problems_message
 from jahir_sim.plugins import is_plugin_name, load_object
@@ -494,22 +495,39 @@ class OnlineSection(StrictModel):
     )
 
 
+def _cell_option(name: str, description: str, **tighter: float) -> Any:
+    """A `[cell]` key: unset by default (the builder's default then), with `CellConfig`'s own bounds
+    for `name` — the one definition — or tighter ones where a scenario needs them (`tighter`)."""
+    bounds: dict[str, float] = {}
+    for constraint in CellConfig.model_fields[name].metadata:
+        for kind in ("gt", "ge", "lt", "le"):
+            value = getattr(constraint, kind, None)
+            if value is not None:
+                bounds[kind] = value
+    for kind, value in tighter.items():
+        if kind not in bounds or (value > bounds[kind] if kind in ("gt", "ge") else value < bounds[kind]):
+            bounds[kind] = value
+        else:
+            raise ValueError(f"cell option {name}: {kind}={value} is not tighter than CellConfig's {bounds[kind]}")
+    return Field(default=None, description=description, **bounds)  # type: ignore[call-overload]
+
+
 class CellSection(StrictModel):
     """Options passed to the cell builder (`jahir_sim.cell.CellConfig`); unset = the builder's default.
 
-    The bounds are CellConfig's, or tighter where a scenario needs it (cube_size, slide_angle_deg);
-    tests/test_scenario.py checks that no value accepted here is refused by the builder.
+    The bounds are CellConfig's (`_cell_option` reads them from its fields), tighter where a scenario
+    needs it: cube_size ≤ 5 cm (the gripper lets go of at most 5 cm), slide_angle_deg ≥ 20° (steep
+    enough for a queue of cubes to slide); tests/test_scenario.py checks that no value accepted here
+    is refused by the builder.
     """
 
-    cube_size: float | None = Field(
-        default=None, ge=0.03, le=0.05, description="cube edge (m); the gripper lets go of at most 5 cm"
+    cube_size: float | None = _cell_option("cube_size", "cube edge (m); the gripper lets go of at most 5 cm", le=0.05)
+    cube_mass: float | None = _cell_option("cube_mass", "cube mass (kg)")
+    table_height: float | None = _cell_option("table_height", "table top above the floor (m)")
+    slide_angle_deg: float | None = _cell_option(
+        "slide_angle_deg", "slide inclination (deg); steep enough for the cubes to slide", ge=20
     )
-    cube_mass: float | None = Field(default=None, gt=0, le=1.0, description="cube mass (kg)")
-    table_height: float | None = Field(default=None, ge=0.5, le=1.1, description="table top above the floor (m)")
-    slide_angle_deg: float | None = Field(
-        default=None, ge=20, le=45, description="slide inclination (deg); steep enough for the cubes to slide"
-    )
-    slide_length: float | None = Field(default=None, ge=0.1, le=0.8, description="slide length (m)")
+    slide_length: float | None = _cell_option("slide_length", "slide length (m)")
     slide_pick_xy: tuple[float, float] | None = Field(
         default=None, description="where the robot picks from the slide [x, y] (m)"
     )
@@ -519,9 +537,7 @@ class CellSection(StrictModel):
         default=None, description="hand-over position [x, y, height above the table] (m)"
     )
     robot_base_xy: tuple[float, float] | None = Field(default=None, description="robot base on the table [x, y] (m)")
-    barrier_span: float | None = Field(
-        default=None, ge=0.1, le=0.8, description="light barrier emitter–receiver distance (m)"
-    )
+    barrier_span: float | None = _cell_option("barrier_span", "light barrier emitter–receiver distance (m)")
 
     @field_validator("slide_pick_xy", "tower_xy", "tray_xy", "handover", "robot_base_xy", mode="before")
     @classmethod

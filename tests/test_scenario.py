@@ -356,3 +356,25 @@ def test_the_scenario_accepts_no_cell_value_the_builder_refuses() -> None:
         if mine != builder:
             tighter.add(name)
     assert tighter == {"cube_size", "slide_angle_deg"}
+
+
+def test_cell_keys_take_their_bounds_from_cell_config() -> None:
+    """One definition: every bounded `[cell]` key has CellConfig's bounds, except the two the scenario
+    tightens on purpose (cube ≤ 5 cm, slide ≥ 20°); a 'tighter' bound that is not is refused."""
+    from jahir_sim.cell.config import CellConfig
+    from jahir_sim.scenario import CellSection, _cell_option
+
+    def bounds(info: Any) -> dict[str, float]:
+        return {k: getattr(c, k) for c in info.metadata for k in ("gt", "ge", "lt", "le")
+                if getattr(c, k, None) is not None}
+
+    tightened = {"cube_size": {"le": 0.05}, "slide_angle_deg": {"ge": 20}}
+    checked = 0
+    for name, info in CellSection.model_fields.items():
+        own = bounds(CellConfig.model_fields[name])
+        if own:
+            assert bounds(info) == {**own, **tightened.get(name, {})}, name
+            checked += 1
+    assert checked == 6
+    with pytest.raises(ValueError, match="not tighter"):
+        _cell_option("cube_size", "x", le=0.07)
