@@ -47,12 +47,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.robot.motion import quintic
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from jahir_sim.cell.builder import Cell
 
 __all__ = ["MIN_COMPRESSION", "HandGeometry", "HumanAgent", "StepOutline", "StepPlan", "reach_time", "visible_factor"]
 
@@ -122,7 +127,7 @@ class HandGeometry:
     slide_normal: FloatArray | None = None
 
     @classmethod
-    def from_cell(cls, cell: Any, data: Any, handover_site: FloatArray) -> HandGeometry:
+    def from_cell(cls, cell: Cell, data: mujoco.MjData, handover_site: FloatArray) -> HandGeometry:
         """Geometry of `cell` (a `jahir_sim.cell.Cell`; `data` with kinematics), and the beam crossing
         of the final reach, found by bisection on the hand's path with the real light barrier."""
         import mujoco
