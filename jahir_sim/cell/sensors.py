@@ -205,6 +205,19 @@ def _contact_history(model: mujoco.MjModel, sensors: list[int],
     return np.stack(found), np.stack(dist)
 
 
+def _count_contacts(history: NDArray[np.float64], found: NDArray[np.intp], dist: NDArray[np.intp],
+                    buf: NDArray[np.float64]) -> tuple[int, float]:
+    """From contact sensors' history (`_contact_history` indices, (sensors, steps)): the physics steps
+    with any contact and the deepest penetration among them (m, ≥ 0 where touching; 0 steps: none).
+    `buf` (found's shape) is reused, so a tick without contact reads one array and allocates nothing."""
+    history.take(found, out=buf)
+    if buf.size == 0 or buf.max() <= 0.0:
+        return 0, 0.0
+    steps = int((buf.max(axis=0) > 0.0).sum())
+    deepest = float(-np.where(buf > 0.0, history.take(dist), np.inf).min())
+    return steps, deepest
+
+
 class SceneryContacts:
     """The robot's contacts with the static scenery at every physics step, from the cell's
     `robot_contact_<body>` contact sensors (found, min distance; `CellConfig.sensor_history` steps of history).
@@ -225,15 +238,10 @@ class SceneryContacts:
         self.penetration = 0.0
 
     def update(self) -> None:
-        buf = self._buf
-        self._history.take(self._found, out=buf)
-        if buf.max() <= 0.0:
-            return
-        touching = buf.max(axis=0) > 0.0
-        self.steps += int(touching.sum())
-        dist = self._history.take(self._dist)
-        deepest = float(-np.where(buf > 0.0, dist, np.inf).min())
-        self.penetration = max(self.penetration, deepest)
+        steps, deepest = _count_contacts(self._history, self._found, self._dist, self._buf)
+        if steps:
+            self.steps += steps
+            self.penetration = max(self.penetration, deepest)
 
 
 class CubeContacts:
@@ -276,12 +284,7 @@ class CubeContacts:
             rows[list(key)] = False
             self._found_counted, self._dist_counted = self._found[rows], self._dist[rows]
             self._buf = np.empty(self._found_counted.shape)
-        buf = self._buf
-        self._history.take(self._found_counted, out=buf)
-        if buf.size == 0 or buf.max() <= 0.0:
-            return
-        touching = buf.max(axis=0) > 0.0
-        self.steps += int(touching.sum())
-        dist = self._history.take(self._dist_counted)
-        deepest = float(-np.where(buf > 0.0, dist, np.inf).min())
-        self.penetration = max(self.penetration, deepest)
+        steps, deepest = _count_contacts(self._history, self._found_counted, self._dist_counted, self._buf)
+        if steps:
+            self.steps += steps
+            self.penetration = max(self.penetration, deepest)
