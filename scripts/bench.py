@@ -246,12 +246,15 @@ def main() -> None:
     walls: list[float] = []
     bares: list[tuple[float, float]] = []
     for _ in range(args.repeats):
-        episode_module.time = _CpuClock  # type: ignore[assignment]  # the runner's clock: CPU time
+        # the runner's clocks (its wall_time and its sum of the time inside mj_step): CPU time, both
+        episode_module.time = _CpuClock  # type: ignore[assignment]
+        episode_module._clock = time.thread_time
         w0 = time.perf_counter()
         try:
             result = run_physics_episode(scenario, seed, [_Profile()])
         finally:
             episode_module.time = time
+            episode_module._clock = time.perf_counter
         walls.append(time.perf_counter() - w0)
         bares.append(_bare(rec.model, rec.start, ctrl, mocap, n_sub))
     assert result is not None

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["HAND_GROUP", "CubeContacts", "LightBarrier", "SceneryContacts"]
+__all__ = ["HAND_GROUP", "CubeContacts", "LightBarrier", "SceneryContacts", "TickReadings"]
 
 #: Geom group of the hand's visible geoms (no other geom of the cell uses it).
 HAND_GROUP = 1
@@ -109,6 +109,11 @@ class LightBarrier:
         self._idx = np.concatenate([np.arange(adr + n, adr + 2 * n) for _, adr, n in self._hist])
         self._vals = np.empty(len(self._idx))
         self._tmp = np.empty(len(self._idx))
+
+    @property
+    def beam_index(self) -> NDArray[np.intp]:
+        """Indices into `data.history` of both sensors' readings, every physics step kept (`bind` first)."""
+        return self._idx
 
     # --- the barrier's output --------------------------------------------------------------------
     def distance(self, data: mujoco.MjData) -> float:
@@ -237,6 +242,11 @@ class SceneryContacts:
         self.steps = 0
         self.penetration = 0.0
 
+    @property
+    def found_index(self) -> NDArray[np.intp]:
+        """Indices into `data.history` of the sensors' contact counts (`found`), every step kept."""
+        return self._found.ravel()
+
     def update(self) -> None:
         steps, deepest = _count_contacts(self._history, self._found, self._dist, self._buf)
         if steps:
@@ -277,6 +287,12 @@ class CubeContacts:
         self.penetration = 0.0
 
     def update(self, skip: Sequence[int] = ()) -> None:
+        """`skip_cubes(skip)`, then `count()`."""
+        self.skip_cubes(skip)
+        self.count()
+
+    def skip_cubes(self, skip: Sequence[int]) -> None:
+        """The cubes that are the robot's to touch from now on (the rows `count` does not read)."""
         key = tuple(skip)
         if key != self._skip:  # the robot's cubes change at a pick, a refill, a take: the rows counted
             self._skip = key
@@ -284,7 +300,49 @@ class CubeContacts:
             rows[list(key)] = False
             self._found_counted, self._dist_counted = self._found[rows], self._dist[rows]
             self._buf = np.empty(self._found_counted.shape)
+
+    @property
+    def found_index(self) -> NDArray[np.intp]:
+        """Indices into `data.history` of the counted cubes' contact counts (`found`), every step kept."""
+        return self._found_counted.ravel()
+
+    def count(self) -> None:
+        """Add the last tick's physics steps in which the robot touched a counted cube."""
         steps, deepest = _count_contacts(self._history, self._found_counted, self._dist_counted, self._buf)
         if steps:
             self.steps += steps
             self.penetration = max(self.penetration, deepest)
+
+
+class TickReadings:
+    """The fast path of the runner's sensor reads at every control tick: the readings that are at
+    their rest values when nothing happened — the robot's contact counts with the scenery and with
+    the counted cubes (0: no contact) and the barrier's beam readings (-1: the ray hits nothing) —
+    gathered from `data.history` in one indexing and compared, as bytes, with those rest values.
+
+    `read()` → (contacts at rest, beam at rest). Where a part is at rest, its full reading
+    (`SceneryContacts.update`, `CubeContacts.count`, `LightBarrier.foreign_steps`) would add nothing
+    and need not run; where it is not, the runner runs it, so the counts are the full readings' in
+    every case. Call `rebuild()` after `CubeContacts.skip_cubes` has changed the counted rows.
+    """
+
+    def __init__(self, data: mujoco.MjData, barrier: LightBarrier, scenery: SceneryContacts,
+                 cubes: CubeContacts) -> None:
+        self._history = data.history
+        self._barrier, self._scenery, self._cubes = barrier, scenery, cubes
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        contacts = np.concatenate([self._cubes.found_index, self._scenery.found_index])
+        beam = self._barrier.beam_index
+        self._idx = np.concatenate([contacts, beam]).astype(np.intp)
+        self._rest = np.concatenate([np.zeros(len(contacts)), np.full(len(beam), -1.0)]).tobytes()
+        self._split = 8 * len(contacts)
+        self._rest_contacts, self._rest_beam = self._rest[: self._split], self._rest[self._split :]
+
+    def read(self) -> tuple[bool, bool]:
+        now = self._history[self._idx].tobytes()
+        if now == self._rest:
+            return True, True
+        n = self._split
+        return now[:n] == self._rest_contacts, now[n:] == self._rest_beam

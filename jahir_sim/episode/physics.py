@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
-from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts
+from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts, TickReadings
 from jahir_sim.episode.plan import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import DEFAULT_COSTS, EpisodeResult, PhysicsStats, step_record
@@ -291,22 +291,26 @@ class _Debounce:
 class _SphereGaps:
     """Bounding-sphere gaps between two geom sets, for the loop: |centre a − centre b| − r_a − r_b, a
     lower bound of each pair's distance, computed into preallocated arrays (`a_xyz` keeps set a's
-    centres of the last call)."""
+    centres of the last call). The coordinates lie in the leading axis, (3, a, b): the squares are
+    summed as dx² + dy² + dz² by two elementwise adds (a reduction over a trailing axis of 3 is
+    several times slower in numpy; the sums are the same floats)."""
 
     def __init__(self, m: mujoco.MjModel, a: Sequence[int], b: Sequence[int]) -> None:
         self.a_ids, self.b_ids = np.array(a), np.array(b)
         self.rsum = m.geom_rbound[self.a_ids][:, None] + m.geom_rbound[self.b_ids][None, :]
-        self.a_xyz, self.b_xyz = np.empty((len(a), 3)), np.empty((len(b), 3))
-        self.diff = np.empty((len(a), len(b), 3))
+        self._a, self._b = np.empty((3, len(a), 1)), np.empty((3, 1, len(b)))
+        self.a_xyz, self.b_xyz = self._a[:, :, 0].T, self._b[:, 0, :].T  # (a, 3), (b, 3) views of them
+        self.diff = np.empty((3, len(a), len(b)))
         self.gap = np.empty((len(a), len(b)))
 
     def __call__(self, data: mujoco.MjData) -> FloatArray:
         diff, gap = self.diff, self.gap
         data.geom_xpos.take(self.a_ids, 0, self.a_xyz)
         data.geom_xpos.take(self.b_ids, 0, self.b_xyz)
-        np.subtract(self.a_xyz[:, None, :], self.b_xyz[None, :, :], out=diff)
+        np.subtract(self._a, self._b, out=diff)
         np.multiply(diff, diff, out=diff)
-        np.add.reduce(diff, axis=2, out=gap)
+        np.add(diff[0], diff[1], out=gap)
+        np.add(gap, diff[2], out=gap)
         np.sqrt(gap, out=gap)
         np.subtract(gap, self.rsum, out=gap)
         return gap
@@ -733,6 +737,7 @@ class PhysicsEpisode:
         self.barrier.bind(data, self.n_sub)
         self.scenery = SceneryContacts(m, data, self.n_sub)  # the robot against the scenery, every physics step
         self.cube_contacts = CubeContacts(m, data, self.n_sub)  # ... and against the cubes not its own
+        self.readings = TickReadings(data, self.barrier, self.scenery, self.cube_contacts)  # their fast path
         self.cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box")
                           for c in range(len(self.cube_body))]
         self.fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
@@ -783,6 +788,7 @@ class PhysicsEpisode:
         self.leaving = self.arriving = False
         self.t_arrived = math.nan
         self.blocked = False
+        self._robot_cubes_key: tuple[int, int, int] = (-1, -1, -1)
         self._decide_online = self.tracker is not None and self.decision_ticks is None
 
     # --- the control tick ---------------------------------------------------------------------------
@@ -844,16 +850,27 @@ class PhysicsEpisode:
         """3. The hand's actions (release, bolts), the tracker's samples, the light barrier and the
         sensors' counts of this tick's physics steps."""
         data, sp = self.data, self.step_plan
-        self.cube_contacts.update(self._robot_cubes())  # who had which cube during the tick's steps
+        # who had which cube during the tick's steps: the rows counted change only with these
+        key = (self.cube_next, self.work.slide_next, self.cube_in_hand if self.held_geom >= 0 else -1)
+        if key != self._robot_cubes_key:
+            self._robot_cubes_key = key
+            self.cube_contacts.skip_cubes(self._robot_cubes())
+            self.readings.rebuild()
+        contacts_at_rest, beam_at_rest = self.readings.read()  # at rest: the full reads would add nothing
+        if not contacts_at_rest:
+            self.cube_contacts.count()
+            self.scenery.update()
         if (sp is not None and (tick == sp.release_tick or tick in sp.bolt_ticks)
                 and self.work.hand_actions(tick, self.k, sp, self.cube_in_hand)):
             self.held_geom = -1
         if self.tracker is not None:
             self.tracker.take(tick, self.grasp_xpos)
-        barrier = self.barrier
-        self.blocked = blocked = barrier.last_blocked(data)
-        self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
-        self.scenery.update()
+        if beam_at_rest:  # the beam was clear at every physics step of the tick
+            self.blocked = blocked = False
+        else:
+            barrier = self.barrier
+            self.blocked = blocked = barrier.last_blocked(data)
+            self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
         if self.gate.update(blocked):
             self._barrier_fired(t)
 
