@@ -165,13 +165,21 @@ class LightBarrier:
         robot comes within 19 mm of it, see tests).
         """
         if data is self._bound and n_steps == self._n_steps == self.samples:
-            # the fast path of every tick: any reading of either sensor in the beam at all?
-            vals, tmp = self._vals, self._tmp
-            self._history.take(self._idx, out=vals)
-            np.subtract(self.span, vals, out=tmp)
-            np.minimum(vals, tmp, out=tmp)
-            if tmp.max() < 0.0:
+            # every tick: both sensors' readings as floats (numpy calls on ten numbers cost more)
+            vals = self._history[self._idx].tolist()
+            span = self.span
+            fwd, back = vals[:n_steps], vals[n_steps:]
+            hit_fwd = [x for x in fwd if 0.0 <= x <= span]
+            hit_back = [x for x in back if 0.0 <= x <= span]
+            if not hit_fwd and not hit_back:
                 return 0
+            # a reading below these is nearer than the hand (or its cube) from that end: something else
+            near_fwd = self._human(data, self._start, self._dir, held_geom) - SAME_HIT if hit_fwd else -math.inf
+            near_back = self._human(data, self._end, self._back, held_geom) - SAME_HIT if hit_back else -math.inf
+            if (not hit_fwd or min(hit_fwd) >= near_fwd) and (not hit_back or min(hit_back) >= near_back):
+                return 0  # only the hand in the beam
+            return sum(1 for x, y in zip(fwd, back, strict=True)
+                       if (0.0 <= x <= span and x < near_fwd) or (0.0 <= y <= span and y < near_back))
         hist = data.history
         span = self.span
         counted: NDArray[np.bool_] | None = None

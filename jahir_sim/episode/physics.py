@@ -298,15 +298,17 @@ class _SphereGaps:
     def __init__(self, m: mujoco.MjModel, a: Sequence[int], b: Sequence[int]) -> None:
         self.a_ids, self.b_ids = np.array(a), np.array(b)
         self.rsum = m.geom_rbound[self.a_ids][:, None] + m.geom_rbound[self.b_ids][None, :]
-        self._a, self._b = np.empty((3, len(a), 1)), np.empty((3, 1, len(b)))
-        self.a_xyz, self.b_xyz = self._a[:, :, 0].T, self._b[:, 0, :].T  # (a, 3), (b, 3) views of them
-        self.diff = np.empty((3, len(a), len(b)))
-        self.gap = np.empty((len(a), len(b)))
+        na = len(a)
+        self._ids = np.concatenate([self.a_ids, self.b_ids]).astype(np.intp)
+        self._xyz = np.empty((3, na + len(b)))  # both sets' centres, one take
+        self._a, self._b = self._xyz[:, :na, None], self._xyz[:, None, na:]  # (3, a, 1), (3, 1, b) views
+        self.a_xyz, self.b_xyz = self._xyz[:, :na].T, self._xyz[:, na:].T  # (a, 3), (b, 3) views
+        self.diff = np.empty((3, na, len(b)))
+        self.gap = np.empty((na, len(b)))
 
     def __call__(self, data: mujoco.MjData) -> FloatArray:
         diff, gap = self.diff, self.gap
-        data.geom_xpos.take(self.a_ids, 0, self.a_xyz)
-        data.geom_xpos.take(self.b_ids, 0, self.b_xyz)
+        data.geom_xpos.take(self._ids, 0, self._xyz.T)
         np.subtract(self._a, self._b, out=diff)
         np.multiply(diff, diff, out=diff)
         np.add(diff[0], diff[1], out=gap)
