@@ -106,6 +106,7 @@ def test_the_arm_driven_into_a_tower_cube_is_counted_at_every_physics_step() -> 
     m, h = cell.model, cell.handles
     data = cell.make_data()
     counted, skipping = CubeContacts(m, data, 5), CubeContacts(m, data, 5)
+    skipping.skip_cubes(range(len(cell.config.cubes)))  # before the steps: its sensors follow those cubes
     for _ in range(50):  # the tower stands, the arm at its ready pose: nothing touches
         mujoco.mj_step(m, data, 5)
         counted.update()
@@ -119,7 +120,7 @@ def test_the_arm_driven_into_a_tower_cube_is_counted_at_every_physics_step() -> 
     for _ in range(300):
         mujoco.mj_step(m, data, 5)
         counted.update()
-        skipping.update(range(len(cell.config.cubes)))
+        skipping.count()
         for c in data.contact[: data.ncon]:
             for r, o in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
                 if int(m.geom_bodyid[o]) in cube_bodies and _name(m, r).startswith(("robot/", "gripper/")) \
@@ -128,3 +129,53 @@ def test_the_arm_driven_into_a_tower_cube_is_counted_at_every_physics_step() -> 
     assert "gripper/housing" in new_pairs, new_pairs
     assert counted.steps > 20 and counted.penetration > 0.001
     assert skipping.steps == 0 and skipping.penetration == 0.0
+
+
+def _direct_count(m: mujoco.MjModel, data: mujoco.MjData, robot: set[int], cubes: dict[int, int],
+                  skip: set[int]) -> tuple[bool, float, bool]:
+    """From MuJoCo's contact list now: any robot contact with a cube not in `skip`, the deepest one's
+    distance, and any robot contact with a cube in `skip`."""
+    counted, deepest, skipped = False, np.inf, False
+    for c in data.contact[: data.ncon]:
+        for r, o in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            if int(r) in robot and int(m.geom_bodyid[o]) in cubes:
+                if cubes[int(m.geom_bodyid[o])] in skip:
+                    skipped = True
+                else:
+                    counted, deepest = True, min(deepest, float(c.dist))
+    return counted, deepest, skipped
+
+
+@pytest.mark.parametrize("skip", [(), (2,), (1,), (1, 2, 3, 4, 5)])
+def test_the_cube_contact_count_equals_a_scan_of_the_contact_list(skip: tuple[int, ...]) -> None:
+    """`CubeContacts` counts the robot's contacts less the scenery's and the skipped cubes' (a few
+    sensors, not one per cube): at every physics step of the arm driven into a tower (it strikes the
+    top two cubes), its steps and deepest penetration equal an independent scan of MuJoCo's contact
+    list, also while the cubes the robot may touch (`skip`) are in contact."""
+    cell = build_cell(CellConfig(tower_cubes=3))
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    robot = {g for g in range(m.ngeom) if _name(m, g).startswith(("robot/", "gripper/"))}  # the base too
+    cubes = {int(b): c for c, b in enumerate(h.cube_body_ids)}
+    contacts = CubeContacts(m, data, 5)
+    contacts.skip_cubes(skip)
+    target = np.eye(4)
+    target[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    target[:3, 3] = data.xpos[h.cube_body_ids[2]] + [0.0, 0.0, -0.045]
+    h.set_arm(data, h.ik_tcp(m, data, target, h.arm_q(data)))
+    steps, deepest, skipped_steps = 0, -np.inf, 0
+    for _ in range(200):
+        for _ in range(5):
+            mujoco.mj_step(m, data)
+            counted, dist, skipped = _direct_count(m, data, robot, cubes, set(skip))
+            steps += counted
+            skipped_steps += skipped
+            if counted:
+                deepest = max(deepest, -dist)
+        contacts.count()
+        assert contacts.steps == steps
+        assert contacts.penetration == max(0.0, deepest)
+    if 2 not in skip:
+        assert steps > 20 and contacts.penetration > 0.001
+    if skip:
+        assert skipped_steps > 10  # the followed cubes were touched: their contacts were subtracted

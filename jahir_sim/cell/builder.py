@@ -25,10 +25,12 @@ Decoration on a part that collides sits on a massless child body of its own (a c
 body that collides, at every physics step, asleep or not (325 geoms for 86 that collide, before).
 The robot's contacts with the static parts are reported at every physics step by contact sensors
 (`sensors.SceneryContacts`); its planned motions keep ≥ 5 mm from them (tests/test_cell_collisions.py).
-Every robot geom collides with every cube too; one contact sensor per cube (`robot_cube_contact_<n>`)
-reports its contacts with the robot at every physics step, and the episode counts those with the
-cubes that are not the robot's to touch (`sensors.CubeContacts`: not the ones on the chute, in the
-gripper or in the hand it hands over to).
+Every robot geom collides with every cube too, and with nothing else; a contact sensor sees all the
+robot's contacts (`robot_any_contact`) and a few (`robot_cube_contact_<j>`) those with the cubes that
+are the robot's to touch (the ones on the chute, in the gripper or in the hand it hands over to),
+so the episode counts the robot's contacts with every other cube at every physics step as the
+difference (`sensors.CubeContacts`; one sensor per cube, scanning MuJoCo's contact list each, cost
+~10 % of a step of the six-tower cell).
 The light barrier (`jahir_sim.cell.sensors.LightBarrier`) sees every geom but its own housings and posts;
 the hand's visible geoms are in group 1 (`sensors.HAND_GROUP`), the only members of that group.
 """
@@ -417,13 +419,21 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
 #: the light barrier's posts and housings, the bolt tray, the floor): the robot collides with them,
 #: and one contact sensor per body reports its contacts with the robot at every physics step.
 SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray")
+#: Contacts each of the robot's contact sensors keeps per physics step (its deepest, by distance).
+CONTACT_SLOTS = 16
+#: Contact sensors that follow the cubes that are the robot's to touch at a time (the chute's queue,
+#: the cube in the gripper, the one the hand takes from it): `sensors.CubeContacts` points them.
+ROBOT_CUBE_SENSORS = 8
 
 
 def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:
     """Every arm and gripper geom collides with the static scenery (contype 1) and the cubes (contype 2),
-    except the robot's base with the table it stands on; the contact sensors `robot_contact_<body>`
-    and `robot_cube_contact_<n>` (found, min distance, with `sensor_history` physics steps of history)
-    see every such contact (`sensors.SceneryContacts`, `sensors.CubeContacts`)."""
+    except the robot's base with the table it stands on. Contact sensors (found, distances of the
+    CONTACT_SLOTS deepest contacts, with `sensor_history` physics steps of history) see every such
+    contact: `robot_contact_<body>` the robot's with each scenery body (`sensors.SceneryContacts`),
+    `robot_any_contact` the robot's with anything, `robot_cube_contact_<j>` the robot's with one cube
+    each, pointed at run time at the cubes that are the robot's to touch; the robot's contacts with
+    the other cubes are the difference (`sensors.CubeContacts`)."""
     for g in spec.geoms:
         if g.name.startswith(("robot/", "gripper/")):
             g.conaffinity |= STATIC_BIT | CUBE_BIT  # the pads and palm (contype 4) had the cubes already
@@ -431,17 +441,18 @@ def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:
             g.contype, g.conaffinity = _STATIC
     spec.add_exclude(bodyname1="robot/base", bodyname2="table")
     spec.add_exclude(bodyname1="robot/base", bodyname2="world")
+    found_dist = [9, 1, CONTACT_SLOTS]  # found + dist, the deepest first
     for body in SCENERY_BODIES:
         spec.add_sensor(name=f"robot_contact_{body}", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="robot/base", reftype=mujoco.mjtObj.mjOBJ_BODY,
-                        refname=body, intprm=[9, 1, 1], nsample=samples)  # found + dist, min dist
-    for g in spec.geoms:  # the cubes: one sensor each, the episode decides which it counts
-        if g.name.startswith("cube_") and g.name.endswith("_box"):
-            cube = g.name.removesuffix("_box")
-            spec.add_sensor(name=f"robot_cube_contact_{cube.removeprefix('cube_')}",
-                            type=mujoco.mjtSensor.mjSENS_CONTACT,
-                            objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="robot/base",
-                            reftype=mujoco.mjtObj.mjOBJ_BODY, refname=cube, intprm=[9, 1, 1], nsample=samples)
+                        refname=body, intprm=found_dist, nsample=samples)
+    spec.add_sensor(name="robot_any_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                    objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="robot/base", intprm=found_dist, nsample=samples)
+    cubes = [g.name.removesuffix("_box") for g in spec.geoms if g.name.startswith("cube_") and g.name.endswith("_box")]
+    for j, cube in enumerate(cubes[:ROBOT_CUBE_SENSORS]):  # the cube each looks at is set at run time
+        spec.add_sensor(name=f"robot_cube_contact_{j}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="robot/base",
+                        reftype=mujoco.mjtObj.mjOBJ_BODY, refname=cube, intprm=found_dist, nsample=samples)
 
 
 def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:

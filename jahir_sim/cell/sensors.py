@@ -202,20 +202,27 @@ class LightBarrier:
         return 0 if counted is None else int(counted.sum())
 
 
+def _values_adr(model: mujoco.MjModel, s: int, n_steps: int) -> tuple[int, int]:
+    """Where sensor s's samples start in `data.history`, and the values per sample. Each sensor must keep
+    exactly a control tick of physics steps."""
+    n = int(model.sensor_history[s, 0])
+    if n_steps != n:
+        raise ValueError(f"the contact sensors keep {n} physics steps of history, a control tick has "
+                         f"{n_steps}: they must match (physics.control_dt = {n} × physics.timestep)")
+    return int(model.sensor_historyadr[s]) + 2 + n, int(model.sensor_dim[s])  # history: [2 words, n times, values]
+
+
 def _contact_history(model: mujoco.MjModel, sensors: list[int],
                      n_steps: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Indices into `data.history` of the contact sensors' (found, dist) samples: two (sensors, steps)
-    arrays. Each sensor must keep exactly a control tick of physics steps."""
+    """Indices into `data.history` of the contact sensors' (found, deepest dist) samples: two
+    (sensors, steps) arrays (a sensor's first slot: its number of contacts and its deepest one's
+    distance)."""
     found, dist = [], []
     for s in sensors:
-        n = int(model.sensor_history[s, 0])
-        if n_steps != n:
-            raise ValueError(f"the contact sensors keep {n} physics steps of history, a control tick has "
-                             f"{n_steps}: they must match (physics.control_dt = {n} × physics.timestep)")
-        adr = int(model.sensor_historyadr[s]) + 2 + n  # the values: n samples × (found, dist)
-        found.append(adr + 2 * np.arange(n))
-        dist.append(adr + 2 * np.arange(n) + 1)
-    return np.stack(found), np.stack(dist)
+        adr, dim = _values_adr(model, s, n_steps)
+        found.append(adr + dim * np.arange(n_steps))
+        dist.append(adr + dim * np.arange(n_steps) + 1)
+    return np.stack(found).astype(np.intp), np.stack(dist).astype(np.intp)
 
 
 def _count_contacts(history: NDArray[np.float64], found: NDArray[np.intp], dist: NDArray[np.intp],
@@ -231,6 +238,11 @@ def _count_contacts(history: NDArray[np.float64], found: NDArray[np.intp], dist:
     return steps, deepest
 
 
+def _sensors(model: mujoco.MjModel, prefix: str) -> list[int]:
+    return [i for i in range(model.nsensor)
+            if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or "").startswith(prefix)]
+
+
 class SceneryContacts:
     """The robot's contacts with the static scenery at every physics step, from the cell's
     `robot_contact_<body>` contact sensors (found, min distance; `CellConfig.sensor_history` steps of history).
@@ -240,8 +252,7 @@ class SceneryContacts:
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, n_steps: int) -> None:
-        sensors = [i for i in range(model.nsensor)
-                   if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or "").startswith("robot_contact_")]
+        sensors = _sensors(model, "robot_contact_")
         if not sensors:
             raise ValueError("the cell has no robot_contact_* sensors; build the cell with jahir_sim.cell.build_cell")
         self._history = data.history
@@ -263,94 +274,170 @@ class SceneryContacts:
 
 
 class CubeContacts:
-    """The robot's contacts with the cubes it must not touch, at every physics step, from the cell's
-    `robot_cube_contact_<n>` contact sensors (one per cube: any robot geom against cube n; found,
-    min distance; a control tick's physics steps of history).
+    """The robot's contacts with the cubes it must not touch, at every physics step.
 
-    `update(skip)` after each control tick adds the tick's physics steps in which the robot touched
-    a cube other than those in `skip` (the cubes that are the robot's to touch in that tick: on the
-    chute, in the gripper, in the hand that is taking it) to `steps`, and their deepest penetration
-    (m, ≥ 0) to `penetration`. The cubes' contacts are in MuJoCo's contact list like any other (the
-    robot's geoms collide with every cube); a tick without any robot–cube contact costs one `take`.
+    The robot's geoms collide with the scenery and the cubes and with nothing else (checked here), so
+    its contacts with the cubes counted are its contacts with anything (the cell's `robot_any_contact`
+    sensor) less those with the scenery (`robot_contact_<body>`) and those with the cubes that are its
+    to touch (`robot_cube_contact_<j>`, pointed at those cubes by `skip_cubes`): exact counts, per
+    physics step, from three kinds of MuJoCo contact sensor instead of one per cube (each sensor scans
+    the whole contact list at every step). Each keeps its deepest `CONTACT_SLOTS` contacts' distances;
+    a counted contact's is one that `robot_any_contact` lists and none of the others does (the same
+    contact is the same float in every sensor), and the deepest of those is `penetration`. (Should a
+    step have more robot contacts than slots, the counted ones missing from the list are shallower
+    than every listed one: the figure is then the deepest unmatched listed contact, or none.)
+
+    `skip_cubes(skip)` before the physics steps in which the cubes `skip` (on the chute, in the
+    gripper, in the hand that is taking it) are the robot's to touch; `count()` after each control
+    tick adds the tick's physics steps in which the robot touched another cube to `steps`, and their
+    deepest penetration (m, ≥ 0) to `penetration`. `update(skip)` is both, for a skip set that stays.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, n_steps: int) -> None:
-        prefix = "robot_cube_contact_"
-        by_cube: dict[int, int] = {}
-        for i in range(model.nsensor):
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or ""
-            if name.startswith(prefix):
-                by_cube[int(name.removeprefix(prefix))] = i
-        n_cubes = sum(1 for b in range(model.nbody)
-                      if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or "").removeprefix("cube_").isdigit())
-        if sorted(by_cube) != list(range(n_cubes)) or not by_cube:
-            raise ValueError(f"the cell has robot_cube_contact_* sensors for cubes {sorted(by_cube)}, not for each of "
-                             f"its {n_cubes} cubes; build the cell with jahir_sim.cell.build_cell")
-        self._history = data.history
-        self._found, self._dist = _contact_history(model, [by_cube[c] for c in range(n_cubes)], n_steps)
-        self._skip: tuple[int, ...] = ()
-        self._found_counted, self._dist_counted = self._found, self._dist  # the rows of the cubes counted
-        self._buf = np.empty(self._found.shape)  # (cubes counted, steps)
+        from jahir_sim.cell.builder import CONTACT_SLOTS
+
+        any_contact = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "robot_any_contact")
+        followers = _sensors(model, "robot_cube_contact_")
+        scenery = _sensors(model, "robot_contact_")
+        self._cube_body = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"cube_{c}")
+                           for c in range(model.nbody)
+                           if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"cube_{c}") >= 0]
+        if any_contact < 0 or not followers or not scenery:
+            raise ValueError("the cell has no robot_any_contact, robot_cube_contact_* and robot_contact_* sensors; "
+                             "build the cell with jahir_sim.cell.build_cell")
+        _check_robot_partners(model, scenery, self._cube_body)
+        self._model, self._history = model, data.history
+        self._n = n_steps
+        self._slots = CONTACT_SLOTS
+        self._followers = followers
+        rows = [any_contact, *followers, *scenery]  # the found rows: +1, -1 for a follower in use, -1
+        self._found_rows, _ = _contact_history(model, rows, n_steps)
+        self._values = [_values_adr(model, s, n_steps) for s in rows]
+        self._n_scenery = len(scenery)
+        self._weights = np.zeros(len(rows))
+        self._skip: tuple[int, ...] | None = None
+        self.skip_cubes(())
         self.steps = 0
         self.penetration = 0.0
 
+    def skip_cubes(self, skip: Sequence[int]) -> None:
+        """The cubes that are the robot's to touch in the coming physics steps: the follower sensors
+        look at them (MuJoCo reads `sensor_refid` at every step)."""
+        key = tuple(dict.fromkeys(int(c) for c in skip))
+        if key == self._skip:
+            return
+        if len(key) > len(self._followers):
+            raise ValueError(f"{len(key)} cubes are the robot's to touch at once ({list(key)}); the cell has "
+                             f"{len(self._followers)} robot_cube_contact_* sensors to follow them")
+        self._skip = key
+        for s, c in zip(self._followers, key, strict=False):
+            self._model.sensor_refid[s] = self._cube_body[c]
+        w = self._weights
+        w[:] = 0.0
+        w[0] = 1.0
+        w[1 : 1 + len(key)] = -1.0
+        w[len(w) - self._n_scenery :] = -1.0
+
+    @property
+    def rest_check(self) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+        """(indices into `data.history`, matrix M): M @ history[indices] is all zero when no physics step
+        of the tick had a counted robot–cube contact or a robot–scenery contact (`TickReadings`)."""
+        n, rows = self._n, len(self._weights)
+        m = np.zeros((2 * n, rows * n))
+        for k in range(n):  # the found index is (rows, steps), row-major
+            m[k, k::n] = self._weights  # counted contacts at step k
+            m[n + k, (rows - self._n_scenery) * n + k :: n] = 1.0  # scenery contacts at step k
+        return self._found_rows.ravel(), m
+
     def update(self, skip: Sequence[int] = ()) -> None:
-        """`skip_cubes(skip)`, then `count()`."""
+        """`skip_cubes(skip)`, then `count()` (for a skip set that was already in place)."""
         self.skip_cubes(skip)
         self.count()
 
-    def skip_cubes(self, skip: Sequence[int]) -> None:
-        """The cubes that are the robot's to touch from now on (the rows `count` does not read)."""
-        key = tuple(skip)
-        if key != self._skip:  # the robot's cubes change at a pick, a refill, a take: the rows counted
-            self._skip = key
-            rows = np.ones(len(self._found), dtype=bool)
-            rows[list(key)] = False
-            self._found_counted, self._dist_counted = self._found[rows], self._dist[rows]
-            self._buf = np.empty(self._found_counted.shape)
-
-    @property
-    def found_index(self) -> NDArray[np.intp]:
-        """Indices into `data.history` of the counted cubes' contact counts (`found`), every step kept."""
-        return self._found_counted.ravel()
-
     def count(self) -> None:
-        """Add the last tick's physics steps in which the robot touched a counted cube."""
-        steps, deepest = _count_contacts(self._history, self._found_counted, self._dist_counted, self._buf)
-        if steps:
-            self.steps += steps
+        """Add the last tick's physics steps in which the robot touched a cube it must not touch."""
+        found = self._history[self._found_rows]  # (rows, steps)
+        counted = self._weights @ found
+        if not counted.any():
+            return
+        hist, slots, deepest = self._history, self._slots, -math.inf
+        active = [r for r, w in enumerate(self._weights) if w != 0.0]
+        for k in np.nonzero(counted > 0.0)[0]:
+            self.steps += 1
+            listed = []
+            for r in active:
+                adr, dim = self._values[r]
+                nf = min(int(found[r, k]), slots)
+                listed.append(hist[adr + dim * k + 1 : adr + dim * k + 2 * nf : 2].tolist())
+            others: dict[float, int] = {}
+            for dists in listed[1:]:
+                for x in dists:
+                    others[x] = others.get(x, 0) + 1
+            mine = []
+            for x in listed[0]:  # the robot's contacts that no follower or scenery sensor lists
+                if others.get(x, 0):
+                    others[x] -= 1
+                else:
+                    mine.append(x)
+            if mine:
+                deepest = max(deepest, -min(mine))
+        if deepest > -math.inf:
             self.penetration = max(self.penetration, deepest)
 
 
+def _check_robot_partners(model: mujoco.MjModel, scenery: list[int], cube_bodies: list[int]) -> None:
+    """The robot's geoms (the robot/base subtree) can collide with scenery bodies and cubes only —
+    what `CubeContacts`' difference relies on."""
+    base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot/base")
+    root = np.arange(model.nbody)
+    in_robot = np.zeros(model.nbody, dtype=bool)
+    for b in range(model.nbody):
+        while root[b] > base:
+            root[b] = model.body_parentid[root[b]]
+        in_robot[b] = root[b] == base
+    allowed = {int(model.sensor_refid[s]) for s in scenery} | set(cube_bodies)
+    robot = np.nonzero(in_robot[model.geom_bodyid])[0]
+    ct, ca = model.geom_contype, model.geom_conaffinity
+    for r in robot:
+        can = ((ct[r] & ca) | (ct & ca[r])) != 0
+        for g in np.nonzero(can)[0]:
+            b = int(model.geom_bodyid[g])
+            if b not in allowed and not in_robot[b]:
+                name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+                raise ValueError(f"the robot can collide with geom {name!r}, neither scenery nor a cube: its "
+                                 "contacts with the cubes cannot be counted as the robot's less the others'")
+            if in_robot[b] and b != int(model.geom_bodyid[r]):
+                name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+                raise ValueError(f"the robot's geom {name!r} can collide with another robot geom: its "
+                                 "contacts with the cubes cannot be counted as the robot's less the others'")
+
+
 class TickReadings:
-    """The fast path of the runner's sensor reads at every control tick: the readings that are at
-    their rest values when nothing happened — the robot's contact counts with the scenery and with
-    the counted cubes (0: no contact) and the barrier's beam readings (-1: the ray hits nothing) —
-    gathered from `data.history` in one indexing and compared, as bytes, with those rest values.
+    """The fast path of the runner's sensor reads at every control tick: the readings that say nothing
+    happened, gathered from `data.history` in one indexing — the robot's contact counts (`found`;
+    `CubeContacts.rest_check`: no counted robot–cube contact and no robot–scenery contact at any step
+    is a zero matrix product) and the barrier's beam readings (-1 at every step: the ray hit nothing,
+    compared as bytes).
 
     `read()` → (contacts at rest, beam at rest). Where a part is at rest, its full reading
     (`SceneryContacts.update`, `CubeContacts.count`, `LightBarrier.foreign_steps`) would add nothing
     and need not run; where it is not, the runner runs it, so the counts are the full readings' in
-    every case. Call `rebuild()` after `CubeContacts.skip_cubes` has changed the counted rows.
+    every case. Call `rebuild()` after `CubeContacts.skip_cubes` has changed the cubes skipped.
     """
 
-    def __init__(self, data: mujoco.MjData, barrier: LightBarrier, scenery: SceneryContacts,
-                 cubes: CubeContacts) -> None:
+    def __init__(self, data: mujoco.MjData, barrier: LightBarrier, cubes: CubeContacts) -> None:
         self._history = data.history
-        self._barrier, self._scenery, self._cubes = barrier, scenery, cubes
+        self._barrier, self._cubes = barrier, cubes
         self.rebuild()
 
     def rebuild(self) -> None:
-        contacts = np.concatenate([self._cubes.found_index, self._scenery.found_index])
+        contacts, self._matrix = self._cubes.rest_check
         beam = self._barrier.beam_index
         self._idx = np.concatenate([contacts, beam]).astype(np.intp)
-        self._rest = np.concatenate([np.zeros(len(contacts)), np.full(len(beam), -1.0)]).tobytes()
-        self._split = 8 * len(contacts)
-        self._rest_contacts, self._rest_beam = self._rest[: self._split], self._rest[self._split :]
+        self._split = len(contacts)
+        self._rest_beam = np.full(len(beam), -1.0).tobytes()
 
     def read(self) -> tuple[bool, bool]:
-        now = self._history[self._idx].tobytes()
-        if now == self._rest:
-            return True, True
+        now = self._history[self._idx]
         n = self._split
-        return now[:n] == self._rest_contacts, now[n:] == self._rest_beam
+        return not (self._matrix @ now[:n]).any(), now[n:].tobytes() == self._rest_beam

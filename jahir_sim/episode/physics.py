@@ -739,7 +739,7 @@ class PhysicsEpisode:
         self.barrier.bind(data, self.n_sub)
         self.scenery = SceneryContacts(m, data, self.n_sub)  # the robot against the scenery, every physics step
         self.cube_contacts = CubeContacts(m, data, self.n_sub)  # ... and against the cubes not its own
-        self.readings = TickReadings(data, self.barrier, self.scenery, self.cube_contacts)  # their fast path
+        self.readings = TickReadings(data, self.barrier, self.cube_contacts)  # their fast path
         self.cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box")
                           for c in range(len(self.cube_body))]
         self.fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
@@ -822,6 +822,12 @@ class PhysicsEpisode:
         if tick >= self.ticks_max:
             raise RuntimeError(f"episode did not finish within {self.ticks_max * self.dt:.0f} s of simulated time")
         self._write_commands(tick)
+        # the cubes that are the robot's to touch in the coming steps (the cube sensors follow them)
+        key = (self.cube_next, self.work.slide_next, self.cube_in_hand if self.held_geom >= 0 else -1)
+        if key != self._robot_cubes_key:
+            self._robot_cubes_key = key
+            self.cube_contacts.skip_cubes(self._robot_cubes())
+            self.readings.rebuild()
         t_step = _clock()
         _mj_step(self.m, self.data, self.n_sub)
         self.step_time += _clock() - t_step
@@ -852,12 +858,6 @@ class PhysicsEpisode:
         """3. The hand's actions (release, bolts), the tracker's samples, the light barrier and the
         sensors' counts of this tick's physics steps."""
         data, sp = self.data, self.step_plan
-        # who had which cube during the tick's steps: the rows counted change only with these
-        key = (self.cube_next, self.work.slide_next, self.cube_in_hand if self.held_geom >= 0 else -1)
-        if key != self._robot_cubes_key:
-            self._robot_cubes_key = key
-            self.cube_contacts.skip_cubes(self._robot_cubes())
-            self.readings.rebuild()
         contacts_at_rest, beam_at_rest = self.readings.read()  # at rest: the full reads would add nothing
         if not contacts_at_rest:
             self.cube_contacts.count()
