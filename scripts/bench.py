@@ -1,6 +1,7 @@
 """The closed loop's cost, in one run: runner overhead over bare MuJoCo, and timing vs physics mode.
 
     PYTHONPATH=. python scripts/bench.py [--scenario scenarios/nominal.toml] [--towers 6] [--episodes 100000]
+        [--set physics.timestep=0.005]
 
 1. The physics episode (`episode.run_physics_episode`) against bare `mj_step` on the same model
    for the same number of physics steps (target ≤ 1.10×), measured two ways:
@@ -130,9 +131,9 @@ def _bare(model: Any, start: Any, ctrl: np.ndarray, mocap: np.ndarray, n_sub: in
 
 
 class _CpuClock:
-    """Stands in for the `time` module in `episode.physics` so that the runner's own clock (its sum of
-    the time inside mj_step, its wall_time) reads this thread's CPU time: on a shared machine another
-    job's time slices do not count."""
+    """Stands in for the `time` module in `episode.physics` so that the runner's wall_time reads this
+    thread's CPU time (and `episode.physics._clock`, its sum of the time inside mj_step, is pointed at
+    `time.thread_time` beside it): on a shared machine another job's time slices do not count."""
 
     perf_counter = staticmethod(time.thread_time)
 
@@ -218,11 +219,13 @@ def main() -> None:
     parser.add_argument("--timing-repeats", type=int, default=15, help="timing per worker: interleaved repetitions")
     parser.add_argument("--timing-only", action="store_true", help="only the timing mode per worker (section 3)")
     parser.add_argument("--physics-only", action="store_true", help="only the physics figures (sections 1 and 4)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a scenario key, e.g. --set physics.timestep=0.005 (repeatable)")
     args = parser.parse_args()
     if args.timing_only:
         _timing_per_worker(args.batch_size, args.timing_repeats)
         return
-    scenario = load_scenario(args.scenario, [f"task.towers={args.towers}"])
+    scenario = load_scenario(args.scenario, [f"task.towers={args.towers}", *args.set])
     seed = scenario.seed
     n_sub = scenario.physics.substeps
 

@@ -179,3 +179,17 @@ def test_the_cube_contact_count_equals_a_scan_of_the_contact_list(skip: tuple[in
         assert steps > 20 and contacts.penetration > 0.001
     if skip:
         assert skipped_steps > 10  # the followed cubes were touched: their contacts were subtracted
+
+
+def test_the_cube_contact_count_refuses_a_robot_that_could_touch_something_else(cell: Cell) -> None:
+    """The count is the robot's contacts less the scenery's and the followed cubes': were the hand
+    collidable with the robot, its contacts would be counted as cubes', so the counter refuses it."""
+    m = cell.model
+    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "hand/palm")
+    saved = int(m.geom_contype[hand]), int(m.geom_conaffinity[hand])
+    m.geom_contype[hand] = m.geom_conaffinity[hand] = 2
+    try:
+        with pytest.raises(ValueError, match="hand/palm"):
+            CubeContacts(m, cell.make_data(), 5)
+    finally:
+        m.geom_contype[hand], m.geom_conaffinity[hand] = saved

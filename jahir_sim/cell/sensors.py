@@ -386,30 +386,23 @@ class CubeContacts:
 
 
 def _check_robot_partners(model: mujoco.MjModel, scenery: list[int], cube_bodies: list[int]) -> None:
-    """The robot's geoms (the robot/base subtree) can collide with scenery bodies and cubes only —
-    what `CubeContacts`' difference relies on."""
+    """The robot's geoms (the robot/base subtree) can collide with scenery bodies and cubes only, and not
+    with each other — what `CubeContacts`' difference relies on (by the collision bits)."""
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot/base")
-    root = np.arange(model.nbody)
+    parent = model.body_parentid
     in_robot = np.zeros(model.nbody, dtype=bool)
-    for b in range(model.nbody):
-        while root[b] > base:
-            root[b] = model.body_parentid[root[b]]
-        in_robot[b] = root[b] == base
-    allowed = {int(model.sensor_refid[s]) for s in scenery} | set(cube_bodies)
-    robot = np.nonzero(in_robot[model.geom_bodyid])[0]
+    for b in range(base, model.nbody):  # a body's parent has a lower id
+        in_robot[b] = b == base or (parent[b] >= base and in_robot[parent[b]])
+    robot = in_robot[model.geom_bodyid]
     ct, ca = model.geom_contype, model.geom_conaffinity
-    for r in robot:
-        can = ((ct[r] & ca) | (ct & ca[r])) != 0
-        for g in np.nonzero(can)[0]:
-            b = int(model.geom_bodyid[g])
-            if b not in allowed and not in_robot[b]:
-                name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
-                raise ValueError(f"the robot can collide with geom {name!r}, neither scenery nor a cube: its "
-                                 "contacts with the cubes cannot be counted as the robot's less the others'")
-            if in_robot[b] and b != int(model.geom_bodyid[r]):
-                name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
-                raise ValueError(f"the robot's geom {name!r} can collide with another robot geom: its "
-                                 "contacts with the cubes cannot be counted as the robot's less the others'")
+    can = ((ct[robot][:, None] & ca[None, :]) | (ct[None, :] & ca[robot][:, None])) != 0  # (robot geoms, geoms)
+    allowed = np.zeros(model.nbody, dtype=bool)
+    allowed[[int(model.sensor_refid[s]) for s in scenery] + list(cube_bodies)] = True
+    bad = np.nonzero(can.any(axis=0) & ~allowed[model.geom_bodyid])[0]
+    if len(bad):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(bad[0]))
+        raise ValueError(f"the robot can collide with geom {name!r}, neither scenery nor a cube: its contacts with "
+                         "the cubes cannot be counted as the robot's less the others'")
 
 
 class TickReadings:
