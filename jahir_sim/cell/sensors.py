@@ -340,14 +340,14 @@ class CubeContacts:
 
     @property
     def rest_check(self) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
-        """(indices into `data.history`, matrix M): M @ history[indices] is all zero when no physics step
-        of the tick had a counted robot–cube contact or a robot–scenery contact (`TickReadings`)."""
+        """(indices into `data.history`, weights c): c · history[indices] is 0 exactly when no physics
+        step of the tick had a counted robot–cube contact or a robot–scenery contact (`TickReadings`).
+        The counts are whole numbers, so the sum is exact: it is the counted contacts (the robot's
+        less the followed cubes' and the scenery's, never negative) plus twice the scenery's."""
         n, rows = self._n, len(self._weights)
-        m = np.zeros((2 * n, rows * n))
-        for k in range(n):  # the found index is (rows, steps), row-major
-            m[k, k::n] = self._weights  # counted contacts at step k
-            m[n + k, (rows - self._n_scenery) * n + k :: n] = 1.0  # scenery contacts at step k
-        return self._found_rows.ravel(), m
+        c = np.repeat(self._weights, n)  # the found index is (rows, steps), row-major
+        c[(rows - self._n_scenery) * n :] = 1.0
+        return self._found_rows.ravel(), c
 
     def update(self, skip: Sequence[int] = ()) -> None:
         """`skip_cubes(skip)`, then `count()` (for a skip set that was already in place)."""
@@ -424,7 +424,7 @@ class TickReadings:
         self.rebuild()
 
     def rebuild(self) -> None:
-        contacts, self._matrix = self._cubes.rest_check
+        contacts, self._weights = self._cubes.rest_check
         beam = self._barrier.beam_index
         self._idx = np.concatenate([contacts, beam]).astype(np.intp)
         self._split = len(contacts)
@@ -433,4 +433,4 @@ class TickReadings:
     def read(self) -> tuple[bool, bool]:
         now = self._history[self._idx]
         n = self._split
-        return not (self._matrix @ now[:n]).any(), now[n:].tobytes() == self._rest_beam
+        return bool(self._weights.dot(now[:n]) == 0.0), now[n:].tobytes() == self._rest_beam
