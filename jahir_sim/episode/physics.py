@@ -331,6 +331,7 @@ class _Distance:
         self.m = m
         self.gaps = _SphereGaps(m, hand, robot)
         self.hand_ids, self.robot_ids = self.gaps.a_ids, self.gaps.b_ids
+        self._hand_list, self._robot_list = self.hand_ids.tolist(), self.robot_ids.tolist()  # ints for the loop
         self.sites = grasp_site, tcp_site
         self.minimum = math.inf
         self.contacts = 0
@@ -345,8 +346,10 @@ class _Distance:
         if lower >= EXACT:
             self.minimum = min(self.minimum, lower)
             return
-        for ia, ib in zip(*np.nonzero(gap < EXACT), strict=True):
-            dist = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), int(self.robot_ids[ib]), EXACT, None)
+        hand_ids, robot_ids = self._hand_list, self._robot_list
+        rows, cols = np.nonzero(gap < EXACT)
+        for ia, ib in zip(rows.tolist(), cols.tolist(), strict=True):
+            dist = mujoco.mj_geomDistance(self.m, data, hand_ids[ia], robot_ids[ib], EXACT, None)
             self.minimum = min(self.minimum, dist)
             if dist < 0.0:
                 self.contacts += 1
@@ -387,6 +390,7 @@ class _HandClearance:
         self.m = m
         self.gaps = _SphereGaps(m, hand, other)
         self.hand_ids, self.other_ids = self.gaps.a_ids, self.gaps.b_ids
+        self._hand_list, self._other_list = self.hand_ids.tolist(), self.other_ids.tolist()  # ints for the loop
         self.hand_r = m.geom_rbound[self.hand_ids]
         self.minimum = 0.0
 
@@ -395,15 +399,18 @@ class _HandClearance:
         if held_geom in self.cube_col:
             gap[:, self.cube_col[held_geom]] = math.inf
         # only penetration counts: pairs whose bounds overlap get the exact distance
+        hand_ids, m = self._hand_list, self.m
         for g in self.table:  # the hand geoms' lowest points against the (level) table top and mat
-            top = data.geom_xpos[g][2] + self.m.geom_size[g][2]
-            for ia in np.nonzero(self.gaps.a_xyz[:, 2] - self.hand_r - top < 0.0)[0]:
-                d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), g, EXACT, None)
+            top = data.geom_xpos[g][2] + m.geom_size[g][2]
+            for ia in np.nonzero(self.gaps.a_xyz[:, 2] - self.hand_r - top < 0.0)[0].tolist():
+                d = mujoco.mj_geomDistance(m, data, hand_ids[ia], g, EXACT, None)
                 self.minimum = min(self.minimum, d)
         if float(gap.min()) >= 0.0:
             return
-        for ia, ib in zip(*np.nonzero(gap < 0.0), strict=True):
-            d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), int(self.other_ids[ib]), EXACT, None)
+        other_ids = self._other_list
+        rows, cols = np.nonzero(gap < 0.0)
+        for ia, ib in zip(rows.tolist(), cols.tolist(), strict=True):
+            d = mujoco.mj_geomDistance(m, data, hand_ids[ia], other_ids[ib], EXACT, None)
             self.minimum = min(self.minimum, d)
 
     @property
