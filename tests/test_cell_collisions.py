@@ -11,7 +11,7 @@ from swept_motion import swept_poses
 
 from jahir_sim.cell import Cell, CellConfig, build_cell
 from jahir_sim.cell.builder import SCENERY_BODIES
-from jahir_sim.cell.sensors import CubeContacts, SceneryContacts
+from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts, TickReadings
 from jahir_sim.episode.plan import MotionSettings, plan_cell
 
 
@@ -157,8 +157,11 @@ def test_the_cube_contact_count_equals_a_scan_of_the_contact_list(skip: tuple[in
     data = cell.make_data()
     robot = {g for g in range(m.ngeom) if _name(m, g).startswith(("robot/", "gripper/"))}  # the base too
     cubes = {int(b): c for c, b in enumerate(h.cube_body_ids)}
-    contacts = CubeContacts(m, data, 5)
+    contacts, scenery = CubeContacts(m, data, 5), SceneryContacts(m, data, 5)
     contacts.skip_cubes(skip)
+    barrier = LightBarrier(m)
+    barrier.bind(data, 5)
+    readings = TickReadings(data, barrier, contacts)  # the runner's fast path: at rest = nothing to add
     target = np.eye(4)
     target[:3, :3] = np.diag([1.0, -1.0, -1.0])
     target[:3, 3] = data.xpos[h.cube_body_ids[2]] + [0.0, 0.0, -0.045]
@@ -172,7 +175,10 @@ def test_the_cube_contact_count_equals_a_scan_of_the_contact_list(skip: tuple[in
             skipped_steps += skipped
             if counted:
                 deepest = max(deepest, -dist)
+        before = contacts.steps, scenery.steps
         contacts.count()
+        scenery.update()
+        assert readings.read()[0] == ((contacts.steps, scenery.steps) == before)
         assert contacts.steps == steps
         assert contacts.penetration == max(0.0, deepest)
     if 2 not in skip:
