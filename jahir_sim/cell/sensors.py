@@ -98,7 +98,7 @@ class LightBarrier:
 
     def bind(self, data: mujoco.MjData, n_steps: int) -> None:
         """Prepare `last_blocked` and `foreign_steps` for `data` and ticks of `n_steps` physics steps:
-        views of its sensor buffers and scratch arrays, set up once (the physics loop calls these
+        views of its sensor buffers and the readings' indices, set up once (the physics loop calls these
         every tick)."""
         for _, _, n in self._hist:
             if n_steps > n:
@@ -107,8 +107,6 @@ class LightBarrier:
         self._sensordata, self._history = data.sensordata, data.history
         n = self._hist[0][2]
         self._idx = np.concatenate([np.arange(adr + n, adr + 2 * n) for _, adr, n in self._hist])
-        self._vals = np.empty(len(self._idx))
-        self._tmp = np.empty(len(self._idx))
 
     @property
     def beam_index(self) -> NDArray[np.intp]:
