@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BlockStream", "uniform_block", "uniforms"]
+__all__ = ["BlockStream", "uniform_block", "uniform_columns", "uniforms"]
 
 FloatArray = NDArray[np.float64]
 
@@ -114,21 +114,40 @@ def uniform_block(seeds: Sequence[int] | NDArray[np.integer], n: int) -> FloatAr
     return _block(_keys(arr), np.arange(1, n + 1, dtype=np.uint64))
 
 
-def _block(keys: NDArray[np.uint64], counters: NDArray[np.uint64]) -> FloatArray:
-    """Uniform number counters[j] − 1 of each key's stream, (B, len(counters)), a cache-sized chunk
-    of rows at a time, in place."""
+def uniform_columns(seeds: Sequence[int] | NDArray[np.integer], index: NDArray[np.integer]) -> FloatArray:
+    """(len(index), B): row j holds uniform `index[j]` of every seed's stream, i.e.
+    `uniform_block(seeds, n)[:, index].T` (n > max(index)) without the rest of the block. The layout
+    of a batch's array operations that read one uniform of every episode at a time (a contiguous row
+    each, `human.durations.cohort_from_columns`)."""
+    arr = _seed_array(seeds)
+    counters = np.asarray(index, dtype=np.uint64).reshape(-1) + np.uint64(1)
+    if arr is None:
+        n = int(counters.max(initial=0))
+        return np.ascontiguousarray(uniform_block(seeds, n)[:, counters.astype(np.int64) - 1].T)
+    return _block(_keys(arr), counters, transposed=True)
+
+
+def _block(keys: NDArray[np.uint64], counters: NDArray[np.uint64], transposed: bool = False) -> FloatArray:
+    """Uniform number counters[j] − 1 of each key's stream, (B, len(counters)) (`transposed`:
+    (len(counters), B)), a cache-sized chunk at a time, in place."""
     b, m = keys.shape[0], counters.shape[0]
-    out = np.empty((b, m))
-    steps = (counters * np.uint64(_GAMMA))[None, :]
-    rows = max(1, _CHUNK_BYTES // (8 * max(m, 1)))
-    z = np.empty((min(rows, b), m), dtype=np.uint64)
+    out = np.empty((m, b) if transposed else (b, m))
+    steps = counters * np.uint64(_GAMMA)
+    # chunks of whole rows of `out`: the rows of episodes (B, m), or of counters (m, B), whose long
+    # rows keep the broadcast add of the keys and the counters' steps fast
+    width = b if transposed else m
+    rows = max(1, _CHUNK_BYTES // (8 * max(width, 1)))
+    z = np.empty((min(rows, out.shape[0]), width), dtype=np.uint64)
     t = np.empty_like(z)
     s30, s27, s31, s11 = (np.uint64(v) for v in (30, 27, 31, 11))
     m1, m2 = np.uint64(_SM1), np.uint64(_SM2)
-    for lo in range(0, b, rows):
-        hi = min(b, lo + rows)
+    for lo in range(0, out.shape[0], rows):
+        hi = min(out.shape[0], lo + rows)
         zc, tc, oc = z[: hi - lo], t[: hi - lo], out[lo:hi]
-        np.add(keys[lo:hi, None], steps, out=zc)
+        if transposed:
+            np.add(keys[None, :], steps[lo:hi, None], out=zc)
+        else:
+            np.add(keys[lo:hi, None], steps[None, :], out=zc)
         np.right_shift(zc, s30, out=tc)
         np.bitwise_xor(zc, tc, out=zc)
         np.multiply(zc, m1, out=zc)

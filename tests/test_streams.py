@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jahir_sim.streams import BlockStream, uniform_block, uniforms
+from jahir_sim.streams import BlockStream, uniform_block, uniform_columns, uniforms
 
 
 def test_block_equals_the_integer_reference() -> None:
@@ -27,6 +27,19 @@ def test_chunking_and_dtypes_do_not_change_the_numbers() -> None:
     # a row never depends on the rest of the batch
     assert np.array_equal(uniform_block(seeds[1234:1235], 40)[0], block[1234])
     assert np.array_equal(uniform_block(seeds[::-1], 40)[::-1], block)
+
+
+def test_columns_are_the_blocks_columns() -> None:
+    # any order of uniform indices, more episodes than one chunk of rows, and the >64-bit slow path
+    seeds = np.arange(3000, dtype=np.int64) * 104729 + 11
+    index = np.random.default_rng(0).permutation(70)[:50]
+    block = uniform_block(seeds, 70)
+    columns = uniform_columns(seeds, index)
+    assert columns.shape == (50, 3000) and columns.flags.c_contiguous
+    assert np.array_equal(columns, block[:, index].T)
+    big = [2**64, 5]
+    assert np.array_equal(uniform_columns(big, index), uniform_block(big, 70)[:, index].T)
+    assert uniform_columns([7], np.array([3]))[0, 0] == uniforms(7, 4)[3]
 
 
 def test_seeds_beyond_64_bits_and_bad_seeds() -> None:

@@ -136,6 +136,24 @@ def test_batched_draw_equals_the_step_by_step_draw(data: dict[str, Any]) -> None
             assert many.subject[k][i] == pytest.approx(v, abs=1e-12)
 
 
+def test_a_draw_of_many_chunks_equals_each_seed_drawn_alone() -> None:
+    """The batch is drawn a cache-sized chunk of seeds at a time, step-major: an episode's numbers do
+    not depend on its chunk, its place in it or on `details`."""
+    s = scenario_from_dict({"disturbance": {"rate": 0.2}, "strategy": {"rate": 0.05}})
+    seeds = np.arange(2500) * 31 + 5  # ≈ 3 chunks
+    many = draw_episodes(s, seeds)
+    lean = draw_episodes(s, seeds, details=False)
+    np.testing.assert_array_equal(lean.bolts, many.bolts)
+    np.testing.assert_array_equal(lean.durations, many.durations)
+    for i in (0, 849, 850, 1777, 2499):
+        one = draw_episodes(s, seeds[i : i + 1])
+        np.testing.assert_array_equal(many.durations[i], one.durations[0])
+        for k, v in one.components.items():
+            np.testing.assert_array_equal(many.components[k][i], v[0])
+        for k, v in one.subject.items():
+            assert many.subject[k][i] == v[0]
+
+
 def test_explicit_bolts_keep_the_rest_of_the_stream() -> None:
     """Explicit bolts replace the drawn ones but consume the same uniforms: the noise is the same."""
     rnd = scenario_from_dict({"human": {"subject": {"offset": 3.0, "slope": 2.0}}})

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.scenario import Scenario
-from jahir_sim.streams import BlockStream, uniform_block
+from jahir_sim.streams import BlockStream, uniform_block, uniform_columns
 
 __all__ = ["COMPONENTS", "EpisodeDraw", "EpisodeDraws", "aux_rng", "draw_episode", "draw_episodes", "replay_draw"]
 
@@ -128,52 +128,45 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     if scenario.task.bolts != "random" or scenario.human.data is not None:
         draws = [draw_episode(scenario, int(s)) for s in seeds]
         return _stack(draws)
-    from jahir_sim.human.durations import uniforms_per_subject_block
+    from jahir_sim.human.durations import cohort_from_columns, column_order, uniforms_per_subject_block
 
     # a chunk of seeds at a time, its uniforms cache-sized (issue 16: the whole batch's block, 1.8 kB an
     # episode, went to memory and back between drawing and transforming it; chunked, the draw took
-    # ~0.6× the time): every episode's numbers are its own, so the result is the same
-    rows = max(64, _CHUNK_BYTES // (8 * uniforms_per_subject_block(scenario.task.towers, scenario.task.joins)))
+    # ~0.6× the time): every episode's numbers are its own, so the result is the same. The uniforms
+    # are drawn as rows, one uniform of every episode of the chunk a row (`streams.uniform_columns`),
+    # so every array operation of the transform runs on contiguous rows, and the results come out
+    # step-major (K, B): the arrays returned are their (B, K) transposes, what the scheduler reads a
+    # step at a time without a copy
+    towers, joins = scenario.task.towers, scenario.task.joins
+    n_seq, block = towers * joins, uniforms_per_subject_block(towers, joins)
+    rows = max(64, _CHUNK_BYTES // (8 * block))
     pop = scenario.subject_population()
-    if len(seeds) <= rows:
-        return _draw_block(scenario, pop, seeds, details)
-    parts = [_draw_block(scenario, pop, seeds[lo : lo + rows], details) for lo in range(0, len(seeds), rows)]
-    return EpisodeDraws(
-        bolts=np.concatenate([d.bolts for d in parts]),
-        durations=np.concatenate([d.durations for d in parts]),
-        subject={k: np.concatenate([d.subject[k] for d in parts]) for k in parts[0].subject},
-        components={k: np.concatenate([d.components[k] for d in parts]) for k in parts[0].components},
-    )
+    order = column_order(towers, joins)
+    forced_d, forced_s = _forced(scenario)
+    n = len(seeds)
+    names = ["bolts_float", "duration", *(COMPONENTS[:-1] if details else ())]
+    out = {name: np.empty((n_seq, n)) for name in names}
+    phase = np.empty((n_seq, n)) if details else None
+    subject = {k: np.empty(n) for k in _SUBJECT_KEYS} if details else {}
+    for lo in range(0, n, rows):
+        hi = min(n, lo + rows)
+        columns = uniform_columns(seeds[lo:hi], order)
+        part = cohort_from_columns(pop, columns, towers, joins, forced_d, forced_s, details)
+        for name in names:
+            out[name][:, lo:hi] = part[name]
+        if phase is not None:
+            phase[:, lo:hi] = part["strategy_phase"]
+        for k, v in subject.items():
+            v[lo:hi] = part[k]
+    components = {name: out[name].T for name in COMPONENTS[:-1]} if details else {}
+    if phase is not None:
+        components["strategy_phase"] = phase.T
+    return EpisodeDraws(bolts=out["bolts_float"].T, durations=out["duration"].T, subject=subject,
+                        components=components)
 
 
 #: bytes of uniforms drawn and transformed at a time (about half a core's L2 cache here)
 _CHUNK_BYTES = 3 << 19
-
-
-def _draw_block(scenario: Scenario, pop: Any, seeds: Sequence[int], details: bool) -> EpisodeDraws:
-    """`draw_episodes` of random bolts for one chunk of seeds (`pop`: the scenario's subject population)."""
-    from jahir_sim.human.durations import UNIFORMS_PER_SUBJECT, cohort_from_uniforms, uniforms_per_subject_block
-
-    towers, joins = scenario.task.towers, scenario.task.joins
-    block = uniforms_per_subject_block(towers, joins)
-    uniforms = uniform_block(seeds, block)
-    forced_d, forced_s = _forced(scenario)
-    cohort = cohort_from_uniforms(pop, uniforms, towers, joins, forced_d, forced_s)
-    n = len(seeds)
-    bolts = cohort.bolts.reshape(n, towers * joins).astype(np.float64)
-    if not details:
-        return EpisodeDraws(bolts=bolts, durations=cohort.duration.reshape(n, towers * joins), subject={},
-                            components={})
-    params = pop.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])
-    components: dict[str, FloatArray] = {
-        name: np.asarray(getattr(cohort, name), dtype=np.float64).reshape(n, towers * joins) for name in COMPONENTS
-    }
-    return EpisodeDraws(
-        bolts=bolts,
-        durations=cohort.duration.reshape(n, towers * joins),
-        subject={k: np.asarray(params[k], dtype=np.float64).reshape(n) for k in _SUBJECT_KEYS},
-        components=components,
-    )
 
 
 def replay_draw(scenario: Scenario, seed: int) -> EpisodeDraw:

@@ -72,7 +72,9 @@ __all__ = [
     "Subject",
     "UniformSource",
     "available_presets",
+    "cohort_from_columns",
     "cohort_from_uniforms",
+    "column_order",
     "load_preset",
     "sample_cohort",
     "sample_tower",
@@ -249,32 +251,33 @@ class Subject:
 
 
 def _step_terms(
-    pop: Population, u: FloatArray, learning_amplitude: ArrayLike, noise_sd: ArrayLike, k: FloatArray
-) -> dict[str, FloatArray]:
-    """The random terms of steps from uniforms (..., 6); shared by the loop and the batch.
+    pop: Population, u: Any, learning_amplitude: ArrayLike, noise_sd: ArrayLike, k: FloatArray
+) -> dict[str, Any]:
+    """The random terms of steps from their uniforms, `u[c]` the c-th (c = 0..5) of every step: a
+    step's (6,) array in the loop, a batch's (6, steps, S) rows (`cohort_from_columns`); shared by both.
 
     The Box–Muller pairs (u0, u1) → noise, disturbance size and (u4, u5) → the strategy jumps; a
     disturbance's size and the jumps are only computed where a disturbance / a change happens
-    (elsewhere they are never used): the same numbers, element for element, for less work.
+    (elsewhere they are never used; the jumps are None where no step changes): the same numbers,
+    element for element, for less work.
     """
     # the arithmetic of `_box_muller`, in place (issue 16: fewer temporaries; the same numbers)
-    u0 = np.asarray(u[..., 0], dtype=np.float64)
+    u0 = np.asarray(u[0], dtype=np.float64)
     radius = np.negative(u0, out=np.empty(u0.shape))
     np.log1p(radius, out=radius)
     np.multiply(radius, -2.0, out=radius)
     np.sqrt(radius, out=radius)
-    angle = np.multiply(np.asarray(u[..., 1], dtype=np.float64), 2.0 * np.pi, out=np.empty(u0.shape))
-    occurs = u[..., 2] < pop.disturbance_rate
+    angle = np.multiply(np.asarray(u[1], dtype=np.float64), 2.0 * np.pi, out=np.empty(u0.shape))
+    occurs = np.asarray(u[2]) < pop.disturbance_rate
     disturbance = np.zeros(occurs.shape)
     if occurs.any():
         disturbance[occurs] = pop.disturbance_median * np.exp(
             pop.disturbance_sigma * (radius[occurs] * np.sin(angle[occurs])))
-    change = u[..., 3] < pop.strategy_change_rate
+    change = np.asarray(u[3]) < pop.strategy_change_rate
+    jump_offset = jump_slope = None
     if change.any():
-        n_jump_a, n_jump_b = _box_muller(u[..., 4], u[..., 5])
+        n_jump_a, n_jump_b = _box_muller(u[4], u[5])
         jump_offset, jump_slope = pop.strategy_offset_sd * n_jump_a, pop.strategy_slope_sd * n_jump_b
-    else:  # no change anywhere: the jumps are never read (a forced change brings its own)
-        jump_offset, jump_slope = np.zeros(change.shape), np.zeros(change.shape)
     noise = np.cos(angle, out=angle)  # noise_sd · (radius · cos(angle))
     np.multiply(noise, radius, out=noise)
     np.multiply(noise, noise_sd, out=noise)
@@ -288,19 +291,25 @@ def _step_terms(
     }
 
 
-def _tower_from_uniforms(u: FloatArray, bolt_min: int, bolt_max: int) -> IntArray:
-    """Bolt counts of towers from uniforms (..., n_joins + 1); see the module docstring."""
+def _tower_from_uniforms(u: FloatArray, bolt_min: int, bolt_max: int, axis: int = -1) -> IntArray:
+    """Bolt counts of towers from uniforms, `n_joins + 1` of them along `axis`; see the module docstring."""
     levels = bolt_max - bolt_min + 1
-    n_joins = u.shape[-1] - 1
-    scaled = np.multiply(u[..., :n_joins], levels)
+    uj = np.moveaxis(np.asarray(u, dtype=np.float64), axis, 0)  # (n_joins + 1, ...): a join's uniforms a row
+    n_joins = uj.shape[0] - 1
+    scaled = np.multiply(uj[:n_joins], levels)
     idx = np.floor(scaled, out=scaled).astype(np.int64)  # a new array: changed in place below
     np.minimum(idx, levels - 1, out=idx)
     if n_joins >= 2:
-        constant = np.all(idx == idx[..., :1], axis=-1)
-        shift = 1 + np.minimum(np.floor(u[..., n_joins] * (levels - 1)).astype(np.int64), levels - 2)
-        idx[..., -1] = np.where(constant, (idx[..., -1] + shift) % levels, idx[..., -1])
+        # all joins alike: the last moves to another count (`[j, ...]`: views, 0-d for one tower)
+        constant = idx[1, ...] == idx[0, ...]
+        for j in range(2, n_joins):
+            constant &= idx[j, ...] == idx[0, ...]
+        if constant.any():
+            last = idx[n_joins - 1, ...]
+            shift = 1 + np.minimum(np.floor(uj[n_joins, ...][constant] * (levels - 1)).astype(np.int64), levels - 2)
+            last[constant] = (last[constant] + shift) % levels
     idx += bolt_min
-    return idx
+    return np.moveaxis(idx, 0, axis)
 
 
 def sample_tower(rng: UniformSource, n_joins: int = 5, bolt_min: int = 1, bolt_max: int = 5) -> IntArray:
@@ -353,6 +362,88 @@ class Cohort:
         )
 
 
+def column_order(n_trials: int, n_steps: int) -> IntArray:
+    """The uniforms of a subject's block (`uniforms_per_subject_block`, in stream order) in the order
+    `cohort_from_columns` reads them: the subject's 4, every tower's n_steps + 1 bolt uniforms (towers
+    one after another), then for each c = 0..5 the c-th uniform of every step (steps in order)."""
+    per_tower = n_steps + 1 + n_steps * UNIFORMS_PER_STEP
+    tower = np.arange(n_trials)[:, None] * per_tower + UNIFORMS_PER_SUBJECT
+    bolts = tower + np.arange(n_steps + 1)[None, :]
+    steps = (tower + n_steps + 1)[:, :, None] + UNIFORMS_PER_STEP * np.arange(n_steps)[None, None, :]  # (T, 1, K)
+    comps = np.arange(UNIFORMS_PER_STEP)[:, None] + steps.reshape(1, -1)  # (6, T·K), step-major per c
+    return np.concatenate([np.arange(UNIFORMS_PER_SUBJECT), bolts.reshape(-1), comps.reshape(-1)]).astype(np.int64)
+
+
+def cohort_from_columns(
+    population: Population,
+    columns: FloatArray,
+    n_trials: int,
+    n_steps: int,
+    forced_disturbances: Mapping[int, float] | None = None,
+    forced_strategy_change: tuple[int, float, float] | None = None,
+    details: bool = True,
+) -> dict[str, Any]:
+    """`cohort_from_uniforms` on the block's uniforms as rows: `columns` (block, S) is the block of
+    each of S subjects, transposed and in `column_order`, so that a uniform of every subject is a
+    contiguous row (what `streams.uniform_columns` draws directly). The results are step-major:
+    (steps, S) arrays, steps = n_trials · n_steps (towers one after another).
+
+    Returns `bolts` (int64) and `bolts_float`, `duration`, and with `details` also `base`,
+    `learning`, `noise`, `disturbance`, `strategy_phase` (int64), the subjects' (S,) parameters
+    `offset`, `slope`, `learning_amplitude`, `noise_sd`.
+    """
+    n_s = columns.shape[1]
+    if columns.shape[0] != uniforms_per_subject_block(n_trials, n_steps):
+        raise ValueError(f"columns must have shape ({uniforms_per_subject_block(n_trials, n_steps)}, S)")
+    n_seq = n_trials * n_steps
+    p = population.subject_parameters(columns[:UNIFORMS_PER_SUBJECT].T)
+    lo = UNIFORMS_PER_SUBJECT + n_trials * (n_steps + 1)
+    tower_u = columns[UNIFORMS_PER_SUBJECT:lo].reshape(n_trials, n_steps + 1, n_s)
+    bolts = _tower_from_uniforms(tower_u, population.bolt_min, population.bolt_max, axis=1).reshape(n_seq, n_s)
+    k = np.arange(1, n_seq + 1, dtype=np.float64)[:, None]
+    terms = _step_terms(population, columns[lo:].reshape(UNIFORMS_PER_STEP, n_seq, n_s),
+                        p["learning_amplitude"], p["noise_sd"], k)
+    disturbance = terms["disturbance"]
+    for step, extra in (forced_disturbances or {}).items():
+        if 1 <= step <= n_seq:
+            disturbance[step - 1] = float(extra)
+    # The one strategy change: the first step where it triggers (forced step competes with random ones).
+    trigger, jump_a, jump_b = terms["change"], terms["jump_offset"], terms["jump_slope"]
+    if forced_strategy_change is not None and 1 <= forced_strategy_change[0] <= n_seq:
+        j = forced_strategy_change[0] - 1
+        forced_first = ~np.any(trigger[:j], axis=0)
+        if jump_a is None:
+            jump_a, jump_b = np.zeros(trigger.shape), np.zeros(trigger.shape)
+        trigger[j, forced_first] = True
+        jump_a[j, forced_first] = float(forced_strategy_change[1])
+        jump_b[j, forced_first] = float(forced_strategy_change[2])
+    any_change = np.any(trigger, axis=0)
+    phase = None
+    if any_change.any():
+        first = np.argmax(trigger, axis=0)
+        phase = (np.arange(n_seq)[:, None] >= first[None, :]) & any_change[None, :]
+        cols = np.arange(n_s)
+        offset = p["offset"][None, :] + np.where(phase, jump_a[first, cols][None, :], 0.0)
+        slope = p["slope"][None, :] + np.where(phase, jump_b[first, cols][None, :], 0.0)
+    else:  # nobody changes strategy (the common case): the same numbers without the jumps
+        offset, slope = p["offset"], p["slope"]
+    bolts_float = bolts.astype(np.float64)
+    base = np.multiply(bolts_float, slope)  # offset + slope · u
+    np.add(base, offset, out=base)
+    # max(min_duration, base + learning + noise + disturbance); without details, in base's array
+    duration = np.add(base, terms["learning"], out=None if details else base)
+    np.add(duration, terms["noise"], out=duration)
+    np.add(duration, disturbance, out=duration)
+    np.maximum(duration, population.min_duration, out=duration)
+    out: dict[str, Any] = {"bolts": bolts, "bolts_float": bolts_float, "duration": duration}
+    if details:
+        out.update(
+            base=base, learning=terms["learning"], noise=terms["noise"], disturbance=disturbance,
+            strategy_phase=(np.zeros((n_seq, n_s), dtype=np.int64) if phase is None else phase.astype(np.int64)),
+            **p)
+    return out
+
+
 def cohort_from_uniforms(
     population: Population,
     uniforms: FloatArray,
@@ -364,64 +455,29 @@ def cohort_from_uniforms(
     """Transform a block of uniforms (S, `uniforms_per_subject_block(n_trials, n_steps)`) into a cohort.
 
     The forced events (see `Subject`) apply to every subject. Identical, value for value, to the
-    step-by-step loop over the same uniforms.
+    step-by-step loop over the same uniforms. (The arithmetic is `cohort_from_columns`'s, on the
+    block's columns rearranged.)
     """
     n_s = uniforms.shape[0]
-    per_tower = n_steps + 1 + n_steps * UNIFORMS_PER_STEP
     if uniforms.shape[1:] != (uniforms_per_subject_block(n_trials, n_steps),):
         raise ValueError(f"uniforms must have shape (S, {uniforms_per_subject_block(n_trials, n_steps)})")
-    p = population.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])
-    towers = uniforms[:, UNIFORMS_PER_SUBJECT:].reshape(n_s, n_trials, per_tower)
-    bolts = _tower_from_uniforms(towers[..., : n_steps + 1], population.bolt_min, population.bolt_max)
-    # (S, towers, joins, 6): a view (no copy of the steps' uniforms); the terms come out (S, towers, joins)
-    u_steps = towers[..., n_steps + 1 :].reshape(n_s, n_trials, n_steps, UNIFORMS_PER_STEP)
-    n_seq = n_trials * n_steps
-    k = np.arange(1, n_seq + 1, dtype=np.float64).reshape(1, n_trials, n_steps)
-    terms = {name: v.reshape(n_s, n_seq) for name, v in _step_terms(
-        population, u_steps, p["learning_amplitude"][:, None, None], p["noise_sd"][:, None, None], k).items()}
-    disturbance = terms["disturbance"]
-    for step, extra in (forced_disturbances or {}).items():
-        if 1 <= step <= n_seq:
-            disturbance[:, step - 1] = float(extra)
-    # The one strategy change: the first step where it triggers (forced step competes with random ones).
-    trigger = terms["change"].copy()
-    jump_a, jump_b = terms["jump_offset"].copy(), terms["jump_slope"].copy()
-    if forced_strategy_change is not None and 1 <= forced_strategy_change[0] <= n_seq:
-        j = forced_strategy_change[0] - 1
-        forced_first = ~np.any(trigger[:, :j], axis=1)
-        trigger[forced_first, j] = True
-        jump_a[forced_first, j] = float(forced_strategy_change[1])
-        jump_b[forced_first, j] = float(forced_strategy_change[2])
-    any_change = np.any(trigger, axis=1)
-    if any_change.any():
-        first = np.argmax(trigger, axis=1)
-        phase = (np.arange(n_seq)[None, :] >= first[:, None]) & any_change[:, None]
-        rows = np.arange(n_s)
-        offset = p["offset"][:, None] + np.where(phase, jump_a[rows, first][:, None], 0.0)
-        slope = p["slope"][:, None] + np.where(phase, jump_b[rows, first][:, None], 0.0)
-    else:  # nobody changes strategy (the common case): the same numbers without the jumps
-        phase = np.zeros((n_s, n_seq), dtype=bool)
-        offset, slope = p["offset"][:, None], p["slope"][:, None]
-    base = bolts.reshape(n_s, n_seq).astype(np.float64)  # offset + slope · u, in place
-    np.multiply(base, slope, out=base)
-    np.add(base, offset, out=base)
-    duration = np.add(base, terms["learning"])  # max(min_duration, base + learning + noise + disturbance)
-    np.add(duration, terms["noise"], out=duration)
-    np.add(duration, disturbance, out=duration)
-    np.maximum(duration, population.min_duration, out=duration)
+    columns = np.ascontiguousarray(np.asarray(uniforms, dtype=np.float64)[:, column_order(n_trials, n_steps)].T)
+    c = cohort_from_columns(population, columns, n_trials, n_steps, forced_disturbances, forced_strategy_change)
     shape = (n_s, n_trials, n_steps)
-    learning = terms["learning"]  # a new (S, steps) array already, unless the amplitudes were scalar
+
+    def per_subject(a: NDArray[Any]) -> NDArray[Any]:
+        return np.ascontiguousarray(a.T).reshape(shape)
+
     return Cohort(
-        bolts=bolts,
-        duration=duration.reshape(shape),
-        base=base.reshape(shape),
-        learning=(learning if learning.shape == (n_s, n_seq) else np.broadcast_to(learning, (n_s, n_seq)).copy())
-        .reshape(shape),
-        noise=terms["noise"].reshape(shape),
-        disturbance=disturbance.reshape(shape),
-        strategy_phase=phase.astype(np.int64).reshape(shape),
-        offset=p["offset"],
-        slope=p["slope"],
+        bolts=per_subject(c["bolts"]),
+        duration=per_subject(c["duration"]),
+        base=per_subject(c["base"]),
+        learning=per_subject(c["learning"]),
+        noise=per_subject(c["noise"]),
+        disturbance=per_subject(c["disturbance"]),
+        strategy_phase=per_subject(c["strategy_phase"]),
+        offset=c["offset"],
+        slope=c["slope"],
     )
 
 
