@@ -144,14 +144,16 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     order = column_order(towers, joins)
     forced_d, forced_s = _forced(scenario)
     n = len(seeds)
-    names = ["bolts_float", "duration", *(COMPONENTS[:-1] if details else ())]
+    names = list(COMPONENTS[:-1]) if details else []
+    bolts, durations = np.empty((n_seq, n)), np.empty((n_seq, n))
     out = {name: np.empty((n_seq, n)) for name in names}
     phase = np.empty((n_seq, n)) if details else None
     subject = {k: np.empty(n) for k in _SUBJECT_KEYS} if details else {}
     for lo in range(0, n, rows):
         hi = min(n, lo + rows)
         columns = uniform_columns(seeds[lo:hi], order)
-        part = cohort_from_columns(pop, columns, towers, joins, forced_d, forced_s, details)
+        part = cohort_from_columns(pop, columns, towers, joins, forced_d, forced_s, details,
+                                   out=(bolts[:, lo:hi], durations[:, lo:hi]))
         for name in names:
             out[name][:, lo:hi] = part[name]
         if phase is not None:
@@ -161,7 +163,7 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     components = {name: out[name].T for name in COMPONENTS[:-1]} if details else {}
     if phase is not None:
         components["strategy_phase"] = phase.T
-    return EpisodeDraws(bolts=out["bolts_float"].T, durations=out["duration"].T, subject=subject,
+    return EpisodeDraws(bolts=bolts.T, durations=durations.T, subject=subject,
                         components=components)
 
 

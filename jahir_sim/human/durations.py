@@ -382,6 +382,7 @@ def cohort_from_columns(
     forced_disturbances: Mapping[int, float] | None = None,
     forced_strategy_change: tuple[int, float, float] | None = None,
     details: bool = True,
+    out: tuple[FloatArray, FloatArray] | None = None,
 ) -> dict[str, Any]:
     """`cohort_from_uniforms` on the block's uniforms as rows: `columns` (block, S) is the block of
     each of S subjects, transposed and in `column_order`, so that a uniform of every subject is a
@@ -390,7 +391,8 @@ def cohort_from_columns(
 
     Returns `bolts` (int64) and `bolts_float`, `duration`, and with `details` also `base`,
     `learning`, `noise`, `disturbance`, `strategy_phase` (int64), the subjects' (S,) parameters
-    `offset`, `slope`, `learning_amplitude`, `noise_sd`.
+    `offset`, `slope`, `learning_amplitude`, `noise_sd`. `out`: (steps, S) arrays the bolts (as
+    floats) and the durations are written into (e.g. a chunk's columns of a whole batch's arrays).
     """
     n_s = columns.shape[1]
     if columns.shape[0] != uniforms_per_subject_block(n_trials, n_steps):
@@ -427,11 +429,13 @@ def cohort_from_columns(
         slope = p["slope"][None, :] + np.where(phase, jump_b[first, cols][None, :], 0.0)
     else:  # nobody changes strategy (the common case): the same numbers without the jumps
         offset, slope = p["offset"], p["slope"]
-    bolts_float = bolts.astype(np.float64)
-    base = np.multiply(bolts_float, slope)  # offset + slope · u
+    bolts_float, duration = (np.empty((n_seq, n_s)), np.empty((n_seq, n_s))) if out is None else out
+    np.copyto(bolts_float, bolts)
+    # offset + slope · u; without details, in the durations' array
+    base = np.multiply(bolts_float, slope, out=np.empty((n_seq, n_s)) if details else duration)
     np.add(base, offset, out=base)
-    # max(min_duration, base + learning + noise + disturbance); without details, in base's array
-    duration = np.add(base, terms["learning"], out=None if details else base)
+    # max(min_duration, base + learning + noise + disturbance)
+    duration = np.add(base, terms["learning"], out=duration)
     np.add(duration, terms["noise"], out=duration)
     np.add(duration, disturbance, out=duration)
     np.maximum(duration, population.min_duration, out=duration)

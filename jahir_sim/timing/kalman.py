@@ -153,22 +153,23 @@ class KalmanTimer:
 
     def __init__(self, params: KalmanParams, batch: int = 1) -> None:
         self.params = params
-        # x and the symmetric P as (B,) columns (p00, p01, p11): the whole batch's arithmetic runs on
-        # contiguous arrays (issue 16: 3.4 → ~0.6 µs per episode and 30 steps against (B, 2, 2) slices)
-        self._x = [np.full(batch, v) for v in params.x0]
-        self._q = _sym(params.Q)
-        self._p = [np.full(batch, v) for v in _sym(params.p0)]
-        self._prior = self._time_update()  # P + Q: what the coming step's forecast and update start from
-        self._forecast: tuple[Any, ...] | None = None  # (bolts, ẑ, ph0, ph1, hph) of the last forecast
+        # x as (2, B) rows (x0, x1) and the symmetric P as (3, B) rows (p00, p01, p11): the whole batch's
+        # arithmetic runs on contiguous rows (issue 16: 3.4 → ~0.6 µs per episode and 30 steps against
+        # (B, 2, 2) slices), and a row-wise formula of two or three rows is one array operation
+        self._x = np.repeat(params.x0[:, None], batch, axis=1)
+        self._q = np.array(_sym(params.Q))[:, None]
+        self._p = np.repeat(np.array(_sym(params.p0))[:, None], batch, axis=1)
+        self._prior = self._p + self._q  # P + Q: what the coming step's forecast and update start from
+        self._forecast: tuple[Any, ...] | None = None  # (bolts, ẑ, P Hᵀ, H P Hᵀ) of the last forecast
 
     @property
     def batch(self) -> int:
-        return int(self._x[0].shape[0])
+        return int(self._x.shape[1])
 
     @property
     def x(self) -> FloatArray:
         """x̂ of each sequence, (B, 2)."""
-        return np.stack(self._x, axis=1)
+        return np.ascontiguousarray(self._x.T)
 
     @property
     def P(self) -> FloatArray:
@@ -176,53 +177,56 @@ class KalmanTimer:
         p00, p01, p11 = self._p
         return np.stack([p00, p01, p01, p11], axis=1).reshape(-1, 2, 2)
 
-    def _time_update(self) -> list[FloatArray]:
-        return [p + q for p, q in zip(self._p, self._q, strict=True)]
-
     def forecast(self, bolts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """ẑ, σ and σ_total of the coming step for each sequence; `bolts` has shape (B,) or ()."""
-        z_hat, ph0, ph1, hph = self._predict(bolts)
-        self._forecast = (bolts, z_hat, ph0, ph1, hph)
+        z_hat, ph, hph = self._predict(bolts)
+        self._forecast = (bolts, z_hat, ph, hph)
         clamped = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
         sigma_total = np.add(clamped, self.params.r)
         return z_hat, np.sqrt(clamped, out=clamped), np.sqrt(sigma_total, out=sigma_total)
 
-    def _predict(self, bolts: ArrayLike) -> tuple[FloatArray, ...]:
-        """ẑ = H x̂, P Hᵀ = (ph0, ph1) and H P Hᵀ of the prior, for H = [1, u]."""
-        u = np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
-        p00, p01, p11 = self._prior
-        # p00 + p01·u, p01 + p11·u, x0 + x1·u and ph0 + ph1·u, each product's array reused for its sum
-        ph0 = np.multiply(p01, u)
-        ph0 += p00
-        ph1 = np.multiply(p11, u)
-        ph1 += p01
-        z_hat = np.multiply(self._x[1], u)
-        z_hat += self._x[0]
-        hph = np.multiply(ph1, u)
-        hph += ph0
-        return z_hat, ph0, ph1, hph
+    def _bolts(self, bolts: ArrayLike) -> FloatArray:
+        if isinstance(bolts, np.ndarray) and bolts.dtype == np.float64 and bolts.shape == (self.batch,):
+            return bolts  # the scheduler's rows: no broadcast view to build
+        return np.broadcast_to(np.asarray(bolts, dtype=np.float64), (self.batch,))
+
+    def _predict(self, bolts: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """ẑ = H x̂, P Hᵀ = (ph0, ph1) as (2, B) rows and H P Hᵀ of the prior, for H = [1, u]."""
+        u = self._bolts(bolts)
+        prior, x = self._prior, self._x
+        # (p00 + p01·u, p01 + p11·u), x0 + x1·u and ph0 + ph1·u, each product's array reused for its sum
+        ph = np.multiply(prior[1:], u)
+        ph += prior[:2]
+        z_hat = np.multiply(x[1], u)
+        z_hat += x[0]
+        hph = np.multiply(ph[1], u)
+        hph += ph[0]
+        return z_hat, ph, hph
 
     def update(self, bolts: ArrayLike, durations: ArrayLike) -> None:
         """Advance one step: P ← P + Q, then the measurement update with the measured durations."""
         fc = self._forecast
         # the forecast of these bolts (the same array object) has computed the prediction already
-        z_hat, ph0, ph1, hph = self._predict(bolts) if fc is None or fc[0] is not bolts else fc[1:]
-        z = np.broadcast_to(np.asarray(durations, dtype=np.float64), (self.batch,))
-        p00, p01, p11 = self._prior
-        s = hph + self.params.r
-        g0, g1 = ph0 / s, ph1 / s
-        innovation = z - z_hat
+        z_hat, ph, hph = self._predict(bolts) if fc is None or fc[0] is not bolts else fc[1:]
+        z = self._bolts(durations)
+        prior = self._prior
+        s = np.add(hph, self.params.r, out=hph)  # H P Hᵀ + r (hph and ph are this step's own arrays)
+        gain = np.divide(ph, s)  # (g0, g1) = P Hᵀ / s
+        innovation = np.subtract(z, z_hat)  # not in z_hat's array: the forecast reported it
         seen = np.isfinite(z)
-        new_p = [p00 - g0 * ph0, p01 - g0 * ph1, p11 - g1 * ph1]  # (I − K H) P, symmetric
+        new_p = np.empty_like(prior)  # (I − K H) P, symmetric: p00 − g0·ph0, p01 − g0·ph1, p11 − g1·ph1
+        np.multiply(gain[0], ph, out=new_p[:2])
+        np.multiply(gain[1], ph[1], out=new_p[2])
+        np.subtract(prior, new_p, out=new_p)
         if not seen.all():
             # a step without a measurement keeps the time update exactly, even when its bolts are
             # NaN padding too (0 · NaN would otherwise poison P)
-            g0, g1 = np.where(seen, g0, 0.0), np.where(seen, g1, 0.0)
+            gain = np.where(seen, gain, 0.0)
             innovation = np.where(seen, innovation, 0.0)
-            new_p = [np.where(seen, a, b) for a, b in zip(new_p, (p00, p01, p11), strict=True)]
-        self._x = [self._x[0] + g0 * innovation, self._x[1] + g1 * innovation]
+            new_p = np.where(seen, new_p, prior)
+        self._x = self._x + np.multiply(gain, innovation, out=gain)  # x̂ + K y
         self._p = new_p
-        self._prior = self._time_update()
+        self._prior = new_p + self._q
         self._forecast = None
 
 

@@ -277,51 +277,61 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
     `StepStart` and takes the start wanted (tick times, inf = the barrier's) through `send`."""
     n_ep, n_steps = u.shape
     u_t, d_t = np.ascontiguousarray(u.T), np.ascontiguousarray(d.T)  # step k is a contiguous row
-    rows: dict[str, Any] = {name: np.empty(n_ep) for name in (
-        "t_pick", "t_finish", "t_robot_start", "t_robot_arrive", "measured_duration", "human_wait",
-        "robot_hold", "late")}
+    rows: dict[str, Any] = {name: np.empty(n_ep) for name in ("t_pick", "measured_duration", "late")}
     rows["barrier_triggered"] = np.empty(n_ep, dtype=bool)
     dt = timing.control_dt
     t_pick = timing.to_tick(np.full(n_ep, timing.first_ready + timing.deliver))
-    first, gap, start = np.empty(n_ep), np.empty(n_ep), np.empty(n_ep)
-    seen = timing.arrival  # when the cube is seen at the hand-over position, after the commanded start
+    # times put on the tick grid together are rows of one array (one `_tick` of 4 array operations for
+    # all of them; issue 16): (t_finish, t_ready, scheduled) from the pick, (t_done, t_robot_arrive,
+    # t_robot_start) from the start; human_wait and robot_hold are the rows of one array too
+    at_pick, at_start, wait_hold = np.empty((3, n_ep)), np.empty((3, n_ep)), np.empty((2, n_ep))
+    t_finish, t_ready, planned_start = at_pick
+    t_done, t_arrive, t_robot_start = at_start
+    rows.update(t_finish=t_finish, t_robot_arrive=t_arrive, t_robot_start=t_robot_start,
+                human_wait=wait_hold[0], robot_hold=wait_hold[1])
+    n_start = 3 if record and timing.start_seen else 2
+    first = np.empty(n_ep)
     online = getattr(policy, "online_starts", None)  # a policy that decides during the step (`online`)
     for k in range(n_steps):
         u_k, d_k = u_t[k], d_t[k]
         fc = policy.forecast(u_k)
         if record:
             rows["t_pick"][:] = t_pick
-        t_finish = _tick(np.add(t_pick, d_k, out=rows["t_finish"]), dt)
-        t_ready = _tick(t_pick + timing.fetch, dt)
-        scheduled = _tick(scheduled_start(t_pick, fc.planned, timing.arrival), dt)
+        np.add(t_pick, d_k, out=t_finish)
+        np.add(t_pick, timing.fetch, out=t_ready)
+        # `scheduled_start`: t_pick + planned − arrival, inf where the plan is not finite (reactive)
+        planned = np.asarray(fc.planned, dtype=np.float64)
+        np.add(t_pick, planned, out=planned_start)
+        np.subtract(planned_start, timing.arrival, out=planned_start)
+        finite = np.isfinite(planned)
+        if not finite.all():
+            planned_start[~finite] = np.inf
+        _tick(at_pick, dt)
+        scheduled = planned_start
         if online is not None:  # its start: the first tick in [t_ready, t_finish) it decides on, else inf
             scheduled = np.minimum(scheduled, online(k, t_pick, t_ready, t_finish))
         if decide:  # the caller decides the start (the learning environment)
-            scheduled = np.asarray((yield StepStart(k, fc, t_pick.copy(), t_finish.copy(), t_ready, scheduled)),
-                                   dtype=np.float64)
+            scheduled = np.asarray((yield StepStart(k, fc, t_pick.copy(), t_finish.copy(), t_ready.copy(),
+                                                    scheduled.copy())), dtype=np.float64)
         # delivery_start: at the schedule or the barrier's override, but not before the robot is ready
         np.minimum(scheduled, t_finish, out=first)
-        t_start = np.maximum(first, t_ready, out=start)
+        t_start = np.maximum(first, t_ready)
         # on the tick grid like every event (the motion ends at a tick): t_start + deliver as a float
-        # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none
-        t_done = _tick(t_start + timing.deliver, dt)
-        if seen == timing.deliver:
-            rows["t_robot_arrive"][:] = t_done
-        else:
-            _tick(np.add(t_start, seen, out=rows["t_robot_arrive"]), dt)
-        t_arrive = rows["t_robot_arrive"]
-        if record:
-            if timing.start_seen:
-                _tick(np.add(t_start, timing.start_seen, out=rows["t_robot_start"]), dt)
-            else:
-                rows["t_robot_start"][:] = t_start
+        # sum could land 1 ulp off the grid and leave a 1e-16 s wait or hold where there is none; the
+        # motion is seen to arrive (`arrival`) and to start (`start_seen`) at ticks too
+        np.add(t_start, timing.deliver, out=t_done)
+        np.add(t_start, timing.arrival, out=t_arrive)
+        if n_start == 3:
+            np.add(t_start, timing.start_seen, out=t_robot_start)
+        _tick(at_start[:n_start], dt)
+        if record and n_start == 2:
+            t_robot_start[:] = t_start
         measured = np.subtract(t_finish, t_pick, out=rows["measured_duration"])
         policy.observe(u_k, measured)
         np.less(t_finish, scheduled, out=rows["barrier_triggered"])
-        np.subtract(t_arrive, t_finish, out=gap)
-        np.maximum(gap, 0.0, out=rows["human_wait"])
-        np.negative(gap, out=gap)
-        np.maximum(gap, 0.0, out=rows["robot_hold"])
+        np.subtract(t_arrive, t_finish, out=wait_hold[0])  # human_wait = max(0, gap), robot_hold = max(0, −gap)
+        np.negative(wait_hold[0], out=wait_hold[1])
+        np.maximum(wait_hold, 0.0, out=wait_hold)
         if record:
             np.subtract(t_start, first, out=first)
             np.maximum(first, 0.0, out=rows["late"])
