@@ -439,13 +439,13 @@ def cohort_from_columns(
     np.add(duration, terms["noise"], out=duration)
     np.add(duration, disturbance, out=duration)
     np.maximum(duration, population.min_duration, out=duration)
-    out: dict[str, Any] = {"bolts": bolts, "bolts_float": bolts_float, "duration": duration}
+    result: dict[str, Any] = {"bolts": bolts, "bolts_float": bolts_float, "duration": duration}
     if details:
-        out.update(
+        result.update(
             base=base, learning=terms["learning"], noise=terms["noise"], disturbance=disturbance,
             strategy_phase=(np.zeros((n_seq, n_s), dtype=np.int64) if phase is None else phase.astype(np.int64)),
             **p)
-    return out
+    return result
 
 
 def cohort_from_uniforms(
