@@ -86,15 +86,15 @@ def cell_timing(scenario: Scenario) -> CellTiming:
     return scenario_cell_plan(scenario).timing
 
 
-def timing_stats(scenario: Scenario) -> PhysicsStats:
+def timing_stats(scenario: Scenario, plan: CellPlan | None = None) -> PhysicsStats:
     """What the timing-only mode reports of the physics: the planned trajectories' worst limit ratios
     (`planned_limit_ratio_*`; the simulated arm's `limit_ratio_*` are unknown without a simulation);
-    no distance, contacts or MuJoCo."""
+    no distance, contacts or MuJoCo. `plan`: the scenario's `scenario_cell_plan`, if already at hand."""
     from jahir_sim.episode.plan import scenario_cell_plan
 
     if scenario.experiment:
         return TIMING_STATS
-    v, a, j = scenario_cell_plan(scenario).limit_ratios
+    v, a, j = (plan or scenario_cell_plan(scenario)).limit_ratios
     return PhysicsStats(limit_ratio_velocity=math.nan, limit_ratio_acceleration=math.nan, limit_ratio_jerk=math.nan,
                         planned_limit_ratio_velocity=v, planned_limit_ratio_acceleration=a,
                         planned_limit_ratio_jerk=j)
@@ -443,30 +443,43 @@ def hand_durations(scenario: Scenario, draws: EpisodeDraws) -> FloatArray:
     return _floored(scenario, draws.bolts, draws.durations)
 
 
-def barrier_durations(scenario: Scenario, bolts: FloatArray, durations: FloatArray) -> FloatArray:
+def barrier_durations(scenario: Scenario, bolts: FloatArray, durations: FloatArray,
+                      plan: CellPlan | None = None) -> FloatArray:
     """The steps as the light barrier measures them, pick → barrier (robot episodes): the sampled
     `durations` (B, K) floored as in `hand_durations`, plus the debounce delay (the barrier fires
     `barrier.debounce_ticks − 1` ticks after the hand arrives). What the timeline runs on, and what
-    the oracle is given when it is built (both modes)."""
-    delay = (scenario.barrier.debounce_ticks - 1) * cell_timing(scenario).control_dt
-    return _floored(scenario, bolts, durations) + delay
+    the oracle is given when it is built (both modes). `plan`: the scenario's `scenario_cell_plan`,
+    if already at hand."""
+    from jahir_sim.episode.plan import scenario_cell_plan
+
+    plan = plan or scenario_cell_plan(scenario)
+    out = _floored(scenario, bolts, durations, plan)
+    out += (scenario.barrier.debounce_ticks - 1) * plan.timing.control_dt
+    return out
 
 
-def _floored(scenario: Scenario, bolts_in: FloatArray, durations: FloatArray) -> FloatArray:
+def _floored(scenario: Scenario, bolts_in: FloatArray, durations: FloatArray,
+             plan: CellPlan | None = None) -> FloatArray:
     from jahir_sim.episode.plan import scenario_cell_plan
     from jahir_sim.human.agent import HumanAgent
 
-    plan = scenario_cell_plan(scenario)
+    plan = plan or scenario_cell_plan(scenario)
     joins = scenario.task.joins
-    bolts = np.atleast_2d(bolts_in).astype(np.int64)
+    # on (K, B) views: the draw's step-major arrays are contiguous so, and the result keeps the
+    # memory layout of `durations` (the scheduler reads a step's row of it without a copy)
+    d = np.atleast_2d(np.asarray(durations, dtype=np.float64)).T
+    bolts = np.atleast_2d(bolts_in).T.astype(np.int64)
     key = (id(plan), int(bolts.max(initial=0)), joins, scenario.experiment)
     cached = _FLOORS.get(key)
     if cached is None or cached[0] is not plan:  # 30 geometric floors in Python: ~1.4 ms, once per plan
         table = HumanAgent(plan.hand, plan.timing.control_dt).floor_table(key[1], joins, scenario.experiment)
         _FLOORS[key] = cached = (plan, table)
     table = cached[1]
-    level = np.arange(bolts.shape[1]) % joins
-    return np.asarray(np.maximum(np.atleast_2d(durations), table[bolts, level[None, :]]), dtype=np.float64)
+    # table[bolts, k % joins] as one index into the flat table
+    index = np.multiply(bolts, table.shape[1], out=bolts)
+    index += (np.arange(bolts.shape[0]) % joins)[:, None]
+    floors = np.take(np.ascontiguousarray(table, dtype=np.float64).reshape(-1), index)
+    return np.maximum(d, floors, out=np.empty_like(d)).T
 
 
 def run_timing_batch(scenario: Scenario, seeds: Sequence[int],
@@ -526,16 +539,19 @@ def timing_summary_columns(scenario: Scenario, seeds: Sequence[int]) -> dict[str
     online = scenario.policy == "online" and not scenario.experiment  # its tracker reads the draw's components
     # the seeds go to numpy as they are: no Python loop
     draws = draw_episodes(scenario, seeds, details=online)
+    plan = None
     if scenario.experiment:
         sums: StepEvents | StepSums = experiment_events(scenario, draws)
     else:
-        timing = cell_timing(scenario)
-        measured = barrier_durations(scenario, draws.bolts, draws.durations)
+        from jahir_sim.episode.plan import scenario_cell_plan
+
+        plan = scenario_cell_plan(scenario)  # once: building its cache key costs ~0.1 ms
+        measured = barrier_durations(scenario, draws.bolts, draws.durations, plan)
         policy: Policy = (TimingOnline(scenario, draws, [int(s) for s in seeds]) if online
                           else make_scenario_policy(scenario, len(seeds), measured))
-        sums = simulate_sums(draws.bolts, measured, policy, timing, ADAPTATION_STEPS)
+        sums = simulate_sums(draws.bolts, measured, policy, plan.timing, ADAPTATION_STEPS)
     wall = (time.perf_counter() - start) / len(seeds)
-    return summary_columns(sums, timing_stats(scenario), wall, costs=scenario.costs)
+    return summary_columns(sums, timing_stats(scenario, plan), wall, costs=scenario.costs)
 
 
 def experiment_events(scenario: Scenario, draws: EpisodeDraws,
