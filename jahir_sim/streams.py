@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BlockStream", "uniform_block", "uniform_columns", "uniforms"]
+__all__ = ["BlockStream", "StreamRows", "uniform_block", "uniform_columns", "uniforms"]
 
 FloatArray = NDArray[np.float64]
 
@@ -119,12 +119,31 @@ def uniform_columns(seeds: Sequence[int] | NDArray[np.integer], index: NDArray[n
     `uniform_block(seeds, n)[:, index].T` (n > max(index)) without the rest of the block. The layout
     of a batch's array operations that read one uniform of every episode at a time (a contiguous row
     each, `human.durations.cohort_from_columns`)."""
-    arr = _seed_array(seeds)
-    counters = np.asarray(index, dtype=np.uint64).reshape(-1) + np.uint64(1)
-    if arr is None:
-        n = int(counters.max(initial=0))
-        return np.ascontiguousarray(uniform_block(seeds, n)[:, counters.astype(np.int64) - 1].T)
-    return _block(_keys(arr), counters, transposed=True)
+    return StreamRows(seeds).rows(index)
+
+
+class StreamRows:
+    """The streams of a batch of seeds, drawn a row at a time (`uniform_columns`) and only where
+    asked: `rows(index)` are uniforms `index` of every seed. The seeds are hashed once; each number
+    is a pure function of (seed, its index), so drawing some rows and not others changes none."""
+
+    def __init__(self, seeds: Sequence[int] | NDArray[np.integer]) -> None:
+        arr = _seed_array(seeds)
+        self._seeds = seeds
+        self._keys = None if arr is None else _keys(arr)
+
+    @property
+    def size(self) -> int:
+        """The number of seeds (the rows' length)."""
+        return len(self._seeds) if self._keys is None else int(self._keys.shape[0])
+
+    def rows(self, index: NDArray[np.integer]) -> FloatArray:
+        """(len(index), B): uniform `index[j]` of every seed's stream in row j."""
+        counters = np.asarray(index, dtype=np.uint64).reshape(-1) + np.uint64(1)
+        if self._keys is None:  # a seed beyond 64 bits: the reference, one seed at a time
+            n = int(counters.max(initial=0))
+            return np.ascontiguousarray(uniform_block(self._seeds, n)[:, counters.astype(np.int64) - 1].T)
+        return _block(self._keys, counters, transposed=True)
 
 
 def _block(keys: NDArray[np.uint64], counters: NDArray[np.uint64], transposed: bool = False) -> FloatArray:

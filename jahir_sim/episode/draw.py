@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.scenario import Scenario
-from jahir_sim.streams import BlockStream, uniform_block, uniform_columns
+from jahir_sim.streams import BlockStream, StreamRows, uniform_block
 
 __all__ = ["COMPONENTS", "EpisodeDraw", "EpisodeDraws", "aux_rng", "draw_episode", "draw_episodes", "replay_draw"]
 
@@ -128,20 +128,19 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     if scenario.task.bolts != "random" or scenario.human.data is not None:
         draws = [draw_episode(scenario, int(s)) for s in seeds]
         return _stack(draws)
-    from jahir_sim.human.durations import cohort_from_columns, column_order, uniforms_per_subject_block
+    from jahir_sim.human.durations import cohort_from_columns, uniforms_per_subject_block
 
     # a chunk of seeds at a time, its uniforms cache-sized (issue 16: the whole batch's block, 1.8 kB an
     # episode, went to memory and back between drawing and transforming it; chunked, the draw took
     # ~0.6× the time): every episode's numbers are its own, so the result is the same. The uniforms
-    # are drawn as rows, one uniform of every episode of the chunk a row (`streams.uniform_columns`),
-    # so every array operation of the transform runs on contiguous rows, and the results come out
-    # step-major (K, B): the arrays returned are their (B, K) transposes, what the scheduler reads a
-    # step at a time without a copy
+    # are drawn as rows, one uniform of every episode of the chunk a row, and only the rows the
+    # transform reads (`streams.StreamRows`), so every array operation of the transform runs on
+    # contiguous rows, and the results come out step-major (K, B): the arrays returned are their
+    # (B, K) transposes, what the scheduler reads a step at a time without a copy
     towers, joins = scenario.task.towers, scenario.task.joins
     n_seq, block = towers * joins, uniforms_per_subject_block(towers, joins)
     rows = max(64, _CHUNK_BYTES // (8 * block))
     pop = scenario.subject_population()
-    order = column_order(towers, joins)
     forced_d, forced_s = _forced(scenario)
     n = len(seeds)
     names = list(COMPONENTS[:-1]) if details else []
@@ -151,8 +150,7 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     subject = {k: np.empty(n) for k in _SUBJECT_KEYS} if details else {}
     for lo in range(0, n, rows):
         hi = min(n, lo + rows)
-        columns = uniform_columns(seeds[lo:hi], order)
-        part = cohort_from_columns(pop, columns, towers, joins, forced_d, forced_s, details,
+        part = cohort_from_columns(pop, StreamRows(seeds[lo:hi]), towers, joins, forced_d, forced_s, details,
                                    out=(bolts[:, lo:hi], durations[:, lo:hi]))
         for name in names:
             out[name][:, lo:hi] = part[name]

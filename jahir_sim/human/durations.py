@@ -68,6 +68,7 @@ __all__ = [
     "Cohort",
     "Population",
     "Preset",
+    "RowSource",
     "StepSample",
     "Subject",
     "UniformSource",
@@ -268,12 +269,15 @@ def _step_terms(
     np.multiply(radius, -2.0, out=radius)
     np.sqrt(radius, out=radius)
     angle = np.multiply(np.asarray(u[1], dtype=np.float64), 2.0 * np.pi, out=np.empty(u0.shape))
-    occurs = np.asarray(u[2]) < pop.disturbance_rate
+    # u < 0 never holds: at a rate of 0 the uniforms u2 (u3) are not read (a source drawing rows on
+    # demand, `cohort_from_columns`, then never draws them)
+    occurs = np.asarray(u[2]) < pop.disturbance_rate if pop.disturbance_rate > 0 else np.zeros(u0.shape, dtype=bool)
     disturbance = np.zeros(occurs.shape)
     if occurs.any():
         disturbance[occurs] = pop.disturbance_median * np.exp(
             pop.disturbance_sigma * (radius[occurs] * np.sin(angle[occurs])))
-    change = np.asarray(u[3]) < pop.strategy_change_rate
+    change = (np.asarray(u[3]) < pop.strategy_change_rate if pop.strategy_change_rate > 0
+              else np.zeros(u0.shape, dtype=bool))
     jump_offset = jump_slope = None
     if change.any():
         n_jump_a, n_jump_b = _box_muller(u[4], u[5])
@@ -374,9 +378,48 @@ def column_order(n_trials: int, n_steps: int) -> IntArray:
     return np.concatenate([np.arange(UNIFORMS_PER_SUBJECT), bolts.reshape(-1), comps.reshape(-1)]).astype(np.int64)
 
 
+class RowSource(Protocol):
+    """Where `cohort_from_columns` can take its uniforms from, a few rows at a time and only those it
+    reads: `rows(index)` (len(index), S) is uniform `index[j]` of each of S subjects' blocks in row j
+    (`jahir_sim.streams.StreamRows`); `size` is S."""
+
+    @property
+    def size(self) -> int: ...
+
+    def rows(self, index: NDArray[np.int64]) -> FloatArray: ...
+
+
+class _Rows:
+    """Rows [a, b) of the block in `column_order`, from an array or a `RowSource`; `step(c)`: the c-th
+    uniform of every step, (steps, S)."""
+
+    def __init__(self, columns: FloatArray | RowSource, n_trials: int, n_steps: int) -> None:
+        self.block = uniforms_per_subject_block(n_trials, n_steps)
+        self.n_seq = n_trials * n_steps
+        self.first_step = UNIFORMS_PER_SUBJECT + n_trials * (n_steps + 1)
+        if isinstance(columns, np.ndarray):
+            if columns.ndim != 2 or columns.shape[0] != self.block:
+                raise ValueError(f"columns must have shape ({self.block}, S)")
+            self.array: FloatArray | None = columns
+            self.size = int(columns.shape[1])
+        else:
+            self.array, self.source = None, columns
+            self.order = column_order(n_trials, n_steps)
+            self.size = columns.size
+
+    def __call__(self, a: int, b: int) -> FloatArray:
+        if self.array is not None:
+            return self.array[a:b]
+        return self.source.rows(self.order[a:b])
+
+    def __getitem__(self, c: int) -> FloatArray:
+        lo = self.first_step + c * self.n_seq
+        return self(lo, lo + self.n_seq)
+
+
 def cohort_from_columns(
     population: Population,
-    columns: FloatArray,
+    columns: FloatArray | RowSource,
     n_trials: int,
     n_steps: int,
     forced_disturbances: Mapping[int, float] | None = None,
@@ -386,7 +429,9 @@ def cohort_from_columns(
 ) -> dict[str, Any]:
     """`cohort_from_uniforms` on the block's uniforms as rows: `columns` (block, S) is the block of
     each of S subjects, transposed and in `column_order`, so that a uniform of every subject is a
-    contiguous row (what `streams.uniform_columns` draws directly). The results are step-major:
+    contiguous row (what `streams.uniform_columns` draws directly), or a `RowSource` that draws the
+    rows read (not those of a disturbance at a rate of 0, nor of a strategy change at 0, nor the
+    jumps where no subject changes strategy: the same numbers, fewer drawn). The results are step-major:
     (steps, S) arrays, steps = n_trials · n_steps (towers one after another).
 
     Returns `bolts` (int64) and `bolts_float`, `duration`, and with `details` also `base`,
@@ -394,17 +439,13 @@ def cohort_from_columns(
     `offset`, `slope`, `learning_amplitude`, `noise_sd`. `out`: (steps, S) arrays the bolts (as
     floats) and the durations are written into (e.g. a chunk's columns of a whole batch's arrays).
     """
-    n_s = columns.shape[1]
-    if columns.shape[0] != uniforms_per_subject_block(n_trials, n_steps):
-        raise ValueError(f"columns must have shape ({uniforms_per_subject_block(n_trials, n_steps)}, S)")
-    n_seq = n_trials * n_steps
-    p = population.subject_parameters(columns[:UNIFORMS_PER_SUBJECT].T)
-    lo = UNIFORMS_PER_SUBJECT + n_trials * (n_steps + 1)
-    tower_u = columns[UNIFORMS_PER_SUBJECT:lo].reshape(n_trials, n_steps + 1, n_s)
+    rows = _Rows(columns, n_trials, n_steps)
+    n_s, n_seq = rows.size, rows.n_seq
+    p = population.subject_parameters(rows(0, UNIFORMS_PER_SUBJECT).T)
+    tower_u = rows(UNIFORMS_PER_SUBJECT, rows.first_step).reshape(n_trials, n_steps + 1, n_s)
     bolts = _tower_from_uniforms(tower_u, population.bolt_min, population.bolt_max, axis=1).reshape(n_seq, n_s)
     k = np.arange(1, n_seq + 1, dtype=np.float64)[:, None]
-    terms = _step_terms(population, columns[lo:].reshape(UNIFORMS_PER_STEP, n_seq, n_s),
-                        p["learning_amplitude"], p["noise_sd"], k)
+    terms = _step_terms(population, rows, p["learning_amplitude"], p["noise_sd"], k)
     disturbance = terms["disturbance"]
     for step, extra in (forced_disturbances or {}).items():
         if 1 <= step <= n_seq:
