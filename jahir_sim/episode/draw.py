@@ -148,9 +148,10 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     out = {name: np.empty((n_seq, n)) for name in names}
     phase = np.empty((n_seq, n)) if details else None
     subject = {k: np.empty(n) for k in _SUBJECT_KEYS} if details else {}
+    seed_array = seeds if isinstance(seeds, np.ndarray) else _as_array(seeds)  # converted once, sliced
     for lo in range(0, n, rows):
         hi = min(n, lo + rows)
-        part = cohort_from_columns(pop, StreamRows(seeds[lo:hi]), towers, joins, forced_d, forced_s, details,
+        part = cohort_from_columns(pop, StreamRows(seed_array[lo:hi]), towers, joins, forced_d, forced_s, details,
                                    out=(bolts[:, lo:hi], durations[:, lo:hi]))
         for name in names:
             out[name][:, lo:hi] = part[name]
@@ -163,6 +164,15 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
         components["strategy_phase"] = phase.T
     return EpisodeDraws(bolts=bolts.T, durations=durations.T, subject=subject,
                         components=components)
+
+
+def _as_array(seeds: Sequence[int]) -> Any:
+    """The seeds as one integer array (numpy's C conversion), or as they are if one does not fit
+    (beyond 64 bits: `streams` takes its reference path for those)."""
+    try:
+        return np.asarray(seeds, dtype=np.uint64)
+    except (OverflowError, TypeError, ValueError):
+        return seeds
 
 
 #: bytes of uniforms drawn and transformed at a time (about half a core's L2 cache here)

@@ -48,6 +48,7 @@ Use, one step at a time (what the human agent of the physics simulation does):
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -366,6 +367,7 @@ class Cohort:
         )
 
 
+@functools.lru_cache(maxsize=16)
 def column_order(n_trials: int, n_steps: int) -> IntArray:
     """The uniforms of a subject's block (`uniforms_per_subject_block`, in stream order) in the order
     `cohort_from_columns` reads them: the subject's 4, every tower's n_steps + 1 bolt uniforms (towers
@@ -375,7 +377,9 @@ def column_order(n_trials: int, n_steps: int) -> IntArray:
     bolts = tower + np.arange(n_steps + 1)[None, :]
     steps = (tower + n_steps + 1)[:, :, None] + UNIFORMS_PER_STEP * np.arange(n_steps)[None, None, :]  # (T, 1, K)
     comps = np.arange(UNIFORMS_PER_STEP)[:, None] + steps.reshape(1, -1)  # (6, T·K), step-major per c
-    return np.concatenate([np.arange(UNIFORMS_PER_SUBJECT), bolts.reshape(-1), comps.reshape(-1)]).astype(np.int64)
+    order = np.concatenate([np.arange(UNIFORMS_PER_SUBJECT), bolts.reshape(-1), comps.reshape(-1)]).astype(np.int64)
+    order.flags.writeable = False  # cached: shared by every caller
+    return order
 
 
 class RowSource(Protocol):
@@ -406,10 +410,20 @@ class _Rows:
             self.array, self.source = None, columns
             self.order = column_order(n_trials, n_steps)
             self.size = columns.size
+            self.drawn = np.empty((0, self.size))  # rows [0, len(drawn)) of the order, drawn already
+
+    def prefetch(self, population: Population) -> None:
+        """Draw in one pass the rows every batch reads: the subjects', the towers', and the steps'
+        uniforms u0, u1 (the noise) and, where their rates are not 0, u2 (disturbance?), u3 (change?)."""
+        if self.array is None:
+            n_comp = 2 + (population.disturbance_rate > 0) + 2 * (population.strategy_change_rate > 0)
+            self.drawn = self.source.rows(self.order[: self.first_step + (n_comp - 1) * self.n_seq + self.n_seq])
 
     def __call__(self, a: int, b: int) -> FloatArray:
         if self.array is not None:
             return self.array[a:b]
+        if b <= self.drawn.shape[0]:
+            return self.drawn[a:b]
         return self.source.rows(self.order[a:b])
 
     def __getitem__(self, c: int) -> FloatArray:
@@ -440,6 +454,7 @@ def cohort_from_columns(
     floats) and the durations are written into (e.g. a chunk's columns of a whole batch's arrays).
     """
     rows = _Rows(columns, n_trials, n_steps)
+    rows.prefetch(population)
     n_s, n_seq = rows.size, rows.n_seq
     p = population.subject_parameters(rows(0, UNIFORMS_PER_SUBJECT).T)
     tower_u = rows(UNIFORMS_PER_SUBJECT, rows.first_step).reshape(n_trials, n_steps + 1, n_s)
