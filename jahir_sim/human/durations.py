@@ -475,9 +475,10 @@ def cohort_from_columns(
         trigger[j, forced_first] = True
         jump_a[j, forced_first] = float(forced_strategy_change[1])
         jump_b[j, forced_first] = float(forced_strategy_change[2])
-    any_change = np.any(trigger, axis=0)
     phase = None
-    if any_change.any():
+    # (at a rate of 0 without a forced change, the triggers are all False: not searched)
+    any_change = np.any(trigger, axis=0) if jump_a is not None else None
+    if any_change is not None and any_change.any():
         first = np.argmax(trigger, axis=0)
         phase = (np.arange(n_seq)[:, None] >= first[None, :]) & any_change[None, :]
         cols = np.arange(n_s)

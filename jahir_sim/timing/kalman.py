@@ -181,9 +181,11 @@ class KalmanTimer:
         """ẑ, σ and σ_total of the coming step for each sequence; `bolts` has shape (B,) or ()."""
         z_hat, ph, hph = self._predict(bolts)
         self._forecast = (bolts, z_hat, ph, hph)
-        clamped = np.maximum(hph, 0.0)  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
-        sigma_total = np.add(clamped, self.params.r)
-        return z_hat, np.sqrt(clamped, out=clamped), np.sqrt(sigma_total, out=sigma_total)
+        sigmas = np.empty((2, hph.shape[0]))  # (σ, σ_total): one sqrt of both rows
+        np.maximum(hph, 0.0, out=sigmas[0])  # ≥ 0 in exact arithmetic; rounding may leave -1e-17
+        np.add(sigmas[0], self.params.r, out=sigmas[1])
+        np.sqrt(sigmas, out=sigmas)
+        return z_hat, sigmas[0], sigmas[1]
 
     def _bolts(self, bolts: ArrayLike) -> FloatArray:
         if isinstance(bolts, np.ndarray) and bolts.dtype == np.float64 and bolts.shape == (self.batch,):

@@ -139,8 +139,10 @@ class StepSums:
         self.adaptation_steps = adaptation_steps
         self.steps = 0
         self.human_wait, self.robot_hold, self.barrier = np.zeros(n_ep), np.zeros(n_ep), np.zeros(n_ep)
-        self.sq_err = np.zeros(n_ep)  # (predicted − measured)², over finite ones
-        self.sq_err_adapted = np.zeros(n_ep)  # the same from step 3 on
+        # (predicted − measured)², over finite ones, and the same from step 3 on: rows of one array
+        # (both added in one operation once adapted)
+        self._sq = np.zeros((2, n_ep))
+        self.sq_err, self.sq_err_adapted = self._sq
         self.makespan = np.zeros(n_ep)
         self._scratch = np.empty(n_ep)
         # the counts (`n_wait`, `n_hold`, `n_err`, `n_err_adapted`): per-episode arrays for steps where
@@ -191,11 +193,12 @@ class StepSums:
         ok = np.isfinite(err)
         if ok.all():
             err *= err
-            self.sq_err += err
             self._common["n_err"] += 1
             if self.steps >= self.adaptation_steps:
-                self.sq_err_adapted += err
+                self._sq += err
                 self._common["n_err_adapted"] += 1
+            else:
+                self.sq_err += err
         else:
             sq = np.where(ok, err, 0.0) ** 2
             self.sq_err += sq
