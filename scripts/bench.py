@@ -18,7 +18,8 @@
    where it exists), `--repeats` interleaved repetitions, medians of episodes/s by wall clock and
    by this process's CPU time (the machine is shared: CPU time is what one worker costs), and
    where a batch's time goes (each stage timed alone, the same interleaving), against drawing the
-   same uniforms with one `numpy.random.default_rng(seed)` per episode (the pre-issue-16 draw).
+   same uniforms with one `numpy.random.default_rng(seed)` per episode (the pre-issue-16 draw), and
+   the ratio of episodes/s to the target (200 000 for kalman, 100 000 for online; ≥ 1: met).
    `--timing-only` skips the physics figures.
 4. Where a physics step's time goes: MuJoCo's own timers (`data.timer`, mjTIMER_*) of the recording
    run and of the bare replay, µs per physics step, and their contacts and constraint rows.
@@ -46,6 +47,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+import jahir_sim.episode.draw as draw_module
 import jahir_sim.episode.physics as episode_module
 from jahir_sim.episode.physics import run_physics_episode
 from jahir_sim.episode.timing import timing_summaries
@@ -137,6 +139,19 @@ class _CpuClock:
     perf_counter = staticmethod(time.thread_time)
 
 
+class _DrawnRows:
+    """A `StreamRows` whose rows are drawn once and kept: the transform timed without the drawing."""
+
+    def __init__(self, source: Any) -> None:
+        self.source, self.size, self._kept = source, source.size, {}
+
+    def rows(self, index: np.ndarray) -> np.ndarray:
+        key = index.tobytes()
+        if key not in self._kept:
+            self._kept[key] = self.source.rows(index)
+        return self._kept[key]
+
+
 def _timing_per_worker(batch: int, repeats: int) -> None:
     root = Path(__file__).resolve().parents[1] / "scenarios"
     _timing_one(root / "policy_kalman.toml", batch, repeats)
@@ -147,10 +162,16 @@ def _timing_per_worker(batch: int, repeats: int) -> None:
 def _timing_one(path: Path, batch: int, repeats: int) -> None:
     from jahir_sim.episode import run_batch
     from jahir_sim.episode.draw import draw_episodes
-    from jahir_sim.episode.timing import TimingOnline, cell_timing, hand_durations, make_scenario_policy, timing_stats
-    from jahir_sim.human.durations import cohort_from_uniforms, uniforms_per_subject_block
+    from jahir_sim.episode.timing import (
+        TimingOnline,
+        barrier_durations,
+        cell_timing,
+        make_scenario_policy,
+        timing_stats,
+    )
+    from jahir_sim.human.durations import cohort_from_columns, uniforms_per_subject_block
     from jahir_sim.result import ADAPTATION_STEPS, summary_columns
-    from jahir_sim.streams import uniform_block
+    from jahir_sim.streams import StreamRows, uniform_block
     from jahir_sim.timing.schedule import simulate_sums
 
     name = path.stem
@@ -161,11 +182,20 @@ def _timing_one(path: Path, batch: int, repeats: int) -> None:
     pop = scenario.subject_population()
     towers, joins = scenario.task.towers, scenario.task.joins
     n_uniforms = uniforms_per_subject_block(towers, joins)
-    uniforms = uniform_block(seeds, n_uniforms)
     online = scenario.policy == "online"
     draws = draw_episodes(scenario, seeds, details=online)  # the online tracker reads the components
     timing = cell_timing(scenario)
-    durations = hand_durations(scenario, draws) + (scenario.barrier.debounce_ticks - 1) * timing.control_dt
+    durations = barrier_durations(scenario, draws.bolts, draws.durations)
+    # the transform alone: the chunks `draw_episodes` draws, their rows drawn in advance (what the
+    # transform reads of a `StreamRows`, kept)
+    rows = max(64, draw_module._CHUNK_BYTES // (8 * n_uniforms))
+    chunks = [_DrawnRows(StreamRows(seeds[lo : lo + rows])) for lo in range(0, batch, rows)]
+    for c in chunks:
+        cohort_from_columns(pop, c, towers, joins, details=online)
+
+    def transform() -> None:
+        for c in chunks:
+            cohort_from_columns(pop, c, towers, joins, details=online)
 
     def legacy() -> None:
         for seed in seeds:
@@ -179,9 +209,11 @@ def _timing_one(path: Path, batch: int, repeats: int) -> None:
     stages: dict[str, Callable[[], Any]] = {
         "run_batch (whole task)": lambda: run_batch(data, seeds, "timing"),
         "  uniforms (streams.uniform_block, all)": lambda: uniform_block(seeds, n_uniforms),
-        "  draw_episodes (uniforms + cohort)": lambda: draw_episodes(scenario, seeds, details=False),
-        "    cohort_from_uniforms": lambda: cohort_from_uniforms(pop, uniforms, towers, joins),
-        "  hand_durations": lambda: hand_durations(scenario, draws),
+        "  draw_episodes (the uniforms read + their transform)": lambda: draw_episodes(scenario, seeds,
+                                                                                      details=online),
+        "    the transform alone (cohort_from_columns)": transform,
+        "  hand floors + debounce (barrier_durations)": lambda: barrier_durations(scenario, draws.bolts,
+                                                                                   draws.durations),
         "  policy + schedule (simulate_sums)": sums,
         "  summary_columns": lambda: summary_columns(the_sums, timing_stats(scenario), 1e-6),
         "numpy default_rng(seed).random(n) per episode (before)": legacy,
@@ -201,8 +233,11 @@ def _timing_one(path: Path, batch: int, repeats: int) -> None:
     print(f"  {'':58s} {'µs/ep wall':>10s} {'µs/ep CPU':>10s}")
     for key in stages:
         print(f"  {key:58s} {med_w[key] * 1e6:10.3f} {med_c[key] * 1e6:10.3f}")
+    target = 200_000 if name == "policy_kalman" else 100_000
     print(f"  => {1 / med_w[whole]:,.0f} episodes/s per worker by wall clock, {1 / med_c[whole]:,.0f} by CPU time "
-          f"(target ≥ {200_000 if name == 'policy_kalman' else 100_000:,}); load average {os.getloadavg()[0]:.2f}")
+          f"(target ≥ {target:,}); load average {os.getloadavg()[0]:.2f}")
+    print(f"  ratio to the target: {1 / med_w[whole] / target:.3f} by wall clock, {1 / med_c[whole] / target:.3f} "
+          "by CPU time (≥ 1: met)")
     ratio = med_c["numpy default_rng(seed).random(n) per episode (before)"] / med_c[
         "  uniforms (streams.uniform_block, all)"]
     print(f"  uniforms: one numpy Generator per episode / streams.uniform_block = {ratio:.1f}× (CPU time)")
