@@ -69,6 +69,17 @@ def test_vectorised_cohort_equals_step_by_step_loop_value_for_value() -> None:
     assert np.any(first_change < 10) and np.any(first_change == 10)
 
 
+@pytest.mark.parametrize("pop", [
+    Population(bolt_min=2, bolt_max=3, disturbance_rate=0.3),  # 2 levels: constant towers (moved) are common
+    Population(disturbance_rate=0.0, strategy_change_rate=0.0, learning_amplitude=3.0),  # rates 0: u2..u5 unread
+])
+def test_vectorised_cohort_equals_the_loop_for_moved_towers_and_zero_rates(pop: Population) -> None:
+    batch = sample_cohort(pop, 80, 6, 5, np.random.default_rng(4))
+    loop = _loop(pop, 80, 6, 5, np.random.default_rng(4))
+    for name, key in (("bolts", "bolts"), ("duration", "duration"), ("base", "base"), ("disturbance", "dist")):
+        np.testing.assert_array_equal(getattr(batch, name).reshape(80, -1), loop[key])
+
+
 def test_fixed_number_of_uniforms_per_subject_tower_and_step() -> None:
     rng, ref = np.random.default_rng(1), np.random.default_rng(1)
     subject = RICH.sample_subject(rng)

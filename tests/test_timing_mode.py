@@ -120,6 +120,7 @@ def test_a_batch_equals_single_runs() -> None:
         {"disturbance": {"rate": 0.2, "steps": [4, 21], "extra": [5.0, 15.0]}, "strategy": {"rate": 0.05}},
         {"strategy": {"step": 9, "d_offset": -2.0, "d_slope": 0.5}, "human": {"learning_amplitude": 8.0}},
         {"human": {"subject": {"offset": 2.0, "slope": 3.0, "noise_sd": 0.5}}, "task": {"towers": 3}},
+        {},  # the paper's population: no strategy change (its uniforms are not drawn in a batch)
     ],
 )
 def test_batched_draw_equals_the_step_by_step_draw(data: dict[str, Any]) -> None:
