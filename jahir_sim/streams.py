@@ -8,8 +8,10 @@ Uniform j (j = 0, 1, …) of episode `seed` is
 
 i.e. Steele, Lea & Flood's SplitMix64 (Java 8's `SplittableRandom`; it passes TestU01's BigCrush)
 started at a hashed seed. Each number is a pure function of (seed, j): a whole batch's block is a
-handful of uint64 array operations over a (B, n) grid, with no Python object per episode, and no
-episode's numbers can depend on the batch, the worker or the backend. This replaced
+handful of uint64 array operations over a (B, n) grid (`uniform_block`), or over the rows of the
+uniforms wanted, one uniform j of every seed a row (`uniform_columns`, `StreamRows`: what the
+batched draw reads, and only that), with no Python object per episode, and no episode's numbers
+can depend on the batch, the worker, the backend or on which other numbers were drawn. This replaced
 `numpy.random.default_rng(seed).random(n)` (issue 16): building a Generator costs ~9 µs per
 episode, more than the whole timing episode may; an exact vectorised port of numpy's PCG64 was
 measured at ~8 µs per 220-uniform episode (its 128-bit multiply is ~35 uint64 operations per number),

@@ -17,10 +17,12 @@ of `sample_cohort` for one subject):
 Any other randomness of an episode (e.g. in the physics runner) must come from other streams,
 `aux_rng(seed, stream)` with stream ≥ 1, never from this one.
 
-`draw_episodes(scenario, seeds)` is the same for many seeds at once: one block of uniforms per
-seed (`streams.uniform_block`, array operations over all seeds), transformed with array operations
-(`cohort_from_uniforms`) when the bolts are random — equal, value for value, to `draw_episode` per
-seed (tested) — and a loop of `draw_episode` otherwise.
+`draw_episodes(scenario, seeds)` is the same for many seeds at once: the same uniforms, drawn as
+rows (one uniform of every seed a row, `streams.StreamRows`, array operations over all seeds; only
+the rows the population reads), transformed with array operations on those rows
+(`cohort_from_columns`) when the bolts are random — equal, value for value, to `draw_episode` per
+seed (tested) — and a loop of `draw_episode` otherwise. Its (B, K) arrays are transposes of
+step-major (K, B) ones: a step of every episode is a contiguous row, what the scheduler reads.
 """
 
 from __future__ import annotations

@@ -253,7 +253,8 @@ class Subject:
 
 
 def _step_terms(
-    pop: Population, u: Any, learning_amplitude: ArrayLike, noise_sd: ArrayLike, k: FloatArray
+    pop: Population, u: Any, learning_amplitude: ArrayLike, noise_sd: ArrayLike, k: FloatArray,
+    jumps: bool = True,
 ) -> dict[str, Any]:
     """The random terms of steps from their uniforms, `u[c]` the c-th (c = 0..5) of every step: a
     step's (6,) array in the loop, a batch's (6, steps, S) rows (`cohort_from_columns`); shared by both.
@@ -261,7 +262,8 @@ def _step_terms(
     The Box–Muller pairs (u0, u1) → noise, disturbance size and (u4, u5) → the strategy jumps; a
     disturbance's size and the jumps are only computed where a disturbance / a change happens
     (elsewhere they are never used; the jumps are None where no step changes): the same numbers,
-    element for element, for less work.
+    element for element, for less work. `jumps=False`: not computed (the batch computes those of
+    each subject's first change only).
     """
     # the arithmetic of `_box_muller`, in place (issue 16: fewer temporaries; the same numbers)
     u0 = np.asarray(u[0], dtype=np.float64)
@@ -280,7 +282,7 @@ def _step_terms(
     change = (np.asarray(u[3]) < pop.strategy_change_rate if pop.strategy_change_rate > 0
               else np.zeros(u0.shape, dtype=bool))
     jump_offset = jump_slope = None
-    if change.any():
+    if jumps and change.any():
         n_jump_a, n_jump_b = _box_muller(u[4], u[5])
         jump_offset, jump_slope = pop.strategy_offset_sd * n_jump_a, pop.strategy_slope_sd * n_jump_b
     noise = np.cos(angle, out=angle)  # noise_sd · (radius · cos(angle))
@@ -416,8 +418,9 @@ class _Rows:
         """Draw in one pass the rows every batch reads: the subjects', the towers', and the steps'
         uniforms u0, u1 (the noise) and, where their rates are not 0, u2 (disturbance?), u3 (change?)."""
         if self.array is None:
-            n_comp = 2 + (population.disturbance_rate > 0) + 2 * (population.strategy_change_rate > 0)
-            self.drawn = self.source.rows(self.order[: self.first_step + (n_comp - 1) * self.n_seq + self.n_seq])
+            # a prefix of the order: u0, u1, then u2 where needed, or u2 and u3 (u2 read or not)
+            n_comp = 4 if population.strategy_change_rate > 0 else 3 if population.disturbance_rate > 0 else 2
+            self.drawn = self.source.rows(self.order[: self.first_step + n_comp * self.n_seq])
 
     def __call__(self, a: int, b: int) -> FloatArray:
         if self.array is not None:
@@ -460,30 +463,37 @@ def cohort_from_columns(
     tower_u = rows(UNIFORMS_PER_SUBJECT, rows.first_step).reshape(n_trials, n_steps + 1, n_s)
     bolts = _tower_from_uniforms(tower_u, population.bolt_min, population.bolt_max, axis=1).reshape(n_seq, n_s)
     k = np.arange(1, n_seq + 1, dtype=np.float64)[:, None]
-    terms = _step_terms(population, rows, p["learning_amplitude"], p["noise_sd"], k)
+    terms = _step_terms(population, rows, p["learning_amplitude"], p["noise_sd"], k, jumps=False)
     disturbance = terms["disturbance"]
     for step, extra in (forced_disturbances or {}).items():
         if 1 <= step <= n_seq:
             disturbance[step - 1] = float(extra)
     # The one strategy change: the first step where it triggers (forced step competes with random ones).
-    trigger, jump_a, jump_b = terms["change"], terms["jump_offset"], terms["jump_slope"]
+    trigger, forced_first, forced_jumps = terms["change"], None, (0.0, 0.0)
+    searched = population.strategy_change_rate > 0
     if forced_strategy_change is not None and 1 <= forced_strategy_change[0] <= n_seq:
         j = forced_strategy_change[0] - 1
         forced_first = ~np.any(trigger[:j], axis=0)
-        if jump_a is None:
-            jump_a, jump_b = np.zeros(trigger.shape), np.zeros(trigger.shape)
+        forced_jumps = (float(forced_strategy_change[1]), float(forced_strategy_change[2]))
         trigger[j, forced_first] = True
-        jump_a[j, forced_first] = float(forced_strategy_change[1])
-        jump_b[j, forced_first] = float(forced_strategy_change[2])
+        searched = True
     phase = None
     # (at a rate of 0 without a forced change, the triggers are all False: not searched)
-    any_change = np.any(trigger, axis=0) if jump_a is not None else None
+    any_change = np.any(trigger, axis=0) if searched else None
     if any_change is not None and any_change.any():
         first = np.argmax(trigger, axis=0)
         phase = (np.arange(n_seq)[:, None] >= first[None, :]) & any_change[None, :]
-        cols = np.arange(n_s)
-        offset = p["offset"][None, :] + np.where(phase, jump_a[first, cols][None, :], 0.0)
-        slope = p["slope"][None, :] + np.where(phase, jump_b[first, cols][None, :], 0.0)
+        # the jumps of each subject's first change only (the loop's Box–Muller of (u4, u5) at that step)
+        jump_a, jump_b = np.zeros(n_s), np.zeros(n_s)
+        who = np.flatnonzero(any_change if forced_first is None else any_change & ~forced_first)
+        if who.size:
+            at = first[who]
+            n_a, n_b = _box_muller(rows[4][at, who], rows[5][at, who])
+            jump_a[who], jump_b[who] = population.strategy_offset_sd * n_a, population.strategy_slope_sd * n_b
+        if forced_first is not None:  # the forced step comes first: its own jumps
+            jump_a[forced_first], jump_b[forced_first] = forced_jumps
+        offset = p["offset"][None, :] + np.where(phase, jump_a[None, :], 0.0)
+        slope = p["slope"][None, :] + np.where(phase, jump_b[None, :], 0.0)
     else:  # nobody changes strategy (the common case): the same numbers without the jumps
         offset, slope = p["offset"], p["slope"]
     bolts_float, duration = (np.empty((n_seq, n_s)), np.empty((n_seq, n_s))) if out is None else out
