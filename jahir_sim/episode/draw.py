@@ -153,8 +153,8 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     seed_array = seeds if isinstance(seeds, np.ndarray) else _as_array(seeds)  # converted once, sliced
     for lo in range(0, n, rows):
         hi = min(n, lo + rows)
-        part = cohort_from_columns(pop, StreamRows(seed_array[lo:hi]), towers, joins, forced_d, forced_s, details,
-                                   out=(bolts[:, lo:hi], durations[:, lo:hi]))
+        part = cohort_from_columns(pop, StreamRows(seed_array[lo:hi]), towers, joins, forced_d, forced_s, details)
+        bolts[:, lo:hi], durations[:, lo:hi] = part["bolts_float"], part["duration"]
         for name in names:
             out[name][:, lo:hi] = part[name]
         if phase is not None:

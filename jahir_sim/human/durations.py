@@ -442,7 +442,6 @@ def cohort_from_columns(
     forced_disturbances: Mapping[int, float] | None = None,
     forced_strategy_change: tuple[int, float, float] | None = None,
     details: bool = True,
-    out: tuple[FloatArray, FloatArray] | None = None,
 ) -> dict[str, Any]:
     """`cohort_from_uniforms` on the block's uniforms as rows: `columns` (block, S) is the block of
     each of S subjects, transposed and in `column_order`, so that a uniform of every subject is a
@@ -453,8 +452,7 @@ def cohort_from_columns(
 
     Returns `bolts` (int64) and `bolts_float`, `duration`, and with `details` also `base`,
     `learning`, `noise`, `disturbance`, `strategy_phase` (int64), the subjects' (S,) parameters
-    `offset`, `slope`, `learning_amplitude`, `noise_sd`. `out`: (steps, S) arrays the bolts (as
-    floats) and the durations are written into (e.g. a chunk's columns of a whole batch's arrays).
+    `offset`, `slope`, `learning_amplitude`, `noise_sd`.
     """
     rows = _Rows(columns, n_trials, n_steps)
     rows.prefetch(population)
@@ -496,8 +494,9 @@ def cohort_from_columns(
         slope = p["slope"][None, :] + np.where(phase, jump_b[None, :], 0.0)
     else:  # nobody changes strategy (the common case): the same numbers without the jumps
         offset, slope = p["offset"], p["slope"]
-    bolts_float, duration = (np.empty((n_seq, n_s)), np.empty((n_seq, n_s))) if out is None else out
-    np.copyto(bolts_float, bolts)
+    # contiguous arrays of their own (written into strided views, e.g. a chunk's columns of a whole
+    # batch's array, these operations took ~2.5× as long)
+    bolts_float, duration = bolts.astype(np.float64), np.empty((n_seq, n_s))
     # offset + slope · u; without details, in the durations' array
     base = np.multiply(bolts_float, slope, out=np.empty((n_seq, n_s)) if details else duration)
     np.add(base, offset, out=base)
