@@ -88,11 +88,17 @@ class CellTiming:
         return np.asarray(ticks * self.control_dt, dtype=np.float64)
 
 
-def scheduled_start(t_pick: ArrayLike, planned: ArrayLike, deliver: float) -> FloatArray:
-    """When the policy wants the delivery to start: t_pick + planned − deliver (inf for reactive)."""
+def scheduled_start(t_pick: ArrayLike, planned: ArrayLike, deliver: float,
+                    out: FloatArray | None = None) -> FloatArray:
+    """When the policy wants the delivery to start: t_pick + planned − deliver (inf where the plan is
+    not finite: reactive). `out`: an array to write it into (the scheduler's rows)."""
     planned = np.asarray(planned, dtype=np.float64)
-    start = np.asarray(t_pick, dtype=np.float64) + planned - deliver
-    return np.asarray(np.where(np.isfinite(planned), start, np.inf), dtype=np.float64)
+    start = np.asarray(np.add(np.asarray(t_pick, dtype=np.float64), planned, out=out))
+    np.subtract(start, deliver, out=start)
+    finite = np.isfinite(planned)
+    if not finite.all():
+        np.copyto(start, np.inf, where=~finite)
+    return start
 
 
 def delivery_start(scheduled: ArrayLike, t_barrier: ArrayLike, t_ready: ArrayLike) -> FloatArray:
@@ -302,13 +308,7 @@ def _run(u: FloatArray, d: FloatArray, policy: Policy, timing: CellTiming,
             rows["t_pick"][:] = t_pick
         np.add(t_pick, d_k, out=t_finish)
         np.add(t_pick, timing.fetch, out=t_ready)
-        # `scheduled_start`: t_pick + planned − arrival, inf where the plan is not finite (reactive)
-        planned = np.asarray(fc.planned, dtype=np.float64)
-        np.add(t_pick, planned, out=planned_start)
-        np.subtract(planned_start, timing.arrival, out=planned_start)
-        finite = np.isfinite(planned)
-        if not finite.all():
-            planned_start[~finite] = np.inf
+        scheduled_start(t_pick, fc.planned, timing.arrival, out=planned_start)
         _tick(at_pick, dt)
         scheduled = planned_start
         if online is not None:  # its start: the first tick in [t_ready, t_finish) it decides on, else inf
