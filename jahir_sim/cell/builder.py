@@ -65,6 +65,16 @@ ASSETS = _assets_folder()
 
 #: Half the height of the chute's guide rails: from the floor's underside (4 mm) to 8 mm above its top.
 RAIL_HALF_HEIGHT = 0.006
+#: The chute's escapement (`_escapement`): a pin behind the pick nest holds the queue this far (m) up the
+#: chute from where it would rest against the front cube, so the cube the gripper lifts touches nothing
+#: but the end stop; a side clamp holds the queue's second cube while the pin lets the first into the
+#: nest. ESCAPEMENT_GAP = the pin's thickness plus its clearance to the front cube.
+ESCAPEMENT_PIN = (0.004, 0.012, 0.025)  # thickness (along the chute), half width, height above the floor
+ESCAPEMENT_CLEARANCE = 0.0035  # from the front cube resting on the stop to the pin
+ESCAPEMENT_GAP = ESCAPEMENT_CLEARANCE + ESCAPEMENT_PIN[0]
+#: How far the pin drops (below the chute floor, through its slot) and the clamp's pad travels across.
+ESCAPEMENT_PIN_DROP = 0.03
+ESCAPEMENT_CLAMP_TRAVEL = 0.0085
 
 # Collision bits (the table in the module docstring). The gripper's pads and palm (contype 4) are
 # set in assets/gripper/gripper.xml.
@@ -251,6 +261,38 @@ def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray
     return origin, rot
 
 
+def _escapement(spec: mujoco.MjSpec, cfg: CellConfig, origin: FloatArray) -> None:
+    """The chute's escapement, as a part feeder has one: two kinematic (mocap) bodies the episode moves
+    (`episode.physics._Feeder`). `escapement_pin` rises through a slot in the chute floor behind the
+    pick nest: the queue rests against it, ESCAPEMENT_GAP up the chute from the front cube, so the
+    gripper lifts that cube without the queue pushing on it. `escapement_clamp` presses the queue's
+    second cube against the far rail from the side away from the robot (a pad through a window in the
+    near rail, above it) while the pin drops to let the first cube slide into the nest. Both collide
+    with the cubes and the robot (static bits), not with the chute they pass through."""
+    s, alpha = cfg.cube_size, math.radians(cfg.slide_angle_deg)
+    quat = _quat_axis((0, 1, 0), -alpha)
+    rot = _rot_y(-alpha)
+    w_in = s / 2 + 0.004
+    t, half_w, height = ESCAPEMENT_PIN
+    x_pin = s + ESCAPEMENT_CLEARANCE + t / 2
+    pin = spec.worldbody.add_body(name="escapement_pin", mocap=True,
+                                  pos=(origin + rot @ np.array([x_pin, 0.0, 0.0])).tolist(), quat=quat)
+    _geom(pin, "escapement_pin", _BOX, [t / 2, half_w, (height + 0.004) / 2], "chute_rail", _STATIC,
+          pos=[0, 0, (height - 0.004) / 2], friction=0.2)
+    # the clamp's pad at the queue's second cube (resting against the pin), open: flush with the near
+    # rail's inner face (−y, away from the robot); closed it has pushed the cube across against the far
+    # rail and presses it (ESCAPEMENT_CLAMP_TRAVEL: the chute's 8 mm play plus 0.5 mm of squeeze)
+    x_clamp = s / 2 + 0.0005 + 2 * cfg.slide_pitch + ESCAPEMENT_GAP
+    clamp = spec.worldbody.add_body(name="escapement_clamp", mocap=True,
+                                    pos=(origin + rot @ np.array([x_clamp, -w_in, 0.0])).tolist(), quat=quat)
+    pad = _geom(clamp, "escapement_clamp_pad", _BOX, [0.015, 0.003, 0.01], "chute_rail", _STATIC,
+                pos=[0, -0.003, 2 * RAIL_HALF_HEIGHT + 0.012], friction=0.6)
+    pad.solref = [max(0.004, 2 * cfg.timestep), 1.0]
+    pad.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+    _geom(clamp, "escapement_clamp_body", _BOX, [0.012, 0.012, 0.008], "table_frame",
+          pos=[0, -0.018, 2 * RAIL_HALF_HEIGHT + 0.012])
+
+
 def _cube(spec: mujoco.MjSpec, cfg: CellConfig, n: int, pos: FloatArray, quat: list[float]) -> None:
     s, c = cfg.cube_size, cfg.cubes[n]
     body = spec.worldbody.add_body(name=f"cube_{n}", pos=pos.tolist(), quat=quat)
@@ -374,6 +416,7 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
     spec.site("robot/robot_base").name = "robot_base"
 
     origin, rot = _slide(spec, cfg)
+    _escapement(spec, cfg, origin)
     slide_quat = _quat_axis((0, 1, 0), -math.radians(cfg.slide_angle_deg))
     pick = origin + rot @ np.array([s / 2 + 0.0005, 0, s / 2])
     world.add_site(name="slide_pick", pos=pick.tolist(), quat=slide_quat, size=[0.006, 0, 0], group=_SITE_GROUP)
@@ -394,7 +437,8 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
             _cube(spec, cfg, n, p, [1, 0, 0, 0])
         else:
             k = n - cfg.tower_cubes
-            p = origin + rot @ np.array([s / 2 + 0.0005 + k * cfg.slide_pitch, 0, s / 2 + 0.0003])
+            p = origin + rot @ np.array([s / 2 + 0.0005 + k * cfg.slide_pitch + (k > 0) * ESCAPEMENT_GAP, 0,
+                                         s / 2 + 0.0003])
             _cube(spec, cfg, n, p, slide_quat)
 
     hand = load_part("hand/hand.xml")
@@ -416,7 +460,8 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
 #: The static bodies the robot could reach (the table with its plate, the chute, the tower's stand,
 #: the light barrier's posts and housings, the bolt tray, the floor): the robot collides with them,
 #: and one contact sensor per body reports its contacts with the robot at every physics step.
-SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray")
+SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray", "escapement_pin",
+                  "escapement_clamp")
 
 
 def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:

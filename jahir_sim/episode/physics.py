@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
+from jahir_sim.cell.builder import ESCAPEMENT_CLAMP_TRAVEL, ESCAPEMENT_GAP, ESCAPEMENT_PIN_DROP
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts
@@ -174,12 +175,67 @@ class _Cubes:
         self.data.qvel[v : v + 6] = 0.0
 
     def on_slide(self, cube: int, slot: int) -> None:
+        """Slot 0 is the pick nest at the end stop; the queue (slots 1, 2, …) rests against the
+        escapement's pin, ESCAPEMENT_GAP further up."""
         L = self.layout
-        self.put(cube, L.slot0 + L.slide_axis * (slot * L.pitch + 5e-4), L.slide_quat)
+        self.put(cube, L.slot0 + L.slide_axis * (slot * L.pitch + (slot > 0) * ESCAPEMENT_GAP + 5e-4), L.slide_quat)
 
-    def stack(self, cubes: Sequence[int], base: FloatArray) -> None:
-        for level, c in enumerate(cubes):
-            self.put(c, base + np.array([0.0, 0.0, level * (self.s + 2e-4)]))
+
+class _Feeder:
+    """The chute's escapement (`cell.builder._escapement`), one cycle per cube taken from the nest:
+    the side clamp closes on the queue's second cube, the pin drops and the first slides down into
+    the nest, the pin rises behind it, the clamp opens and the queue slides down against the pin.
+    The two mocap bodies' positions are tabled per control tick (CYCLE, seconds from the start) and
+    written before each tick's physics steps while a cycle runs. Cubes at rest sleep (`CellConfig.sleep`)
+    and a contact that ends wakes nothing, so the cubes on the chute are woken (`_wake`, as a touch
+    would) when the pin drops and when the clamp opens."""
+
+    #: (clamp closing from, to), pin down, pin up, (clamp opening from, to): s from the cycle's start
+    CLAMP_CLOSE = (0.0, 0.1)
+    PIN_DOWN = 0.15
+    PIN_UP = 0.65
+    CLAMP_OPEN = (0.7, 0.8)
+    CYCLE = 0.85
+
+    def __init__(self, m: mujoco.MjModel, data: mujoco.MjData, dt: float) -> None:
+        self.data = data
+        pin, clamp = (int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)])
+                      for b in ("escapement_pin", "escapement_clamp"))
+        self.ids = [pin, clamp]
+        frame = data.site_xmat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "slide_pick")].reshape(3, 3)
+        normal, across = frame[:, 2], frame[:, 1]
+        pin_up, clamp_open = data.mocap_pos[pin].copy(), data.mocap_pos[clamp].copy()
+        t = (np.arange(math.ceil(self.CYCLE / dt - 1e-9)) + 1) * dt  # each tick's end
+        down = (t >= self.PIN_DOWN - 1e-9) & (t < self.PIN_UP - 1e-9)
+        (c0, c1), (o0, o1) = self.CLAMP_CLOSE, self.CLAMP_OPEN
+        x = np.clip((t - c0) / (c1 - c0), 0, 1) - np.clip((t - o0) / (o1 - o0), 0, 1)
+        closed = x * x * (3.0 - 2.0 * x)  # smoothstep
+        self.rows = np.stack([pin_up[None, :] - ESCAPEMENT_PIN_DROP * down[:, None] * normal[None, :],
+                              clamp_open[None, :] + ESCAPEMENT_CLAMP_TRAVEL * closed[:, None] * across[None, :]],
+                             axis=1)
+        self.wake_rows = (int(np.argmax(down)), int(np.argmax(t > o0 + 1e-9)))
+        self.tick0, self.end = 0, 0
+        self.cubes: list[tuple[int, int]] = []
+
+    def start(self, tick: int, cubes: list[tuple[int, int]]) -> None:
+        """A cycle from the tick after `tick`, with these cubes ((tree, qpos address) each) on the chute."""
+        self.tick0, self.end, self.cubes = tick, tick + self.rows.shape[0], cubes
+
+    def write(self, tick: int) -> None:
+        """The mechanism's pose for the tick ending at (tick + 1)·dt (nothing when no cycle runs)."""
+        if tick < self.end:
+            i = tick - self.tick0
+            self.data.mocap_pos[self.ids] = self.rows[i]
+            if i in self.wake_rows:
+                _wake(self.data, self.cubes)
+
+
+def _wake(data: mujoco.MjData, cubes: list[tuple[int, int]]) -> None:
+    """Wake the sleeping ones of these cubes ((tree, qpos address) each): MuJoCo wakes a sleeping
+    tree (and its island) whose qpos was changed; a 1 nm shift along its height does that."""
+    for tree, adr in cubes:
+        if data.tree_asleep[tree] >= 0:
+            data.qpos[adr + 2] += 1e-9
 
 
 class RobotController:
@@ -572,6 +628,7 @@ class _Workplace:
         ]
         self.bolt_mat = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
         self.slide_next = SLIDE_QUEUE  # index into `order` of the next cube to refill the chute
+        self.feeder = _Feeder(self.m, self.data, dt)
         self._place_cubes(len(config.cubes))
 
     def _place_cubes(self, n_cubes: int) -> None:
@@ -594,11 +651,15 @@ class _Workplace:
         ev["late"] = np.zeros((1, self.n_steps))
         return ev
 
-    def refill_chute(self) -> None:
-        """A cube has left the chute: the next parked one goes to its top and slides down."""
+    def refill_chute(self, tick: int) -> None:
+        """A cube has left the chute's nest after `tick`: the escapement feeds the next one into it
+        (`_Feeder`), and the next parked cube goes to the queue's top and slides down."""
         if self.slide_next < self.n_steps:
             self.cubes.on_slide(self.order[self.slide_next], SLIDE_QUEUE)
             self.slide_next += 1
+        on_chute = self.order[max(0, self.slide_next - SLIDE_QUEUE) : self.slide_next]
+        h = self.h
+        self.feeder.start(tick, [(int(self.m.body_treeid[h.cube_body_ids[c]]), int(h.cube_qpos_adr[c])) for c in on_chute])
 
     def hand_actions(self, tick: int, k: int, step_plan: StepPlan, cube_in_hand: int) -> bool:
         """The hand's actions at `tick` of step k's plan: let go of the cube (True) or insert a bolt
@@ -831,6 +892,7 @@ class PhysicsEpisode:
         """1. The robot's ctrl row and the hand's mocap row for the tick ending at (tick + 1)·dt."""
         robot = self.robot
         robot.write(self.ctrl)
+        self.work.feeder.write(tick)
         self.qref[tick + 1] = robot.q_cmd
         step_plan = self.step_plan
         if step_plan is not None:
@@ -895,7 +957,7 @@ class PhysicsEpisode:
             _online_decide(self.tracker, robot, t, self.obs.event)
         what = robot.advance(t)
         if what == "ready":
-            self.work.refill_chute()
+            self.work.refill_chute(self.tick)
             if decide:
                 _online_decide(self.tracker, robot, t, self.obs.event)
             what = robot.advance(t)  # a delivery due at once starts at this tick
@@ -1113,7 +1175,7 @@ class ExperimentEpisode:
         self.step_plan = self.agent.plan_experiment_step(tick, float(self.ends[k]), int(self.u[k]),
                                                          1 + k % self.joins, offset)
         self.cube_in_hand = cube
-        self.work.refill_chute()
+        self.work.refill_chute(tick)
 
     def _policy_forecast(self, k: int, t: float) -> None:
         fc = self.policy.forecast(self.u[k : k + 1])
@@ -1135,6 +1197,7 @@ class ExperimentEpisode:
             data.mocap_pos[self.mid] = step_plan.mocap[i]
             if step_plan.quat is not None:
                 data.mocap_quat[self.mid] = step_plan.quat[i]
+        self.work.feeder.write(self.tick)
         t_step = time.perf_counter()
         mujoco.mj_step(self.m, data, self.n_sub)
         self.step_time += time.perf_counter() - t_step

@@ -98,6 +98,8 @@ ARRIVE_TOL = 1e-3
 #: so that it draws the cube away from the end stop instead of scraping it along the stop (which
 #: jolted the arm: 2× its acceleration limit); the descent comes straight down the chute's normal.
 PICK_BACK = 0.005
+LIFT_KIND: MotionKind | None = None  # EXPERIMENT
+LIFT_HEIGHT = PICK_LIFT  # EXPERIMENT
 READY_OFFSET = (0.05, 0.0, -0.12)
 RETREAT_OFFSET = (0.0, -0.07, 0.0)
 
@@ -294,7 +296,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     poses = {
         "pick_at": _tcp_pose(at, -normal, across),
         "pick_above": _tcp_pose(at + PICK_LIFT * normal, -normal, across),
-        "pick_lift": _tcp_pose(at + PICK_LIFT * normal + PICK_BACK * up_chute, -normal, across),
+        "pick_lift": _tcp_pose(at + LIFT_HEIGHT * normal + PICK_BACK * up_chute, -normal, across),
         "ready": _tcp_pose(tcp_ho + np.array(READY_OFFSET), z_side, y_side),
         "handover": _tcp_pose(tcp_ho, z_side, y_side),
         "retreat": _tcp_pose(tcp_ho + np.array(RETREAT_OFFSET), z_side, y_side),
@@ -308,7 +310,8 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     limits = dataclasses.replace(s.limits, velocity=tuple(v * SERVO_VELOCITY_MARGIN for v in s.limits.velocity))
 
     def plan(a: str, b: str, q_ref: FloatArray, duration: float | None = None) -> JointTrajectory:
-        traj = plan_motion(kinds, inv_base @ poses[a], inv_base @ poses[b], limits, duration, q_ref, tool)
+        kind = LIFT_KIND if (LIFT_KIND is not None and b == "pick_lift") else kinds
+        traj = plan_motion(kind, inv_base @ poses[a], inv_base @ poses[b], limits, duration, q_ref, tool)
         joints.setdefault(b, np.asarray(traj.q1))
         return traj
 
