@@ -74,7 +74,7 @@ ESCAPEMENT_CLEARANCE = 0.0035  # from the front cube resting on the stop to the 
 ESCAPEMENT_GAP = ESCAPEMENT_CLEARANCE + ESCAPEMENT_PIN[0]
 #: How far the pin drops (below the chute floor, through its slot) and the clamp's pad travels across.
 ESCAPEMENT_PIN_DROP = 0.03
-ESCAPEMENT_CLAMP_TRAVEL = 0.0085
+ESCAPEMENT_CLAMP_TRAVEL = 0.0045
 
 # Collision bits (the table in the module docstring). The gripper's pads and palm (contype 4) are
 # set in assets/gripper/gripper.xml.
@@ -265,10 +265,10 @@ def _escapement(spec: mujoco.MjSpec, cfg: CellConfig, origin: FloatArray) -> Non
     """The chute's escapement, as a part feeder has one: two kinematic (mocap) bodies the episode moves
     (`episode.physics._Feeder`). `escapement_pin` rises through a slot in the chute floor behind the
     pick nest: the queue rests against it, ESCAPEMENT_GAP up the chute from the front cube, so the
-    gripper lifts that cube without the queue pushing on it. `escapement_clamp` presses the queue's
-    second cube against the far rail from the side away from the robot (a pad through a window in the
-    near rail, above it) while the pin drops to let the first cube slide into the nest. Both collide
-    with the cubes and the robot (static bits), not with the chute they pass through."""
+    gripper lifts that cube without the queue pushing on it. `escapement_clamp_left|right`, two jaws
+    above the rails, centre and hold the queue's second cube while the pin drops to let the first
+    slide into the nest. All collide with the cubes and the robot (static bits), not with the chute
+    they pass through."""
     s, alpha = cfg.cube_size, math.radians(cfg.slide_angle_deg)
     quat = _quat_axis((0, 1, 0), -alpha)
     rot = _rot_y(-alpha)
@@ -279,18 +279,19 @@ def _escapement(spec: mujoco.MjSpec, cfg: CellConfig, origin: FloatArray) -> Non
                                   pos=(origin + rot @ np.array([x_pin, 0.0, 0.0])).tolist(), quat=quat)
     _geom(pin, "escapement_pin", _BOX, [t / 2, half_w, (height + 0.004) / 2], "chute_rail", _STATIC,
           pos=[0, 0, (height - 0.004) / 2], friction=0.2)
-    # the clamp's pad at the queue's second cube (resting against the pin), open: flush with the near
-    # rail's inner face (−y, away from the robot); closed it has pushed the cube across against the far
-    # rail and presses it (ESCAPEMENT_CLAMP_TRAVEL: the chute's 8 mm play plus 0.5 mm of squeeze)
+    # the clamp's two jaws at the queue's second cube (resting against the pin), open: flush with the
+    # rails' inner faces, above the rails; closing by ESCAPEMENT_CLAMP_TRAVEL each (the cube's 4 mm of
+    # play on either side plus 0.5 mm of squeeze) they centre the cube on the chute and hold it
     x_clamp = s / 2 + 0.0005 + 2 * cfg.slide_pitch + ESCAPEMENT_GAP
-    clamp = spec.worldbody.add_body(name="escapement_clamp", mocap=True,
-                                    pos=(origin + rot @ np.array([x_clamp, -w_in, 0.0])).tolist(), quat=quat)
-    pad = _geom(clamp, "escapement_clamp_pad", _BOX, [0.015, 0.003, 0.01], "chute_rail", _STATIC,
-                pos=[0, -0.003, 2 * RAIL_HALF_HEIGHT + 0.012], friction=0.6)
-    pad.solref = [max(0.004, 2 * cfg.timestep), 1.0]
-    pad.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
-    _geom(clamp, "escapement_clamp_body", _BOX, [0.012, 0.012, 0.008], "table_frame",
-          pos=[0, -0.018, 2 * RAIL_HALF_HEIGHT + 0.012])
+    for side, name in ((1, "left"), (-1, "right")):
+        clamp = spec.worldbody.add_body(name=f"escapement_clamp_{name}", mocap=True,
+                                        pos=(origin + rot @ np.array([x_clamp, side * w_in, 0.0])).tolist(), quat=quat)
+        pad = _geom(clamp, f"escapement_clamp_{name}_pad", _BOX, [0.015, 0.003, 0.01], "chute_rail", _STATIC,
+                    pos=[0, side * 0.003, 2 * RAIL_HALF_HEIGHT + 0.012], friction=0.6)
+        pad.solref = [max(0.004, 2 * cfg.timestep), 1.0]
+        pad.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+        _geom(clamp, f"escapement_clamp_{name}_body", _BOX, [0.012, 0.012, 0.008], "table_frame",
+              pos=[0, side * 0.018, 2 * RAIL_HALF_HEIGHT + 0.012])
 
 
 def _cube(spec: mujoco.MjSpec, cfg: CellConfig, n: int, pos: FloatArray, quat: list[float]) -> None:
@@ -461,7 +462,7 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
 #: the light barrier's posts and housings, the bolt tray, the floor): the robot collides with them,
 #: and one contact sensor per body reports its contacts with the robot at every physics step.
 SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray", "escapement_pin",
-                  "escapement_clamp")
+                  "escapement_clamp_left", "escapement_clamp_right")
 
 
 def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:

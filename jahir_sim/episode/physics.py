@@ -183,8 +183,8 @@ class _Cubes:
 
 class _Feeder:
     """The chute's escapement (`cell.builder._escapement`), one cycle per cube taken from the nest:
-    the side clamp closes on the queue's second cube, the pin drops and the first slides down into
-    the nest, the pin rises behind it, the clamp opens and the queue slides down against the pin.
+    the clamp's two jaws close on the queue's second cube, the pin drops and the first slides down into
+    the nest, the pin rises behind it, the jaws open and the queue slides down against the pin.
     The two mocap bodies' positions are tabled per control tick (CYCLE, seconds from the start) and
     written before each tick's physics steps while a cycle runs. Cubes at rest sleep (`CellConfig.sleep`)
     and a contact that ends wakes nothing, so the cubes on the chute are woken (`_wake`, as a touch
@@ -199,20 +199,20 @@ class _Feeder:
 
     def __init__(self, m: mujoco.MjModel, data: mujoco.MjData, dt: float) -> None:
         self.data = data
-        pin, clamp = (int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)])
-                      for b in ("escapement_pin", "escapement_clamp"))
-        self.ids = [pin, clamp]
+        pin, left, right = (int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)])
+                            for b in ("escapement_pin", "escapement_clamp_left", "escapement_clamp_right"))
+        self.ids = [pin, left, right]
         frame = data.site_xmat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "slide_pick")].reshape(3, 3)
         normal, across = frame[:, 2], frame[:, 1]
-        pin_up, clamp_open = data.mocap_pos[pin].copy(), data.mocap_pos[clamp].copy()
+        pin_up, left_open, right_open = (data.mocap_pos[i].copy() for i in self.ids)
         t = (np.arange(math.ceil(self.CYCLE / dt - 1e-9)) + 1) * dt  # each tick's end
         down = (t >= self.PIN_DOWN - 1e-9) & (t < self.PIN_UP - 1e-9)
         (c0, c1), (o0, o1) = self.CLAMP_CLOSE, self.CLAMP_OPEN
         x = np.clip((t - c0) / (c1 - c0), 0, 1) - np.clip((t - o0) / (o1 - o0), 0, 1)
         closed = x * x * (3.0 - 2.0 * x)  # smoothstep
+        travel = ESCAPEMENT_CLAMP_TRAVEL * closed[:, None] * across[None, :]  # the jaws close from either side
         self.rows = np.stack([pin_up[None, :] - ESCAPEMENT_PIN_DROP * down[:, None] * normal[None, :],
-                              clamp_open[None, :] + ESCAPEMENT_CLAMP_TRAVEL * closed[:, None] * across[None, :]],
-                             axis=1)
+                              left_open[None, :] - travel, right_open[None, :] + travel], axis=1)
         self.wake_rows = (int(np.argmax(down)), int(np.argmax(t > o0 + 1e-9)))
         self.tick0, self.end = 0, 0
         self.cubes: list[tuple[int, int]] = []
