@@ -98,8 +98,12 @@ ARRIVE_TOL = 1e-3
 #: so that it draws the cube away from the end stop instead of scraping it along the stop (which
 #: jolted the arm: 2× its acceleration limit); the descent comes straight down the chute's normal.
 PICK_BACK = 0.005
-LIFT_KIND: MotionKind | None = None  # EXPERIMENT
-LIFT_HEIGHT = PICK_LIFT  # EXPERIMENT
+#: The planner of the lift pick_at → pick_lift (None: the scenario's). A straight (Cartesian min-jerk)
+#: lift, "minjerk", would stop dragging the cube along the end stop (Ruckig's joint-space lift bows
+#: 0.3 mm towards it in its first 12 mm) and take the simulated jerk to 1.48 with one tower, but it
+#: makes the fetch 0.15 s longer, which flips an `online` decision in scenario `learning` by a tracker
+#: sample (60 ms against the 50 ms physics/timing agreement); docs/cell-and-motion.md.
+LIFT_KIND: MotionKind | None = None
 READY_OFFSET = (0.05, 0.0, -0.12)
 RETREAT_OFFSET = (0.0, -0.07, 0.0)
 
@@ -296,7 +300,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     poses = {
         "pick_at": _tcp_pose(at, -normal, across),
         "pick_above": _tcp_pose(at + PICK_LIFT * normal, -normal, across),
-        "pick_lift": _tcp_pose(at + LIFT_HEIGHT * normal + PICK_BACK * up_chute, -normal, across),
+        "pick_lift": _tcp_pose(at + PICK_LIFT * normal + PICK_BACK * up_chute, -normal, across),
         "ready": _tcp_pose(tcp_ho + np.array(READY_OFFSET), z_side, y_side),
         "handover": _tcp_pose(tcp_ho, z_side, y_side),
         "retreat": _tcp_pose(tcp_ho + np.array(RETREAT_OFFSET), z_side, y_side),
@@ -310,8 +314,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     limits = dataclasses.replace(s.limits, velocity=tuple(v * SERVO_VELOCITY_MARGIN for v in s.limits.velocity))
 
     def plan(a: str, b: str, q_ref: FloatArray, duration: float | None = None) -> JointTrajectory:
-        kind = LIFT_KIND if (LIFT_KIND is not None and b == "pick_lift") else kinds
-        traj = plan_motion(kind, inv_base @ poses[a], inv_base @ poses[b], limits, duration, q_ref, tool)
+        traj = plan_motion(LIFT_KIND if LIFT_KIND is not None and b == "pick_lift" else kinds, inv_base @ poses[a], inv_base @ poses[b], limits, duration, q_ref, tool)
         joints.setdefault(b, np.asarray(traj.q1))
         return traj
 
