@@ -180,6 +180,10 @@ class _Cubes:
         L = self.layout
         self.put(cube, L.slot0 + L.slide_axis * (slot * L.pitch + (slot > 0) * ESCAPEMENT_GAP + 5e-4), L.slide_quat)
 
+    def stack(self, cubes: Sequence[int], base: FloatArray) -> None:
+        for level, c in enumerate(cubes):
+            self.put(c, base + np.array([0.0, 0.0, level * (self.s + 2e-4)]))
+
 
 class _Feeder:
     """The chute's escapement (`cell.builder._escapement`), one cycle per cube taken from the nest:
@@ -213,7 +217,7 @@ class _Feeder:
         travel = ESCAPEMENT_CLAMP_TRAVEL * closed[:, None] * across[None, :]  # the jaws close from either side
         self.rows = np.stack([pin_up[None, :] - ESCAPEMENT_PIN_DROP * down[:, None] * normal[None, :],
                               left_open[None, :] - travel, right_open[None, :] + travel], axis=1)
-        self.wake_rows = (int(np.argmax(down)), int(np.argmax(t > o0 + 1e-9)))
+        self.wake_rows = (int(np.argmax(down)), int(np.argmax(t > o0 + 1e-9)), int(np.argmax(t > o1 + 1e-9)), len(t) - 1)
         self.tick0, self.end = 0, 0
         self.cubes: list[tuple[int, int]] = []
 
