@@ -65,8 +65,6 @@ ASSETS = _assets_folder()
 
 #: Half the height of the chute's guide rails: from the floor's underside (4 mm) to 8 mm above its top.
 RAIL_HALF_HEIGHT = 0.006
-#: Height of the chute's end stop above its floor.
-STOP_HEIGHT = 0.012
 #: The chute's escapement (`_escapement`): a pin behind the pick nest holds the queue this far (m) up the
 #: chute from where it would rest against the front cube, so the cube the gripper lifts touches nothing
 #: but the end stop; a side clamp holds the queue's second cube while the pin lets the first into the
@@ -253,11 +251,8 @@ def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray
         # 8 mm high guide rails: the gripper's jaws close on the cube above them (episode.plan.GRIP_DEPTH)
         _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, RAIL_HALF_HEIGHT], "chute_rail", _STATIC,
               pos=[length / 2, side * (w_in + 0.003), RAIL_HALF_HEIGHT - 0.004], friction=fr)
-    # a low end stop (STOP_HEIGHT): the cube in the nest leans on it with its own weight only (the
-    # escapement holds the queue back), and the lift clears it after 12 mm instead of dragging the cube
-    # along a 40 mm face
-    _geom(slide, "chute_stop", _BOX, [0.004, w_in + 0.006, (STOP_HEIGHT + 0.004) / 2], "chute_rail", _STATIC,
-          pos=[-0.004, 0, (STOP_HEIGHT - 0.004) / 2], friction=fr)
+    _geom(slide, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC,
+          pos=[-0.004, 0, 0.018], friction=fr)
     # Legs: vertical posts from the table to the chute's underside (decoration, no collision).
     for i, u in enumerate((0.03, length - 0.03)):
         top = origin + rot @ np.array([u, 0, -0.008])
