@@ -72,8 +72,10 @@ RAIL_HALF_HEIGHT = 0.006
 ESCAPEMENT_PIN = (0.004, 0.012, 0.025)  # thickness (along the chute), half width, height above the floor
 ESCAPEMENT_CLEARANCE = 0.0035  # from the front cube resting on the stop to the pin
 ESCAPEMENT_GAP = ESCAPEMENT_CLEARANCE + ESCAPEMENT_PIN[0]
-#: How far the pin drops (below the chute floor, through its slot) and the clamp's pad travels across.
+#: How far the pin and the end stop drop (below the chute floor, through its slots) and the clamp's
+#: jaws travel across.
 ESCAPEMENT_PIN_DROP = 0.03
+STOP_DROP = 0.05
 ESCAPEMENT_CLAMP_TRAVEL = 0.0045
 
 # Collision bits (the table in the module docstring). The gripper's pads and palm (contype 4) are
@@ -251,8 +253,6 @@ def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray
         # 8 mm high guide rails: the gripper's jaws close on the cube above them (episode.plan.GRIP_DEPTH)
         _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, RAIL_HALF_HEIGHT], "chute_rail", _STATIC,
               pos=[length / 2, side * (w_in + 0.003), RAIL_HALF_HEIGHT - 0.004], friction=fr)
-    _geom(slide, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC,
-          pos=[-0.004, 0, 0.018], friction=fr)
     # Legs: vertical posts from the table to the chute's underside (decoration, no collision).
     for i, u in enumerate((0.03, length - 0.03)):
         top = origin + rot @ np.array([u, 0, -0.008])
@@ -273,6 +273,11 @@ def _escapement(spec: mujoco.MjSpec, cfg: CellConfig, origin: FloatArray) -> Non
     quat = _quat_axis((0, 1, 0), -alpha)
     rot = _rot_y(-alpha)
     w_in = s / 2 + 0.004
+    # the end stop, retractable: it drops through the floor's end once the gripper holds the cube (so
+    # the lift does not drag the cube along it) and is back up before the next cube slides down
+    stop = spec.worldbody.add_body(name="chute_stop", mocap=True, pos=origin.tolist(), quat=quat)
+    _geom(stop, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC, pos=[-0.004, 0, 0.018],
+          friction=0.2)
     t, half_w, height = ESCAPEMENT_PIN
     x_pin = s + ESCAPEMENT_CLEARANCE + t / 2
     pin = spec.worldbody.add_body(name="escapement_pin", mocap=True,
@@ -461,7 +466,7 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
 #: The static bodies the robot could reach (the table with its plate, the chute, the tower's stand,
 #: the light barrier's posts and housings, the bolt tray, the floor): the robot collides with them,
 #: and one contact sensor per body reports its contacts with the robot at every physics step.
-SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray", "escapement_pin",
+SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray", "chute_stop", "escapement_pin",
                   "escapement_clamp_left", "escapement_clamp_right")
 
 

@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
-from jahir_sim.cell.builder import ESCAPEMENT_CLAMP_TRAVEL, ESCAPEMENT_GAP, ESCAPEMENT_PIN_DROP
+from jahir_sim.cell.builder import ESCAPEMENT_CLAMP_TRAVEL, ESCAPEMENT_GAP, ESCAPEMENT_PIN_DROP, STOP_DROP
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts
@@ -187,7 +187,7 @@ class _Cubes:
 
 class _Feeder:
     """The chute's escapement (`cell.builder._escapement`), one cycle per cube taken from the nest:
-    the clamp's two jaws close on the queue's second cube, the pin drops and the first slides down into
+    the end stop is up (it drops while the gripper lifts a cube, `drop_stop`), the clamp's two jaws close on the queue's second cube, the pin drops and the first slides down into
     the nest, the pin rises behind it, the jaws open and the queue slides down against the pin.
     The two mocap bodies' positions are tabled per control tick (CYCLE, seconds from the start) and
     written before each tick's physics steps while a cycle runs. Cubes at rest sleep (`CellConfig.sleep`)
@@ -203,19 +203,21 @@ class _Feeder:
 
     def __init__(self, m: mujoco.MjModel, data: mujoco.MjData, dt: float) -> None:
         self.data = data
-        pin, left, right = (int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)])
-                            for b in ("escapement_pin", "escapement_clamp_left", "escapement_clamp_right"))
-        self.ids = [pin, left, right]
+        stop, pin, left, right = (int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)]) for b in
+                                  ("chute_stop", "escapement_pin", "escapement_clamp_left", "escapement_clamp_right"))
+        self.ids = [stop, pin, left, right]
         frame = data.site_xmat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "slide_pick")].reshape(3, 3)
         normal, across = frame[:, 2], frame[:, 1]
-        pin_up, left_open, right_open = (data.mocap_pos[i].copy() for i in self.ids)
+        stop_up, pin_up, left_open, right_open = (data.mocap_pos[i].copy() for i in self.ids)
+        self.stop, self.stop_down = stop, stop_up - STOP_DROP * normal
         t = (np.arange(math.ceil(self.CYCLE / dt - 1e-9)) + 1) * dt  # each tick's end
         down = (t >= self.PIN_DOWN - 1e-9) & (t < self.PIN_UP - 1e-9)
         (c0, c1), (o0, o1) = self.CLAMP_CLOSE, self.CLAMP_OPEN
         x = np.clip((t - c0) / (c1 - c0), 0, 1) - np.clip((t - o0) / (o1 - o0), 0, 1)
         closed = x * x * (3.0 - 2.0 * x)  # smoothstep
         travel = ESCAPEMENT_CLAMP_TRAVEL * closed[:, None] * across[None, :]  # the jaws close from either side
-        self.rows = np.stack([pin_up[None, :] - ESCAPEMENT_PIN_DROP * down[:, None] * normal[None, :],
+        self.rows = np.stack([np.repeat(stop_up[None, :], len(t), axis=0),
+                              pin_up[None, :] - ESCAPEMENT_PIN_DROP * down[:, None] * normal[None, :],
                               left_open[None, :] - travel, right_open[None, :] + travel], axis=1)
         self.wake_rows = (int(np.argmax(down)), int(np.argmax(t > o0 + 1e-9)), int(np.argmax(t > o1 + 1e-9)), len(t) - 1)
         self.tick0, self.end = 0, 0
@@ -224,6 +226,11 @@ class _Feeder:
     def start(self, tick: int, cubes: list[tuple[int, int]]) -> None:
         """A cycle from the tick after `tick`, with these cubes ((tree, qpos address) each) on the chute."""
         self.tick0, self.end, self.cubes = tick, tick + self.rows.shape[0], cubes
+
+    def drop_stop(self) -> None:
+        """The gripper holds the cube in the nest: the end stop drops out of the lift's way (a cycle
+        puts it back up first)."""
+        self.data.mocap_pos[self.stop] = self.stop_down
 
     def write(self, tick: int) -> None:
         """The mechanism's pose for the tick ending at (tick + 1)·dt (nothing when no cycle runs)."""
@@ -271,6 +278,7 @@ class RobotController:
         self.t_start = math.inf
         self.t_arrive = math.inf
         self._moving = False
+        self.drop_stop = False  # this tick the chute's end stop drops (the gripper holds the cube)
 
     def write(self, ctrl: FloatArray) -> None:
         """Write the command for the coming tick into `data.ctrl`: the set-point's rate through the
@@ -283,6 +291,7 @@ class RobotController:
                 self.act[self.arm_act] = table.start
             ctrl[self.arm] = table.rate[row]
             ctrl[self.grip] = table.gripper[row]
+            self.drop_stop = row == table.stop_row
             self.q_cmd = table.q[row]
             self.row = row + 1
             self._moving = True
@@ -896,6 +905,8 @@ class PhysicsEpisode:
         """1. The robot's ctrl row and the hand's mocap row for the tick ending at (tick + 1)·dt."""
         robot = self.robot
         robot.write(self.ctrl)
+        if robot.drop_stop:
+            self.work.feeder.drop_stop()
         self.work.feeder.write(tick)
         self.qref[tick + 1] = robot.q_cmd
         step_plan = self.step_plan

@@ -72,6 +72,10 @@ GRIPPER_TIME = 0.3
 #: The motions are planned to this fraction of the velocity limit: the servos overshoot a
 #: limit-tight plan's plateau by ~0.2 %, and the limit holds for the *simulated* arm.
 SERVO_VELOCITY_MARGIN = 0.995
+SERVO_JERK_MARGIN = 1.0
+#: The chute's end stop drops (`cell.builder`, "chute_stop") this long (s) before the lift, when the
+#: gripper has closed on the cube: the lift then drags nothing along it.
+STOP_LEAD = 0.05
 #: Fraction of a gripper wait over which its command ramps (smoothstep) to the new opening.
 GRIP_RAMP = 1.0
 #: Closing on a cube (`_Builder.grip` with `touch`): the command comes fast to GRIP_APPROACH (m per
@@ -84,6 +88,7 @@ GRIP_CREEP_PAST = 0.0005
 APPROACH_SHARE = 0.35
 CREEP_SHARE = 0.3
 PICK_LIFT = 0.12
+PICK_APPROACH = 0.12
 #: The gripper takes a cube this far (m) from its centre towards the flange: the pads on the upper part
 #: of its faces, so that the jaws' tips stay above the chute's guide rails (8 mm) and floor at the
 #: pick. Every pose is planned so that the cube's centre (not the TCP) is at `handover`.
@@ -132,6 +137,8 @@ class RobotSchedule:
             moves the set-point linearly at every physics step (`CellHandles.set_arm_rate`).
         start: (6,) the set-point at the table's start (its start pose, at rest).
         gripper: (n,) gripper ctrl.
+        stop_row: the row from which the chute's end stop is dropped (the gripper holds the cube
+            picked from the chute, STOP_LEAD before the lift), −1 in a table without a pick.
         duration: n · dt (s).
         lateness: how much longer than requested the planners had to make it (s).
     """
@@ -143,6 +150,7 @@ class RobotSchedule:
     lateness: float
     rate: FloatArray
     start: FloatArray
+    stop_row: int = -1
 
     @property
     def ticks(self) -> int:
@@ -183,6 +191,11 @@ class _Builder:
         self.ramps: list[tuple[float, float, float, float, bool]] = []  # t0, t1, from, to, linear?
         self.gripper = gripper
         self.lateness = 0.0
+        self.stop_t: float | None = None
+
+    def drop_stop(self) -> None:
+        """The chute's end stop may drop from STOP_LEAD before now (the gripper has closed on the cube)."""
+        self.stop_t = self.t - STOP_LEAD
 
     def move(self, traj: JointTrajectory) -> None:
         self.segments.append((self.t, traj, self.q, self.gripper))
@@ -245,7 +258,8 @@ class _Builder:
         rate = np.diff(np.vstack([start[None, :], ctrl]), axis=0) / self.dt
         for a in (q, ctrl, grip, rate, start):
             a.setflags(write=False)
-        return RobotSchedule(q, ctrl, grip, n * self.dt, self.lateness, rate, start)
+        stop_row = -1 if self.stop_t is None else int(math.floor(self.stop_t / self.dt + 1e-9))
+        return RobotSchedule(q, ctrl, grip, n * self.dt, self.lateness, rate, start, stop_row)
 
 
 def _ratios(schedules: list[RobotSchedule], q_start: FloatArray, dt: float, limits: JointLimits) -> tuple[float, ...]:
@@ -299,7 +313,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     tcp_ho = ho - GRIP_DEPTH * z_side  # the TCP when the cube's centre is at the hand-over site
     poses = {
         "pick_at": _tcp_pose(at, -normal, across),
-        "pick_above": _tcp_pose(at + PICK_LIFT * normal, -normal, across),
+        "pick_above": _tcp_pose(at + PICK_APPROACH * normal, -normal, across),
         "pick_lift": _tcp_pose(at + PICK_LIFT * normal + PICK_BACK * up_chute, -normal, across),
         "ready": _tcp_pose(tcp_ho + np.array(READY_OFFSET), z_side, y_side),
         "handover": _tcp_pose(tcp_ho, z_side, y_side),
@@ -311,7 +325,8 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     s = settings
     kinds = s.kind
 
-    limits = dataclasses.replace(s.limits, velocity=tuple(v * SERVO_VELOCITY_MARGIN for v in s.limits.velocity))
+    limits = dataclasses.replace(s.limits, velocity=tuple(v * SERVO_VELOCITY_MARGIN for v in s.limits.velocity),
+                                 jerk=tuple(j * SERVO_JERK_MARGIN for j in s.limits.jerk))
 
     def plan(a: str, b: str, q_ref: FloatArray, duration: float | None = None) -> JointTrajectory:
         traj = plan_motion(LIFT_KIND if LIFT_KIND is not None and b == "pick_lift" else kinds, inv_base @ poses[a], inv_base @ poses[b], limits, duration, q_ref, tool)
@@ -327,6 +342,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     descend = plan("pick_above", "pick_at", joints["pick_above"])
     fb.move(descend)
     fb.grip(GRIPPER_CLOSED, s.gripper_time, touch)
+    fb.drop_stop()
     lift = plan("pick_at", "pick_lift", fb.q)
     fb.move(lift)
     to_ready = plan("pick_lift", "ready", fb.q)
@@ -343,6 +359,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     kb.move_gripping(plan("retreat", "pick_above", kb.q), GRIPPER_OPEN)
     kb.move(plan("pick_above", "pick_at", kb.q))
     kb.grip(GRIPPER_CLOSED, s.gripper_time, touch)
+    kb.drop_stop()
     kb.move(plan("pick_at", "pick_lift", kb.q))
     kb.move(plan("pick_lift", "ready", kb.q))
     fetch = kb.build(kv_over_kp, ff)
