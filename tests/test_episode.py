@@ -151,10 +151,10 @@ def test_nominal_hand_keeps_out_of_the_scenery_and_its_own_body(nominal: Any) ->
     assert 0 <= physics.summary["hand_scenery_penetration_max"] < 0.002
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 target not met: the simulated jerk ratio is 3.8 (contact "
-                   "jolts when the gripper lifts a cube off the chute, the queue behind it pushing against "
-                   "it; docs/cell-and-motion.md)")
 def test_nominal_simulated_jerk_is_within_1_5_of_the_limit(nominal: Any) -> None:
+    """Issue 11's target on the simulated arm (qvel, second differences over two 10 ms ticks), contact
+    jolts included: the chute's escapement keeps the queue off the lifted cube and its end stop drops
+    out of the lift's way (it was 3.8 with both, docs/cell-and-motion.md)."""
     _, physics, _, _ = nominal
     assert physics.summary["limit_ratio_jerk"] <= 1.5
 
@@ -322,3 +322,54 @@ def test_steps_shorter_than_the_hand_can_do_take_its_floor_in_both_modes() -> No
         np.testing.assert_allclose(_col(r, key), getattr(expected, key)[0], atol=0.011, rtol=0, err_msg=key)
     measured = _col(r, "measured_duration")
     assert measured[0] >= floors[0] - 1e-9 and measured[2] >= floors[2] - 1e-9
+
+
+def test_the_cube_the_gripper_holds_touches_no_other_cube_and_leaves_the_dropped_stop(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The pick, at every physics step of a one-tower nominal episode: no cube the gripper holds (both
+    pads on it) ever touches another cube (the escapement's pin keeps the queue 3.5 mm behind the pick
+    nest, its jaws hold the queue's second cube while the first slides into the nest; before, the queue
+    pushed and chattered against the lifted cube with 1–7 N), and none touches the chute's end stop
+    while the arm moves (the stop drops once the pads hold the cube; before, the lift dragged the cube
+    along it with up to 10 N). Five picks, each seen."""
+    import mujoco
+
+    from jahir_sim.episode import physics as ph
+
+    s = _scenario("nominal", "task.towers=1")
+    held_steps, to_cube, to_stop = 0, 0, 0
+    held_cubes: set[int] = set()
+    ids: dict[str, Any] = {}
+
+    def resolve(m: Any) -> None:
+        geom = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g): g for g in range(m.ngeom)}
+        ids["pads"] = {geom["gripper/finger_left_pad"], geom["gripper/finger_right_pad"]}
+        ids["cubes"] = {g for n, g in geom.items() if n and n.startswith("cube_") and n.endswith("_box")}
+        ids["stop"] = geom["chute_stop"]
+        ids["arm"] = [int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/j{i}")]) for i in range(1, 7)]
+
+    def step(model: Any, data: Any, n: int) -> None:
+        nonlocal held_steps, to_cube, to_stop
+        if not ids:
+            resolve(model)
+        pads, cubes, stop, arm = ids["pads"], ids["cubes"], ids["stop"], ids["arm"]
+        for _ in range(n):
+            mujoco.mj_step(model, data)
+            touching: dict[int, set[int]] = {}
+            for c in data.contact[: data.ncon]:
+                for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+                    if a in cubes:
+                        touching.setdefault(int(a), set()).add(int(b))
+            moving = np.abs(data.qvel[arm]).max() > 1e-3
+            for cube, others in touching.items():
+                if pads <= others:
+                    held_steps += 1
+                    held_cubes.add(cube)
+                    to_cube += bool(others & cubes)
+                    to_stop += moving and stop in others
+
+    monkeypatch.setattr(ph, "_mj_step", step)
+    r = ph.run_physics_episode(s, s.seed)
+    assert len(r.steps) == 5 and len(held_cubes) == 5 and held_steps > 1000
+    assert to_cube == 0
+    assert to_stop == 0

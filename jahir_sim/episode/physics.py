@@ -191,8 +191,9 @@ class _Feeder:
     the nest, the pin rises behind it, the jaws open and the queue slides down against the pin.
     The two mocap bodies' positions are tabled per control tick (CYCLE, seconds from the start) and
     written before each tick's physics steps while a cycle runs. Cubes at rest sleep (`CellConfig.sleep`)
-    and a contact that ends wakes nothing, so the cubes on the chute are woken (`_wake`, as a touch
-    would) when the pin drops and when the clamp opens."""
+    and a contact that ends wakes nothing (a cube whose support goes may also fall asleep in its first
+    2 ms of sliding, still below MuJoCo's sleep tolerance), so the cubes on the chute are woken
+    (`_wake`, as a touch would) at every tick while they are to slide: the pin down, the jaws opening."""
 
     #: (clamp closing from, to), pin down, pin up, (clamp opening from, to): s from the cycle's start
     CLAMP_CLOSE = (0.0, 0.1)
@@ -219,7 +220,7 @@ class _Feeder:
         self.rows = np.stack([np.repeat(stop_up[None, :], len(t), axis=0),
                               pin_up[None, :] - ESCAPEMENT_PIN_DROP * down[:, None] * normal[None, :],
                               left_open[None, :] - travel, right_open[None, :] + travel], axis=1)
-        self.wake_rows = (int(np.argmax(down)), int(np.argmax(t > o0 + 1e-9)), int(np.argmax(t > o1 + 1e-9)), len(t) - 1)
+        self.wake = down | (t > o0 + 1e-9)  # while the cubes are to slide: the pin down, the jaws opening and open
         self.tick0, self.end = 0, 0
         self.cubes: list[tuple[int, int]] = []
 
@@ -237,7 +238,7 @@ class _Feeder:
         if tick < self.end:
             i = tick - self.tick0
             self.data.mocap_pos[self.ids] = self.rows[i]
-            if i in self.wake_rows:
+            if self.wake[i]:
                 _wake(self.data, self.cubes)
 
 
