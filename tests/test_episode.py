@@ -330,8 +330,8 @@ def test_the_cube_the_gripper_holds_touches_no_other_cube_and_leaves_the_dropped
     pads on it) ever touches another cube (the escapement's pin keeps the queue 3.5 mm behind the pick
     nest, its jaws hold the queue's second cube while the first slides into the nest; before, the queue
     pushed and chattered against the lifted cube with 1–7 N), and none touches the chute's end stop
-    while the arm moves (the stop drops once the pads hold the cube; before, the lift dragged the cube
-    along it with up to 10 N). Five picks, each seen."""
+    once it is off the chute's floor (the stop drops once the pads hold the cube; before, the lift
+    dragged the cube along it with up to 10 N). Five picks, each seen."""
     import mujoco
 
     from jahir_sim.episode import physics as ph
@@ -345,14 +345,13 @@ def test_the_cube_the_gripper_holds_touches_no_other_cube_and_leaves_the_dropped
         geom = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g): g for g in range(m.ngeom)}
         ids["pads"] = {geom["gripper/finger_left_pad"], geom["gripper/finger_right_pad"]}
         ids["cubes"] = {g for n, g in geom.items() if n and n.startswith("cube_") and n.endswith("_box")}
-        ids["stop"] = geom["chute_stop"]
-        ids["arm"] = [int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/j{i}")]) for i in range(1, 7)]
+        ids["stop"], ids["floor"] = geom["chute_stop"], geom["chute_floor"]
 
     def step(model: Any, data: Any, n: int) -> None:
         nonlocal held_steps, to_cube, to_stop
         if not ids:
             resolve(model)
-        pads, cubes, stop, arm = ids["pads"], ids["cubes"], ids["stop"], ids["arm"]
+        pads, cubes, stop, floor = ids["pads"], ids["cubes"], ids["stop"], ids["floor"]
         for _ in range(n):
             mujoco.mj_step(model, data)
             touching: dict[int, set[int]] = {}
@@ -360,13 +359,12 @@ def test_the_cube_the_gripper_holds_touches_no_other_cube_and_leaves_the_dropped
                 for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
                     if a in cubes:
                         touching.setdefault(int(a), set()).add(int(b))
-            moving = np.abs(data.qvel[arm]).max() > 1e-3
             for cube, others in touching.items():
                 if pads <= others:
                     held_steps += 1
                     held_cubes.add(cube)
                     to_cube += bool(others & cubes)
-                    to_stop += moving and stop in others
+                    to_stop += stop in others and floor not in others  # lifted off the floor
 
     monkeypatch.setattr(ph, "_mj_step", step)
     r = ph.run_physics_episode(s, s.seed)
