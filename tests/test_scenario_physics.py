@@ -56,6 +56,7 @@ def test_every_shipped_scenario_runs_in_physics_and_agrees_with_the_timing_mode(
         assert summary["barrier_blocked_by_robot_steps"] == 0  # only the hand ever in the beam
         assert 0 <= summary["hand_grasp_gap_max"] <= 0.002  # fingers on the cube when it is taken
         assert summary["limit_ratio_velocity"] <= 1.0 and summary["limit_ratio_acceleration"] <= 1.05
+        assert summary["limit_ratio_jerk"] <= 1.5  # contact jolts of the pick included (the escapement)
         assert summary["tracking_error_max"] <= 5e-3
         assert summary["robot_scenery_contact_steps"] == 0 and summary["robot_scenery_penetration_max"] < 0.0005
         assert summary["robot_cube_contact_steps"] == 0 and summary["robot_cube_penetration_max"] < 0.0005

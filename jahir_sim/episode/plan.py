@@ -72,7 +72,6 @@ GRIPPER_TIME = 0.3
 #: The motions are planned to this fraction of the velocity limit: the servos overshoot a
 #: limit-tight plan's plateau by ~0.2 %, and the limit holds for the *simulated* arm.
 SERVO_VELOCITY_MARGIN = 0.995
-SERVO_JERK_MARGIN = 1.0
 #: The chute's end stop drops (`cell.builder`, "chute_stop") this long (s) before the lift, when the
 #: gripper has closed on the cube: the lift then drags nothing along it.
 STOP_LEAD = 0.05
@@ -88,7 +87,6 @@ GRIP_CREEP_PAST = 0.0005
 APPROACH_SHARE = 0.35
 CREEP_SHARE = 0.3
 PICK_LIFT = 0.12
-PICK_APPROACH = 0.12
 #: The gripper takes a cube this far (m) from its centre towards the flange: the pads on the upper part
 #: of its faces, so that the jaws' tips stay above the chute's guide rails (8 mm) and floor at the
 #: pick. Every pose is planned so that the cube's centre (not the TCP) is at `handover`.
@@ -103,12 +101,6 @@ ARRIVE_TOL = 1e-3
 #: so that it draws the cube away from the end stop instead of scraping it along the stop (which
 #: jolted the arm: 2× its acceleration limit); the descent comes straight down the chute's normal.
 PICK_BACK = 0.005
-#: The planner of the lift pick_at → pick_lift (None: the scenario's). A straight (Cartesian min-jerk)
-#: lift, "minjerk", would stop dragging the cube along the end stop (Ruckig's joint-space lift bows
-#: 0.3 mm towards it in its first 12 mm) and take the simulated jerk to 1.48 with one tower, but it
-#: makes the fetch 0.15 s longer, which flips an `online` decision in scenario `learning` by a tracker
-#: sample (60 ms against the 50 ms physics/timing agreement); docs/cell-and-motion.md.
-LIFT_KIND: MotionKind | None = None
 READY_OFFSET = (0.05, 0.0, -0.12)
 RETREAT_OFFSET = (0.0, -0.07, 0.0)
 
@@ -313,7 +305,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     tcp_ho = ho - GRIP_DEPTH * z_side  # the TCP when the cube's centre is at the hand-over site
     poses = {
         "pick_at": _tcp_pose(at, -normal, across),
-        "pick_above": _tcp_pose(at + PICK_APPROACH * normal, -normal, across),
+        "pick_above": _tcp_pose(at + PICK_LIFT * normal, -normal, across),
         "pick_lift": _tcp_pose(at + PICK_LIFT * normal + PICK_BACK * up_chute, -normal, across),
         "ready": _tcp_pose(tcp_ho + np.array(READY_OFFSET), z_side, y_side),
         "handover": _tcp_pose(tcp_ho, z_side, y_side),
@@ -325,11 +317,10 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     s = settings
     kinds = s.kind
 
-    limits = dataclasses.replace(s.limits, velocity=tuple(v * SERVO_VELOCITY_MARGIN for v in s.limits.velocity),
-                                 jerk=tuple(j * SERVO_JERK_MARGIN for j in s.limits.jerk))
+    limits = dataclasses.replace(s.limits, velocity=tuple(v * SERVO_VELOCITY_MARGIN for v in s.limits.velocity))
 
     def plan(a: str, b: str, q_ref: FloatArray, duration: float | None = None) -> JointTrajectory:
-        traj = plan_motion(LIFT_KIND if LIFT_KIND is not None and b == "pick_lift" else kinds, inv_base @ poses[a], inv_base @ poses[b], limits, duration, q_ref, tool)
+        traj = plan_motion(kinds, inv_base @ poses[a], inv_base @ poses[b], limits, duration, q_ref, tool)
         joints.setdefault(b, np.asarray(traj.q1))
         return traj
 
