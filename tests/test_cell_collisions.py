@@ -12,7 +12,7 @@ from swept_motion import swept_poses
 from jahir_sim.cell import Cell, CellConfig, build_cell
 from jahir_sim.cell.builder import SCENERY_BODIES
 from jahir_sim.cell.sensors import CubeContacts, SceneryContacts
-from jahir_sim.episode.plan import MotionSettings, plan_cell
+from jahir_sim.episode.plan import GRIP_DEPTH, MotionSettings, plan_cell
 
 
 @pytest.fixture(scope="module")
@@ -128,3 +128,31 @@ def test_the_arm_driven_into_a_tower_cube_is_counted_at_every_physics_step() -> 
     assert "gripper/housing" in new_pairs, new_pairs
     assert counted.steps > 20 and counted.penetration > 0.001
     assert skipping.steps == 0 and skipping.penetration == 0.0
+
+
+def test_the_carried_cube_keeps_clear_of_the_escapement_and_the_queue(cell: Cell) -> None:
+    """The cube in the gripper along all planned motions (2 ms): at least 2 mm from the escapement's pin
+    and jaws and from the queued cubes at their rest (measured: 2.3 mm from the pin as the lift starts,
+    7.7 mm from the queue's front cube; a lift ending 8 cm up instead of 12 cm brings the carried cube
+    into the queue on the way to the ready pose)."""
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    plan = plan_cell(cell.config, MotionSettings())
+    box = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cube_0_box")  # the nest cube, carried
+    others = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in
+              ("escapement_pin", "escapement_clamp_left_pad", "escapement_clamp_right_pad")]
+    others += [g for g in _cube_geoms(m) if g != box]  # the default cell queues them all on the chute
+    adr, tcp, size = int(h.cube_qpos_adr[0]), h.site["gripper/tcp"], cell.config.cube_size
+    closest, carried_rows = np.inf, 0
+    for name, j in swept_poses(cell, plan, data):
+        if not (name == "deliver" or getattr(plan, name).gripper[j] < size / 2):
+            continue
+        carried_rows += 1
+        axis = data.site_xmat[tcp].reshape(3, 3)[:, 2]  # held GRIP_DEPTH beyond the TCP along the tool axis
+        data.qpos[adr : adr + 3] = data.site_xpos[tcp] + GRIP_DEPTH * axis
+        mujoco.mju_mat2Quat(data.qpos[adr + 3 : adr + 7], data.site_xmat[tcp])
+        mujoco.mj_kinematics(m, data)
+        for g in others:
+            closest = min(closest, mujoco.mj_geomDistance(m, data, box, g, 0.05, None))
+    assert carried_rows > 500
+    assert 0.002 < closest < 0.01, closest

@@ -8,6 +8,8 @@ import pytest
 from cell_support import jerk_limited, sample, warnings_of
 
 from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, Cell, CellConfig, build_cell
+from jahir_sim.cell.builder import ESCAPEMENT_GAP
+from jahir_sim.cell.escapement import Escapement
 from jahir_sim.cell.sensors import LightBarrier
 from jahir_sim.episode.plan import GRIP_DEPTH
 
@@ -93,8 +95,11 @@ def test_gripper_picks_from_slide_and_holds_cube_through_delivery(cell: Cell) ->
     # with the cube at the hand-over position the light barrier stays clear (gripper and cube are not seen)
     barrier = LightBarrier(m)
     assert not barrier.blocked(data)
-    # the next cube slid into the pick position
-    assert np.linalg.norm(h.cube_pos(data, 1) - data.site_xpos[h.site["slide_pick"]]) < 3e-3
+    # the next cube waits against the escapement's pin, ESCAPEMENT_GAP behind the pick nest (the
+    # episode's feeder lets it into the nest when the robot is away)
+    pick = h.site_pose(data, "slide_pick")
+    waiting = pick[:3, 3] + (cell.config.slide_pitch + ESCAPEMENT_GAP) * pick[:3, 0]
+    assert np.linalg.norm(h.cube_pos(data, 1) - waiting) < 3e-3
 
 
 def test_hand_takes_cube_from_gripper_with_weld(cell: Cell) -> None:
@@ -134,7 +139,8 @@ def test_hand_takes_cube_from_gripper_with_weld(cell: Cell) -> None:
 
 
 def test_hand_takes_sleeping_cube_from_slide_and_next_cube_slides_in(cell: Cell) -> None:
-    """Experiment 1 of the paper: the human grasps from the slide; the queue moves up by gravity."""
+    """Experiment 1 of the paper: the human grasps from the slide; the escapement lets the queue move up by
+    gravity."""
     m, h = cell.model, cell.handles
     data = cell.make_data()
     _hold(cell, data, 1.0)  # the queue settles and falls asleep
@@ -148,8 +154,19 @@ def test_hand_takes_sleeping_cube_from_slide_and_next_cube_slides_in(cell: Cell)
     for _ in range(300):
         data.mocap_pos[hand] += np.array([0.0, 0.0, 0.0005])
         mujoco.mj_step(m, data)
+    # the escapement lets the next cube into the pick nest (one cycle, 10 ms ticks)
+    escapement = Escapement(m, data, 0.01)
+    escapement.start(0, [(int(m.body_treeid[h.cube_body_ids[c]]), int(h.cube_qpos_adr[c]))
+                         for c in range(1, len(h.cube_body_ids))])
+    for tick in range(100):
+        escapement.write(tick)
+        mujoco.mj_step(m, data, 5)
     _hold(cell, data, 0.5)
     np.testing.assert_allclose(h.cube_pos(data, 0) - start, [0.0, 0.0, 0.15], atol=2e-3)
+    # the one behind it waits against the pin again
+    pick = h.site_pose(data, "slide_pick")
+    waiting = pick[:3, 3] + (cell.config.slide_pitch + ESCAPEMENT_GAP) * pick[:3, 0]
+    assert np.linalg.norm(h.cube_pos(data, 2) - waiting) < 3e-3
     # the next cube is at the pick position: against the end stop and on the chute's floor (2 mm), and
     # between the rails, which leave it 4 mm play either side (where in that play it ends depends on
     # rounding: a 1e-9 m change of its start moves it ~1 mm across)

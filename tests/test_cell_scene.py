@@ -107,9 +107,12 @@ def test_cubes_slide_down_to_slide_pick_and_stay(angle: float) -> None:
     cell = build_cell(CellConfig(slide_angle_deg=angle))
     m, h = cell.model, cell.handles
     data = cell.make_data()
-    # lift the whole queue 12 cm up the chute; gravity brings it down against the end stop
+    # lift the whole queue 12 cm up the chute; with the escapement's pin down (through the floor),
+    # gravity brings it down against the end stop
     site = h.site["slide_pick"]
     up = data.site_xmat[site].reshape(3, 3)[:, 0]
+    pin = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "escapement_pin")
+    m.geom_contype[pin] = m.geom_conaffinity[pin] = 0  # as `cell.escapement.Escapement` drops it
     for adr in h.cube_qpos_adr:
         data.qpos[adr : adr + 3] += 0.12 * up
     mujoco.mj_forward(m, data)

@@ -90,6 +90,9 @@ _NONE = (0, 0)
 _SOLID_GROUP = 0  # geoms that collide
 _DECOR_GROUP = 2  # geoms that never collide: bolts, beam, decoration
 _SITE_GROUP = 4
+#: The chute's end stop and the escapement's pin as they collide (switched off while they are down,
+#: `_escapement`), hidden: their kinematic copies show where they are.
+SWITCHED_GROUP = 3
 
 _BOX = mujoco.mjtGeom.mjGEOM_BOX
 _CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
@@ -262,28 +265,33 @@ def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray
 
 
 def _escapement(spec: mujoco.MjSpec, cfg: CellConfig, origin: FloatArray) -> None:
-    """The chute's escapement, as a part feeder has one: two kinematic (mocap) bodies the episode moves
-    (`episode.physics._Feeder`). `escapement_pin` rises through a slot in the chute floor behind the
-    pick nest: the queue rests against it, ESCAPEMENT_GAP up the chute from the front cube, so the
-    gripper lifts that cube without the queue pushing on it. `escapement_clamp_left|right`, two jaws
-    above the rails, centre and hold the queue's second cube while the pin drops to let the first
-    slide into the nest. All collide with the cubes and the robot (static bits), not with the chute
-    they pass through."""
+    """The chute's escapement, as a part feeder has one, which the episode drives
+    (`cell.escapement.Escapement`). The pin `escapement_pin` rises through a slot in the chute floor
+    behind the pick nest: the queue rests against it, ESCAPEMENT_GAP up the chute from the front cube,
+    so the gripper lifts that cube without the queue pushing on it. `escapement_clamp_left|right`, two
+    jaws above the rails, centre and hold the queue's second cube while the pin drops to let the first
+    slide into the nest. The end stop `chute_stop` is retractable: it drops through the floor's end
+    once the gripper holds the cube (the lift then drags nothing along it) and is back up before the
+    next cube slides down. All collide with the cubes and the robot (static bits), not with the chute
+    they pass through.
+
+    The pin and the stop are static geoms of the chute whose collision the episode switches off while
+    they are down (a body a cube rests against keeps that cube awake if it is a mocap body, and a resting
+    queue that never sleeps doubled the episode's physics time); kinematic (mocap) bodies of the same
+    names show where they are. The jaws, which touch a cube only while they clamp it, are mocap bodies."""
     s, alpha = cfg.cube_size, math.radians(cfg.slide_angle_deg)
     quat = _quat_axis((0, 1, 0), -alpha)
     rot = _rot_y(-alpha)
     w_in = s / 2 + 0.004
-    # the end stop, retractable: it drops through the floor's end once the gripper holds the cube (so
-    # the lift does not drag the cube along it) and is back up before the next cube slides down
-    stop = spec.worldbody.add_body(name="chute_stop", mocap=True, pos=origin.tolist(), quat=quat)
-    _geom(stop, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC, pos=[-0.004, 0, 0.018],
-          friction=0.2)
+    slide = spec.body("slide")
     t, half_w, height = ESCAPEMENT_PIN
     x_pin = s + ESCAPEMENT_CLEARANCE + t / 2
-    pin = spec.worldbody.add_body(name="escapement_pin", mocap=True,
-                                  pos=(origin + rot @ np.array([x_pin, 0.0, 0.0])).tolist(), quat=quat)
-    _geom(pin, "escapement_pin", _BOX, [t / 2, half_w, (height + 0.004) / 2], "chute_rail", _STATIC,
-          pos=[0, 0, (height - 0.004) / 2], friction=0.2)
+    for name, x, size, z in (("chute_stop", -0.004, [0.004, w_in + 0.006, 0.022], 0.018),
+                             ("escapement_pin", x_pin, [t / 2, half_w, (height + 0.004) / 2], (height - 0.004) / 2)):
+        _geom(slide, name, _BOX, size, "chute_rail", _STATIC, pos=[x, 0, z], friction=0.2, group=SWITCHED_GROUP)
+        shown = spec.worldbody.add_body(name=name, mocap=True, pos=(origin + rot @ np.array([x, 0.0, z])).tolist(),
+                                        quat=quat)
+        _geom(shown, f"{name}_shown", _BOX, size, "chute_rail")
     # the clamp's two jaws at the queue's second cube (resting against the pin), open: flush with the
     # rails' inner faces, above the rails; closing by ESCAPEMENT_CLAMP_TRAVEL each (the cube's 4 mm of
     # play on either side plus 0.5 mm of squeeze) they centre the cube on the chute and hold it
@@ -466,8 +474,8 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
 #: The static bodies the robot could reach (the table with its plate, the chute, the tower's stand,
 #: the light barrier's posts and housings, the bolt tray, the floor): the robot collides with them,
 #: and one contact sensor per body reports its contacts with the robot at every physics step.
-SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray", "chute_stop", "escapement_pin",
-                  "escapement_clamp_left", "escapement_clamp_right")
+SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray", "escapement_clamp_left",
+                  "escapement_clamp_right")
 
 
 def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:

@@ -47,7 +47,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
-from jahir_sim.cell.builder import ESCAPEMENT_CLAMP_TRAVEL, ESCAPEMENT_GAP, ESCAPEMENT_PIN_DROP, STOP_DROP
+from jahir_sim.cell.builder import ESCAPEMENT_GAP
+from jahir_sim.cell.escapement import Escapement
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts
@@ -183,71 +184,6 @@ class _Cubes:
     def stack(self, cubes: Sequence[int], base: FloatArray) -> None:
         for level, c in enumerate(cubes):
             self.put(c, base + np.array([0.0, 0.0, level * (self.s + 2e-4)]))
-
-
-class _Feeder:
-    """The chute's escapement (`cell.builder._escapement`), one cycle per cube taken from the nest:
-    the end stop is up (it drops while the gripper lifts a cube, `drop_stop`), the clamp's two jaws close on the queue's second cube, the pin drops and the first slides down into
-    the nest, the pin rises behind it, the jaws open and the queue slides down against the pin.
-    The two mocap bodies' positions are tabled per control tick (CYCLE, seconds from the start) and
-    written before each tick's physics steps while a cycle runs. Cubes at rest sleep (`CellConfig.sleep`)
-    and a contact that ends wakes nothing (a cube whose support goes may also fall asleep in its first
-    2 ms of sliding, still below MuJoCo's sleep tolerance), so the cubes on the chute are woken
-    (`_wake`, as a touch would) at every tick while they are to slide: the pin down, the jaws opening."""
-
-    #: (clamp closing from, to), pin down, pin up, (clamp opening from, to): s from the cycle's start
-    CLAMP_CLOSE = (0.0, 0.1)
-    PIN_DOWN = 0.15
-    PIN_UP = 0.65
-    CLAMP_OPEN = (0.7, 0.8)
-    CYCLE = 0.85
-
-    def __init__(self, m: mujoco.MjModel, data: mujoco.MjData, dt: float) -> None:
-        self.data = data
-        stop, pin, left, right = (int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)]) for b in
-                                  ("chute_stop", "escapement_pin", "escapement_clamp_left", "escapement_clamp_right"))
-        self.ids = [stop, pin, left, right]
-        frame = data.site_xmat[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "slide_pick")].reshape(3, 3)
-        normal, across = frame[:, 2], frame[:, 1]
-        stop_up, pin_up, left_open, right_open = (data.mocap_pos[i].copy() for i in self.ids)
-        self.stop, self.stop_down = stop, stop_up - STOP_DROP * normal
-        t = (np.arange(math.ceil(self.CYCLE / dt - 1e-9)) + 1) * dt  # each tick's end
-        down = (t >= self.PIN_DOWN - 1e-9) & (t < self.PIN_UP - 1e-9)
-        (c0, c1), (o0, o1) = self.CLAMP_CLOSE, self.CLAMP_OPEN
-        x = np.clip((t - c0) / (c1 - c0), 0, 1) - np.clip((t - o0) / (o1 - o0), 0, 1)
-        closed = x * x * (3.0 - 2.0 * x)  # smoothstep
-        travel = ESCAPEMENT_CLAMP_TRAVEL * closed[:, None] * across[None, :]  # the jaws close from either side
-        self.rows = np.stack([np.repeat(stop_up[None, :], len(t), axis=0),
-                              pin_up[None, :] - ESCAPEMENT_PIN_DROP * down[:, None] * normal[None, :],
-                              left_open[None, :] - travel, right_open[None, :] + travel], axis=1)
-        self.wake = down | (t > o0 + 1e-9)  # while the cubes are to slide: the pin down, the jaws opening and open
-        self.tick0, self.end = 0, 0
-        self.cubes: list[tuple[int, int]] = []
-
-    def start(self, tick: int, cubes: list[tuple[int, int]]) -> None:
-        """A cycle from the tick after `tick`, with these cubes ((tree, qpos address) each) on the chute."""
-        self.tick0, self.end, self.cubes = tick, tick + self.rows.shape[0], cubes
-
-    def drop_stop(self) -> None:
-        """The gripper holds the cube in the nest: the end stop drops out of the lift's way (a cycle
-        puts it back up first)."""
-        self.data.mocap_pos[self.stop] = self.stop_down
-
-    def write(self, tick: int) -> None:
-        """The mechanism's pose for the tick ending at (tick + 1)·dt (nothing when no cycle runs)."""
-        if tick < self.end:
-            i = tick - self.tick0
-            self.data.mocap_pos[self.ids] = self.rows[i]
-            if self.wake[i]:
-                _wake(self.data, self.cubes)
-
-
-def _wake(data: mujoco.MjData, cubes: list[tuple[int, int]]) -> None:
-    """Wake the sleeping ones of these cubes ((tree, qpos address) each): MuJoCo wakes a sleeping
-    tree (and its island) whose qpos was changed; a 1 nm shift along its height does that."""
-    for tree, adr in cubes:
-        if data.tree_asleep[tree] >= 0:
-            data.qpos[adr + 2] += 1e-9
 
 
 class RobotController:
@@ -642,7 +578,7 @@ class _Workplace:
         ]
         self.bolt_mat = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
         self.slide_next = SLIDE_QUEUE  # index into `order` of the next cube to refill the chute
-        self.feeder = _Feeder(self.m, self.data, dt)
+        self.feeder = Escapement(self.m, self.data, dt)
         self._place_cubes(len(config.cubes))
 
     def _place_cubes(self, n_cubes: int) -> None:
@@ -667,7 +603,7 @@ class _Workplace:
 
     def refill_chute(self, tick: int) -> None:
         """A cube has left the chute's nest after `tick`: the escapement feeds the next one into it
-        (`_Feeder`), and the next parked cube goes to the queue's top and slides down."""
+        (`cell.escapement.Escapement`), and the next parked cube goes to the queue's top and slides down."""
         if self.slide_next < self.n_steps:
             self.cubes.on_slide(self.order[self.slide_next], SLIDE_QUEUE)
             self.slide_next += 1
