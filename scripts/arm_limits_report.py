@@ -36,7 +36,8 @@ def main() -> None:
         episodes.append(self)
 
     physics.PhysicsEpisode.__init__ = keep  # type: ignore[method-assign]
-    print("| scenario | velocity | acceleration | jerk | jerk peak (s, joint) | tracking (mrad) | scenery / cube contact steps |")
+    print("| scenario | velocity | acceleration | jerk | jerk peak (s, joint) | tracking (mrad) "
+          "| scenery / cube contact steps |")
     print("|---|---|---|---|---|---|---|")
     for path in paths:
         overrides = [] if args.towers is None else [f"task.towers={args.towers}"]
@@ -48,7 +49,8 @@ def main() -> None:
         i, j = np.unravel_index(int(np.argmax(jerk)), jerk.shape)
         sm = r.summary
         print(f"| {path.stem} | {sm['limit_ratio_velocity']:.3f} | {sm['limit_ratio_acceleration']:.3f} | "
-              f"{sm['limit_ratio_jerk']:.3f} | {(i + 1) * ep.dt:.2f}, j{j + 1} | {sm['tracking_error_max'] * 1e3:.2f} | "
+              f"{sm['limit_ratio_jerk']:.3f} | {(i + 1) * ep.dt:.2f}, j{j + 1} | "
+              f"{sm['tracking_error_max'] * 1e3:.2f} | "
               f"{sm['robot_scenery_contact_steps']} / {sm['robot_cube_contact_steps']} |", flush=True)
 
 

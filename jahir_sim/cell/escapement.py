@@ -1,10 +1,10 @@
 """The chute's escapement and its retractable end stop, driven as a part feeder's controller would.
 
 The mechanism is in the model (`cell.builder._escapement`: the stop's and the pin's colliding geoms,
-switched, and their kinematic copies; the jaws `escapement_clamp_left|right`); `Escapement` moves them, tick by tick, from the runner's control loop
-(`episode.physics`): `start` a cycle when a cube has left the pick nest, `drop_stop` when the gripper
-holds the cube in it, `write` before every control tick's physics steps. See docs/cell-and-motion.md,
-"The cell".
+switched, and their kinematic copies; the jaws `escapement_clamp_left|right`); `Escapement` moves
+them, tick by tick, from the runner's control loop (`episode.physics`): `start` a cycle when a cube
+has left the pick nest, `drop_stop` when the gripper holds the cube in it, `write` before every
+control tick's physics steps. See docs/cell-and-motion.md, "The cell".
 """
 
 from __future__ import annotations

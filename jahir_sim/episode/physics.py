@@ -28,8 +28,9 @@ once per step (hand); observers get buffered calls only (`on_tick` at the record
 Cubes: the model holds every cube of the episode (towers × cubes_per_tower). Each tower has a base
 cube that is never handed over; at the start tower 1's base stands on the tower plate, the first
 `SLIDE_QUEUE` cubes to deliver wait on the chute and the rest are parked on the floor under the
-table (the magazine). Whenever the robot has taken a cube from the chute, the next parked cube is
-put at the top of the chute and slides down. When a tower is finished (its last step's barrier),
+table (the magazine). Whenever the robot is back at its ready pose with a cube taken from the chute,
+the chute's escapement (`cell.escapement`) lets the next cube into the pick nest and the next parked
+cube is put at the top of the queue and slides down. When a tower is finished (its last step's barrier),
 it is moved aside onto the shelf row at the table's left edge, and the next tower's base is put
 on the plate — a helper clearing the workplace, between two steps, away from the hand.
 """
@@ -48,8 +49,8 @@ from numpy.typing import NDArray
 
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
 from jahir_sim.cell.builder import ESCAPEMENT_GAP
-from jahir_sim.cell.escapement import Escapement
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
+from jahir_sim.cell.escapement import Escapement
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts
 from jahir_sim.episode.plan import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
@@ -609,7 +610,8 @@ class _Workplace:
             self.slide_next += 1
         on_chute = self.order[max(0, self.slide_next - SLIDE_QUEUE) : self.slide_next]
         h = self.h
-        self.feeder.start(tick, [(int(self.m.body_treeid[h.cube_body_ids[c]]), int(h.cube_qpos_adr[c])) for c in on_chute])
+        self.feeder.start(tick, [(int(self.m.body_treeid[h.cube_body_ids[c]]), int(h.cube_qpos_adr[c]))
+                                 for c in on_chute])
 
     def hand_actions(self, tick: int, k: int, step_plan: StepPlan, cube_in_hand: int) -> bool:
         """The hand's actions at `tick` of step k's plan: let go of the cube (True) or insert a bolt

@@ -250,7 +250,7 @@ class _Builder:
         rate = np.diff(np.vstack([start[None, :], ctrl]), axis=0) / self.dt
         for a in (q, ctrl, grip, rate, start):
             a.setflags(write=False)
-        stop_row = -1 if self.stop_t is None else int(math.floor(self.stop_t / self.dt + 1e-9))
+        stop_row = -1 if self.stop_t is None else math.floor(self.stop_t / self.dt + 1e-9)
         return RobotSchedule(q, ctrl, grip, n * self.dt, self.lateness, rate, start, stop_row)
 
 
