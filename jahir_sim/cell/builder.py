@@ -4,8 +4,9 @@ Parts loaded from MJCF files and attached with name scoping (`MjSpec.attach`):
     assets/rv6sl/rv6sl.xml    the arm, prefix `robot/`, on a frame at `robot_base_xy` facing the human
     assets/gripper/gripper.xml  at the arm's flange site, prefix `gripper/`
     assets/hand/hand.xml      the human's mocap hand, prefix `hand/` (its body renamed to `hand`)
-Parts generated here because their shape is a function of the config: table, slide (chute),
-bolt tray with bolts, tower base, cubes with their hole patterns, light barrier, sites.
+Parts generated here because their shape is a function of the config: table, slide (chute) with its
+escapement and retractable end stop, bolt tray with bolts, tower base, cubes with their hole patterns,
+light barrier, sites.
 
 The contract names (see docs/cell-and-motion.md, "The cell") are bare where the issue names them: sites
 `robot_base`, `flange`, `handover`, `barrier_emitter`, `barrier_receiver`, `slide_pick`,
@@ -13,7 +14,7 @@ The contract names (see docs/cell-and-motion.md, "The cell") are bare where the 
 
 Collision bits (contype / conaffinity), chosen so only pairs that can physically touch are checked:
     static cell parts (floor, table, chute, tray, tower base,
-        the light barrier's posts and housings)                    1 / 0
+        the light barrier's posts and housings, the escapement)    1 / 0   (stop and pin: 0 / 0 while down)
     cubes                                                          2 / 3   (cube–static, cube–cube)
     gripper pads and palm                                          4 / 3   (cubes and the static parts)
     arm links, other gripper parts                                 0 / 3   (the static parts and the cubes;
