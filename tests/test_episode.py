@@ -331,7 +331,9 @@ def test_the_cube_the_gripper_holds_touches_no_other_cube_and_leaves_the_dropped
     nest, its jaws hold the queue's second cube while the first slides into the nest; before, the queue
     pushed and chattered against the lifted cube with 1–7 N), and none touches the chute's end stop
     once it is off the chute's floor (the stop drops once the pads hold the cube; before, the lift
-    dragged the cube along it with up to 10 N). Five picks, each seen."""
+    dragged the cube along it with up to 10 N). Five picks, each seen. Before the escapement (the same
+    check on the code before it): 319 physics steps with a queue cube on the held one, 185 with the
+    lifted cube on the stop."""
     import mujoco
 
     from jahir_sim.episode import physics as ph
