@@ -28,8 +28,9 @@ once per step (hand); observers get buffered calls only (`on_tick` at the record
 Cubes: the model holds every cube of the episode (towers × cubes_per_tower). Each tower has a base
 cube that is never handed over; at the start tower 1's base stands on the tower plate, the first
 `SLIDE_QUEUE` cubes to deliver wait on the chute and the rest are parked on the floor under the
-table (the magazine). Whenever the robot has taken a cube from the chute, the next parked cube is
-put at the top of the chute and slides down. When a tower is finished (its last step's barrier),
+table (the magazine). Whenever the robot is back at its ready pose with a cube taken from the chute,
+the chute's escapement (`cell.escapement`) lets the next cube into the pick nest and the next parked
+cube is put at the top of the queue and slides down. When a tower is finished (its last step's barrier),
 it is moved aside onto the shelf row at the table's left edge, and the next tower's base is put
 on the plate — a helper clearing the workplace, between two steps, away from the hand.
 """
@@ -47,7 +48,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.cell import GRIPPER_OPEN, CellConfig, CubeConfig, build_cell
+from jahir_sim.cell.builder import ESCAPEMENT_GAP
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
+from jahir_sim.cell.escapement import Escapement
 from jahir_sim.cell.handles import check_warnings
 from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts
 from jahir_sim.episode.plan import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
@@ -174,8 +177,10 @@ class _Cubes:
         self.data.qvel[v : v + 6] = 0.0
 
     def on_slide(self, cube: int, slot: int) -> None:
+        """Slot 0 is the pick nest at the end stop; the queue (slots 1, 2, …) rests against the
+        escapement's pin, ESCAPEMENT_GAP further up."""
         L = self.layout
-        self.put(cube, L.slot0 + L.slide_axis * (slot * L.pitch + 5e-4), L.slide_quat)
+        self.put(cube, L.slot0 + L.slide_axis * (slot * L.pitch + (slot > 0) * ESCAPEMENT_GAP + 5e-4), L.slide_quat)
 
     def stack(self, cubes: Sequence[int], base: FloatArray) -> None:
         for level, c in enumerate(cubes):
@@ -211,6 +216,7 @@ class RobotController:
         self.t_start = math.inf
         self.t_arrive = math.inf
         self._moving = False
+        self.drop_stop = False  # this tick the chute's end stop drops (the gripper holds the cube)
 
     def write(self, ctrl: FloatArray) -> None:
         """Write the command for the coming tick into `data.ctrl`: the set-point's rate through the
@@ -223,6 +229,7 @@ class RobotController:
                 self.act[self.arm_act] = table.start
             ctrl[self.arm] = table.rate[row]
             ctrl[self.grip] = table.gripper[row]
+            self.drop_stop = row == table.stop_row
             self.q_cmd = table.q[row]
             self.row = row + 1
             self._moving = True
@@ -572,6 +579,7 @@ class _Workplace:
         ]
         self.bolt_mat = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_MATERIAL, "bolt")
         self.slide_next = SLIDE_QUEUE  # index into `order` of the next cube to refill the chute
+        self.feeder = Escapement(self.m, self.data, dt)
         self._place_cubes(len(config.cubes))
 
     def _place_cubes(self, n_cubes: int) -> None:
@@ -594,11 +602,16 @@ class _Workplace:
         ev["late"] = np.zeros((1, self.n_steps))
         return ev
 
-    def refill_chute(self) -> None:
-        """A cube has left the chute: the next parked one goes to its top and slides down."""
+    def refill_chute(self, tick: int) -> None:
+        """A cube has left the chute's nest after `tick`: the escapement feeds the next one into it
+        (`cell.escapement.Escapement`), and the next parked cube goes to the queue's top and slides down."""
         if self.slide_next < self.n_steps:
             self.cubes.on_slide(self.order[self.slide_next], SLIDE_QUEUE)
             self.slide_next += 1
+        on_chute = self.order[max(0, self.slide_next - SLIDE_QUEUE) : self.slide_next]
+        h = self.h
+        self.feeder.start(tick, [(int(self.m.body_treeid[h.cube_body_ids[c]]), int(h.cube_qpos_adr[c]))
+                                 for c in on_chute])
 
     def hand_actions(self, tick: int, k: int, step_plan: StepPlan, cube_in_hand: int) -> bool:
         """The hand's actions at `tick` of step k's plan: let go of the cube (True) or insert a bolt
@@ -831,6 +844,9 @@ class PhysicsEpisode:
         """1. The robot's ctrl row and the hand's mocap row for the tick ending at (tick + 1)·dt."""
         robot = self.robot
         robot.write(self.ctrl)
+        if robot.drop_stop:
+            self.work.feeder.drop_stop()
+        self.work.feeder.write(tick)
         self.qref[tick + 1] = robot.q_cmd
         step_plan = self.step_plan
         if step_plan is not None:
@@ -895,7 +911,7 @@ class PhysicsEpisode:
             _online_decide(self.tracker, robot, t, self.obs.event)
         what = robot.advance(t)
         if what == "ready":
-            self.work.refill_chute()
+            self.work.refill_chute(self.tick)
             if decide:
                 _online_decide(self.tracker, robot, t, self.obs.event)
             what = robot.advance(t)  # a delivery due at once starts at this tick
@@ -1113,7 +1129,7 @@ class ExperimentEpisode:
         self.step_plan = self.agent.plan_experiment_step(tick, float(self.ends[k]), int(self.u[k]),
                                                          1 + k % self.joins, offset)
         self.cube_in_hand = cube
-        self.work.refill_chute()
+        self.work.refill_chute(tick)
 
     def _policy_forecast(self, k: int, t: float) -> None:
         fc = self.policy.forecast(self.u[k : k + 1])
@@ -1135,6 +1151,7 @@ class ExperimentEpisode:
             data.mocap_pos[self.mid] = step_plan.mocap[i]
             if step_plan.quat is not None:
                 data.mocap_quat[self.mid] = step_plan.quat[i]
+        self.work.feeder.write(self.tick)
         t_step = time.perf_counter()
         mujoco.mj_step(self.m, data, self.n_sub)
         self.step_time += time.perf_counter() - t_step
