@@ -68,8 +68,12 @@ from jahir_sim.timing.online import (
 
 __all__ = ["CellPhysics", "HandoverTask", "episode_seed", "make_physics_env"]
 
-#: ticks the online_* observations are evaluated for at once (`HandoverTask._module`)
-MODULE_WINDOW = 64
+#: ticks the online_* observations are evaluated for at once (`HandoverTask._module`): the first
+#: window of a step's features and prior, and the longest (each window run through doubles the next)
+MODULE_WINDOW, MODULE_WINDOW_MAX = 64, 1024
+
+#: the flags' np.float64 values (immutable scalars: shared by every observation)
+_ONE, _ZERO = np.float64(1.0), np.float64(0.0)
 
 #: RandomState's MT19937 has 624 words; a freshly seeded one stands at position 624
 _MT_N = 624
@@ -145,9 +149,10 @@ class HandoverTask(control.Task):
         self.result = None
         ep.begin()
         physics.load(ep)
-        self._last_pos, self._last_vel = self.hand_rest.copy(), np.zeros(3)
+        self._pos: tuple[float, ...] = tuple(self.hand_rest.tolist())  # the latest seen sample (x, y, z)
+        self._vel: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._cost = 0.0
-        self._step: tuple[float, int] = (math.nan, -1)
+        self._ts: list[float] | None = None  # the step's `StepTracker.sample_times` (a new list each step)
         self._scan_n, self._ok_i = 0, -1
         self._feats: Features | None = None
         self._feats_n = 0
@@ -160,8 +165,10 @@ class HandoverTask(control.Task):
         self._known: Features | None = None
         self._known_key: tuple[Any, ...] | None = None
         self._win: tuple[Any, ...] | None = None
-        self._prior_cache: tuple[tuple[Any, ...], Any] | None = None
+        self._win_len = MODULE_WINDOW
+        self._prior_cache: tuple[Any, Any] | None = None
         self._per_step: tuple[Any, ...] | None = None
+        self._near: tuple[float, ...] | None = None
 
     def before_step(self, action: Any, physics: CellPhysics) -> None:
         a = action if type(action) is int else int(np.asarray(action).reshape(()))
@@ -196,31 +203,35 @@ class HandoverTask(control.Task):
         assert ep is not None
         k = ep.k
         elapsed = max(0.0, ep.t - ep.t_pick)
-        pos, vel, bolts_seen, return_seen = self._tracked(ep, elapsed)
+        bolts_seen, return_seen = self._tracked(ep, elapsed)
         p, p_hold, remaining, remaining_sd, start_ok = self._module(ep, elapsed)
         state = ep.robot.state
-        at_handover = float(state == RobotController.AT_HANDOVER or ep.tick == ep.tick_pick)
-        ready = float(state == RobotController.READY and not at_handover)
+        at_handover = state == RobotController.AT_HANDOVER or ep.tick == ep.tick_pick
+        ready = state == RobotController.READY and not at_handover
         f64 = np.float64
         informed = ep.tracker.outline is not None
         per_step = self._per_step
         if per_step is None or per_step[0] != (k, informed):  # the step's constants (immutable scalars)
-            per_step = self._per_step = ((k, informed), f64(ep.u[k]), f64(ep.ev["predicted"][0, k]),
-                                         f64(ep.ev["sigma_total"][0, k]),
-                                         f64(self.settings.threshold if informed else 0.0))
+            ev = ep.ev
+            per_step = self._per_step = ((k, informed), f64(ep.u[k]), f64(ev["predicted"][0, k]),
+                                         f64(ev["sigma_total"][0, k]),
+                                         f64(self.settings.threshold if informed else 0.0),
+                                         # step k − 1's barrier (set before step k's pick)
+                                         f64(bool(ev["barrier_triggered"][0, k - 1]) if k >= 1 else 0.0))
+        one, zero = _ONE, _ZERO  # shared np.float64 scalars (immutable): the flags
         return {
             "bolts": per_step[1],
             "elapsed": f64(elapsed),
             "z_hat": per_step[2],
             "sigma_total": per_step[3],
-            "hand_position": pos,
-            "hand_velocity": vel,
+            "hand_position": np.array(self._pos),  # a new array each time (the agent may keep or change it)
+            "hand_velocity": np.array(self._vel),
             "bolts_seen": f64(bolts_seen),
-            "return_seen": f64(return_seen),
-            "robot_ready": f64(ready),
-            "robot_moving": f64(1.0 - ready - at_handover),
-            "robot_at_handover": f64(at_handover),
-            "barrier": f64(bool(ep.ev["barrier_triggered"][0, k - 1]) if k >= 1 else 0.0),
+            "return_seen": one if return_seen else zero,
+            "robot_ready": one if ready else zero,
+            "robot_moving": zero if ready or at_handover else one,
+            "robot_at_handover": one if at_handover else zero,
+            "barrier": per_step[5],
             "online_probability": f64(p),
             "online_hold_probability": f64(p_hold),
             "online_threshold": per_step[4],
@@ -235,8 +246,10 @@ class HandoverTask(control.Task):
         sd, and whether `online`'s rule says start. Zeros once the last step has no delivery after it.
 
         `start_rule`, `probability` and `_posterior` are elementwise in r, so they are evaluated once
-        for the next `MODULE_WINDOW` ticks and read from there while the features and the prior stay
-        the same (the very values a call at each tick gives: tests/test_env_physics.py)."""
+        for a window of the next ticks and read from there while the features and the prior stay the
+        same (the very values a call at each tick gives: tests/test_env_physics.py); the window starts
+        at `MODULE_WINDOW` ticks and doubles (to `MODULE_WINDOW_MAX`) each time it is run through
+        unchanged."""
         tr = ep.tracker
         if tr is None or tr.outline is None:
             return 0.0, 0.0, 0.0, 0.0, 0.0
@@ -248,72 +261,73 @@ class HandoverTask(control.Task):
             key: tuple[Any, ...] = (tuple(known.tray), tuple(known.tray_seen), known.return_a, known.return_b,
                                     known.return_seen)
             if key != self._known_key:
-                self._known_key, self._win = key, None
+                self._known_key, self._win, self._win_len = key, None, MODULE_WINDOW
         prior = self._prior()
         # at the coming tick, where a start said now takes effect (`PhysicsEpisode.advance(start=True)`)
         n = round(elapsed / st.control_dt) + 1
         win = self._win
-        if win is None or win[0] is not prior or not win[1] <= n < win[1] + MODULE_WINDOW:
-            win = self._win = (prior, n, *self._module_window(prior, tr.outline, n))
+        if win is None or win[0] is not prior or not win[1] <= n < win[2]:
+            if win is not None and win[0] is prior and n >= win[2]:  # run through: the next one twice as long
+                self._win_len = min(2 * self._win_len, MODULE_WINDOW_MAX)
+            win = self._win = (prior, n, n + self._win_len, *self._module_window(prior, tr.outline, n, self._win_len))
         i = n - win[1]
-        return win[2][i], win[3][i], win[4][i], win[5][i], win[6][i]
+        return win[3][i], win[4][i], win[5][i], win[6][i], win[7][i]
 
     def _prior(self) -> Any:
-        """`self.online.prior(0)`, made again only when the policy's forecast or learned deviation
-        has changed (`OnlinePolicy.forecast` replaces `last` and `line`; `observe` updates dev_n)."""
+        """`self.online.prior(0)`, made again only when the policy has forecast a new step
+        (`OnlinePolicy.forecast` replaces `last`). Its `observe` (which changes the learned deviation)
+        comes after the step's barrier, when the tracker has finished the step (`_module` gives zeros
+        until the next pick's forecast), so within a step the prior stays the same; checked against
+        `prior(0)` called afresh at every tick (tests/test_env_physics.py)."""
         on = self.online
-        key = (on.last, on.line, float(on.dev_n[0]), float(on.dev_sum[0]))
         got = self._prior_cache
-        if got is None or got[0][0] is not key[0] or got[0][1] is not key[1] or got[0][2:] != key[2:]:
-            got = self._prior_cache = (key, on.prior(0))
+        if got is None or got[0] is not on.last:
+            got = self._prior_cache = (on.last, on.prior(0))
         return got[1]
 
-    def _module_window(self, prior: Any, outline: Any, n: int) -> tuple[list[float], ...]:
-        """The module's quantities at ticks n, n + 1, ... (r = tick · dt since the pick), as lists."""
+    def _module_window(self, prior: Any, outline: Any, n: int, size: int) -> tuple[list[float], ...]:
+        """The module's quantities at ticks n, ..., n + size − 1 (r = tick · dt since the pick), as lists."""
         st, known = self.settings, self._known
         assert known is not None
-        r = np.asarray(np.arange(n, n + MODULE_WINDOW) * st.control_dt, dtype=np.float64)
+        r = np.asarray(np.arange(n, n + size) * st.control_dt, dtype=np.float64)
         ok, p = start_rule(prior, known, outline, st, r)
         p_hold = (probability(prior, known, outline, st, r, st.deliver + st.max_hold)
                   if math.isfinite(st.max_hold) else np.ones(r.shape))
         m, sd = _posterior(prior, known, outline, st, r)
         return p.tolist(), p_hold.tolist(), (m - r).tolist(), sd.tolist(), ok.astype(np.float64).tolist()
 
-    def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """The tracker's latest sample seen at `elapsed` (lost ones skipped), the velocity over ≥
-        VELOCITY_SPAN, the tray visits and the return reach the online module has seen. The step's
-        samples are scanned once each (they only grow within a step)."""
+    def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[float, bool]:
+        """The tracker's latest sample seen at `elapsed` (lost ones skipped) into `_pos`, the velocity
+        over ≥ VELOCITY_SPAN into `_vel`; the tray visits and whether the return reach the online
+        module has seen. The step's samples are scanned once each (they only grow within a step)."""
         tr = ep.tracker
         assert tr is not None
-        step = (tr.t_pick, tr.bolts)
-        if step != self._step:  # a new step: its tracker arrays start again
-            self._step, self._scan_n, self._ok_i, self._feats, self._feats_n = step, 0, -1, None, 0
-            self._reset_module()
         t_s, p = tr.sample_times, tr.samples  # the tracker's own lists (no arrays built per tick)
+        if t_s is not self._ts:  # a new step (`StepTracker.begin` makes new lists)
+            self._ts, self._scan_n, self._ok_i, self._feats, self._feats_n = t_s, 0, -1, None, 0
+            self._reset_module()
         limit, n, n_all = elapsed - self.settings.tracker.latency + 1e-9, self._scan_n, tr.n
         while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
             n += 1
         i = self._ok_i
         for j in range(self._scan_n, n):
-            if not math.isnan(p[j][0]):
+            if p[j][0] == p[j][0]:  # not NaN (lost)
                 i = j
         self._scan_n = n
         if i != self._ok_i:
             self._ok_i = i
-            (x, y, z) = p[i]
-            self._last_pos = np.array((x, y, z))
+            self._pos = (x, y, z) = p[i]
             j = bisect.bisect_right(t_s, t_s[i] - VELOCITY_SPAN + 1e-9, 0, i) - 1
             while j >= 0 and math.isnan(p[j][0]):
                 j -= 1
             if j >= 0:  # (p[i] − p[j]) / Δt coordinate by coordinate: the same IEEE operations as numpy's
                 (a, b, c), dt = p[j], t_s[i] - t_s[j]
-                self._last_vel = np.array(((x - a) / dt, (y - b) / dt, (z - c) / dt))
+                self._vel = ((x - a) / dt, (y - b) / dt, (z - c) / dt)
         if n == 0 or tr.outline is None:  # nothing seen yet, or the episode's end (the tracker finished)
-            return self._last_pos.copy(), self._last_vel.copy(), 0.0, 0.0
+            return 0.0, False
         feats = self._features(tr, n, elapsed)
         seen = float(bisect.bisect_right(feats.tray_seen, elapsed + 1e-9))  # (increasing) at most `bolts`
-        back = float(elapsed >= feats.return_seen - 1e-9)
-        return self._last_pos.copy(), self._last_vel.copy(), seen, back
+        return seen, elapsed >= feats.return_seen - 1e-9
 
     def _features(self, tr: Any, n: int, elapsed: float) -> Features:
         """`timing.online.features` on the step's first n samples (those seen at `elapsed`), looked at
@@ -321,38 +335,51 @@ class HandoverTask(control.Task):
         tracker's incremental `Detector` (`StepTracker.seen_features`, equal to `features` on every
         prefix); kept as the same object while unchanged. tests/test_env_physics.py checks it against
         computing `features` afresh every time."""
-        if self._feats is None or (n > self._feats_n and _may_change(tr.smoothed, self._feats_n, n, tr.outline,
-                                                                      self._feats, tr.bolts)):
+        feats = self._feats
+        if feats is None or (n > self._feats_n and _may_change(tr.smoothed, self._feats_n, n, self._thresholds(tr),
+                                                                feats, tr.bolts)):
             got = tr.seen_features(elapsed)
-            if self._feats is None or _content(got) != _content(self._feats):
-                self._feats = got
-        self._feats_n = max(self._feats_n, n)
-        return self._feats
+            if feats is None or _content(got) != _content(feats):
+                self._feats = feats = got
+        if n > self._feats_n:
+            self._feats_n = n
+        return feats
+
+    def _thresholds(self, tr: Any) -> tuple[float, ...]:
+        """The step's `_may_change` thresholds (from its outline)."""
+        near = self._near
+        if near is None:
+            tray = tr.outline.tray
+            near = self._near = (float(tray[0]), float(tray[1]), float(tray[2]), (1.01 * TRAY_RADIUS) ** 2,
+                                 float(tr.outline.up[2]), 0.99 * RETURN_A)
+        return near
 
 
 def _content(f: Features) -> tuple[Any, ...]:
     return (f.tray, f.tray_seen, f.return_a, f.return_b, f.return_seen)
 
 
-def _may_change(sm: Sequence[tuple[float, float, float]], lo: int, hi: int, outline: Any, feats: Features,
+def _may_change(sm: Sequence[tuple[float, float, float]], lo: int, hi: int, near: tuple[float, ...], feats: Features,
                 bolts: int) -> bool:
     """Whether smoothed samples sm[lo:hi], after sm[:lo] gave `feats`, could change `features`. It is
     causal: a tray visit is found at a sample within TRAY_RADIUS of the tray (its hysteresis state
     becomes 1 only there), and while fewer than `bolts` visits are found nothing else counts; after
     them the return reach is found at a sample RETURN_A above `up` (its sustained run and the second
     point need such samples); once its `return_seen` is known nothing changes. NaN rows count as
-    neither (as in `features`). The thresholds here are 1 % wider than its: a sample at a threshold
+    neither (as in `features`). The thresholds here (`near`: the tray's x, y, z, the squared radius,
+    up's z and the rise; `HandoverTask._thresholds`) are 1 % wider than its: a sample at a threshold
     recomputes rather than being missed through rounding."""
     if feats.return_seen < math.inf:
         return False
-    tray, r2, up, rise = outline.tray, (1.01 * TRAY_RADIUS) ** 2, float(outline.up[2]), 0.99 * RETURN_A
-    want_tray = len(feats.tray) < bolts
-    for j in range(lo, hi):
-        x, y, z = sm[j]
-        if want_tray:
-            if (x - tray[0]) ** 2 + (y - tray[1]) ** 2 + (z - tray[2]) ** 2 < r2:
+    tx, ty, tz, r2, up, rise = near
+    if len(feats.tray) < bolts:
+        for j in range(lo, hi):
+            x, y, z = sm[j]
+            if (x - tx) ** 2 + (y - ty) ** 2 + (z - tz) ** 2 < r2:
                 return True
-        elif z - up >= rise:
+        return False
+    for j in range(lo, hi):
+        if sm[j][2] - up >= rise:
             return True
     return False
 

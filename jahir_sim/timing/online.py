@@ -621,37 +621,41 @@ class StepTracker:
         the tracked point of the hand, its grasp site)."""
         if self.outline is None or self._due > tick:
             return
-        hx = hy = hz = math.nan
-        while self._due <= tick:
-            if hx != hx:
-                hx, hy, hz = hand_pos.tolist()
-            j = self.n
-            self._t.append(self.next_i / self.rate - self.t_pick)
-            got = self.stream.sample_one(self.next_i, hx, hy, hz)
-            x, y, z = (math.nan, math.nan, math.nan) if got is None else got
-            self._pos.append((x, y, z))
+        hx, hy, hz = hand_pos.tolist()
+        # the loop's state and lists bound locally: it runs at every control tick of the episode
+        rate, dt, t_pick, w = self.rate, self.dt, self.t_pick, self.w
+        times, samples, smoothed, csum, cnt = self._t, self._pos, self._sm, self.csum, self.cnt
+        sample, nan = self.stream.sample_one, math.nan
+        i, j = self.next_i, self.n
+        while True:
+            times.append(i / rate - t_pick)
+            got = sample(i, hx, hy, hz)
+            x, y, z = (nan, nan, nan) if got is None else got
+            samples.append((x, y, z))
             # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
             # in Python floats: the same IEEE operations as numpy's, without its per-call cost
-            cx, cy, cz = self.csum[j]
+            cx, cy, cz = csum[j]
             if got is not None:
-                self.csum.append((cx + x, cy + y, cz + z))
-                self.cnt.append(self.cnt[j] + 1)
+                csum.append((cx + x, cy + y, cz + z))
+                cnt.append(cnt[j] + 1)
             else:
-                self.csum.append((cx + 0.0, cy + 0.0, cz + 0.0))
-                self.cnt.append(self.cnt[j])
-            if self.w is not None:
-                lo = max(j - self.w + 1, 0)
-                count = self.cnt[j + 1] - self.cnt[lo]
-                if count < max(1, self.w // 2):
-                    self._sm.append((math.nan, math.nan, math.nan))
+                csum.append((cx + 0.0, cy + 0.0, cz + 0.0))
+                cnt.append(cnt[j])
+            if w is not None:
+                lo = max(j - w + 1, 0)
+                count = cnt[j + 1] - cnt[lo]
+                if count < max(1, w // 2):
+                    smoothed.append((nan, nan, nan))
                 else:
-                    (ax, ay, az), (bx, by, bz), d = self.csum[j + 1], self.csum[lo], max(count, 1)
-                    self._sm.append(((ax - bx) / d, (ay - by) / d, (az - bz) / d))
+                    (ax, ay, az), (bx, by, bz), d = csum[j + 1], csum[lo], max(count, 1)
+                    smoothed.append(((ax - bx) / d, (ay - by) / d, (az - bz) / d))
             else:
-                self._sm.append((math.nan, math.nan, math.nan))
-            self.n += 1
-            self.next_i += 1
-            self._due = self._due_tick(self.next_i)
+                smoothed.append((nan, nan, nan))
+            i, j = i + 1, j + 1
+            due = math.floor(i / rate / dt + 1e-9)  # `_due_tick(i)`, the tick of sample i
+            if due > tick:
+                break
+        self.next_i, self.n, self._due = i, j, due
 
     def _due_tick(self, i: int) -> int:
         """The control tick at which sample i is taken."""
