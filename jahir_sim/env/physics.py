@@ -302,7 +302,7 @@ class HandoverTask(control.Task):
         module has seen. The step's samples are scanned once each (they only grow within a step)."""
         tr = ep.tracker
         assert tr is not None
-        t_s, p = tr.sample_times, tr.samples  # the tracker's own lists (no arrays built per tick)
+        t_s, p = tr.sample_times, tr.samples  # the tracker's own lists (no arrays built per tick; p flat)
         if t_s is not self._ts:  # a new step (`StepTracker.begin` makes new lists)
             self._ts, self._scan_n, self._ok_i, self._feats, self._feats_n = t_s, 0, -1, None, 0
             self._reset_module()
@@ -311,17 +311,17 @@ class HandoverTask(control.Task):
             n += 1
         i = self._ok_i
         for j in range(self._scan_n, n):
-            if p[j][0] == p[j][0]:  # not NaN (lost)
+            if p[3 * j] == p[3 * j]:  # not NaN (lost)
                 i = j
         self._scan_n = n
         if i != self._ok_i:
             self._ok_i = i
-            self._pos = (x, y, z) = p[i]
+            self._pos = (x, y, z) = (p[3 * i], p[3 * i + 1], p[3 * i + 2])
             j = bisect.bisect_right(t_s, t_s[i] - VELOCITY_SPAN + 1e-9, 0, i) - 1
-            while j >= 0 and math.isnan(p[j][0]):
+            while j >= 0 and math.isnan(p[3 * j]):
                 j -= 1
             if j >= 0:  # (p[i] − p[j]) / Δt coordinate by coordinate: the same IEEE operations as numpy's
-                (a, b, c), dt = p[j], t_s[i] - t_s[j]
+                a, b, c, dt = p[3 * j], p[3 * j + 1], p[3 * j + 2], t_s[i] - t_s[j]
                 self._vel = ((x - a) / dt, (y - b) / dt, (z - c) / dt)
         if n == 0 or tr.outline is None:  # nothing seen yet, or the episode's end (the tracker finished)
             return 0.0, False
@@ -359,9 +359,9 @@ def _content(f: Features) -> tuple[Any, ...]:
     return (f.tray, f.tray_seen, f.return_a, f.return_b, f.return_seen)
 
 
-def _may_change(sm: Sequence[tuple[float, float, float]], lo: int, hi: int, near: tuple[float, ...], feats: Features,
-                bolts: int) -> bool:
-    """Whether smoothed samples sm[lo:hi], after sm[:lo] gave `feats`, could change `features`. It is
+def _may_change(sm: Sequence[float], lo: int, hi: int, near: tuple[float, ...], feats: Features, bolts: int) -> bool:
+    """Whether smoothed samples lo..hi−1 (`sm`: the tracker's flat list x0, y0, z0, x1, …), after those
+    before lo gave `feats`, could change `features`. It is
     causal: a tray visit is found at a sample within TRAY_RADIUS of the tray (its hysteresis state
     becomes 1 only there), and while fewer than `bolts` visits are found nothing else counts; after
     them the return reach is found at a sample RETURN_A above `up` (its sustained run and the second
@@ -373,13 +373,12 @@ def _may_change(sm: Sequence[tuple[float, float, float]], lo: int, hi: int, near
         return False
     tx, ty, tz, r2, up, rise = near
     if len(feats.tray) < bolts:
-        for j in range(lo, hi):
-            x, y, z = sm[j]
-            if (x - tx) ** 2 + (y - ty) ** 2 + (z - tz) ** 2 < r2:
+        for k in range(3 * lo, 3 * hi, 3):
+            if (sm[k] - tx) ** 2 + (sm[k + 1] - ty) ** 2 + (sm[k + 2] - tz) ** 2 < r2:
                 return True
         return False
-    for j in range(lo, hi):
-        if sm[j][2] - up >= rise:
+    for k in range(3 * lo + 2, 3 * hi, 3):
+        if sm[k] - up >= rise:
             return True
     return False
 

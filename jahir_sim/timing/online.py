@@ -582,18 +582,21 @@ class StepTracker:
         self.n = 0
         self.w = policy.settings.window
         # the step's samples: times since the pick, positions (NaN rows lost), smoothed; Python lists
-        # (appending is cheaper than writing numpy rows), as arrays through `t_s`, `pos`, `sm`
+        # (appending is cheaper than writing numpy rows), as arrays through `t_s`, `pos`, `sm`. The
+        # coordinates are flat lists of floats (x0, y0, z0, x1, …), not lists of tuples: floats are
+        # not tracked by Python's garbage collector, ~3 tuples a sample kept for a step are (its
+        # collections then cost ~2 % of a learning-environment episode)
         self._t: list[float] = []
-        self._pos: list[tuple[float, float, float]] = []
-        self._sm: list[tuple[float, float, float]] = []
-        self.csum: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]  # running sums of the step's samples
+        self._pos: list[float] = []
+        self._sm: list[float] = []
+        self.csum: list[float] = [0.0, 0.0, 0.0]  # running sums of the step's samples (flat, as `_pos`)
         self.cnt: list[int] = [0]  # (lost ones as 0) and counts
         self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
         self._until: int | None = None
         self._from = 0
-        # the whole episode, for a recording: samples (t, x, y, z), the probability curve (t, P)
-        # and the decisions (t, P)
-        self.history_samples: list[tuple[float, float, float, float]] = []
+        # the whole episode, for a recording: samples (t, x, y, z) (`history_samples`, from each
+        # finished step's pick time and lists), the probability curve (t, P) and the decisions (t, P)
+        self._history: list[tuple[float, list[float], list[float]]] = []
         self.history_curve: list[tuple[float, float]] = []
         self.decisions: list[tuple[float, float]] = []
         self._ok: list[bool] = []
@@ -611,7 +614,7 @@ class StepTracker:
         self.n = 0
         self._t, self._pos, self._sm = [], [], []
         self._post_key = None  # a new step, a new prior
-        self.csum = [(0.0, 0.0, 0.0)]
+        self.csum = [0.0, 0.0, 0.0]
         self.cnt = [0]
         self.curve = []
         self._until = None
@@ -624,33 +627,34 @@ class StepTracker:
         hx, hy, hz = hand_pos.tolist()
         # the loop's state and lists bound locally: it runs at every control tick of the episode
         rate, dt, t_pick, w = self.rate, self.dt, self.t_pick, self.w
-        times, samples, smoothed, csum, cnt = self._t, self._pos, self._sm, self.csum, self.cnt
+        times, xyz, sm, cs, cnt = self._t, self._pos, self._sm, self.csum, self.cnt
         sample, nan = self.stream.sample_one, math.nan
+        need = 0 if w is None else max(1, w // 2)
         i, j = self.next_i, self.n
         while True:
             times.append(i / rate - t_pick)
             got = sample(i, hx, hy, hz)
             x, y, z = (nan, nan, nan) if got is None else got
-            samples.append((x, y, z))
+            xyz += (x, y, z)
             # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
             # in Python floats: the same IEEE operations as numpy's, without its per-call cost
-            cx, cy, cz = csum[j]
+            k = 3 * j
             if got is not None:
-                csum.append((cx + x, cy + y, cz + z))
+                cs += (cs[k] + x, cs[k + 1] + y, cs[k + 2] + z)
                 cnt.append(cnt[j] + 1)
             else:
-                csum.append((cx + 0.0, cy + 0.0, cz + 0.0))
+                cs += (cs[k] + 0.0, cs[k + 1] + 0.0, cs[k + 2] + 0.0)
                 cnt.append(cnt[j])
             if w is not None:
                 lo = max(j - w + 1, 0)
                 count = cnt[j + 1] - cnt[lo]
-                if count < max(1, w // 2):
-                    smoothed.append((nan, nan, nan))
+                if count < need:
+                    sm += (nan, nan, nan)
                 else:
-                    (ax, ay, az), (bx, by, bz), d = csum[j + 1], csum[lo], max(count, 1)
-                    smoothed.append(((ax - bx) / d, (ay - by) / d, (az - bz) / d))
+                    a, b, d = k + 3, 3 * lo, max(count, 1)
+                    sm += ((cs[a] - cs[b]) / d, (cs[a + 1] - cs[b + 1]) / d, (cs[a + 2] - cs[b + 2]) / d)
             else:
-                smoothed.append((nan, nan, nan))
+                sm += (nan, nan, nan)
             i, j = i + 1, j + 1
             due = math.floor(i / rate / dt + 1e-9)  # `_due_tick(i)`, the tick of sample i
             if due > tick:
@@ -682,13 +686,13 @@ class StepTracker:
         return self._t
 
     @property
-    def samples(self) -> list[tuple[float, float, float]]:
-        """`pos` as the tracker's own list of (x, y, z) (not a copy)."""
+    def samples(self) -> list[float]:
+        """`pos` as the tracker's own flat list x0, y0, z0, x1, … (not a copy)."""
         return self._pos
 
     @property
-    def smoothed(self) -> list[tuple[float, float, float]]:
-        """`sm` as the tracker's own list of (x, y, z) (not a copy)."""
+    def smoothed(self) -> list[float]:
+        """`sm` as the tracker's own flat list (not a copy)."""
         return self._sm
 
     def seen_features(self, r: float) -> Features:
@@ -703,9 +707,9 @@ class StepTracker:
         if det is None or n < det.n:  # (the module's updates only move forward: not in a run)
             return features(self.t_s[:n], self.pos[:n], self.outline, self.policy.settings, self.bolts, self.sm[:n])
         if det.usable:
+            sm = self._sm
             for j in range(det.n, n):
-                x, y, z = self._sm[j]
-                det.take(j, x, y, z)
+                det.take(j, sm[3 * j], sm[3 * j + 1], sm[3 * j + 2])
         det.n = n
         return det.features(self._t)
 
@@ -739,6 +743,14 @@ class StepTracker:
             self.decisions.append((t, p_i))
         return self._ok[i]
 
+    @property
+    def history_samples(self) -> list[tuple[float, float, float, float]]:
+        """The finished steps' samples (t, x, y, z), t in s from the episode start."""
+        out: list[tuple[float, float, float, float]] = []
+        for tp, times, xyz in self._history:
+            out.extend((t + tp, x, y, z) for t, x, y, z in zip(times, xyz[::3], xyz[1::3], xyz[2::3], strict=True))
+        return out
+
     def record(self) -> dict[str, Any]:
         """The episode's tracker samples, probability curve, threshold and decisions (for Rerun)."""
         return {"samples": self.history_samples, "curve": self.history_curve,
@@ -747,8 +759,7 @@ class StepTracker:
     def finish(self, t: float) -> Features:
         """The barrier fired at t: what the step's samples showed (the pace is remembered)."""
         feats = self._features(t - self.t_pick + 1e9)  # every sample of the step
-        tp = self.t_pick
-        self.history_samples.extend((t + tp, x, y, z) for t, (x, y, z) in zip(self._t, self._pos, strict=True))
+        self._history.append((self.t_pick, self._t, self._pos))  # (`begin` makes new lists)
         self.policy.learn_pace(0, feats, self.outline)
         self.outline = None
         return feats

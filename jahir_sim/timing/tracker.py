@@ -63,7 +63,7 @@ class TrackerStream:
         self.seed = int(seed)
         self._chunks: dict[int, tuple[FloatArray, NDArray[np.bool_]]] = {}
         self._by_axis: dict[int, tuple[FloatArray, NDArray[np.bool_]]] = {}  # `observe_into`'s blocks
-        self._rows: dict[int, tuple[list[list[float]], list[bool]]] = {}  # `sample_one`'s
+        self._rows: dict[int, tuple[list[float], list[bool]]] = {}  # `sample_one`'s
 
     def _chunk(self, c: int) -> tuple[FloatArray, NDArray[np.bool_]]:
         got = self._chunks.get(c)
@@ -103,18 +103,20 @@ class TrackerStream:
 
     def sample_one(self, i: int, x: float, y: float, z: float) -> tuple[float, float, float] | None:
         """`observe_one` in Python floats (the same additions): sample i of the position (x, y, z),
-        None if it is lost. The block's noise is kept as Python floats too (converted once a block)."""
+        None if it is lost. The block's noise is kept as Python floats too (converted once a block),
+        in one flat list (x0, y0, z0, x1, …): a list per row would be 4096 lists that Python's
+        garbage collector tracks and scans for as long as the block is in use."""
         c, j = divmod(i, CHUNK)
         got = self._rows.get(c)
         if got is None:
             noise, lost = self._chunk(c)
-            got = (noise.tolist(), lost.tolist())
+            got = (noise.ravel().tolist(), lost.tolist())
             self._rows = {k: v for k, v in self._rows.items() if k == c - 1}
             self._rows[c] = got
         if got[1][j]:
             return None
-        nx, ny, nz = got[0][j]
-        return x + nx, y + ny, z + nz
+        flat, k = got[0], 3 * j
+        return x + flat[k], y + flat[k + 1], z + flat[k + 2]
 
     def observe_one(self, i: int, position: FloatArray, out: FloatArray) -> None:
         """Sample i of the true position (3,) into `out` (3,): what `observe` gives, without arrays."""
