@@ -70,7 +70,7 @@ __all__ = ["CellPhysics", "HandoverTask", "episode_seed", "make_physics_env"]
 
 #: ticks the online_* observations are evaluated for at once (`HandoverTask._module`): the first
 #: window of a step's features and prior, and the longest (each window run through doubles the next)
-MODULE_WINDOW, MODULE_WINDOW_MAX = 64, 1024
+MODULE_WINDOW, MODULE_WINDOW_MAX = 256, 4096
 
 #: the flags' np.float64 values (immutable scalars: shared by every observation)
 _ONE, _ZERO = np.float64(1.0), np.float64(0.0)
@@ -117,6 +117,7 @@ class HandoverTask(control.Task):
         from jahir_sim.episode.timing import online_settings
 
         self.settings = online_settings(scenario)
+        self._latency = self.settings.tracker.latency
         self._timing = HandoverTimingEnv(scenario, seed=seed, decision_ticks=decision_ticks)  # its specs, checks
         #: the hand-over position (m, world): the hand's position before any sample is seen
         self.hand_rest = np.asarray(self._timing.hand_rest)
@@ -211,19 +212,19 @@ class HandoverTask(control.Task):
         f64 = np.float64
         informed = ep.tracker.outline is not None
         per_step = self._per_step
-        if per_step is None or per_step[0] != (k, informed):  # the step's constants (immutable scalars)
+        if per_step is None or per_step[0] != k or per_step[1] != informed:  # the step's constants (immutable)
             ev = ep.ev
-            per_step = self._per_step = ((k, informed), f64(ep.u[k]), f64(ev["predicted"][0, k]),
+            per_step = self._per_step = (k, informed, f64(ep.u[k]), f64(ev["predicted"][0, k]),
                                          f64(ev["sigma_total"][0, k]),
                                          f64(self.settings.threshold if informed else 0.0),
                                          # step k − 1's barrier (set before step k's pick)
                                          f64(bool(ev["barrier_triggered"][0, k - 1]) if k >= 1 else 0.0))
         one, zero = _ONE, _ZERO  # shared np.float64 scalars (immutable): the flags
         return {
-            "bolts": per_step[1],
+            "bolts": per_step[2],
             "elapsed": f64(elapsed),
-            "z_hat": per_step[2],
-            "sigma_total": per_step[3],
+            "z_hat": per_step[3],
+            "sigma_total": per_step[4],
             "hand_position": np.array(self._pos),  # a new array each time (the agent may keep or change it)
             "hand_velocity": np.array(self._vel),
             "bolts_seen": f64(bolts_seen),
@@ -231,10 +232,10 @@ class HandoverTask(control.Task):
             "robot_ready": one if ready else zero,
             "robot_moving": zero if ready or at_handover else one,
             "robot_at_handover": one if at_handover else zero,
-            "barrier": per_step[5],
+            "barrier": per_step[6],
             "online_probability": f64(p),
             "online_hold_probability": f64(p_hold),
-            "online_threshold": per_step[4],
+            "online_threshold": per_step[5],
             "online_remaining": f64(remaining),
             "online_remaining_sd": f64(remaining_sd),
             "online_start": f64(start_ok),
@@ -262,7 +263,8 @@ class HandoverTask(control.Task):
                                     known.return_seen)
             if key != self._known_key:
                 self._known_key, self._win, self._win_len = key, None, MODULE_WINDOW
-        prior = self._prior()
+        got = self._prior_cache
+        prior = got[1] if got is not None and got[0] is self.online.last else self._prior()
         # at the coming tick, where a start said now takes effect (`PhysicsEpisode.advance(start=True)`)
         n = round(elapsed / st.control_dt) + 1
         win = self._win
@@ -306,7 +308,7 @@ class HandoverTask(control.Task):
         if t_s is not self._ts:  # a new step (`StepTracker.begin` makes new lists)
             self._ts, self._scan_n, self._ok_i, self._feats, self._feats_n = t_s, 0, -1, None, 0
             self._reset_module()
-        limit, n, n_all = elapsed - self.settings.tracker.latency + 1e-9, self._scan_n, tr.n
+        limit, n, n_all = elapsed - self._latency + 1e-9, self._scan_n, tr.n
         while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
             n += 1
         i = self._ok_i
@@ -335,13 +337,13 @@ class HandoverTask(control.Task):
         tracker's incremental `Detector` (`StepTracker.seen_features`, equal to `features` on every
         prefix); kept as the same object while unchanged. tests/test_env_physics.py checks it against
         computing `features` afresh every time."""
-        feats = self._feats
-        if feats is None or (n > self._feats_n and _may_change(tr.smoothed, self._feats_n, n, self._thresholds(tr),
-                                                                feats, tr.bolts)):
+        feats, seen = self._feats, self._feats_n
+        if feats is None or (n > seen and _may_change(tr.smoothed, seen, n, self._near or self._thresholds(tr), feats,
+                                                      tr.bolts)):
             got = tr.seen_features(elapsed)
             if feats is None or _content(got) != _content(feats):
                 self._feats = feats = got
-        if n > self._feats_n:
+        if n > seen:
             self._feats_n = n
         return feats
 
