@@ -74,6 +74,8 @@ MODULE_WINDOW, MODULE_WINDOW_MAX = 256, 4096
 
 #: the flags' np.float64 values (immutable scalars: shared by every observation)
 _ONE, _ZERO = np.float64(1.0), np.float64(0.0)
+#: `bolts_seen`'s values 0, 1, 2, … (at most a step's bolts) as np.float64
+_COUNTS = tuple(np.float64(b) for b in range(33))
 
 #: RandomState's MT19937 has 624 words; a freshly seeded one stands at position 624
 _MT_N = 624
@@ -227,24 +229,25 @@ class HandoverTask(control.Task):
             "sigma_total": per_step[4],
             "hand_position": np.array(self._pos),  # a new array each time (the agent may keep or change it)
             "hand_velocity": np.array(self._vel),
-            "bolts_seen": f64(bolts_seen),
+            "bolts_seen": _COUNTS[bolts_seen] if bolts_seen < len(_COUNTS) else f64(bolts_seen),
             "return_seen": one if return_seen else zero,
             "robot_ready": one if ready else zero,
             "robot_moving": zero if ready or at_handover else one,
             "robot_at_handover": one if at_handover else zero,
             "barrier": per_step[6],
-            "online_probability": f64(p),
-            "online_hold_probability": f64(p_hold),
+            "online_probability": p,
+            "online_hold_probability": p_hold,
             "online_threshold": per_step[5],
-            "online_remaining": f64(remaining),
-            "online_remaining_sd": f64(remaining_sd),
-            "online_start": f64(start_ok),
+            "online_remaining": remaining,
+            "online_remaining_sd": remaining_sd,
+            "online_start": start_ok,
         }
 
-    def _module(self, ep: PhysicsEpisode, elapsed: float) -> tuple[float, float, float, float, float]:
+    def _module(self, ep: PhysicsEpisode, elapsed: float) -> tuple[np.float64, ...]:
         """The second module at this tick, from the features its last update knew (as the timing-mode
         environment computes them): P(r, Δ), P(r, Δ + max_hold), the posterior's remaining time and
-        sd, and whether `online`'s rule says start. Zeros once the last step has no delivery after it.
+        sd, and whether `online`'s rule says start (np.float64 scalars). Zeros once the last step has no
+        delivery after it.
 
         `start_rule`, `probability` and `_posterior` are elementwise in r, so they are evaluated once
         for a window of the next ticks and read from there while the features and the prior stay the
@@ -253,7 +256,7 @@ class HandoverTask(control.Task):
         unchanged."""
         tr = ep.tracker
         if tr is None or tr.outline is None:
-            return 0.0, 0.0, 0.0, 0.0, 0.0
+            return _ZERO, _ZERO, _ZERO, _ZERO, _ZERO
         st = self.settings
         src = self._feats if self._feats is not None and self._scan_n > 0 else None
         if self._known is None or src is not self._known_src:
@@ -287,8 +290,9 @@ class HandoverTask(control.Task):
             got = self._prior_cache = (on.last, on.prior(0))
         return got[1]
 
-    def _module_window(self, prior: Any, outline: Any, n: int, size: int) -> tuple[list[float], ...]:
-        """The module's quantities at ticks n, ..., n + size − 1 (r = tick · dt since the pick), as lists."""
+    def _module_window(self, prior: Any, outline: Any, n: int, size: int) -> tuple[list[np.float64], ...]:
+        """The module's quantities at ticks n, ..., n + size − 1 (r = tick · dt since the pick), as lists
+        of np.float64 scalars (made here at once, not one by one at each tick)."""
         st, known = self.settings, self._known
         assert known is not None
         r = np.asarray(np.arange(n, n + size) * st.control_dt, dtype=np.float64)
@@ -296,9 +300,9 @@ class HandoverTask(control.Task):
         p_hold = (probability(prior, known, outline, st, r, st.deliver + st.max_hold)
                   if math.isfinite(st.max_hold) else np.ones(r.shape))
         m, sd = _posterior(prior, known, outline, st, r)
-        return p.tolist(), p_hold.tolist(), (m - r).tolist(), sd.tolist(), ok.astype(np.float64).tolist()
+        return list(p), list(np.asarray(p_hold, dtype=np.float64)), list(m - r), list(sd), list(ok.astype(np.float64))
 
-    def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[float, bool]:
+    def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[int, bool]:
         """The tracker's latest sample seen at `elapsed` (lost ones skipped) into `_pos`, the velocity
         over ≥ VELOCITY_SPAN into `_vel`; the tray visits and whether the return reach the online
         module has seen. The step's samples are scanned once each (they only grow within a step)."""
@@ -326,9 +330,9 @@ class HandoverTask(control.Task):
                 a, b, c, dt = p[3 * j], p[3 * j + 1], p[3 * j + 2], t_s[i] - t_s[j]
                 self._vel = ((x - a) / dt, (y - b) / dt, (z - c) / dt)
         if n == 0 or tr.outline is None:  # nothing seen yet, or the episode's end (the tracker finished)
-            return 0.0, False
+            return 0, False
         feats = self._features(tr, n, elapsed)
-        seen = float(bisect.bisect_right(feats.tray_seen, elapsed + 1e-9))  # (increasing) at most `bolts`
+        seen = bisect.bisect_right(feats.tray_seen, elapsed + 1e-9)  # (increasing) at most `bolts`
         return seen, elapsed >= feats.return_seen - 1e-9
 
     def _features(self, tr: Any, n: int, elapsed: float) -> Features:
