@@ -8,8 +8,10 @@ Uniform j (j = 0, 1, …) of episode `seed` is
 
 i.e. Steele, Lea & Flood's SplitMix64 (Java 8's `SplittableRandom`; it passes TestU01's BigCrush)
 started at a hashed seed. Each number is a pure function of (seed, j): a whole batch's block is a
-handful of uint64 array operations over a (B, n) grid, with no Python object per episode, and no
-episode's numbers can depend on the batch, the worker or the backend. This replaced
+handful of uint64 array operations over a (B, n) grid (`uniform_block`), or over the rows of the
+uniforms wanted, one uniform j of every seed a row (`uniform_columns`, `StreamRows`: what the
+batched draw reads, and only that), with no Python object per episode, and no episode's numbers
+can depend on the batch, the worker, the backend or on which other numbers were drawn. This replaced
 `numpy.random.default_rng(seed).random(n)` (issue 16): building a Generator costs ~9 µs per
 episode, more than the whole timing episode may; an exact vectorised port of numpy's PCG64 was
 measured at ~8 µs per 220-uniform episode (its 128-bit multiply is ~35 uint64 operations per number),
@@ -27,7 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BlockStream", "uniform_block", "uniforms"]
+__all__ = ["BlockStream", "StreamRows", "uniform_block", "uniform_columns", "uniforms"]
 
 FloatArray = NDArray[np.float64]
 
@@ -114,21 +116,59 @@ def uniform_block(seeds: Sequence[int] | NDArray[np.integer], n: int) -> FloatAr
     return _block(_keys(arr), np.arange(1, n + 1, dtype=np.uint64))
 
 
-def _block(keys: NDArray[np.uint64], counters: NDArray[np.uint64]) -> FloatArray:
-    """Uniform number counters[j] − 1 of each key's stream, (B, len(counters)), a cache-sized chunk
-    of rows at a time, in place."""
+def uniform_columns(seeds: Sequence[int] | NDArray[np.integer], index: NDArray[np.integer]) -> FloatArray:
+    """(len(index), B): row j holds uniform `index[j]` of every seed's stream, i.e.
+    `uniform_block(seeds, n)[:, index].T` (n > max(index)) without the rest of the block. The layout
+    of a batch's array operations that read one uniform of every episode at a time (a contiguous row
+    each, `human.durations.cohort_from_columns`)."""
+    return StreamRows(seeds).rows(index)
+
+
+class StreamRows:
+    """The streams of a batch of seeds, drawn a row at a time (`uniform_columns`) and only where
+    asked: `rows(index)` are uniforms `index` of every seed. The seeds are hashed once; each number
+    is a pure function of (seed, its index), so drawing some rows and not others changes none."""
+
+    def __init__(self, seeds: Sequence[int] | NDArray[np.integer]) -> None:
+        arr = _seed_array(seeds)
+        self._seeds = seeds
+        self._keys = None if arr is None else _keys(arr)
+
+    @property
+    def size(self) -> int:
+        """The number of seeds (the rows' length)."""
+        return len(self._seeds) if self._keys is None else int(self._keys.shape[0])
+
+    def rows(self, index: NDArray[np.integer]) -> FloatArray:
+        """(len(index), B): uniform `index[j]` of every seed's stream in row j."""
+        counters = np.asarray(index, dtype=np.uint64).reshape(-1) + np.uint64(1)
+        if self._keys is None:  # a seed beyond 64 bits: the reference, one seed at a time
+            n = int(counters.max(initial=0))
+            return np.ascontiguousarray(uniform_block(self._seeds, n)[:, counters.astype(np.int64) - 1].T)
+        return _block(self._keys, counters, transposed=True)
+
+
+def _block(keys: NDArray[np.uint64], counters: NDArray[np.uint64], transposed: bool = False) -> FloatArray:
+    """Uniform number counters[j] − 1 of each key's stream, (B, len(counters)) (`transposed`:
+    (len(counters), B)), a cache-sized chunk at a time, in place."""
     b, m = keys.shape[0], counters.shape[0]
-    out = np.empty((b, m))
-    steps = (counters * np.uint64(_GAMMA))[None, :]
-    rows = max(1, _CHUNK_BYTES // (8 * max(m, 1)))
-    z = np.empty((min(rows, b), m), dtype=np.uint64)
+    out = np.empty((m, b) if transposed else (b, m))
+    steps = counters * np.uint64(_GAMMA)
+    # chunks of whole rows of `out`: the rows of episodes (B, m), or of counters (m, B), whose long
+    # rows keep the broadcast add of the keys and the counters' steps fast
+    width = b if transposed else m
+    rows = max(1, _CHUNK_BYTES // (8 * max(width, 1)))
+    z = np.empty((min(rows, out.shape[0]), width), dtype=np.uint64)
     t = np.empty_like(z)
     s30, s27, s31, s11 = (np.uint64(v) for v in (30, 27, 31, 11))
     m1, m2 = np.uint64(_SM1), np.uint64(_SM2)
-    for lo in range(0, b, rows):
-        hi = min(b, lo + rows)
+    for lo in range(0, out.shape[0], rows):
+        hi = min(out.shape[0], lo + rows)
         zc, tc, oc = z[: hi - lo], t[: hi - lo], out[lo:hi]
-        np.add(keys[lo:hi, None], steps, out=zc)
+        if transposed:
+            np.add(keys[None, :], steps[lo:hi, None], out=zc)
+        else:
+            np.add(keys[lo:hi, None], steps[None, :], out=zc)
         np.right_shift(zc, s30, out=tc)
         np.bitwise_xor(zc, tc, out=zc)
         np.multiply(zc, m1, out=zc)

@@ -120,6 +120,7 @@ def test_a_batch_equals_single_runs() -> None:
         {"disturbance": {"rate": 0.2, "steps": [4, 21], "extra": [5.0, 15.0]}, "strategy": {"rate": 0.05}},
         {"strategy": {"step": 9, "d_offset": -2.0, "d_slope": 0.5}, "human": {"learning_amplitude": 8.0}},
         {"human": {"subject": {"offset": 2.0, "slope": 3.0, "noise_sd": 0.5}}, "task": {"towers": 3}},
+        {},  # the paper's population: no strategy change (its uniforms are not drawn in a batch)
     ],
 )
 def test_batched_draw_equals_the_step_by_step_draw(data: dict[str, Any]) -> None:
@@ -134,6 +135,24 @@ def test_batched_draw_equals_the_step_by_step_draw(data: dict[str, Any]) -> None
             np.testing.assert_allclose(many.components[k][i], v, rtol=0, atol=1e-12)
         for k, v in one.subject.items():
             assert many.subject[k][i] == pytest.approx(v, abs=1e-12)
+
+
+def test_a_draw_of_many_chunks_equals_each_seed_drawn_alone() -> None:
+    """The batch is drawn a cache-sized chunk of seeds at a time, step-major: an episode's numbers do
+    not depend on its chunk, its place in it or on `details`."""
+    s = scenario_from_dict({"disturbance": {"rate": 0.2}, "strategy": {"rate": 0.05}})
+    seeds = np.arange(2500) * 31 + 5  # ≈ 3 chunks
+    many = draw_episodes(s, seeds)
+    lean = draw_episodes(s, seeds, details=False)
+    np.testing.assert_array_equal(lean.bolts, many.bolts)
+    np.testing.assert_array_equal(lean.durations, many.durations)
+    for i in (0, 849, 850, 1777, 2499):
+        one = draw_episodes(s, seeds[i : i + 1])
+        np.testing.assert_array_equal(many.durations[i], one.durations[0])
+        for k, v in one.components.items():
+            np.testing.assert_array_equal(many.components[k][i], v[0])
+        for k, v in one.subject.items():
+            assert many.subject[k][i] == v[0]
 
 
 def test_explicit_bolts_keep_the_rest_of_the_stream() -> None:

@@ -4,8 +4,9 @@ Parts loaded from MJCF files and attached with name scoping (`MjSpec.attach`):
     assets/rv6sl/rv6sl.xml    the arm, prefix `robot/`, on a frame at `robot_base_xy` facing the human
     assets/gripper/gripper.xml  at the arm's flange site, prefix `gripper/`
     assets/hand/hand.xml      the human's mocap hand, prefix `hand/` (its body renamed to `hand`)
-Parts generated here because their shape is a function of the config: table, slide (chute),
-bolt tray with bolts, tower base, cubes with their hole patterns, light barrier, sites.
+Parts generated here because their shape is a function of the config: table, slide (chute) with its
+escapement and retractable end stop, bolt tray with bolts, tower base, cubes with their hole patterns,
+light barrier, sites.
 
 The contract names (see docs/cell-and-motion.md, "The cell") are bare where the issue names them: sites
 `robot_base`, `flange`, `handover`, `barrier_emitter`, `barrier_receiver`, `slide_pick`,
@@ -13,7 +14,7 @@ The contract names (see docs/cell-and-motion.md, "The cell") are bare where the 
 
 Collision bits (contype / conaffinity), chosen so only pairs that can physically touch are checked:
     static cell parts (floor, table, chute, tray, tower base,
-        the light barrier's posts and housings)                    1 / 0
+        the light barrier's posts and housings, the escapement)    1 / 0   (stop and pin: 0 / 0 while down)
     cubes                                                          2 / 3   (cube–static, cube–cube)
     gripper pads and palm                                          4 / 3   (cubes and the static parts)
     arm links, other gripper parts                                 0 / 3   (the static parts and the cubes;
@@ -67,6 +68,18 @@ ASSETS = _assets_folder()
 
 #: Half the height of the chute's guide rails: from the floor's underside (4 mm) to 8 mm above its top.
 RAIL_HALF_HEIGHT = 0.006
+#: The chute's escapement (`_escapement`): a pin behind the pick nest holds the queue this far (m) up the
+#: chute from where it would rest against the front cube, so the cube the gripper lifts touches nothing
+#: but the end stop; a side clamp holds the queue's second cube while the pin lets the first into the
+#: nest. ESCAPEMENT_GAP = the pin's thickness plus its clearance to the front cube.
+ESCAPEMENT_PIN = (0.004, 0.012, 0.025)  # thickness (along the chute), half width, height above the floor
+ESCAPEMENT_CLEARANCE = 0.0035  # from the front cube resting on the stop to the pin
+ESCAPEMENT_GAP = ESCAPEMENT_CLEARANCE + ESCAPEMENT_PIN[0]
+#: How far the pin and the end stop drop (below the chute floor, through its slots) and the clamp's
+#: jaws travel across.
+ESCAPEMENT_PIN_DROP = 0.03
+STOP_DROP = 0.05
+ESCAPEMENT_CLAMP_TRAVEL = 0.0045
 
 # Collision bits (the table in the module docstring). The gripper's pads and palm (contype 4) are
 # set in assets/gripper/gripper.xml.
@@ -80,6 +93,9 @@ _NONE = (0, 0)
 _SOLID_GROUP = 0  # geoms that collide
 _DECOR_GROUP = 2  # geoms that never collide: bolts, beam, decoration
 _SITE_GROUP = 4
+#: The chute's end stop and the escapement's pin as they collide (switched off while they are down,
+#: `_escapement`), hidden: their kinematic copies show where they are.
+SWITCHED_GROUP = 3
 
 _BOX = mujoco.mjtGeom.mjGEOM_BOX
 _CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
@@ -243,14 +259,55 @@ def _slide(spec: mujoco.MjSpec, cfg: CellConfig) -> tuple[FloatArray, FloatArray
         # 8 mm high guide rails: the gripper's jaws close on the cube above them (episode.plan.GRIP_DEPTH)
         _geom(slide, f"chute_rail_{name}", _BOX, [length / 2, 0.003, RAIL_HALF_HEIGHT], "chute_rail", _STATIC,
               pos=[length / 2, side * (w_in + 0.003), RAIL_HALF_HEIGHT - 0.004], friction=fr)
-    _geom(slide, "chute_stop", _BOX, [0.004, w_in + 0.006, 0.022], "chute_rail", _STATIC,
-          pos=[-0.004, 0, 0.018], friction=fr)
     # Legs: vertical posts from the table to the chute's underside (decoration, no collision).
     for i, u in enumerate((0.03, length - 0.03)):
         top = origin + rot @ np.array([u, 0, -0.008])
         _geom(spec.worldbody, f"chute_leg_{i}", _BOX, [0.012, 0.02, (top[2] - h) / 2], "table_frame",
               pos=[top[0], top[1], (top[2] + h) / 2])
     return origin, rot
+
+
+def _escapement(spec: mujoco.MjSpec, cfg: CellConfig, origin: FloatArray) -> None:
+    """The chute's escapement, as a part feeder has one, which the episode drives
+    (`cell.escapement.Escapement`). The pin `escapement_pin` rises through a slot in the chute floor
+    behind the pick nest: the queue rests against it, ESCAPEMENT_GAP up the chute from the front cube,
+    so the gripper lifts that cube without the queue pushing on it. `escapement_clamp_left|right`, two
+    jaws above the rails, centre and hold the queue's second cube while the pin drops to let the first
+    slide into the nest. The end stop `chute_stop` is retractable: it drops through the floor's end
+    once the gripper holds the cube (the lift then drags nothing along it) and is back up before the
+    next cube slides down. All collide with the cubes and the robot (static bits), not with the chute
+    they pass through.
+
+    The pin and the stop are static geoms of the chute whose collision the episode switches off while
+    they are down (a body a cube rests against keeps that cube awake if it is a mocap body, and a resting
+    queue that never sleeps doubled the episode's physics time); kinematic (mocap) bodies of the same
+    names show where they are. The jaws, which touch a cube only while they clamp it, are mocap bodies."""
+    s, alpha = cfg.cube_size, math.radians(cfg.slide_angle_deg)
+    quat = _quat_axis((0, 1, 0), -alpha)
+    rot = _rot_y(-alpha)
+    w_in = s / 2 + 0.004
+    slide = spec.body("slide")
+    t, half_w, height = ESCAPEMENT_PIN
+    x_pin = s + ESCAPEMENT_CLEARANCE + t / 2
+    for name, x, size, z in (("chute_stop", -0.004, [0.004, w_in + 0.006, 0.022], 0.018),
+                             ("escapement_pin", x_pin, [t / 2, half_w, (height + 0.004) / 2], (height - 0.004) / 2)):
+        _geom(slide, name, _BOX, size, "chute_rail", _STATIC, pos=[x, 0, z], friction=0.2, group=SWITCHED_GROUP)
+        shown = spec.worldbody.add_body(name=name, mocap=True, pos=(origin + rot @ np.array([x, 0.0, z])).tolist(),
+                                        quat=quat)
+        _geom(shown, f"{name}_shown", _BOX, size, "chute_rail")
+    # the clamp's two jaws at the queue's second cube (resting against the pin), open: flush with the
+    # rails' inner faces, above the rails; closing by ESCAPEMENT_CLAMP_TRAVEL each (the cube's 4 mm of
+    # play on either side plus 0.5 mm of squeeze) they centre the cube on the chute and hold it
+    x_clamp = s / 2 + 0.0005 + 2 * cfg.slide_pitch + ESCAPEMENT_GAP
+    for side, name in ((1, "left"), (-1, "right")):
+        clamp = spec.worldbody.add_body(name=f"escapement_clamp_{name}", mocap=True,
+                                        pos=(origin + rot @ np.array([x_clamp, side * w_in, 0.0])).tolist(), quat=quat)
+        pad = _geom(clamp, f"escapement_clamp_{name}_pad", _BOX, [0.015, 0.003, 0.01], "chute_rail", _STATIC,
+                    pos=[0, side * 0.003, 2 * RAIL_HALF_HEIGHT + 0.012], friction=0.3)
+        pad.solref = [max(0.004, 2 * cfg.timestep), 1.0]
+        pad.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+        _geom(clamp, f"escapement_clamp_{name}_body", _BOX, [0.012, 0.012, 0.008], "table_frame",
+              pos=[0, side * 0.018, 2 * RAIL_HALF_HEIGHT + 0.012])
 
 
 def _cube(spec: mujoco.MjSpec, cfg: CellConfig, n: int, pos: FloatArray, quat: list[float]) -> None:
@@ -376,6 +433,7 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
     spec.site("robot/robot_base").name = "robot_base"
 
     origin, rot = _slide(spec, cfg)
+    _escapement(spec, cfg, origin)
     slide_quat = _quat_axis((0, 1, 0), -math.radians(cfg.slide_angle_deg))
     pick = origin + rot @ np.array([s / 2 + 0.0005, 0, s / 2])
     world.add_site(name="slide_pick", pos=pick.tolist(), quat=slide_quat, size=[0.006, 0, 0], group=_SITE_GROUP)
@@ -396,7 +454,8 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
             _cube(spec, cfg, n, p, [1, 0, 0, 0])
         else:
             k = n - cfg.tower_cubes
-            p = origin + rot @ np.array([s / 2 + 0.0005 + k * cfg.slide_pitch, 0, s / 2 + 0.0003])
+            p = origin + rot @ np.array([s / 2 + 0.0005 + k * cfg.slide_pitch + (k > 0) * ESCAPEMENT_GAP, 0,
+                                         s / 2 + 0.0003])
             _cube(spec, cfg, n, p, slide_quat)
 
     hand = load_part("hand/hand.xml")
@@ -418,7 +477,8 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
 #: The static bodies the robot could reach (the table with its plate, the chute, the tower's stand,
 #: the light barrier's posts and housings, the bolt tray, the floor): the robot collides with them,
 #: and one contact sensor per body reports its contacts with the robot at every physics step.
-SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray")
+SCENERY_BODIES = ("world", "table", "slide", "tower_stand", "light_barrier", "bolt_tray", "escapement_clamp_left",
+                  "escapement_clamp_right")
 #: Contacts each of the robot's contact sensors keeps per physics step (its deepest, by distance).
 CONTACT_SLOTS = 16
 #: Contact sensors that follow the cubes that are the robot's to touch at a time (the chute's queue,

@@ -17,10 +17,12 @@ of `sample_cohort` for one subject):
 Any other randomness of an episode (e.g. in the physics runner) must come from other streams,
 `aux_rng(seed, stream)` with stream ≥ 1, never from this one.
 
-`draw_episodes(scenario, seeds)` is the same for many seeds at once: one block of uniforms per
-seed (`streams.uniform_block`, array operations over all seeds), transformed with array operations
-(`cohort_from_uniforms`) when the bolts are random — equal, value for value, to `draw_episode` per
-seed (tested) — and a loop of `draw_episode` otherwise.
+`draw_episodes(scenario, seeds)` is the same for many seeds at once: the same uniforms, drawn as
+rows (one uniform of every seed a row, `streams.StreamRows`, array operations over all seeds; only
+the rows the population reads), transformed with array operations on those rows
+(`cohort_from_columns`) when the bolts are random — equal, value for value, to `draw_episode` per
+seed (tested) — and a loop of `draw_episode` otherwise. Its (B, K) arrays are transposes of
+step-major (K, B) ones: a step of every episode is a contiguous row, what the scheduler reads.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from jahir_sim.scenario import Scenario
-from jahir_sim.streams import BlockStream, uniform_block
+from jahir_sim.streams import BlockStream, StreamRows, uniform_block
 
 __all__ = ["COMPONENTS", "EpisodeDraw", "EpisodeDraws", "aux_rng", "draw_episode", "draw_episodes", "replay_draw"]
 
@@ -128,52 +130,55 @@ def draw_episodes(scenario: Scenario, seeds: Sequence[int], details: bool = True
     if scenario.task.bolts != "random" or scenario.human.data is not None:
         draws = [draw_episode(scenario, int(s)) for s in seeds]
         return _stack(draws)
-    from jahir_sim.human.durations import uniforms_per_subject_block
+    from jahir_sim.human.durations import cohort_from_columns, uniforms_per_subject_block
 
     # a chunk of seeds at a time, its uniforms cache-sized (issue 16: the whole batch's block, 1.8 kB an
     # episode, went to memory and back between drawing and transforming it; chunked, the draw took
-    # ~0.6× the time): every episode's numbers are its own, so the result is the same
-    rows = max(64, _CHUNK_BYTES // (8 * uniforms_per_subject_block(scenario.task.towers, scenario.task.joins)))
+    # ~0.6× the time): every episode's numbers are its own, so the result is the same. The uniforms
+    # are drawn as rows, one uniform of every episode of the chunk a row, and only the rows the
+    # transform reads (`streams.StreamRows`), so every array operation of the transform runs on
+    # contiguous rows, and the results come out step-major (K, B): the arrays returned are their
+    # (B, K) transposes, what the scheduler reads a step at a time without a copy
+    towers, joins = scenario.task.towers, scenario.task.joins
+    n_seq, block = towers * joins, uniforms_per_subject_block(towers, joins)
+    rows = max(64, _CHUNK_BYTES // (8 * block))
     pop = scenario.subject_population()
-    if len(seeds) <= rows:
-        return _draw_block(scenario, pop, seeds, details)
-    parts = [_draw_block(scenario, pop, seeds[lo : lo + rows], details) for lo in range(0, len(seeds), rows)]
-    return EpisodeDraws(
-        bolts=np.concatenate([d.bolts for d in parts]),
-        durations=np.concatenate([d.durations for d in parts]),
-        subject={k: np.concatenate([d.subject[k] for d in parts]) for k in parts[0].subject},
-        components={k: np.concatenate([d.components[k] for d in parts]) for k in parts[0].components},
-    )
+    forced_d, forced_s = _forced(scenario)
+    n = len(seeds)
+    names = list(COMPONENTS[:-1]) if details else []
+    bolts, durations = np.empty((n_seq, n)), np.empty((n_seq, n))
+    out = {name: np.empty((n_seq, n)) for name in names}
+    phase = np.empty((n_seq, n)) if details else None
+    subject = {k: np.empty(n) for k in _SUBJECT_KEYS} if details else {}
+    seed_array = seeds if isinstance(seeds, np.ndarray) else _as_array(seeds)  # converted once, sliced
+    for lo in range(0, n, rows):
+        hi = min(n, lo + rows)
+        part = cohort_from_columns(pop, StreamRows(seed_array[lo:hi]), towers, joins, forced_d, forced_s, details)
+        bolts[:, lo:hi], durations[:, lo:hi] = part["bolts_float"], part["duration"]
+        for name in names:
+            out[name][:, lo:hi] = part[name]
+        if phase is not None:
+            phase[:, lo:hi] = part["strategy_phase"]
+        for k, v in subject.items():
+            v[lo:hi] = part[k]
+    components = {name: out[name].T for name in COMPONENTS[:-1]} if details else {}
+    if phase is not None:
+        components["strategy_phase"] = phase.T
+    return EpisodeDraws(bolts=bolts.T, durations=durations.T, subject=subject,
+                        components=components)
+
+
+def _as_array(seeds: Sequence[int]) -> Any:
+    """The seeds as one integer array (numpy's C conversion), or as they are if one does not fit
+    (beyond 64 bits: `streams` takes its reference path for those)."""
+    try:
+        return np.asarray(seeds, dtype=np.uint64)
+    except (OverflowError, TypeError, ValueError):
+        return seeds
 
 
 #: bytes of uniforms drawn and transformed at a time (about half a core's L2 cache here)
 _CHUNK_BYTES = 3 << 19
-
-
-def _draw_block(scenario: Scenario, pop: Any, seeds: Sequence[int], details: bool) -> EpisodeDraws:
-    """`draw_episodes` of random bolts for one chunk of seeds (`pop`: the scenario's subject population)."""
-    from jahir_sim.human.durations import UNIFORMS_PER_SUBJECT, cohort_from_uniforms, uniforms_per_subject_block
-
-    towers, joins = scenario.task.towers, scenario.task.joins
-    block = uniforms_per_subject_block(towers, joins)
-    uniforms = uniform_block(seeds, block)
-    forced_d, forced_s = _forced(scenario)
-    cohort = cohort_from_uniforms(pop, uniforms, towers, joins, forced_d, forced_s)
-    n = len(seeds)
-    bolts = cohort.bolts.reshape(n, towers * joins).astype(np.float64)
-    if not details:
-        return EpisodeDraws(bolts=bolts, durations=cohort.duration.reshape(n, towers * joins), subject={},
-                            components={})
-    params = pop.subject_parameters(uniforms[:, :UNIFORMS_PER_SUBJECT])
-    components: dict[str, FloatArray] = {
-        name: np.asarray(getattr(cohort, name), dtype=np.float64).reshape(n, towers * joins) for name in COMPONENTS
-    }
-    return EpisodeDraws(
-        bolts=bolts,
-        durations=cohort.duration.reshape(n, towers * joins),
-        subject={k: np.asarray(params[k], dtype=np.float64).reshape(n) for k in _SUBJECT_KEYS},
-        components=components,
-    )
 
 
 def replay_draw(scenario: Scenario, seed: int) -> EpisodeDraw:
