@@ -27,7 +27,7 @@
              touches a cube face at 4 points (box on box), whose spread carries the twist about the
              pad's normal; torsional friction (condim 4) is for single-point contacts. -->
         <geom contype="4" conaffinity="2" group="0" condim="3" friction="1.2 0.02 0.001"
-              solref="0.004 1" solimp="0.95 0.99 0.001" solmix="1000" material="gripper/pad"/>
+              solref="0.004 1" solimp="0.95 0.99 0.001" priority="1" material="gripper/pad"/>
       </default>
     </default>
   </default>
