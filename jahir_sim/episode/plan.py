@@ -222,8 +222,8 @@ class _Builder:
         self.gripper = value
         self.move(traj)
 
-    def build(self, kv_over_kp: FloatArray, inertia_over_kp: Callable[[FloatArray], FloatArray] | None = None
-              ) -> RobotSchedule:
+    def build(self, kv_over_kp: FloatArray, inertia_over_kp: Callable[[FloatArray], FloatArray] | None = None,
+              timestep: float = 0.0) -> RobotSchedule:
         n = max(1, math.ceil(self.t / self.dt - 1e-9))
         times = (np.arange(n) + 1) * self.dt
         q = np.repeat(self.q[None, :], n, axis=0)
@@ -243,7 +243,12 @@ class _Builder:
             sel = (times > t0 - 1e-12) & (times < t1 - 1e-12)
             x = (times[sel] - t0) / (t1 - t0)
             grip[sel] = g0 + (g1 - g0) * (x if linear else x * x * (3.0 - 2.0 * x))
-        ctrl = q + kv_over_kp[None, :] * qd
+        # The velocity feed-forward is the plan's velocity half a physics step on (qd + timestep/2·qdd):
+        # implicitfast integrates the servo's damping −kv·q̇ with the step's end velocity, which is
+        # (q[i+1] − q[i])/h, the velocity at the step's middle, while the set-point is read at its
+        # start. Without it the discrete servo lags the plan by kv·h/2·qdd and overshoots the jerk
+        # switches (1.524× the jerk limit at 5 ms, 1.480× at 2 ms; with it 1.449× and 1.448×).
+        ctrl = q + kv_over_kp[None, :] * (qd + 0.5 * timestep * qdd)
         if inertia_over_kp is not None:  # acceleration feed-forward (see `_inertia_over_kp`)
             ctrl += inertia_over_kp(q) * qdd
         start = self.q0.copy()
@@ -338,11 +343,11 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     fb.move(lift)
     to_ready = plan("pick_lift", "ready", fb.q)
     fb.move(to_ready)
-    first = fb.build(kv_over_kp, ff)
+    first = fb.build(kv_over_kp, ff, cfg.timestep)
     # deliver
     db = _Builder(joints["ready"], GRIPPER_CLOSED, dt)
     db.move(plan("ready", "handover", joints["ready"], s.delivery_time))
-    deliver = db.build(kv_over_kp, ff)
+    deliver = db.build(kv_over_kp, ff, cfg.timestep)
     # fetch: release, retreat, back to the chute, pick, ready
     kb = _Builder(joints["handover"], GRIPPER_CLOSED, dt)
     kb.grip(GRIPPER_RELEASE, s.gripper_time)
@@ -353,7 +358,7 @@ def _plan_cell_cached(config_json: str, settings: MotionSettings) -> CellPlan:
     kb.drop_stop()
     kb.move(plan("pick_at", "pick_lift", kb.q))
     kb.move(plan("pick_lift", "ready", kb.q))
-    fetch = kb.build(kv_over_kp, ff)
+    fetch = kb.build(kv_over_kp, ff, cfg.timestep)
     if not np.allclose(fetch.q[-1], first.q[-1], atol=1e-9):
         raise ValueError("the fetch motion ends in another IK branch than the first one; report the cell config")
 
