@@ -195,7 +195,7 @@ def test_light_barrier_override_starts_the_robot_within_a_tick() -> None:
         ready = st["t_pick"] + timing.fetch
         assert ready <= st["t_finish"]  # the robot waited at its ready pose
         # commanded within a tick of the barrier; seen (the gripper has moved 0.1 mm) start_seen later
-        assert timing.start_seen <= st["t_robot_start"] - st["t_finish"] <= dt + timing.start_seen + 1e-9
+        assert timing.start_seen - 1e-9 <= st["t_robot_start"] - st["t_finish"] <= dt + timing.start_seen + 1e-9
         assert st["human_wait"] <= timing.deliver + dt + 1e-9
 
 
