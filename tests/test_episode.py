@@ -227,6 +227,18 @@ def test_minjerk_motions_run_the_loop_within_limits() -> None:
     np.testing.assert_allclose(pos[:, 2] - spot[2], np.arange(6) * CellConfig().cube_size, atol=2e-3)
 
 
+@pytest.mark.parametrize("timestep", [0.002, 0.005])
+def test_the_servo_keeps_the_jerk_limit_at_either_timestep(timestep: float) -> None:
+    """The set-points feed the velocity forward half a physics step on (`_Builder.build`): the
+    discrete servo then follows the plan's jerk switches within 1.5× the jerk limit at 2 and 5 ms
+    (1.48 and 1.52 without it; 1.45 with it)."""
+    s = _scenario("nominal", "task.towers=1", f"physics.timestep={timestep}")
+    r = run_physics_episode(s, s.seed)
+    assert r.summary["limit_ratio_jerk"] <= 1.47, r.summary["limit_ratio_jerk"]
+    assert r.summary["tracking_error_max"] <= 2e-3
+    assert r.summary["limit_ratio_velocity"] <= 1.0 and r.summary["limit_ratio_acceleration"] <= 1.05
+
+
 def test_planned_poses_are_reached_by_their_joint_targets() -> None:
     cell = build_cell(CellConfig())
     data = cell.make_data()
