@@ -48,7 +48,7 @@ from typing import Any, cast
 
 import numpy as np
 from dm_control import mujoco as dm_mujoco
-from dm_control.mujoco import wrapper
+from dm_control.mujoco import engine, index, wrapper
 from dm_control.rl import control
 from dm_env import specs
 
@@ -95,6 +95,34 @@ class CellPhysics(dm_mujoco.Physics):
         """Point this physics at `episode`'s model and data (a new cell each episode: the cubes' holes
         are the drawn bolts)."""
         self._reload_from_data(wrapper.MjData(episode.data))
+
+    def _reload_from_data(self, data: wrapper.MjData) -> None:
+        """dm_control's `Physics._reload_from_data` (the data, its warning buffers, the rendering
+        contexts freed, `after_reset`) without making the named indexers: `named` makes them at its
+        first use for this data. An agent that never reads them does not pay for them at every reset
+        (~2.5 ms and ~1 800 objects in reference cycles that Python's garbage collector must find)."""
+        if not isinstance(data, wrapper.MjData):
+            raise TypeError(f"Expected wrapper.MjData. Got: {type(data)}.")
+        self._data = data
+        self._warnings = data.warning.number
+        self._warnings_before = np.empty_like(self._warnings)
+        self._new_warnings = np.empty(dtype=bool, shape=(len(self._warnings),))
+        with self._contexts_lock:
+            if self._contexts:
+                self._free_rendering_contexts()
+        self.after_reset()
+        self._named_of: wrapper.MjData | None = None  # the data `_named` was made for
+
+    @property
+    def named(self) -> engine.NamedIndexStructs:
+        """dm_control's named indexing (`named.data.qpos["robot/j1"]`), made at its first use."""
+        if self._named_of is not self._data:
+            model, data = self.model, self._data
+            axes = index.make_axis_indexers(model)
+            self._named = engine.NamedIndexStructs(model=index.struct_indexer(model, "mjmodel", axes),
+                                                   data=index.struct_indexer(data, "mjdata", axes))
+            self._named_of = data
+        return self._named
 
 
 def episode_seed(random: np.random.RandomState) -> int:

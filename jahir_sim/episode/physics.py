@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -529,9 +529,13 @@ class _Observers:
         for fn in self.event_hooks:
             fn(t, kind, text)
 
-    def online(self, record: Any) -> None:
-        for fn in _hooks(self.observers, "on_online"):
-            fn(record)
+    def online(self, record: Callable[[], Any]) -> None:
+        """`record()` (built only if an observer has `on_online`) to those that have it."""
+        hooks = _hooks(self.observers, "on_online")
+        if hooks:
+            got = record()
+            for fn in hooks:
+                fn(got)
 
     def end(self, result: EpisodeResult, step_time: float) -> None:
         for fn in _hooks(self.observers, "on_profile"):
@@ -1044,7 +1048,7 @@ class PhysicsEpisode:
             wall_time=time.perf_counter() - self.wall0, costs=self.costs,
         )
         if self.tracker is not None:
-            self.obs.online(self.tracker.record())
+            self.obs.online(self.tracker.record)
         self.work.record_cubes(result)
         self.obs.end(result, self.step_time)
         return result
