@@ -340,13 +340,11 @@ class HandoverTask(control.Task):
         if t_s is not self._ts:  # a new step (`StepTracker.begin` makes new lists)
             self._ts, self._scan_n, self._ok_i, self._feats, self._feats_n = t_s, 0, -1, None, 0
             self._reset_module()
-        limit, n, n_all = elapsed - self._latency + 1e-9, self._scan_n, tr.n
+        limit, n, n_all, i = elapsed - self._latency + 1e-9, self._scan_n, tr.n, self._ok_i
         while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
+            if p[3 * n] == p[3 * n]:  # not NaN (lost)
+                i = n
             n += 1
-        i = self._ok_i
-        for j in range(self._scan_n, n):
-            if p[3 * j] == p[3 * j]:  # not NaN (lost)
-                i = j
         self._scan_n = n
         if i != self._ok_i:
             self._ok_i = i

@@ -634,19 +634,20 @@ class StepTracker:
         while True:
             times.append(i / rate - t_pick)
             got = sample(i, hx, hy, hz)
-            x, y, z = (nan, nan, nan) if got is None else got
-            xyz += (x, y, z)
             # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
             # in Python floats: the same IEEE operations as numpy's, without its per-call cost
             k = 3 * j
             if got is not None:
+                xyz += got
+                x, y, z = got
                 cs += (cs[k] + x, cs[k + 1] + y, cs[k + 2] + z)
                 cnt.append(cnt[j] + 1)
             else:
+                xyz += (nan, nan, nan)
                 cs += (cs[k] + 0.0, cs[k + 1] + 0.0, cs[k + 2] + 0.0)
                 cnt.append(cnt[j])
             if w is not None:
-                lo = max(j - w + 1, 0)
+                lo = j - w + 1 if j >= w - 1 else 0
                 count = cnt[j + 1] - cnt[lo]
                 if count < need:
                     sm += (nan, nan, nan)
