@@ -302,9 +302,9 @@ class HandoverTask(control.Task):
         if win is None or win[0] is not prior or not win[1] <= n < win[2]:
             if win is not None and win[0] is prior and n >= win[2]:  # run through: the next one twice as long
                 self._win_len = min(2 * self._win_len, MODULE_WINDOW_MAX)
-            win = self._win = (prior, n, n + self._win_len, *self._module_window(prior, tr.outline, n, self._win_len))
-        i = n - win[1]
-        return win[3][i], win[4][i], win[5][i], win[6][i], win[7][i]
+            win = self._win = (prior, n, n + self._win_len,
+                               list(zip(*self._module_window(prior, tr.outline, n, self._win_len), strict=True)))
+        return win[3][n - win[1]]  # (P, P_hold, remaining, sd, start) at tick n
 
     def _prior(self) -> Any:
         """`self.online.prior(0)`, made again only when the policy has forecast a new step
