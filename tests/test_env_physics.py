@@ -181,6 +181,25 @@ def test_named_indexing_and_render() -> None:
     assert shape == "(120, 160, 3" + ")" and dtype == "uint8" and std > 5.0
 
 
+def test_named_indexers_follow_each_reset() -> None:
+    """`CellPhysics` makes dm_control's named indexers at their first use, not at every reset: after
+    a second reset `named` indexes the new episode's own MjData (not the last one's), with the same
+    names and values as the data itself, and writes through it reach the episode's data."""
+    env = jenv.make(KALMAN, mode="physics", seed=1, **ONE_TOWER)
+    env.reset()
+    first = env.physics.named
+    env.reset()
+    assert env.physics._named_of is None  # not made by the reset (the cost an agent without it saves)
+    ep = env.task.episode
+    named = env.physics.named
+    assert named is not first and env.physics.named is named  # made again for the new data, once
+    adr = ep.h.arm_qpos_adr[0]
+    assert float(named.data.qpos["robot/j1"][0]) == float(ep.data.qpos[adr])
+    assert np.array_equal(named.model.body_pos["world"], ep.m.body_pos[0])
+    named.data.qpos["robot/j1"] = 0.25
+    assert float(ep.data.qpos[adr]) == 0.25
+
+
 def test_gymnasium_check_env_handover_v0() -> None:
     env = gymnasium.make("jahir_sim/Handover-v0", scenario=KALMAN, seed=1, decision_ticks=20, **ONE_TOWER)
     with warnings.catch_warnings(record=True) as caught:
