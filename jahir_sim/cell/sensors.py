@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["HAND_GROUP", "CubeContacts", "LightBarrier", "SceneryContacts"]
+__all__ = ["HAND_GROUP", "CubeContacts", "LightBarrier", "SceneryContacts", "TickReadings"]
 
 #: Geom group of the hand's visible geoms (no other geom of the cell uses it).
 HAND_GROUP = 1
@@ -98,7 +98,7 @@ class LightBarrier:
 
     def bind(self, data: mujoco.MjData, n_steps: int) -> None:
         """Prepare `last_blocked` and `foreign_steps` for `data` and ticks of `n_steps` physics steps:
-        views of its sensor buffers and scratch arrays, set up once (the physics loop calls these
+        views of its sensor buffers and the readings' indices, set up once (the physics loop calls these
         every tick)."""
         for _, _, n in self._hist:
             if n_steps > n:
@@ -107,8 +107,11 @@ class LightBarrier:
         self._sensordata, self._history = data.sensordata, data.history
         n = self._hist[0][2]
         self._idx = np.concatenate([np.arange(adr + n, adr + 2 * n) for _, adr, n in self._hist])
-        self._vals = np.empty(len(self._idx))
-        self._tmp = np.empty(len(self._idx))
+
+    @property
+    def beam_index(self) -> NDArray[np.intp]:
+        """Indices into `data.history` of both sensors' readings, every physics step kept (`bind` first)."""
+        return self._idx
 
     # --- the barrier's output --------------------------------------------------------------------
     def distance(self, data: mujoco.MjData) -> float:
@@ -160,13 +163,21 @@ class LightBarrier:
         robot comes within 19 mm of it, see tests).
         """
         if data is self._bound and n_steps == self._n_steps == self.samples:
-            # the fast path of every tick: any reading of either sensor in the beam at all?
-            vals, tmp = self._vals, self._tmp
-            self._history.take(self._idx, out=vals)
-            np.subtract(self.span, vals, out=tmp)
-            np.minimum(vals, tmp, out=tmp)
-            if tmp.max() < 0.0:
+            # every tick: both sensors' readings as floats (numpy calls on ten numbers cost more)
+            vals = self._history[self._idx].tolist()
+            span = self.span
+            fwd, back = vals[:n_steps], vals[n_steps:]
+            hit_fwd = [x for x in fwd if 0.0 <= x <= span]
+            hit_back = [x for x in back if 0.0 <= x <= span]
+            if not hit_fwd and not hit_back:
                 return 0
+            # a reading below these is nearer than the hand (or its cube) from that end: something else
+            near_fwd = self._human(data, self._start, self._dir, held_geom) - SAME_HIT if hit_fwd else -math.inf
+            near_back = self._human(data, self._end, self._back, held_geom) - SAME_HIT if hit_back else -math.inf
+            if (not hit_fwd or min(hit_fwd) >= near_fwd) and (not hit_back or min(hit_back) >= near_back):
+                return 0  # only the hand in the beam
+            return sum(1 for x, y in zip(fwd, back, strict=True)
+                       if (0.0 <= x <= span and x < near_fwd) or (0.0 <= y <= span and y < near_back))
         hist = data.history
         span = self.span
         counted: NDArray[np.bool_] | None = None
@@ -189,20 +200,27 @@ class LightBarrier:
         return 0 if counted is None else int(counted.sum())
 
 
+def _values_adr(model: mujoco.MjModel, s: int, n_steps: int) -> tuple[int, int]:
+    """Where sensor s's samples start in `data.history`, and the values per sample. Each sensor must keep
+    exactly a control tick of physics steps."""
+    n = int(model.sensor_history[s, 0])
+    if n_steps != n:
+        raise ValueError(f"the contact sensors keep {n} physics steps of history, a control tick has "
+                         f"{n_steps}: they must match (physics.control_dt = {n} × physics.timestep)")
+    return int(model.sensor_historyadr[s]) + 2 + n, int(model.sensor_dim[s])  # history: [2 words, n times, values]
+
+
 def _contact_history(model: mujoco.MjModel, sensors: list[int],
                      n_steps: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Indices into `data.history` of the contact sensors' (found, dist) samples: two (sensors, steps)
-    arrays. Each sensor must keep exactly a control tick of physics steps."""
+    """Indices into `data.history` of the contact sensors' (found, deepest dist) samples: two
+    (sensors, steps) arrays (a sensor's first slot: its number of contacts and its deepest one's
+    distance)."""
     found, dist = [], []
     for s in sensors:
-        n = int(model.sensor_history[s, 0])
-        if n_steps != n:
-            raise ValueError(f"the contact sensors keep {n} physics steps of history, a control tick has "
-                             f"{n_steps}: they must match (physics.control_dt = {n} × physics.timestep)")
-        adr = int(model.sensor_historyadr[s]) + 2 + n  # the values: n samples × (found, dist)
-        found.append(adr + 2 * np.arange(n))
-        dist.append(adr + 2 * np.arange(n) + 1)
-    return np.stack(found), np.stack(dist)
+        adr, dim = _values_adr(model, s, n_steps)
+        found.append(adr + dim * np.arange(n_steps))
+        dist.append(adr + dim * np.arange(n_steps) + 1)
+    return np.stack(found).astype(np.intp), np.stack(dist).astype(np.intp)
 
 
 def _count_contacts(history: NDArray[np.float64], found: NDArray[np.intp], dist: NDArray[np.intp],
@@ -218,6 +236,11 @@ def _count_contacts(history: NDArray[np.float64], found: NDArray[np.intp], dist:
     return steps, deepest
 
 
+def _sensors(model: mujoco.MjModel, prefix: str) -> list[int]:
+    return [i for i in range(model.nsensor)
+            if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or "").startswith(prefix)]
+
+
 class SceneryContacts:
     """The robot's contacts with the static scenery at every physics step, from the cell's
     `robot_contact_<body>` contact sensors (found, min distance; `CellConfig.sensor_history` steps of history).
@@ -227,8 +250,7 @@ class SceneryContacts:
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, n_steps: int) -> None:
-        sensors = [i for i in range(model.nsensor)
-                   if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or "").startswith("robot_contact_")]
+        sensors = _sensors(model, "robot_contact_")
         if not sensors:
             raise ValueError("the cell has no robot_contact_* sensors; build the cell with jahir_sim.cell.build_cell")
         self._history = data.history
@@ -236,6 +258,11 @@ class SceneryContacts:
         self._buf = np.empty(self._found.shape)
         self.steps = 0
         self.penetration = 0.0
+
+    @property
+    def found_index(self) -> NDArray[np.intp]:
+        """Indices into `data.history` of the sensors' contact counts (`found`), every step kept."""
+        return self._found.ravel()
 
     def update(self) -> None:
         steps, deepest = _count_contacts(self._history, self._found, self._dist, self._buf)
@@ -245,46 +272,163 @@ class SceneryContacts:
 
 
 class CubeContacts:
-    """The robot's contacts with the cubes it must not touch, at every physics step, from the cell's
-    `robot_cube_contact_<n>` contact sensors (one per cube: any robot geom against cube n; found,
-    min distance; a control tick's physics steps of history).
+    """The robot's contacts with the cubes it must not touch, at every physics step.
 
-    `update(skip)` after each control tick adds the tick's physics steps in which the robot touched
-    a cube other than those in `skip` (the cubes that are the robot's to touch in that tick: on the
-    chute, in the gripper, in the hand that is taking it) to `steps`, and their deepest penetration
-    (m, ≥ 0) to `penetration`. The cubes' contacts are in MuJoCo's contact list like any other (the
-    robot's geoms collide with every cube); a tick without any robot–cube contact costs one `take`.
+    The robot's geoms collide with the scenery and the cubes and with nothing else (checked here), so
+    its contacts with the cubes counted are its contacts with anything (the cell's `robot_any_contact`
+    sensor) less those with the scenery (`robot_contact_<body>`) and those with the cubes that are its
+    to touch (`robot_cube_contact_<j>`, pointed at those cubes by `skip_cubes`): exact counts, per
+    physics step, from three kinds of MuJoCo contact sensor instead of one per cube (each sensor scans
+    the whole contact list at every step). Each keeps its deepest `CONTACT_SLOTS` contacts' distances;
+    a counted contact's is one that `robot_any_contact` lists and none of the others does (the same
+    contact is the same float in every sensor), and the deepest of those is `penetration`. (Should a
+    step have more robot contacts than slots, the counted ones missing from the list are shallower
+    than every listed one: the figure is then the deepest unmatched listed contact, or none.)
+
+    `skip_cubes(skip)` before the physics steps in which the cubes `skip` (on the chute, in the
+    gripper, in the hand that is taking it) are the robot's to touch; `count()` after each control
+    tick adds the tick's physics steps in which the robot touched another cube to `steps`, and their
+    deepest penetration (m, ≥ 0) to `penetration`. `update(skip)` is both, for a skip set that stays.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, n_steps: int) -> None:
-        prefix = "robot_cube_contact_"
-        by_cube: dict[int, int] = {}
-        for i in range(model.nsensor):
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or ""
-            if name.startswith(prefix):
-                by_cube[int(name.removeprefix(prefix))] = i
-        n_cubes = sum(1 for b in range(model.nbody)
-                      if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or "").removeprefix("cube_").isdigit())
-        if sorted(by_cube) != list(range(n_cubes)) or not by_cube:
-            raise ValueError(f"the cell has robot_cube_contact_* sensors for cubes {sorted(by_cube)}, not for each of "
-                             f"its {n_cubes} cubes; build the cell with jahir_sim.cell.build_cell")
-        self._history = data.history
-        self._found, self._dist = _contact_history(model, [by_cube[c] for c in range(n_cubes)], n_steps)
-        self._skip: tuple[int, ...] = ()
-        self._found_counted, self._dist_counted = self._found, self._dist  # the rows of the cubes counted
-        self._buf = np.empty(self._found.shape)  # (cubes counted, steps)
+        from jahir_sim.cell.builder import CONTACT_SLOTS
+
+        any_contact = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "robot_any_contact")
+        followers = _sensors(model, "robot_cube_contact_")
+        scenery = _sensors(model, "robot_contact_")
+        self._cube_body = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"cube_{c}")
+                           for c in range(model.nbody)
+                           if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"cube_{c}") >= 0]
+        if any_contact < 0 or not followers or not scenery:
+            raise ValueError("the cell has no robot_any_contact, robot_cube_contact_* and robot_contact_* sensors; "
+                             "build the cell with jahir_sim.cell.build_cell")
+        _check_robot_partners(model, scenery, self._cube_body)
+        self._model, self._history = model, data.history
+        self._n = n_steps
+        self._slots = CONTACT_SLOTS
+        self._followers = followers
+        rows = [any_contact, *followers, *scenery]  # the found rows: +1, -1 for a follower in use, -1
+        self._found_rows, _ = _contact_history(model, rows, n_steps)
+        self._values = [_values_adr(model, s, n_steps) for s in rows]
+        self._n_scenery = len(scenery)
+        self._weights = np.zeros(len(rows))
+        self._skip: tuple[int, ...] | None = None
+        self.skip_cubes(())
         self.steps = 0
         self.penetration = 0.0
 
+    def skip_cubes(self, skip: Sequence[int]) -> None:
+        """The cubes that are the robot's to touch in the coming physics steps: the follower sensors
+        look at them (MuJoCo reads `sensor_refid` at every step)."""
+        key = tuple(dict.fromkeys(int(c) for c in skip))
+        if key == self._skip:
+            return
+        if len(key) > len(self._followers):
+            raise ValueError(f"{len(key)} cubes are the robot's to touch at once ({list(key)}); the cell has "
+                             f"{len(self._followers)} robot_cube_contact_* sensors to follow them")
+        self._skip = key
+        for s, c in zip(self._followers, key, strict=False):
+            self._model.sensor_refid[s] = self._cube_body[c]
+        w = self._weights
+        w[:] = 0.0
+        w[0] = 1.0
+        w[1 : 1 + len(key)] = -1.0
+        w[len(w) - self._n_scenery :] = -1.0
+
+    @property
+    def rest_check(self) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+        """(indices into `data.history`, weights c): c · history[indices] is 0 exactly when no physics
+        step of the tick had a counted robot–cube contact or a robot–scenery contact (`TickReadings`).
+        The counts are whole numbers, so the sum is exact: it is the counted contacts (the robot's
+        less the followed cubes' and the scenery's, never negative) plus twice the scenery's."""
+        n, rows = self._n, len(self._weights)
+        c = np.repeat(self._weights, n)  # the found index is (rows, steps), row-major
+        c[(rows - self._n_scenery) * n :] = 1.0
+        return self._found_rows.ravel(), c
+
     def update(self, skip: Sequence[int] = ()) -> None:
-        key = tuple(skip)
-        if key != self._skip:  # the robot's cubes change at a pick, a refill, a take: the rows counted
-            self._skip = key
-            rows = np.ones(len(self._found), dtype=bool)
-            rows[list(key)] = False
-            self._found_counted, self._dist_counted = self._found[rows], self._dist[rows]
-            self._buf = np.empty(self._found_counted.shape)
-        steps, deepest = _count_contacts(self._history, self._found_counted, self._dist_counted, self._buf)
-        if steps:
-            self.steps += steps
+        """`skip_cubes(skip)`, then `count()` (for a skip set that was already in place)."""
+        self.skip_cubes(skip)
+        self.count()
+
+    def count(self) -> None:
+        """Add the last tick's physics steps in which the robot touched a cube it must not touch."""
+        found = self._history[self._found_rows]  # (rows, steps)
+        counted = self._weights @ found
+        if not counted.any():
+            return
+        hist, slots, deepest = self._history, self._slots, -math.inf
+        active = [r for r, w in enumerate(self._weights) if w != 0.0]
+        for k in np.nonzero(counted > 0.0)[0]:
+            self.steps += 1
+            listed = []
+            for r in active:
+                adr, dim = self._values[r]
+                nf = min(int(found[r, k]), slots)
+                listed.append(hist[adr + dim * k + 1 : adr + dim * k + 2 * nf : 2].tolist())
+            others: dict[float, int] = {}
+            for dists in listed[1:]:
+                for x in dists:
+                    others[x] = others.get(x, 0) + 1
+            mine = []
+            for x in listed[0]:  # the robot's contacts that no follower or scenery sensor lists
+                if others.get(x, 0):
+                    others[x] -= 1
+                else:
+                    mine.append(x)
+            if mine:
+                deepest = max(deepest, -min(mine))
+        if deepest > -math.inf:
             self.penetration = max(self.penetration, deepest)
+
+
+def _check_robot_partners(model: mujoco.MjModel, scenery: list[int], cube_bodies: list[int]) -> None:
+    """The robot's geoms (the robot/base subtree) can collide with scenery bodies and cubes only, and not
+    with each other — what `CubeContacts`' difference relies on (by the collision bits)."""
+    base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot/base")
+    parent = model.body_parentid
+    in_robot = np.zeros(model.nbody, dtype=bool)
+    for b in range(base, model.nbody):  # a body's parent has a lower id
+        in_robot[b] = b == base or (parent[b] >= base and in_robot[parent[b]])
+    robot = in_robot[model.geom_bodyid]
+    ct, ca = model.geom_contype, model.geom_conaffinity
+    can = ((ct[robot][:, None] & ca[None, :]) | (ct[None, :] & ca[robot][:, None])) != 0  # (robot geoms, geoms)
+    allowed = np.zeros(model.nbody, dtype=bool)
+    allowed[[int(model.sensor_refid[s]) for s in scenery] + list(cube_bodies)] = True
+    bad = np.nonzero(can.any(axis=0) & ~allowed[model.geom_bodyid])[0]
+    if len(bad):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(bad[0]))
+        raise ValueError(f"the robot can collide with geom {name!r}, neither scenery nor a cube: its contacts with "
+                         "the cubes cannot be counted as the robot's less the others'")
+
+
+class TickReadings:
+    """The fast path of the runner's sensor reads at every control tick: the readings that say nothing
+    happened, gathered from `data.history` in one indexing — the robot's contact counts (`found`;
+    `CubeContacts.rest_check`: no counted robot–cube contact and no robot–scenery contact at any step
+    is a zero matrix product) and the barrier's beam readings (-1 at every step: the ray hit nothing,
+    compared as bytes).
+
+    `read()` → (contacts at rest, beam at rest). Where a part is at rest, its full reading
+    (`SceneryContacts.update`, `CubeContacts.count`, `LightBarrier.foreign_steps`) would add nothing
+    and need not run; where it is not, the runner runs it, so the counts are the full readings' in
+    every case. Call `rebuild()` after `CubeContacts.skip_cubes` has changed the cubes skipped.
+    """
+
+    def __init__(self, data: mujoco.MjData, barrier: LightBarrier, cubes: CubeContacts) -> None:
+        self._history = data.history
+        self._barrier, self._cubes = barrier, cubes
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        contacts, self._weights = self._cubes.rest_check
+        beam = self._barrier.beam_index
+        self._idx = np.concatenate([contacts, beam]).astype(np.intp)
+        self._split = len(contacts)
+        self._rest_beam = np.full(len(beam), -1.0).tobytes()
+
+    def read(self) -> tuple[bool, bool]:
+        now = self._history[self._idx]
+        n = self._split
+        return bool(self._weights.dot(now[:n]) == 0.0), now[n:].tobytes() == self._rest_beam

@@ -52,7 +52,7 @@ from jahir_sim.cell.builder import ESCAPEMENT_GAP
 from jahir_sim.cell.config import MAGAZINE_X, MAGAZINE_Y
 from jahir_sim.cell.escapement import Escapement
 from jahir_sim.cell.handles import check_warnings
-from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts
+from jahir_sim.cell.sensors import CubeContacts, LightBarrier, SceneryContacts, TickReadings
 from jahir_sim.episode.plan import ARRIVE_TOL, GRIP_DEPTH, START_TOL, CellPlan, RobotSchedule
 from jahir_sim.human.agent import HumanAgent, StepPlan, upright_turn
 from jahir_sim.result import DEFAULT_COSTS, EpisodeResult, PhysicsStats, step_record
@@ -298,22 +298,28 @@ class _Debounce:
 class _SphereGaps:
     """Bounding-sphere gaps between two geom sets, for the loop: |centre a − centre b| − r_a − r_b, a
     lower bound of each pair's distance, computed into preallocated arrays (`a_xyz` keeps set a's
-    centres of the last call)."""
+    centres of the last call). The coordinates lie in the leading axis, (3, a, b): the squares are
+    summed as dx² + dy² + dz² by two elementwise adds (a reduction over a trailing axis of 3 is
+    several times slower in numpy; the sums are the same floats)."""
 
     def __init__(self, m: mujoco.MjModel, a: Sequence[int], b: Sequence[int]) -> None:
         self.a_ids, self.b_ids = np.array(a), np.array(b)
         self.rsum = m.geom_rbound[self.a_ids][:, None] + m.geom_rbound[self.b_ids][None, :]
-        self.a_xyz, self.b_xyz = np.empty((len(a), 3)), np.empty((len(b), 3))
-        self.diff = np.empty((len(a), len(b), 3))
-        self.gap = np.empty((len(a), len(b)))
+        na = len(a)
+        self._ids = np.concatenate([self.a_ids, self.b_ids]).astype(np.intp)
+        self._xyz = np.empty((3, na + len(b)))  # both sets' centres, one take
+        self._a, self._b = self._xyz[:, :na, None], self._xyz[:, None, na:]  # (3, a, 1), (3, 1, b) views
+        self.a_xyz, self.b_xyz = self._xyz[:, :na].T, self._xyz[:, na:].T  # (a, 3), (b, 3) views
+        self.diff = np.empty((3, na, len(b)))
+        self.gap = np.empty((na, len(b)))
 
     def __call__(self, data: mujoco.MjData) -> FloatArray:
         diff, gap = self.diff, self.gap
-        data.geom_xpos.take(self.a_ids, 0, self.a_xyz)
-        data.geom_xpos.take(self.b_ids, 0, self.b_xyz)
-        np.subtract(self.a_xyz[:, None, :], self.b_xyz[None, :, :], out=diff)
+        data.geom_xpos.take(self._ids, 0, self._xyz.T)
+        np.subtract(self._a, self._b, out=diff)
         np.multiply(diff, diff, out=diff)
-        np.add.reduce(diff, axis=2, out=gap)
+        np.add(diff[0], diff[1], out=gap)
+        np.add(gap, diff[2], out=gap)
         np.sqrt(gap, out=gap)
         np.subtract(gap, self.rsum, out=gap)
         return gap
@@ -332,6 +338,7 @@ class _Distance:
         self.m = m
         self.gaps = _SphereGaps(m, hand, robot)
         self.hand_ids, self.robot_ids = self.gaps.a_ids, self.gaps.b_ids
+        self._hand_list, self._robot_list = self.hand_ids.tolist(), self.robot_ids.tolist()  # ints for the loop
         self.sites = grasp_site, tcp_site
         self.minimum = math.inf
         self.contacts = 0
@@ -346,8 +353,10 @@ class _Distance:
         if lower >= EXACT:
             self.minimum = min(self.minimum, lower)
             return
-        for ia, ib in zip(*np.nonzero(gap < EXACT), strict=True):
-            dist = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), int(self.robot_ids[ib]), EXACT, None)
+        hand_ids, robot_ids = self._hand_list, self._robot_list
+        rows, cols = np.nonzero(gap < EXACT)
+        for ia, ib in zip(rows.tolist(), cols.tolist(), strict=True):
+            dist = mujoco.mj_geomDistance(self.m, data, hand_ids[ia], robot_ids[ib], EXACT, None)
             self.minimum = min(self.minimum, dist)
             if dist < 0.0:
                 self.contacts += 1
@@ -388,6 +397,7 @@ class _HandClearance:
         self.m = m
         self.gaps = _SphereGaps(m, hand, other)
         self.hand_ids, self.other_ids = self.gaps.a_ids, self.gaps.b_ids
+        self._hand_list, self._other_list = self.hand_ids.tolist(), self.other_ids.tolist()  # ints for the loop
         self.hand_r = m.geom_rbound[self.hand_ids]
         self.minimum = 0.0
 
@@ -396,15 +406,18 @@ class _HandClearance:
         if held_geom in self.cube_col:
             gap[:, self.cube_col[held_geom]] = math.inf
         # only penetration counts: pairs whose bounds overlap get the exact distance
+        hand_ids, m = self._hand_list, self.m
         for g in self.table:  # the hand geoms' lowest points against the (level) table top and mat
-            top = data.geom_xpos[g][2] + self.m.geom_size[g][2]
-            for ia in np.nonzero(self.gaps.a_xyz[:, 2] - self.hand_r - top < 0.0)[0]:
-                d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), g, EXACT, None)
+            top = data.geom_xpos[g][2] + m.geom_size[g][2]
+            for ia in np.nonzero(self.gaps.a_xyz[:, 2] - self.hand_r - top < 0.0)[0].tolist():
+                d = mujoco.mj_geomDistance(m, data, hand_ids[ia], g, EXACT, None)
                 self.minimum = min(self.minimum, d)
         if float(gap.min()) >= 0.0:
             return
-        for ia, ib in zip(*np.nonzero(gap < 0.0), strict=True):
-            d = mujoco.mj_geomDistance(self.m, data, int(self.hand_ids[ia]), int(self.other_ids[ib]), EXACT, None)
+        other_ids = self._other_list
+        rows, cols = np.nonzero(gap < 0.0)
+        for ia, ib in zip(rows.tolist(), cols.tolist(), strict=True):
+            d = mujoco.mj_geomDistance(m, data, hand_ids[ia], other_ids[ib], EXACT, None)
             self.minimum = min(self.minimum, d)
 
     @property
@@ -750,6 +763,7 @@ class PhysicsEpisode:
         self.barrier.bind(data, self.n_sub)
         self.scenery = SceneryContacts(m, data, self.n_sub)  # the robot against the scenery, every physics step
         self.cube_contacts = CubeContacts(m, data, self.n_sub)  # ... and against the cubes not its own
+        self.readings = TickReadings(data, self.barrier, self.cube_contacts)  # their fast path
         self.cube_geom = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box")
                           for c in range(len(self.cube_body))]
         self.fingers = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == h.hand_body_id
@@ -800,6 +814,7 @@ class PhysicsEpisode:
         self.leaving = self.arriving = False
         self.t_arrived = math.nan
         self.blocked = False
+        self._robot_cubes_key: tuple[int, int, int] = (-1, -1, -1)
         self._decide_online = self.tracker is not None and self.decision_ticks is None
 
     # --- the control tick ---------------------------------------------------------------------------
@@ -831,6 +846,12 @@ class PhysicsEpisode:
         if tick >= self.ticks_max:
             raise RuntimeError(f"episode did not finish within {self.ticks_max * self.dt:.0f} s of simulated time")
         self._write_commands(tick)
+        # the cubes that are the robot's to touch in the coming steps (the cube sensors follow them)
+        key = (self.cube_next, self.work.slide_next, self.cube_in_hand if self.held_geom >= 0 else -1)
+        if key != self._robot_cubes_key:
+            self._robot_cubes_key = key
+            self.cube_contacts.skip_cubes(self._robot_cubes())
+            self.readings.rebuild()
         t_step = _clock()
         _mj_step(self.m, self.data, self.n_sub)
         self.step_time += _clock() - t_step
@@ -864,16 +885,21 @@ class PhysicsEpisode:
         """3. The hand's actions (release, bolts), the tracker's samples, the light barrier and the
         sensors' counts of this tick's physics steps."""
         data, sp = self.data, self.step_plan
-        self.cube_contacts.update(self._robot_cubes())  # who had which cube during the tick's steps
+        contacts_at_rest, beam_at_rest = self.readings.read()  # at rest: the full reads would add nothing
+        if not contacts_at_rest:
+            self.cube_contacts.count()
+            self.scenery.update()
         if (sp is not None and (tick == sp.release_tick or tick in sp.bolt_ticks)
                 and self.work.hand_actions(tick, self.k, sp, self.cube_in_hand)):
             self.held_geom = -1
         if self.tracker is not None:
             self.tracker.take(tick, self.grasp_xpos)
-        barrier = self.barrier
-        self.blocked = blocked = barrier.last_blocked(data)
-        self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
-        self.scenery.update()
+        if beam_at_rest:  # the beam was clear at every physics step of the tick
+            self.blocked = blocked = False
+        else:
+            barrier = self.barrier
+            self.blocked = blocked = barrier.last_blocked(data)
+            self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
         if self.gate.update(blocked):
             self._barrier_fired(t)
 
