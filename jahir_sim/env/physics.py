@@ -48,7 +48,7 @@ from typing import Any, cast
 
 import numpy as np
 from dm_control import mujoco as dm_mujoco
-from dm_control.mujoco import wrapper
+from dm_control.mujoco import engine, index, wrapper
 from dm_control.rl import control
 from dm_env import specs
 
@@ -95,6 +95,34 @@ class CellPhysics(dm_mujoco.Physics):
         """Point this physics at `episode`'s model and data (a new cell each episode: the cubes' holes
         are the drawn bolts)."""
         self._reload_from_data(wrapper.MjData(episode.data))
+
+    def _reload_from_data(self, data: wrapper.MjData) -> None:
+        """dm_control's `Physics._reload_from_data` (the data, its warning buffers, the rendering
+        contexts freed, `after_reset`) without making the named indexers: `named` makes them at its
+        first use for this data. An agent that never reads them does not pay for them at every reset
+        (~2.5 ms and ~1 800 objects in reference cycles that Python's garbage collector must find)."""
+        if not isinstance(data, wrapper.MjData):
+            raise TypeError(f"Expected wrapper.MjData. Got: {type(data)}.")
+        self._data = data
+        self._warnings = data.warning.number
+        self._warnings_before = np.empty_like(self._warnings)
+        self._new_warnings = np.empty(dtype=bool, shape=(len(self._warnings),))
+        with self._contexts_lock:
+            if self._contexts:
+                self._free_rendering_contexts()
+        self.after_reset()
+        self._named_of: wrapper.MjData | None = None  # the data `_named` was made for
+
+    @property
+    def named(self) -> engine.NamedIndexStructs:
+        """dm_control's named indexing (`named.data.qpos["robot/j1"]`), made at its first use."""
+        if self._named_of is not self._data:
+            model, data = self.model, self._data
+            axes = index.make_axis_indexers(model)
+            self._named = engine.NamedIndexStructs(model=index.struct_indexer(model, "mjmodel", axes),
+                                                   data=index.struct_indexer(data, "mjdata", axes))
+            self._named_of = data
+        return self._named
 
 
 def episode_seed(random: np.random.RandomState) -> int:
@@ -274,9 +302,9 @@ class HandoverTask(control.Task):
         if win is None or win[0] is not prior or not win[1] <= n < win[2]:
             if win is not None and win[0] is prior and n >= win[2]:  # run through: the next one twice as long
                 self._win_len = min(2 * self._win_len, MODULE_WINDOW_MAX)
-            win = self._win = (prior, n, n + self._win_len, *self._module_window(prior, tr.outline, n, self._win_len))
-        i = n - win[1]
-        return win[3][i], win[4][i], win[5][i], win[6][i], win[7][i]
+            win = self._win = (prior, n, n + self._win_len,
+                               list(zip(*self._module_window(prior, tr.outline, n, self._win_len), strict=True)))
+        return win[3][n - win[1]]  # (P, P_hold, remaining, sd, start) at tick n
 
     def _prior(self) -> Any:
         """`self.online.prior(0)`, made again only when the policy has forecast a new step
@@ -312,13 +340,11 @@ class HandoverTask(control.Task):
         if t_s is not self._ts:  # a new step (`StepTracker.begin` makes new lists)
             self._ts, self._scan_n, self._ok_i, self._feats, self._feats_n = t_s, 0, -1, None, 0
             self._reset_module()
-        limit, n, n_all = elapsed - self._latency + 1e-9, self._scan_n, tr.n
+        limit, n, n_all, i = elapsed - self._latency + 1e-9, self._scan_n, tr.n, self._ok_i
         while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
+            if p[3 * n] == p[3 * n]:  # not NaN (lost)
+                i = n
             n += 1
-        i = self._ok_i
-        for j in range(self._scan_n, n):
-            if p[3 * j] == p[3 * j]:  # not NaN (lost)
-                i = j
         self._scan_n = n
         if i != self._ok_i:
             self._ok_i = i
