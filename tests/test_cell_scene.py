@@ -102,6 +102,20 @@ def test_exported_xml_is_self_contained_and_equivalent(tmp_path: pytest.TempPath
     np.testing.assert_allclose(m2.key_qpos, m.key_qpos, atol=1e-5)  # the MJCF writer keeps 6 digits
 
 
+def test_build_cell_home_key_equals_the_spec_compiled_with_it() -> None:
+    """`build_cell` compiles once and writes the solved home pose into the placeholder keyframe: the
+    same keyframe (bit for bit) and MJCF as compiling `build_spec`, where the pose is compiled in."""
+    from jahir_sim.cell.builder import build_spec
+
+    cfg = CellConfig(cubes=[CubeConfig(top_holes=n) for n in (0, 2, 4, 6)])
+    cell, spec = build_cell(cfg), build_spec(cfg)
+    m = spec.compile()
+    for name in ("qpos", "ctrl", "act", "mpos", "mquat"):
+        np.testing.assert_array_equal(getattr(cell.model, f"key_{name}"), getattr(m, f"key_{name}"), err_msg=name)
+    assert not np.array_equal(cell.model.key_qpos[0], cell.model.qpos0)  # the arm is posed, not qpos0
+    assert cell.to_xml() == spec.to_xml()
+
+
 @pytest.mark.parametrize("angle", [20.0, 35.0])
 def test_cubes_slide_down_to_slide_pick_and_stay(angle: float) -> None:
     cell = build_cell(CellConfig(slide_angle_deg=angle))

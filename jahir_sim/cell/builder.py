@@ -385,6 +385,14 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
 def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
     """The cell as an (uncompiled) spec, with keyframe `home`. See `build_cell` for the compiled form."""
     cfg = config or CellConfig()
+    spec = _cell_spec(cfg)
+    model = spec.compile()  # the home pose is solved on the compiled cell
+    spec.add_key(name="home", **_home_key(model, cfg))
+    return spec
+
+
+def _cell_spec(cfg: CellConfig) -> mujoco.MjSpec:
+    """The cell's spec without keyframes."""
     h, s = cfg.table_height, cfg.cube_size
     spec = mujoco.MjSpec()
     spec.modelname = "jahir_cell"
@@ -470,7 +478,6 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
                           objtype=mujoco.mjtObj.mjOBJ_BODY, active=0, solref=[0.01, 1.0],
                           data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0])
     _robot_collides_with_scenery(spec, cfg.sensor_history)
-    _add_home_key(spec, cfg)
     return spec
 
 
@@ -515,9 +522,9 @@ def _robot_collides_with_scenery(spec: mujoco.MjSpec, samples: int) -> None:
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname=cube, intprm=found_dist, nsample=samples)
 
 
-def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
-    """Keyframe `home`: arm in a ready pose above the table (gripper down, open), hand at rest."""
-    model = spec.compile()
+def _home_key(model: mujoco.MjModel, cfg: CellConfig) -> dict[str, list[float]]:
+    """Keyframe `home` of the compiled cell: arm in a ready pose above the table (gripper down, open),
+    hand at rest; the fields of `MjSpec.add_key`."""
     handles = CellHandles.from_model(model)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
@@ -529,8 +536,8 @@ def _add_home_key(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
     ctrl[handles.gripper_actuator_id] = GRIPPER_OPEN
     act = np.zeros(model.na)
     act[handles.arm_act_adr] = q  # the arm's servo set-points (their rates, ctrl, are 0)
-    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist(), act=act.tolist(),
-                 mpos=data.mocap_pos.ravel().tolist(), mquat=data.mocap_quat.ravel().tolist())
+    return {"qpos": qpos.tolist(), "ctrl": ctrl.tolist(), "act": act.tolist(),
+            "mpos": data.mocap_pos.ravel().tolist(), "mquat": data.mocap_quat.ravel().tolist()}
 
 
 def _home_joint_angles(model: mujoco.MjModel, data: mujoco.MjData, handles: CellHandles, cfg: CellConfig) -> FloatArray:
@@ -568,7 +575,13 @@ class Cell:
 def build_cell(config: CellConfig | None = None) -> Cell:
     """Build and compile the cell for `config` (default: `CellConfig()`)."""
     cfg = config or CellConfig()
-    spec = build_spec(cfg)
+    spec = _cell_spec(cfg)
+    # compiled once: keyframe `home` is a placeholder (qpos0) in the compile, then gets the pose solved
+    # on the compiled model, in the model and in the spec (the same values `build_spec` compiles in)
+    key = spec.add_key(name="home")
     model = spec.compile()
+    for name, values in _home_key(model, cfg).items():
+        getattr(model, f"key_{name}")[0] = values
+        setattr(key, name, values)
     return Cell(config=cfg, spec=spec, model=model, handles=CellHandles.from_model(model))
 
