@@ -178,9 +178,20 @@ def test_the_cube_contact_count_equals_a_scan_of_the_contact_list(skip: tuple[in
         before = contacts.steps, scenery.steps
         contacts.count()
         scenery.update()
-        assert readings.read()[0] == ((contacts.steps, scenery.steps) == before)
+        beam_clear = bool(np.all(data.history[barrier.beam_index] == -1.0))  # no hit at any step
+        assert readings.read() == ((contacts.steps, scenery.steps) == before, beam_clear)
         assert contacts.steps == steps
         assert contacts.penetration == max(0.0, deepest)
+    # the hand in the beam (the contacts as they are): the beam's reading is not at rest
+    e, r = (data.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s)] for s in ("barrier_emitter",
+                                                                                        "barrier_receiver"))
+    data.mocap_pos[h.hand_mocap_id] = (e + r) / 2
+    mujoco.mj_step(m, data, 5)
+    before = contacts.steps, scenery.steps
+    contacts.count()
+    scenery.update()
+    assert np.any(data.history[barrier.beam_index] != -1.0)
+    assert readings.read() == ((contacts.steps, scenery.steps) == before, False)
     if 2 not in skip:
         assert steps > 20 and contacts.penetration > 0.001
     if skip:

@@ -427,8 +427,15 @@ class TickReadings:
         self._idx = np.concatenate([contacts, beam]).astype(np.intp)
         self._split = len(contacts)
         self._rest_beam = np.full(len(beam), -1.0).tobytes()
+        # both at rest in one product: the contacts' weighted sum is a whole number ≥ 0 (0 at rest), each
+        # beam reading is -1 (no hit) or a distance ≥ 0, so c · counts + Σ readings is -len(beam)
+        # exactly when both are at rest and ≥ 1 - len(beam) otherwise
+        self._both = np.concatenate([self._weights, np.ones(len(beam))])
+        self._rest_sum = -float(len(beam))
 
     def read(self) -> tuple[bool, bool]:
         now = self._history[self._idx]
+        if float(self._both.dot(now)) == self._rest_sum:
+            return True, True
         n = self._split
         return bool(self._weights.dot(now[:n]) == 0.0), now[n:].tobytes() == self._rest_beam

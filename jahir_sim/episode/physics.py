@@ -310,6 +310,7 @@ class _SphereGaps:
         self._xyz = np.empty((3, na + len(b)))  # both sets' centres, one take
         self._a, self._b = self._xyz[:, :na, None], self._xyz[:, None, na:]  # (3, a, 1), (3, 1, b) views
         self.a_xyz, self.b_xyz = self._xyz[:, :na].T, self._xyz[:, na:].T  # (a, 3), (b, 3) views
+        self.a_z = self._xyz[2, :na]  # set a's heights (a contiguous view)
         self.diff = np.empty((3, na, len(b)))
         self.gap = np.empty((na, len(b)))
 
@@ -383,7 +384,7 @@ class _HandClearance:
                  and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
                  and names[g] != "barrier_beam" and not names[g].startswith("bolt_")]
         # the large boxes (table top and its mat, legs, chute, chair): the hand stays above the table
-        # top, which is checked as a height (`table_z`); the others are out of its reach
+        # top, which is checked as a height (in `update`); the others are out of its reach
         big = [g for g in other if m.geom_rbound[g] > 0.2]
         other = [g for g in other if g not in big]
         # the cubes (the tower's, the shelf's, the chute's, the one in the gripper): all but the one in
@@ -394,11 +395,15 @@ class _HandClearance:
         top = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
         mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "human_mat")
         self.table = [g for g in (top, mat) if g >= 0]
+        if any(int(m.body_weldid[m.geom_bodyid[g]]) != 0 for g in self.table):
+            raise ValueError("the table top and the mat must be static (welded to the world)")
         self.m = m
         self.gaps = _SphereGaps(m, hand, other)
         self.hand_ids, self.other_ids = self.gaps.a_ids, self.gaps.b_ids
         self._hand_list, self._other_list = self.hand_ids.tolist(), self.other_ids.tolist()  # ints for the loop
         self.hand_r = m.geom_rbound[self.hand_ids]
+        self._low = np.empty(len(self.hand_ids))
+        self._tops: list[tuple[int, float]] | None = None
         self.minimum = 0.0
 
     def update(self, data: mujoco.MjData, held_geom: int = -1) -> None:
@@ -407,11 +412,15 @@ class _HandClearance:
             gap[:, self.cube_col[held_geom]] = math.inf
         # only penetration counts: pairs whose bounds overlap get the exact distance
         hand_ids, m = self._hand_list, self.m
-        for g in self.table:  # the hand geoms' lowest points against the (level) table top and mat
-            top = data.geom_xpos[g][2] + m.geom_size[g][2]
-            for ia in np.nonzero(self.gaps.a_xyz[:, 2] - self.hand_r - top < 0.0)[0].tolist():
-                d = mujoco.mj_geomDistance(m, data, hand_ids[ia], g, EXACT, None)
-                self.minimum = min(self.minimum, d)
+        if self._tops is None:  # the table top and the mat are static: their top faces' heights, once
+            self._tops = [(g, float(data.geom_xpos[g][2] + m.geom_size[g][2])) for g in self.table]
+        low = np.subtract(self.gaps.a_z, self.hand_r, out=self._low)  # the hand geoms' lowest points
+        lowest = float(low.min())
+        for g, top in self._tops:  # against the (level) table top and mat
+            if lowest < top:
+                for ia in np.nonzero(low < top)[0].tolist():
+                    d = mujoco.mj_geomDistance(m, data, hand_ids[ia], g, EXACT, None)
+                    self.minimum = min(self.minimum, d)
         if float(gap.min()) >= 0.0:
             return
         other_ids = self._other_list
