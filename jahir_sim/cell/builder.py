@@ -235,9 +235,9 @@ def _table(spec: mujoco.MjSpec, cfg: CellConfig) -> None:
     _geom(human, "head", mujoco.mjtGeom.mjGEOM_SPHERE, [0.1], "human_skin", pos=[0.06, 0, seat + 0.79])
     # the left arm rests on the table beyond the bolt tray, out of the right hand's way
     _geom(human, "left_upper_arm", _CAPSULE, [0.045], "human_shirt",
-          fromto=[0.04, 0.2, seat + 0.56, 0.08, 0.34, seat + 0.33])
+          fromto=[0.04, 0.2, seat + 0.56, 0.07, 0.38, seat + 0.33])
     _geom(human, "left_forearm", _CAPSULE, [0.04], "human_shirt",
-          fromto=[0.08, 0.34, seat + 0.33, 0.36, 0.62, h + 0.05])
+          fromto=[0.07, 0.38, seat + 0.33, 0.26, 0.64, h + 0.045])
     _geom(human, "thighs", _CAPSULE, [0.08], "human_trousers", fromto=[0, 0, seat + 0.1, 0.38, 0, seat + 0.12])
     _geom(human, "shins", _CAPSULE, [0.06], "human_trousers", fromto=[0.4, 0, seat + 0.1, 0.42, 0, 0.06])
     rx, ry = cfg.robot_base_xy

@@ -295,51 +295,72 @@ class _Debounce:
         self.armed, self.count, self.fired = False, 0, False
 
 
-class _SphereGaps:
-    """Bounding-sphere gaps between two geom sets, for the loop: |centre a − centre b| − r_a − r_b, a
-    lower bound of each pair's distance, computed into preallocated arrays (`a_xyz` keeps set a's
-    centres of the last call). The coordinates lie in the leading axis, (3, a, b): the squares are
-    summed as dx² + dy² + dz² by two elementwise adds (a reduction over a trailing axis of 3 is
-    several times slower in numpy; the sums are the same floats)."""
+class _PoseLog:
+    """The poses (`geom_xpos`, `geom_xmat`) of a fixed set of geoms at the samples of a check, kept in
+    chunks of CHUNK samples that the check evaluates at once (`flush`): two `take`s a sample in the
+    loop instead of a screen's dozen numpy calls. `exact(row, g1, g2)` is `mj_geomDistance` on a
+    sample's poses (written into a scratch MjData: the distance reads only the two geoms' poses),
+    so a deferred figure equals the one computed in the loop, bit for bit."""
 
-    def __init__(self, m: mujoco.MjModel, a: Sequence[int], b: Sequence[int]) -> None:
-        self.a_ids, self.b_ids = np.array(a), np.array(b)
-        self.rsum = m.geom_rbound[self.a_ids][:, None] + m.geom_rbound[self.b_ids][None, :]
-        na = len(a)
-        self._ids = np.concatenate([self.a_ids, self.b_ids]).astype(np.intp)
-        self._xyz = np.empty((3, na + len(b)))  # both sets' centres, one take
-        self._a, self._b = self._xyz[:, :na, None], self._xyz[:, None, na:]  # (3, a, 1), (3, 1, b) views
-        self.a_xyz, self.b_xyz = self._xyz[:, :na].T, self._xyz[:, na:].T  # (a, 3), (b, 3) views
-        self.a_z = self._xyz[2, :na]  # set a's heights (a contiguous view)
-        self.diff = np.empty((3, na, len(b)))
-        self.gap = np.empty((na, len(b)))
+    CHUNK = 256
 
-    def __call__(self, data: mujoco.MjData) -> FloatArray:
-        diff, gap = self.diff, self.gap
-        data.geom_xpos.take(self._ids, 0, self._xyz.T)
-        np.subtract(self._a, self._b, out=diff)
-        np.multiply(diff, diff, out=diff)
-        np.add(diff[0], diff[1], out=gap)
-        np.add(gap, diff[2], out=gap)
-        np.sqrt(gap, out=gap)
-        np.subtract(gap, self.rsum, out=gap)
-        return gap
+    def __init__(self, m: mujoco.MjModel, ids: Sequence[int]) -> None:
+        self.m, self.ids = m, np.array(ids, dtype=np.intp)
+        k = len(self.ids)
+        self.xpos, self.xmat = np.empty((self.CHUNK, k, 3)), np.empty((self.CHUNK, k, 9))
+        self.n = 0
+        self._scratch = mujoco.MjData(m)
+        self._sx, self._sm = self._scratch.geom_xpos, self._scratch.geom_xmat  # views bound once
+        self._row = -1
+
+    def add(self, data: mujoco.MjData) -> bool:
+        """Log the poses in `data`; True when the chunk is full (flush it)."""
+        i = self.n
+        data.geom_xpos.take(self.ids, 0, self.xpos[i])
+        data.geom_xmat.take(self.ids, 0, self.xmat[i])
+        self.n = i + 1
+        return self.n == self.CHUNK
+
+    def exact(self, row: int, g1: int, g2: int, cutoff: float) -> float:
+        if row != self._row:  # one sample's poses, written once for all its pairs
+            self._sx[self.ids] = self.xpos[row]
+            self._sm[self.ids] = self.xmat[row]
+            self._row = row
+        return float(mujoco.mj_geomDistance(self.m, self._scratch, g1, g2, cutoff, None))
+
+    def clear(self) -> None:
+        self.n, self._row = 0, -1
+
+
+def _sphere_gaps(xyz: FloatArray, na: int, rsum: FloatArray) -> FloatArray:
+    """(n, a, b) bounding-sphere gaps |centre a − centre b| − r_a − r_b (a lower bound of each pair's
+    distance) of n samples' centres `xyz` (n, a + b, 3): the first na are set a. The squares are summed
+    as (dx² + dy²) + dz², elementwise."""
+    a, b = xyz[:, :na, None, :], xyz[:, None, na:, :]
+    diff = a - b
+    np.multiply(diff, diff, out=diff)
+    gap = diff[..., 0] + diff[..., 1]
+    gap += diff[..., 2]
+    np.sqrt(gap, out=gap)
+    gap -= rsum
+    return gap
 
 
 class _Distance:
     """Minimum robot–hand distance and overlap count, sampled while the hand is near the TCP.
 
     Geom pairs (hand geoms without the barrier's sensor × arm and gripper geoms) are screened by
-    bounding spheres (preallocated arrays); pairs within EXACT get `mj_geomDistance`, the others count
-    with their bounding-sphere gap, a lower bound of their distance.
+    bounding spheres; pairs within EXACT get `mj_geomDistance`, the others count with their
+    bounding-sphere gap, a lower bound of their distance. The loop logs the samples' poses
+    (`_PoseLog`); they are evaluated a chunk at a time, and read after `flush`.
     """
 
     def __init__(self, m: mujoco.MjModel, hand_body: int, grasp_site: int, tcp_site: int) -> None:
         hand, robot = _distance_geoms(m, hand_body)
-        self.m = m
-        self.gaps = _SphereGaps(m, hand, robot)
-        self.hand_ids, self.robot_ids = self.gaps.a_ids, self.gaps.b_ids
-        self._hand_list, self._robot_list = self.hand_ids.tolist(), self.robot_ids.tolist()  # ints for the loop
+        self.log = _PoseLog(m, hand + robot)
+        self.na = len(hand)
+        self.rsum = m.geom_rbound[hand][:, None] + m.geom_rbound[robot][None, :]
+        self._hand_list, self._robot_list = hand, robot
         self.sites = grasp_site, tcp_site
         self.minimum = math.inf
         self.contacts = 0
@@ -347,30 +368,63 @@ class _Distance:
     def update(self, data: mujoco.MjData) -> None:
         gx, tx = data.site_xpos[self.sites[0]], data.site_xpos[self.sites[1]]
         dx, dy, dz = gx[0] - tx[0], gx[1] - tx[1], gx[2] - tx[2]
-        if dx * dx + dy * dy + dz * dz >= NEAR * NEAR:
+        if dx * dx + dy * dy + dz * dz < NEAR * NEAR and self.log.add(data):
+            self.flush()
+
+    def flush(self) -> None:
+        """Evaluate the logged samples: each sample's lowest gap if it is ≥ EXACT, else the exact
+        distances of its pairs within EXACT."""
+        log = self.log
+        if log.n == 0:
             return
-        gap = self.gaps(data)
-        lower = float(gap.min())
-        if lower >= EXACT:
-            self.minimum = min(self.minimum, lower)
-            return
+        gap = _sphere_gaps(log.xpos[: log.n], self.na, self.rsum)
+        lower = gap.reshape(log.n, -1).min(axis=1)
+        far = lower >= EXACT
+        if far.any():
+            self.minimum = min(self.minimum, float(lower[far].min()))
         hand_ids, robot_ids = self._hand_list, self._robot_list
-        rows, cols = np.nonzero(gap < EXACT)
-        for ia, ib in zip(rows.tolist(), cols.tolist(), strict=True):
-            dist = mujoco.mj_geomDistance(self.m, data, hand_ids[ia], robot_ids[ib], EXACT, None)
+        rows, ia, ib = np.nonzero((gap < EXACT) & ~far[:, None, None])
+        for r, a, b in zip(rows.tolist(), ia.tolist(), ib.tolist(), strict=True):
+            dist = log.exact(r, hand_ids[a], robot_ids[b], EXACT)
             self.minimum = min(self.minimum, dist)
             if dist < 0.0:
                 self.contacts += 1
+        log.clear()
+
+
+def _static_bounds(m: mujoco.MjModel, geoms: Sequence[int], pos: FloatArray, mat: FloatArray,
+                   points: FloatArray) -> FloatArray:
+    """(n, a, len(geoms)) lower bounds of the signed distance (< 0: inside) from points (n, a, 3) to
+    static geoms with world poses `pos` (k, 3), `mat` (k, 9): a box's and a sphere's own, a capsule's,
+    a cylinder's by the capsule about its axis (which contains it); other types by their bounding
+    sphere."""
+    out = np.empty((*points.shape[:2], len(geoms)))
+    for j, g in enumerate(geoms):
+        local = (points - pos[j]) @ mat[j].reshape(3, 3)  # the points in the geom's frame
+        size, kind = m.geom_size[g], int(m.geom_type[g])
+        if kind == int(mujoco.mjtGeom.mjGEOM_BOX):  # the signed distance: outside, and inside (< 0)
+            q = np.abs(local) - size
+            out[..., j] = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+        elif kind in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
+            axis = np.clip(local[..., 2], -size[1], size[1])
+            out[..., j] = np.sqrt(local[..., 0] ** 2 + local[..., 1] ** 2 + (local[..., 2] - axis) ** 2) - size[0]
+        elif kind == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+            out[..., j] = np.linalg.norm(local, axis=-1) - size[0]
+        else:
+            out[..., j] = np.linalg.norm(local, axis=-1) - m.geom_rbound[g]
+    return out
 
 
 class _HandClearance:
     """The hand's deepest penetration into the scenery: the static parts (table, tower stand, light
-    barrier, bolt tray), the human's own body and every cube but the one it holds, sampled (every
-    HAND_EVERY ticks) with the poses in `data`.
+    barrier, bolt tray, chute, robot plate), the human's own body and chair, the chute's escapement and
+    every cube but the one it holds, sampled (every HAND_EVERY ticks) with the poses in `data`.
 
-    Pairs are screened by bounding spheres; those that overlap get `mj_geomDistance` (only a
-    penetration counts, so the figure is 0 m while nothing overlaps). The cubes are not in it (the
-    hand carries and places them).
+    Pairs are screened by bounds of their distance (the hand geoms' bounding spheres against the
+    large static geoms' boxes and capsules, against the others' bounding spheres); those whose bound
+    is below 0 get `mj_geomDistance` (only a penetration counts, so the figure is 0 m while nothing
+    overlaps). The loop logs the samples' poses (`_PoseLog`), evaluated a chunk at a time; read
+    `penetration` after `flush`.
     """
 
     def __init__(self, m: mujoco.MjModel, hand_body: int) -> None:
@@ -379,55 +433,56 @@ class _HandClearance:
         bodies = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in (*SCENERY_BODIES, "human")}
         hand = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == hand_body]
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
-        # not the floor (a plane), the beam (light) or the bolts (the hand takes them from the tray)
+        # not the floor (a plane: the table top is above it), the beam (light) or the bolts (the hand
+        # takes them from the tray)
         other = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in bodies
                  and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
                  and names[g] != "barrier_beam" and not names[g].startswith("bolt_")]
-        # the large boxes (table top and its mat, legs, chute, chair): the hand stays above the table
-        # top, which is checked as a height (in `update`); the others are out of its reach
-        big = [g for g in other if m.geom_rbound[g] > 0.2]
-        other = [g for g in other if g not in big]
+        # the large static geoms (table top, mat, legs, chute, chair, the human's torso and arm): their
+        # bounding spheres would overlap the hand's at nearly every sample, so they get tight bounds
+        static = [g for g in other if m.geom_rbound[g] > 0.2 and int(m.geom_bodyid[g]) in bodies
+                  and int(m.body_weldid[m.geom_bodyid[g]]) == 0]
+        other = [g for g in other if g not in static]
         # the cubes (the tower's, the shelf's, the chute's, the one in the gripper): all but the one in
         # the hand, which `update` is told
         cubes = [g for g in range(m.ngeom) if names[g].startswith("cube_") and names[g].endswith("_box")]
         self.cube_col = {g: len(other) + i for i, g in enumerate(cubes)}
         other = other + cubes
-        top = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
-        mat = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "human_mat")
-        self.table = [g for g in (top, mat) if g >= 0]
-        if any(int(m.body_weldid[m.geom_bodyid[g]]) != 0 for g in self.table):
-            raise ValueError("the table top and the mat must be static (welded to the world)")
         self.m = m
-        self.gaps = _SphereGaps(m, hand, other)
-        self.hand_ids, self.other_ids = self.gaps.a_ids, self.gaps.b_ids
-        self._hand_list, self._other_list = self.hand_ids.tolist(), self.other_ids.tolist()  # ints for the loop
-        self.hand_r = m.geom_rbound[self.hand_ids]
-        self._low = np.empty(len(self.hand_ids))
-        self._tops: list[tuple[int, float]] | None = None
+        self.log = _PoseLog(m, hand + other + static)
+        self.na, self.nb = len(hand), len(other)
+        self.rsum = m.geom_rbound[hand][:, None] + m.geom_rbound[other][None, :]
+        self._hand_list, self._other_list, self._static_list = hand, other, static
+        self.hand_r = m.geom_rbound[hand]
+        self._held = np.empty(_PoseLog.CHUNK, dtype=np.intp)  # each sample's held cube's column (-1: none)
         self.minimum = 0.0
 
     def update(self, data: mujoco.MjData, held_geom: int = -1) -> None:
-        gap = self.gaps(data)
-        if held_geom in self.cube_col:
-            gap[:, self.cube_col[held_geom]] = math.inf
-        # only penetration counts: pairs whose bounds overlap get the exact distance
-        hand_ids, m = self._hand_list, self.m
-        if self._tops is None:  # the table top and the mat are static: their top faces' heights, once
-            self._tops = [(g, float(data.geom_xpos[g][2] + m.geom_size[g][2])) for g in self.table]
-        low = np.subtract(self.gaps.a_z, self.hand_r, out=self._low)  # the hand geoms' lowest points
-        lowest = float(low.min())
-        for g, top in self._tops:  # against the (level) table top and mat
-            if lowest < top:
-                for ia in np.nonzero(low < top)[0].tolist():
-                    d = mujoco.mj_geomDistance(m, data, hand_ids[ia], g, EXACT, None)
-                    self.minimum = min(self.minimum, d)
-        if float(gap.min()) >= 0.0:
+        self._held[self.log.n] = self.cube_col.get(held_geom, -1)
+        if self.log.add(data):
+            self.flush()
+
+    def flush(self) -> None:
+        """Evaluate the logged samples: the pairs whose bounds are below 0, by their exact distances."""
+        log, m = self.log, self.m
+        n, na, nb = log.n, self.na, self.nb
+        if n == 0:
             return
-        other_ids = self._other_list
-        rows, cols = np.nonzero(gap < 0.0)
-        for ia, ib in zip(rows.tolist(), cols.tolist(), strict=True):
-            d = mujoco.mj_geomDistance(m, data, hand_ids[ia], other_ids[ib], EXACT, None)
-            self.minimum = min(self.minimum, d)
+        hand_ids, other_ids, static_ids = self._hand_list, self._other_list, self._static_list
+        xyz = log.xpos[:n]
+        if static_ids:  # static: their poses are the same at every sample
+            bound = _static_bounds(m, static_ids, log.xpos[0, na + nb :], log.xmat[0, na + nb :], xyz[:, :na])
+            bound -= self.hand_r[:, None]
+            for r, a, b in zip(*(x.tolist() for x in np.nonzero(bound < 0.0)), strict=True):
+                self.minimum = min(self.minimum, log.exact(r, hand_ids[a], static_ids[b], EXACT))
+        gap = _sphere_gaps(xyz[:, : na + nb], na, self.rsum)
+        held = self._held[:n]
+        has = np.nonzero(held >= 0)[0]
+        gap[has, :, held[has]] = math.inf
+        rows, ia, ib = np.nonzero(gap < 0.0)
+        for r, a, b in zip(rows.tolist(), ia.tolist(), ib.tolist(), strict=True):
+            self.minimum = min(self.minimum, log.exact(r, hand_ids[a], other_ids[b], EXACT))
+        log.clear()
 
     @property
     def penetration(self) -> float:
@@ -1097,6 +1152,8 @@ class PhysicsEpisode:
         if self.raise_on_warnings:
             check_warnings(data)
         gaps, distance = self.grasp_gaps, self.distance
+        distance.flush()
+        self.hand_clearance.flush()
         return PhysicsStats(
             limit_ratio_velocity=vr, limit_ratio_acceleration=ar, limit_ratio_jerk=jr,
             planned_limit_ratio_velocity=pvr, planned_limit_ratio_acceleration=par, planned_limit_ratio_jerk=pjr,

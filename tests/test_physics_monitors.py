@@ -1,0 +1,121 @@
+"""The physics episode's distance figures against a brute-force evaluation of the same samples.
+
+The runner screens geom pairs by bounding spheres and evaluates its samples a chunk at a time
+(`episode.physics._PoseLog`); here an observer computes `mj_geomDistance` of every pair, on the live
+state, at the same ticks — the figures must be equal, bit for bit, where they are exact distances.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import pytest
+
+from jahir_sim.episode import physics as episode
+from jahir_sim.scenario import load_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def _name(m: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
+    return mujoco.mj_id2name(m, obj, i) or ""
+
+
+class BruteForce:
+    """At every tick (record_hz = 1 / control_dt): the runner's sampling ticks, every pair."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.minimum, self.contacts, self.deepest = np.inf, 0, 0.0
+        self.samples = [0, 0]
+
+    def on_start(self, cell: Any, data: mujoco.MjData) -> None:
+        m = self.m = cell.model
+        body = [_name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])) for g in range(m.ngeom)]
+        names = [_name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(m.ngeom)]
+        hand = [g for g in range(m.ngeom) if body[g] == "hand"]
+        self.hand_visible = [g for g in hand if int(m.geom_group[g]) != 5]  # not the barrier's sensor box
+        self.robot = [g for g in range(m.ngeom) if body[g].startswith(("robot/", "gripper/"))]
+        # everything else the hand could run into: all but the hand, the robot, the floor, the beam,
+        # the bolts (the hand takes them) and the cubes' decoration; the cube the hand holds is left out
+        self.scenery = [g for g in range(m.ngeom) if g not in hand and g not in self.robot
+                        and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
+                        and names[g] != "barrier_beam" and not names[g].startswith("bolt_")
+                        and not body[g].endswith("_holes")]
+        self.names = names
+        self.worst: tuple[float, str, str] = (0.0, "", "")
+        self.cube_geom = {c: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"cube_{c}_box")
+                          for c in range(len(cell.handles.cube_body_ids))}
+        self.welds = cell.handles.hand_weld_ids
+        self.sites = cell.handles.site["hand/grasp"], cell.handles.site["gripper/tcp"]
+
+    def on_tick(self, t: float, data: mujoco.MjData, blocked: bool) -> None:
+        m, tick = self.m, round(t / self.dt)
+        near = np.sum((data.site_xpos[self.sites[0]] - data.site_xpos[self.sites[1]]) ** 2) < episode.NEAR ** 2
+        if tick % episode.DISTANCE_EVERY == 0 and near:
+            self.samples[0] += 1
+            for a in self.hand_visible:
+                for b in self.robot:
+                    d = mujoco.mj_geomDistance(m, data, a, b, episode.EXACT, None)
+                    self.minimum = min(self.minimum, d)
+                    self.contacts += d < 0.0
+        if tick % episode.HAND_EVERY == 0:
+            self.samples[1] += 1
+            held = {self.cube_geom[c] for c, w in enumerate(self.welds) if data.eq_active[w]}
+            for a in self.hand_visible:
+                for b in self.scenery:
+                    if b not in held:
+                        d = mujoco.mj_geomDistance(m, data, a, b, episode.EXACT, None)
+                        self.deepest = min(self.deepest, d)
+                        if d < self.worst[0]:
+                            self.worst = (d, self.names[a], self.names[b])
+
+
+@pytest.mark.parametrize("name", ["nominal", "policy_online"])
+def test_robot_hand_distance_and_hand_clearance_equal_every_pair_at_the_sampled_ticks(name: str) -> None:
+    scenario = load_scenario(SCENARIOS / f"{name}.toml", ["task.towers=1"])
+    scenario.physics.record_hz = 1.0 / scenario.physics.control_dt
+    brute = BruteForce(scenario.physics.control_dt)
+    summary = episode.run_physics_episode(scenario, scenario.seed, [brute]).summary
+    assert brute.samples[0] > 2 * episode._PoseLog.CHUNK and brute.samples[1] > episode._PoseLog.CHUNK  # flushed
+    # the closest approach is within EXACT (2 cm), so the figure is an exact distance, not a bound
+    assert brute.minimum < episode.EXACT
+    assert summary["min_robot_hand_distance"] == brute.minimum
+    assert summary["robot_hand_contacts"] == brute.contacts == 0
+    # the hand's deepest overlap (the thumb into the bolt tray's wall: a penetration, ≈ 1.5 mm)
+    assert brute.deepest < 0.0
+    assert summary["hand_scenery_penetration_max"] == -brute.deepest, brute.worst
+
+
+def test_static_bounds_are_lower_bounds_of_the_exact_distance() -> None:
+    """The hand clearance's screen for large static geoms: at most every point's exact signed distance
+    to a box, a capsule, a cylinder and a sphere (a tiny sphere probe, `mj_geomDistance`; < 0 inside),
+    and equal to it for the box, the capsule and the sphere."""
+    xml = """<mujoco><worldbody>
+      <geom name="box" type="box" size="0.1 0.05 0.2" pos="0.1 0.2 0.3" euler="0.3 0.2 0.1"/>
+      <geom name="capsule" type="capsule" size="0.04 0.15" pos="-0.2 0 0.1" euler="1.0 0.2 0"/>
+      <geom name="cylinder" type="cylinder" size="0.06 0.1" pos="0 -0.3 0" euler="0 0.5 0.4"/>
+      <geom name="sphere" type="sphere" size="0.07" pos="0.3 -0.1 -0.2"/>
+      <body name="probe" mocap="true"><geom name="probe" type="sphere" size="1e-9"/></body>
+    </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    geoms = [0, 1, 2, 3]
+    rng = np.random.default_rng(7)
+    points = rng.uniform(-0.5, 0.6, (400, 1, 3))
+    bound = episode._static_bounds(m, geoms, d.geom_xpos[geoms].copy(), d.geom_xmat[geoms].copy(), points)
+    inside = 0
+    for i, p in enumerate(points[:, 0]):
+        d.mocap_pos[0] = p
+        mujoco.mj_kinematics(m, d)
+        for j, g in enumerate(geoms):
+            exact = mujoco.mj_geomDistance(m, d, 4, g, 10.0, None) + 1e-9  # to the probe's centre
+            assert bound[i, 0, j] <= exact + 1e-9, (i, j)
+            if j in (0, 1, 3):  # the box's, the capsule's and the sphere's are their exact distances
+                assert bound[i, 0, j] == pytest.approx(exact, abs=1e-6)
+            inside += exact < 0
+    assert inside > 5
