@@ -106,16 +106,26 @@ def test_static_bounds_are_lower_bounds_of_the_exact_distance() -> None:
     mujoco.mj_kinematics(m, d)
     geoms = [0, 1, 2, 3]
     rng = np.random.default_rng(7)
-    points = rng.uniform(-0.5, 0.6, (400, 1, 3))
-    bound = episode._static_bounds(m, geoms, d.geom_xpos[geoms].copy(), d.geom_xmat[geoms].copy(), points)
+    points = rng.uniform(-0.5, 0.6, (100, 4, 3))  # 100 samples of 4 points
+    bound = episode._StaticBounds(m, geoms, d.geom_xpos[geoms].copy(), d.geom_xmat[geoms].copy())(points)
+    assert bound.shape == (100, 4, 4)
     inside = 0
-    for i, p in enumerate(points[:, 0]):
-        d.mocap_pos[0] = p
+    for i, k in np.ndindex(points.shape[:2]):
+        d.mocap_pos[0] = points[i, k]
         mujoco.mj_kinematics(m, d)
         for j, g in enumerate(geoms):
             exact = mujoco.mj_geomDistance(m, d, 4, g, 10.0, None) + 1e-9  # to the probe's centre
-            assert bound[i, 0, j] <= exact + 1e-9, (i, j)
+            assert bound[i, k, j] <= exact + 1e-9, (i, k, j)
             if j in (0, 1, 3):  # the box's, the capsule's and the sphere's are their exact distances
-                assert bound[i, 0, j] == pytest.approx(exact, abs=1e-6)
+                assert bound[i, k, j] == pytest.approx(exact, abs=1e-6)
             inside += exact < 0
     assert inside > 5
+    # the screen of a rigid set of points by a ball first finds the same (sample, point, geom) triples
+    radii = np.array([0.01, 0.02, 0.0, 0.05])
+    reach = float((np.linalg.norm(points - points[:, :1], axis=-1) + radii).max())
+    found = episode._StaticBounds(m, geoms, d.geom_xpos[geoms].copy(), d.geom_xmat[geoms].copy()).near(
+        points[:, 0], reach, points, radii)
+    expected = np.nonzero(bound - radii[None, :, None] < 0.0)
+    assert sorted(zip(*(x.tolist() for x in found), strict=True)) == sorted(
+        zip(*(x.tolist() for x in expected), strict=True))
+    assert len(expected[0]) > 10

@@ -334,13 +334,14 @@ class _PoseLog:
 
 def _sphere_gaps(xyz: FloatArray, na: int, rsum: FloatArray) -> FloatArray:
     """(n, a, b) bounding-sphere gaps |centre a − centre b| − r_a − r_b (a lower bound of each pair's
-    distance) of n samples' centres `xyz` (n, a + b, 3): the first na are set a. The squares are summed
-    as (dx² + dy²) + dz², elementwise."""
-    a, b = xyz[:, :na, None, :], xyz[:, None, na:, :]
-    diff = a - b
+    distance) of n samples' centres `xyz` (n, a + b, 3): the first na are set a. Computed coordinate by
+    coordinate (contiguous arrays), the squares summed as (dx² + dy²) + dz²."""
+    c = np.ascontiguousarray(xyz.transpose(2, 0, 1))  # (3, n, a + b)
+    diff = c[:, :, :na, None] - c[:, :, None, na:]  # (3, n, a, b)
     np.multiply(diff, diff, out=diff)
-    gap = diff[..., 0] + diff[..., 1]
-    gap += diff[..., 2]
+    gap = diff[0]
+    gap += diff[1]
+    gap += diff[2]
     np.sqrt(gap, out=gap)
     gap -= rsum
     return gap
@@ -392,27 +393,54 @@ class _Distance:
         log.clear()
 
 
-def _static_bounds(m: mujoco.MjModel, geoms: Sequence[int], pos: FloatArray, mat: FloatArray,
-                   points: FloatArray) -> FloatArray:
-    """(n, a, len(geoms)) lower bounds of the signed distance (< 0: inside) from points (n, a, 3) to
-    static geoms with world poses `pos` (k, 3), `mat` (k, 9): a box's and a sphere's own, a capsule's,
-    a cylinder's by the capsule about its axis (which contains it); other types by their bounding
-    sphere."""
-    out = np.empty((*points.shape[:2], len(geoms)))
-    for j, g in enumerate(geoms):
-        local = (points - pos[j]) @ mat[j].reshape(3, 3)  # the points in the geom's frame
-        size, kind = m.geom_size[g], int(m.geom_type[g])
-        if kind == int(mujoco.mjtGeom.mjGEOM_BOX):  # the signed distance: outside, and inside (< 0)
-            q = np.abs(local) - size
-            out[..., j] = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
-        elif kind in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
-            axis = np.clip(local[..., 2], -size[1], size[1])
-            out[..., j] = np.sqrt(local[..., 0] ** 2 + local[..., 1] ** 2 + (local[..., 2] - axis) ** 2) - size[0]
-        elif kind == int(mujoco.mjtGeom.mjGEOM_SPHERE):
-            out[..., j] = np.linalg.norm(local, axis=-1) - size[0]
-        else:
-            out[..., j] = np.linalg.norm(local, axis=-1) - m.geom_rbound[g]
-    return out
+class _StaticBounds:
+    """Lower bounds of the signed distance (< 0: inside) from points to static geoms (world poses fixed):
+    a box's and a sphere's own, a capsule's, a cylinder's by the capsule about its axis (which contains
+    it); other types by their bounding sphere."""
+
+    def __init__(self, m: mujoco.MjModel, geoms: Sequence[int], pos: FloatArray, mat: FloatArray) -> None:
+        ids = list(geoms)
+        self.k = len(ids)
+        self.pos, self.rot = pos.copy(), mat.reshape(-1, 3, 3).copy()  # columns: the geoms' axes
+        self.rot_all = np.concatenate(list(self.rot), axis=1)  # (3, 3k): local = Rᵀ (p − c) = p R − c R
+        self.offset = np.einsum("gi,gij->gj", self.pos, self.rot).ravel()
+        kinds, size = m.geom_type[ids], m.geom_size[ids]
+        self.box = kinds == int(mujoco.mjtGeom.mjGEOM_BOX)
+        axial = np.isin(kinds, [int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)])
+        sphere = kinds == int(mujoco.mjtGeom.mjGEOM_SPHERE)
+        # boxes: |max(|x| − h, 0)| + min(max(|x| − h), 0); round ones: |x − clamp(x, −l, l)| − r with
+        # l = (0, 0, half-length) along a capsule's or cylinder's axis, 0 for a sphere and the rest
+        self.half = np.where(self.box[:, None], size, 0.0)
+        self.length = np.zeros((self.k, 3))
+        self.length[axial, 2] = size[axial, 1]
+        self.radius = np.where(axial | sphere, size[:, 0], m.geom_rbound[ids])
+
+    def _bound(self, local: FloatArray, g: NDArray[np.intp] | slice) -> FloatArray:
+        """Bounds of points `local` (..., 3) in the frames of geoms `g` (broadcast against local[..., 0])."""
+        q = np.abs(local) - self.half[g]
+        box = np.sqrt(np.square(np.maximum(q, 0.0)).sum(axis=-1)) + np.minimum(q.max(axis=-1), 0.0)
+        off = local - np.clip(local, -self.length[g], self.length[g])
+        round_ = np.sqrt(np.square(off).sum(axis=-1)) - self.radius[g]
+        return np.where(self.box[g], box, round_)
+
+    def __call__(self, points: FloatArray) -> FloatArray:
+        """(n, a, k) bounds for points (n, a, 3), every geom."""
+        n, a, _ = points.shape
+        local = (points.reshape(-1, 3) @ self.rot_all - self.offset).reshape(n, a, self.k, 3)
+        return self._bound(local, slice(None))
+
+    def near(self, centre: FloatArray, reach: float, points: FloatArray,
+             radii: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        """(sample, point, geom) index triples whose bound, less the point's radius, is below 0: a
+        rigid set of points (n, a, 3) within `reach` of a centre (n, 3) is screened by that ball first."""
+        rows, g = np.nonzero(self(centre[:, None, :])[:, 0, :] < reach)
+        if not len(rows):
+            return rows, rows, rows
+        pts = points[rows] - self.pos[g][:, None, :]  # (p, a, 3)
+        local = np.einsum("pai,pij->paj", pts, self.rot[g])
+        bound = self._bound(local, g[:, None]) - radii
+        p, a = np.nonzero(bound < 0.0)
+        return rows[p], a, g[p]
 
 
 class _HandClearance:
@@ -438,10 +466,9 @@ class _HandClearance:
         other = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in bodies
                  and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
                  and names[g] != "barrier_beam" and not names[g].startswith("bolt_")]
-        # the large static geoms (table top, mat, legs, chute, chair, the human's torso and arm): their
-        # bounding spheres would overlap the hand's at nearly every sample, so they get tight bounds
-        static = [g for g in other if m.geom_rbound[g] > 0.2 and int(m.geom_bodyid[g]) in bodies
-                  and int(m.body_weldid[m.geom_bodyid[g]]) == 0]
+        # the static geoms (table, chute, barrier posts, tray, chair, the human's body): bounded by their
+        # shapes (the bounding spheres of the large ones would overlap the hand's at nearly every sample)
+        static = [g for g in other if int(m.body_weldid[m.geom_bodyid[g]]) == 0]
         other = [g for g in other if g not in static]
         # the cubes (the tower's, the shelf's, the chute's, the one in the gripper): all but the one in
         # the hand, which `update` is told
@@ -454,6 +481,11 @@ class _HandClearance:
         self.rsum = m.geom_rbound[hand][:, None] + m.geom_rbound[other][None, :]
         self._hand_list, self._other_list, self._static_list = hand, other, static
         self.hand_r = m.geom_rbound[hand]
+        # the hand is one rigid body: all its geoms lie within `reach` of its first geom's centre
+        if len({int(m.geom_bodyid[g]) for g in hand}) != 1:
+            raise ValueError("the hand's geoms must belong to one body")
+        self.reach = float(max(np.linalg.norm(m.geom_pos[g] - m.geom_pos[hand[0]]) + m.geom_rbound[g] for g in hand))
+        self._bounds: _StaticBounds | None = None
         self._held = np.empty(_PoseLog.CHUNK, dtype=np.intp)  # each sample's held cube's column (-1: none)
         self.minimum = 0.0
 
@@ -470,10 +502,11 @@ class _HandClearance:
             return
         hand_ids, other_ids, static_ids = self._hand_list, self._other_list, self._static_list
         xyz = log.xpos[:n]
-        if static_ids:  # static: their poses are the same at every sample
-            bound = _static_bounds(m, static_ids, log.xpos[0, na + nb :], log.xmat[0, na + nb :], xyz[:, :na])
-            bound -= self.hand_r[:, None]
-            for r, a, b in zip(*(x.tolist() for x in np.nonzero(bound < 0.0)), strict=True):
+        if static_ids:
+            if self._bounds is None:  # static: their poses are the same at every sample
+                self._bounds = _StaticBounds(m, static_ids, log.xpos[0, na + nb :], log.xmat[0, na + nb :])
+            near = self._bounds.near(xyz[:, 0], self.reach, xyz[:, :na], self.hand_r)
+            for r, a, b in zip(*(x.tolist() for x in near), strict=True):
                 self.minimum = min(self.minimum, log.exact(r, hand_ids[a], static_ids[b], EXACT))
         gap = _sphere_gaps(xyz[:, : na + nb], na, self.rsum)
         held = self._held[:n]
