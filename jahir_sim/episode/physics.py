@@ -209,7 +209,11 @@ class RobotController:
         self.state = self.FIRST
         self.table: RobotSchedule | None = plan.first
         self.row = 0
-        self.q_cmd: FloatArray = plan.joints["pick_above"]
+        #: the tables played, with the tick each started at (`reference` rebuilds the joint reference)
+        self.played: list[tuple[int, RobotSchedule]] = []
+        # the arm's rates and the gripper in one write where their actuators are adjacent in ctrl
+        self._joined = arm_ctrl.stop == gripper_ctrl and arm_ctrl.step in (None, 1)
+        self._command: FloatArray = np.empty((0, 7))
         self.scheduled = math.inf  # the policy's start of the coming delivery
         self.t_barrier = math.inf
         self.t_ready = math.inf
@@ -218,24 +222,41 @@ class RobotController:
         self._moving = False
         self.drop_stop = False  # this tick the chute's end stop drops (the gripper holds the cube)
 
-    def write(self, ctrl: FloatArray) -> None:
-        """Write the command for the coming tick into `data.ctrl`: the set-point's rate through the
-        tick (MuJoCo integrates it at every physics step) and the gripper; `q_cmd` is the joint
-        reference at the tick's end."""
+    def write(self, ctrl: FloatArray, tick: int) -> None:
+        """Write the command for the coming tick (`tick`, ending at (tick + 1)·dt) into `data.ctrl`:
+        the set-point's rate through the tick (MuJoCo integrates it at every physics step) and the
+        gripper."""
         table = self.table
         if table is not None:
             row = self.row
-            if row == 0 and self.act is not None:
-                self.act[self.arm_act] = table.start
-            ctrl[self.arm] = table.rate[row]
-            ctrl[self.grip] = table.gripper[row]
+            if row == 0:
+                self.played.append((tick, table))
+                if self.act is not None:
+                    self.act[self.arm_act] = table.start
+                if self._joined:
+                    self._command = np.hstack([table.rate, table.gripper[:, None]])
+            if self._joined:
+                ctrl[self.arm.start : self.grip + 1] = self._command[row]
+            else:
+                ctrl[self.arm] = table.rate[row]
+                ctrl[self.grip] = table.gripper[row]
             self.drop_stop = row == table.stop_row
-            self.q_cmd = table.q[row]
             self.row = row + 1
             self._moving = True
         elif self._moving:
             ctrl[self.arm] = 0.0
             self._moving = False
+
+    def reference(self, ticks: int) -> FloatArray:
+        """(ticks, 6) the joint reference at the end of each tick 0 … ticks − 1 (row 0: the start pose):
+        the played tables' rows, held in between."""
+        q = np.full((ticks, 6), np.nan)
+        q[0] = self.plan.joints["pick_above"]
+        for t0, table in self.played:
+            rows = max(0, min(table.ticks, ticks - 1 - t0))
+            q[t0 + 1 : t0 + 1 + rows] = table.q[:rows]
+        held = np.where(np.isnan(q[:, 0]), 0, np.arange(ticks))  # each tick takes the last row written
+        return q[np.maximum.accumulate(held)]
 
     def advance(self, t: float) -> str | None:
         """After a tick ending at t: finish a table, start a due delivery. Returns the event
@@ -312,12 +333,16 @@ class _PoseLog:
         self._scratch = mujoco.MjData(m)
         self._sx, self._sm = self._scratch.geom_xpos, self._scratch.geom_xmat  # views bound once
         self._row = -1
+        self._data: mujoco.MjData | None = None
+        self._gx, self._gm = self._sx, self._sm
 
     def add(self, data: mujoco.MjData) -> bool:
         """Log the poses in `data`; True when the chunk is full (flush it)."""
+        if data is not self._data:  # an MjData attribute is a new array at every access: bind once
+            self._data, self._gx, self._gm = data, data.geom_xpos, data.geom_xmat
         i = self.n
-        data.geom_xpos.take(self.ids, 0, self.xpos[i])
-        data.geom_xmat.take(self.ids, 0, self.xmat[i])
+        self._gx.take(self.ids, 0, self.xpos[i])
+        self._gm.take(self.ids, 0, self.xmat[i])
         self.n = i + 1
         return self.n == self.CHUNK
 
@@ -363,11 +388,16 @@ class _Distance:
         self.rsum = m.geom_rbound[hand][:, None] + m.geom_rbound[robot][None, :]
         self._hand_list, self._robot_list = hand, robot
         self.sites = grasp_site, tcp_site
+        self._data: mujoco.MjData | None = None
+        self._gx = self._tx = np.zeros(3)
         self.minimum = math.inf
         self.contacts = 0
 
     def update(self, data: mujoco.MjData) -> None:
-        gx, tx = data.site_xpos[self.sites[0]], data.site_xpos[self.sites[1]]
+        if data is not self._data:  # the two sites' positions, as views bound once
+            sx = data.site_xpos
+            self._data, self._gx, self._tx = data, sx[self.sites[0]], sx[self.sites[1]]
+        gx, tx = self._gx, self._tx
         dx, dy, dz = gx[0] - tx[0], gx[1] - tx[1], gx[2] - tx[2]
         if dx * dx + dy * dy + dz * dz < NEAR * NEAR and self.log.add(data):
             self.flush()
@@ -877,12 +907,11 @@ class PhysicsEpisode:
 
     def _allocate(self) -> None:
         """The records of the simulated arm (qpos, qvel after every tick: limit ratios and tracking
-        are measured on these, not on the plan) and of the planned one; the step events."""
+        are measured on these, not on the plan; the planned one is `RobotController.reference`); the
+        step events."""
         timing, dur, n_steps, data = self.timing, self.dur, self.n_steps, self.data
         self.ticks_max = int((timing.first_ready + float(np.sum(dur)) + n_steps * (
             timing.deliver + timing.fetch + timing.take + 4.0) + 10.0) / self.dt)  # + 4 s a step: > the hand's floor
-        self.qref = np.empty((self.ticks_max + 1, 6))
-        self.qref[0] = self.plan.joints["pick_above"]
         self.qsim = np.empty((self.ticks_max + 1, 6))
         self.vsim = np.empty((self.ticks_max + 1, 6))
         self.arm_qpos, self.arm_qvel = data.qpos[self.qa : self.qa + 6], data.qvel[self.va : self.va + 6]  # views
@@ -965,11 +994,10 @@ class PhysicsEpisode:
     def _write_commands(self, tick: int) -> None:
         """1. The robot's ctrl row and the hand's mocap row for the tick ending at (tick + 1)·dt."""
         robot = self.robot
-        robot.write(self.ctrl)
+        robot.write(self.ctrl, tick)
         if robot.drop_stop:
             self.work.feeder.drop_stop()
         self.work.feeder.write(tick)
-        self.qref[tick + 1] = robot.q_cmd
         step_plan = self.step_plan
         if step_plan is not None:
             i = tick - step_plan.tick0
@@ -1178,9 +1206,10 @@ class PhysicsEpisode:
 
     def _physics_stats(self) -> PhysicsStats:
         n, dt, limits, data = self.tick + 1, self.dt, self.plan.settings.limits, self.data
-        pvr, par, pjr = limit_ratios(self.qref[:n], dt, limits)
+        qref = self.robot.reference(n)
+        pvr, par, pjr = limit_ratios(qref, dt, limits)
         vr, ar, jr = simulated_limit_ratios(self.vsim[:n], dt, limits)
-        tracking = float(np.abs(self.qsim[:n] - self.qref[:n]).max())
+        tracking = float(np.abs(self.qsim[:n] - qref).max())
         warnings = int(sum(w.number for w in data.warning))
         if self.raise_on_warnings:
             check_warnings(data)
