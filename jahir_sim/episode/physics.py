@@ -209,6 +209,7 @@ class RobotController:
         self.state = self.FIRST
         self.table: RobotSchedule | None = plan.first
         self.row = 0
+        self.end_row = plan.first.ticks  # the table's length (-1: none playing)
         #: the tables played, with the tick each started at (`reference` rebuilds the joint reference)
         self.played: list[tuple[int, RobotSchedule]] = []
         # the arm's rates and the gripper in one write where their actuators are adjacent in ctrl
@@ -262,8 +263,8 @@ class RobotController:
         """After a tick ending at t: finish a table, start a due delivery. Returns the event
         (`"ready"`, `"arrival"`, `"delivery_start"`) or None."""
         table = self.table
-        if table is not None and self.row == table.ticks:
-            self.table, self.row = None, 0
+        if self.row == self.end_row and table is not None:
+            self.table, self.row, self.end_row = None, 0, -1
             if self.act is not None:
                 self.act[self.arm_act] = table.ctrl[-1]
             if self.state == self.DELIVER:
@@ -274,6 +275,7 @@ class RobotController:
             return "ready"
         if self.state == self.READY and t >= self.t_start - 1e-9:
             self.state, self.table, self.row = self.DELIVER, self.plan.deliver, 0
+            self.end_row = self.table.ticks
             return "delivery_start"
         return None
 
@@ -288,6 +290,7 @@ class RobotController:
     def begin_fetch(self, scheduled: float) -> None:
         """The human has taken the cube: release it and fetch the next; `scheduled` is the policy's start."""
         self.state, self.table, self.row = self.FETCH, self.plan.fetch, 0
+        self.end_row = self.table.ticks
         self.scheduled = scheduled
         self.t_barrier = self.t_ready = self.t_start = self.t_arrive = math.inf
 
@@ -941,6 +944,8 @@ class PhysicsEpisode:
         self.t_arrived = math.nan
         self.blocked = False
         self._robot_cubes_key: tuple[int, int, int] = (-1, -1, -1)
+        self._cubes_changed = True  # `_robot_cubes` may have changed since the last tick
+        self._action_ticks: frozenset[int] = frozenset()  # the step plan's release and bolt ticks
         self._decide_online = self.tracker is not None and self.decision_ticks is None
 
     # --- the control tick ---------------------------------------------------------------------------
@@ -972,12 +977,13 @@ class PhysicsEpisode:
         if tick >= self.ticks_max:
             raise RuntimeError(f"episode did not finish within {self.ticks_max * self.dt:.0f} s of simulated time")
         self._write_commands(tick)
-        # the cubes that are the robot's to touch in the coming steps (the cube sensors follow them)
-        key = (self.cube_next, self.work.slide_next, self.cube_in_hand if self.held_geom >= 0 else -1)
-        if key != self._robot_cubes_key:
-            self._robot_cubes_key = key
-            self.cube_contacts.skip_cubes(self._robot_cubes())
-            self.readings.rebuild()
+        if self._cubes_changed:  # a pick, a release or a refill: the cube sensors follow the robot's cubes
+            self._cubes_changed = False
+            key = (self.cube_next, self.work.slide_next, self.cube_in_hand if self.held_geom >= 0 else -1)
+            if key != self._robot_cubes_key:
+                self._robot_cubes_key = key
+                self.cube_contacts.skip_cubes(self._robot_cubes())
+                self.readings.rebuild()
         t_step = _clock()
         _mj_step(self.m, self.data, self.n_sub)
         self.step_time += _clock() - t_step
@@ -1014,9 +1020,10 @@ class PhysicsEpisode:
         if not contacts_at_rest:
             self.cube_contacts.count()
             self.scenery.update()
-        if (sp is not None and (tick == sp.release_tick or tick in sp.bolt_ticks)
+        if (sp is not None and tick in self._action_ticks
                 and self.work.hand_actions(tick, self.k, sp, self.cube_in_hand)):
             self.held_geom = -1
+            self._cubes_changed = True
         if self.tracker is not None:
             self.tracker.take(tick, self.grasp_xpos)
         if beam_at_rest:  # the beam was clear at every physics step of the tick
@@ -1067,6 +1074,7 @@ class PhysicsEpisode:
         what = robot.advance(t)
         if what == "ready":
             self.work.refill_chute(self.tick)
+            self._cubes_changed = True
             if decide:
                 _online_decide(self.tracker, robot, t, self.obs.event)
             what = robot.advance(t)  # a delivery due at once starts at this tick
@@ -1118,6 +1126,7 @@ class PhysicsEpisode:
         self.k = k = k + 1
         self.cube_in_hand = cube
         self.cube_next += 1
+        self._cubes_changed = True
         self.h.hand_grasp(self.m, self.data, cube)
         self.held_geom = self.cube_geom[cube]
         self.t_pick, self.tick_pick = t, tick
@@ -1166,6 +1175,7 @@ class PhysicsEpisode:
         line = None if self.lines is None else float(self.lines[k])
         self.step_plan = self.agent.plan_step(tick, float(self.dur[k]), int(self.u[k]), self.tower_cubes, offset,
                                               turn, line, self.pause_fraction)
+        self._action_ticks = frozenset((self.step_plan.release_tick, *self.step_plan.bolt_ticks))
 
     def _watch(self, tick: int, t: float) -> None:
         """6. Observers at the recording rate, the robot–hand distance and the hand's clearance; the
