@@ -61,6 +61,11 @@ class Escapement:
                               left_open[None, :] - travel, right_open[None, :] + travel], axis=1)
         self.wake = down | (t > o0 + 1e-9)  # while the cubes are to slide
         self.pin_down = down
+        # per row, as Python values for the loop: wake the cubes; the pin moves (its collision switches)
+        self._wake_rows = self.wake.tolist()
+        self._pin_moves = [True, *(down[1:] != down[:-1]).tolist()]
+        self._pin_up = (~down).tolist()
+        self._mocap_pos = data.mocap_pos  # a view, bound once
         self.tick0, self.end = 0, 0
         self.cubes: list[tuple[int, int]] = []
 
@@ -81,18 +86,19 @@ class Escapement:
         """The mechanism's pose for the tick ending at (tick + 1)·dt (nothing when no cycle runs)."""
         if tick < self.end:
             i = tick - self.tick0
-            self.data.mocap_pos[self.ids] = self.rows[i]
+            self._mocap_pos[self.ids] = self.rows[i]
             if i == 0:
                 self._collides(self.stop_geom, True)
-            if i == 0 or self.pin_down[i] != self.pin_down[i - 1]:
-                self._collides(self.pin_geom, not self.pin_down[i])
-            if self.wake[i]:
+            if self._pin_moves[i]:
+                self._collides(self.pin_geom, self._pin_up[i])
+            if self._wake_rows[i]:
                 _wake(self.data, self.cubes)
 
 
 def _wake(data: mujoco.MjData, cubes: list[tuple[int, int]]) -> None:
     """Wake the sleeping ones of these cubes ((tree, qpos address) each): MuJoCo wakes a sleeping
     tree (and its island) whose qpos was changed; a 1 nm shift along its height does that."""
+    asleep = data.tree_asleep
     for tree, adr in cubes:
-        if data.tree_asleep[tree] >= 0:
+        if asleep[tree] >= 0:
             data.qpos[adr + 2] += 1e-9

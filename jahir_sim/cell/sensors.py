@@ -164,7 +164,7 @@ class LightBarrier:
         """
         if data is self._bound and n_steps == self._n_steps == self.samples:
             # every tick: both sensors' readings as floats (numpy calls on ten numbers cost more)
-            vals = self._history[self._idx].tolist()
+            vals = self._history.take(self._idx).tolist()
             span = self.span
             fwd, back = vals[:n_steps], vals[n_steps:]
             hit_fwd = [x for x in fwd if 0.0 <= x <= span]
@@ -434,7 +434,7 @@ class TickReadings:
         self._rest_sum = -float(len(beam))
 
     def read(self) -> tuple[bool, bool]:
-        now = self._history[self._idx]
+        now = self._history.take(self._idx)  # (`take`: faster than indexing, the same values)
         if float(self._both.dot(now)) == self._rest_sum:
             return True, True
         n = self._split
