@@ -29,7 +29,9 @@ The physics figures are medians of `--repeats` interleaved (episode, bare replay
 this thread's CPU time (the runner's own clock is pointed at it; wall clock beside it): on a shared
 machine another job's time slices do not count. The ratios printed (in-run mj_step / bare replay per
 physics step, the real-time factor) are measured in the same run. MuJoCo's timers (section 4) run on
-the wall clock.
+the wall clock. After each pair the episode runs once more on the runner's own clock (perf_counter):
+its episode / mj_step ratio has no clock system calls in the loop (the CPU-time runs have two a tick,
+≈ 1 µs), but counts another job's time slices — the figure for a quiet machine.
 `--physics-only` skips sections 2 and 3.
 
 Prints measured figures only; targets are compared in docs/benchmarks.md, never asserted in tests.
@@ -271,6 +273,13 @@ def main() -> None:
         def on_profile(self, mj_step_time: float, wall_time: float) -> None:
             profiles.append((wall_time, mj_step_time))
 
+    wall_profiles: list[float] = []
+    wall_steps: list[float] = []
+
+    class _WallProfile:
+        def on_profile(self, mj_step_time: float, wall_time: float) -> None:
+            wall_steps.append(mj_step_time)
+
     rec = _Commands()
     scenario_rec = scenario.model_copy(deep=True)
     scenario_rec.physics.record_hz = 1.0 / scenario.physics.control_dt
@@ -295,6 +304,9 @@ def main() -> None:
             episode_module._clock = time.perf_counter
         walls.append(time.perf_counter() - w0)
         bares.append(_bare(rec.model, rec.start, ctrl, mocap, n_sub))
+        # the same episode on the runner's own clock (perf_counter: no system call in the loop, but
+        # another job's time slices count: meaningful on a quiet machine)
+        wall_profiles.append(run_physics_episode(scenario, seed, [_WallProfile()]).summary["wall_time"])
     assert result is not None
     wall = statistics.median(walls)
     cpu = statistics.median(p[0] for p in profiles)  # the episode's CPU time
@@ -314,7 +326,11 @@ def main() -> None:
     print(f"  mj_step inside the run {in_loop:8.3f} s CPU ({in_loop / steps * 1e6:.1f} µs per physics step)")
     print(f"  bare mj_step replay    {bare:8.3f} s CPU ({bare / n_bare * 1e6:.1f} µs per physics step, {n_bare} steps)"
           f"   wall {bare_wall:.3f} s")
-    print(f"  episode / its mj_step  {cpu / in_loop:8.3f}×   (target ≤ 1.10×)")
+    print(f"  episode / its mj_step  {cpu / in_loop:8.3f}×   (target ≤ 1.10×; CPU time, two clock system calls a "
+          f"tick included)")
+    by_wall = [w / m for w, m in zip(wall_profiles, wall_steps, strict=True)]
+    print(f"  episode / its mj_step  {statistics.median(by_wall):8.3f}×   by the runner's own wall clock "
+          f"(range {min(by_wall):.3f}–{max(by_wall):.3f}; a quiet machine's figure)")
     print(f"  in-run mj_step / bare replay, per physics step: {statistics.median(step_ratios):.3f}× (target ≤ 1.3×; "
           f"range {min(step_ratios):.3f}–{max(step_ratios):.3f}; the replay has no welds or teleports)")
     print(f"  real-time factor       {result.summary['makespan'] / cpu:.1f}× by CPU time, "
