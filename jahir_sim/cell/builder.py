@@ -96,6 +96,10 @@ _SITE_GROUP = 4
 #: The chute's end stop and the escapement's pin as they collide (switched off while they are down,
 #: `_escapement`), hidden: their kinematic copies show where they are.
 SWITCHED_GROUP = 3
+#: The gripper pads' contact time constant (assets/gripper/gripper.xml: solref 4 ms, critically damped).
+PAD_TIMECONST = 0.004
+#: The largest damping rate times the timestep the pads' contacts get (`pad_solref`).
+PAD_DAMPING_STEP = 1.5
 
 _BOX = mujoco.mjtGeom.mjGEOM_BOX
 _CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
@@ -382,6 +386,21 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
                         objname=site, nsample=cfg.sensor_history, intprm=[1, 0, 0])  # data: the distance only
 
 
+def pad_solref(timestep: float) -> list[float]:
+    """The gripper pads' contact solref at a physics timestep: the 4 ms critically damped contact of
+    gripper.xml (stiffness 1/tc², damping 2/tc) while tc ≥ 2·timestep. Beyond, MuJoCo's refsafe would
+    make it a 2·timestep contact (10 ms at 5 ms steps) with 2.5× less damping, and the damping is what
+    keeps the held cube from rolling between the pads (measured with `scripts/grasp_drift.py`: 2 ms
+    steps with the pads at 10 ms drift 4.0 mm, at direct (-6250, -500) — 10 ms stiffness, 4 ms damping
+    — 1.06 mm, as at 4 ms; at 5 ms steps the cube drops with the clamped contact). So past the clamp
+    the contact is given in MuJoCo's direct form (-stiffness, -damping): the stiffness refsafe would
+    give, 1/(2·timestep)², and the damping 2/tc capped at PAD_DAMPING_STEP/timestep (1.75/timestep and
+    more made the grasp unstable at 5 ms)."""
+    if PAD_TIMECONST >= 2 * timestep:
+        return [PAD_TIMECONST, 1.0]
+    return [-1.0 / (2 * timestep) ** 2, -min(2.0 / PAD_TIMECONST, PAD_DAMPING_STEP / timestep)]
+
+
 def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
     """The cell as an (uncompiled) spec, with keyframe `home`. See `build_cell` for the compiled form."""
     cfg = config or CellConfig()
@@ -429,6 +448,8 @@ def build_spec(config: CellConfig | None = None) -> mujoco.MjSpec:
     spec.attach(arm, prefix="robot/", frame=mount)
     gripper = load_part("gripper/gripper.xml")
     spec.attach(gripper, prefix="gripper/", site=spec.site("robot/flange"))
+    for side in ("left", "right"):
+        spec.geom(f"gripper/finger_{side}_pad").solref = pad_solref(cfg.timestep)
     spec.site("robot/flange").name = "flange"
     spec.site("robot/robot_base").name = "robot_base"
 
