@@ -99,7 +99,7 @@ SWITCHED_GROUP = 3
 #: The gripper pads' contact time constant (assets/gripper/gripper.xml: solref 4 ms, critically damped).
 PAD_TIMECONST = 0.004
 #: The largest damping rate times the timestep the pads' contacts get (`pad_solref`).
-PAD_DAMPING_STEP = 1.5
+PAD_DAMPING_STEP = 1.7
 
 _BOX = mujoco.mjtGeom.mjGEOM_BOX
 _CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
@@ -388,14 +388,17 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
 
 def pad_solref(timestep: float) -> list[float]:
     """The gripper pads' contact solref at a physics timestep: the 4 ms critically damped contact of
-    gripper.xml (stiffness 1/tc², damping 2/tc) while tc ≥ 2·timestep. Beyond, MuJoCo's refsafe would
-    make it a 2·timestep contact (10 ms at 5 ms steps) with 2.5× less damping, and the damping is what
-    keeps the held cube from rolling between the pads (measured with `scripts/grasp_drift.py`: 2 ms
-    steps with the pads at 10 ms drift 4.0 mm, at direct (-6250, -500) — 10 ms stiffness, 4 ms damping
-    — 1.06 mm, as at 4 ms; at 5 ms steps the cube drops with the clamped contact). So past the clamp
-    the contact is given in MuJoCo's direct form (-stiffness, -damping): the stiffness refsafe would
-    give, 1/(2·timestep)², and the damping 2/tc capped at PAD_DAMPING_STEP/timestep (1.75/timestep and
-    more made the grasp unstable at 5 ms)."""
+    gripper.xml (stiffness 1/tc², damping 2/tc) while tc ≥ 2·timestep. Beyond, MuJoCo's refsafe
+    makes it a 2·timestep contact (10 ms at 5 ms steps), with 2.5× less damping, and the damping is
+    what holds the carried cube in place (`scripts/grasp_drift.py`, the largest drift of the cube in
+    the TCP frame while carried in a one-tower nominal episode, 2 ms steps: the 4 ms pads 1.0 mm,
+    10 ms pads 4.0 mm, direct (-6250, -500), i.e. 10 ms stiffness with 4 ms damping, 1.06 mm; solimp,
+    impratio, noslip, the pads' size and the gripper's force change it by < 0.1 mm). So past the clamp
+    the contact is given in MuJoCo's direct form (-stiffness, -damping), which refsafe leaves alone:
+    the stiffness refsafe would give, 1/(2·timestep)², and the damping 2/tc capped at
+    PAD_DAMPING_STEP/timestep. The damping acts explicitly (the reference acceleration is −b·v at the
+    step's start): b·timestep = 2 is the stability limit; at 5 ms b = 400 (or b = 350 with 1.5× the
+    stiffness) dropped the cube at the first grasp, b = 350 held it."""
     if PAD_TIMECONST >= 2 * timestep:
         return [PAD_TIMECONST, 1.0]
     return [-1.0 / (2 * timestep) ** 2, -min(2.0 / PAD_TIMECONST, PAD_DAMPING_STEP / timestep)]
