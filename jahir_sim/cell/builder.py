@@ -99,7 +99,7 @@ SWITCHED_GROUP = 3
 #: The gripper pads' contact time constant (assets/gripper/gripper.xml: solref 4 ms, critically damped).
 PAD_TIMECONST = 0.004
 #: The largest damping rate times the timestep the pads' contacts get (`pad_solref`).
-PAD_DAMPING_STEP = 1.5
+PAD_DAMPING_STEP = 1.25
 
 _BOX = mujoco.mjtGeom.mjGEOM_BOX
 _CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
