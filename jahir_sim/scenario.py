@@ -552,7 +552,7 @@ class CellSection(StrictModel):
 class PhysicsSection(StrictModel):
     """MuJoCo timing and recording."""
 
-    timestep: float = Field(default=0.005, gt=0, le=0.005, description="MuJoCo timestep (s)")
+    timestep: float = Field(default=0.002, gt=0, le=0.005, description="MuJoCo timestep (s)")
     control_dt: float = Field(
         default=0.01,
         gt=0,

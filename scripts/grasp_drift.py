@@ -45,9 +45,9 @@ def main() -> None:
 
     s = load_scenario(ROOT / "scenarios" / f"{args.scenario}.toml", [f"task.towers={args.towers}", *args.set])
     ids: dict[str, Any] = {}
-    carried: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+    carried: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # (cube·100 + pick) -> poses in the TCP frame
     pick_no: dict[int, int] = {}
-    state = {"prev": set()}
+    state: dict[str, set[int]] = {"prev": set()}
 
     def setup(m: mujoco.MjModel) -> None:
         geom = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g): g for g in range(m.ngeom)}
@@ -94,7 +94,7 @@ def main() -> None:
                 for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
                     if a in cg:
                         touching.setdefault(cg[a], set()).add(int(b))
-            now = set()
+            now: set[int] = set()
             for cube, others in touching.items():
                 if others == pads and not d.eq_active[ids["weld"][cube]]:
                     now.add(cube)
@@ -112,42 +112,27 @@ def main() -> None:
     ph._mj_step = step  # type: ignore[assignment]
     t0 = time.perf_counter()
     try:
-        r = ph.run_physics_episode(s, s.seed)
-    except RuntimeError as e:
-        r = None
-        print("  FAILED:", e)
+        result = ph.run_physics_episode(s, s.seed)
+    except RuntimeError as e:  # e.g. the cube dropped: the human never takes it
+        result = None
+        print(f"episode failed: {e}")
     wall = time.perf_counter() - t0
-    settle = round(0.2 / s.physics.timestep)
-    drifts, rots, n_steps, creeps, sags = [], [], [], [], []
-    for key, seq in sorted(carried.items()):
+    drifts: list[float] = []
+    rots: list[float] = []
+    for seq in carried.values():
         if len(seq) < 50:  # a touch, not a carry
             continue
         p0, q0 = seq[0]
         drifts.append(max(float(np.linalg.norm(p - p0)) for p, _ in seq))
-        rots.append(max(math.degrees(math.acos(min(1.0, (np.trace(q0.T @ q) - 1) / 2))) for _, q in seq))
-        n_steps.append(len(seq))
-        if len(seq) > settle:
-            ps = seq[settle][0]
-            creeps.append(max(float(np.linalg.norm(p - ps)) for p, _ in seq[settle:]))
-            sags.append(1e3 * (ps - p0))
-    print("  creep_mm (after the first 0.2 s):", " ".join(f"{1e3 * x:.3f}" for x in creeps),
-          f"max={1e3 * max(creeps, default=math.nan):.3f}")
-    print("  sag in 0.2 s, mm (tcp frame):", np.round(sags[0], 3).tolist() if sags else None)
-    if r is None:
-        return
-    sm = r.summary
-    print(f"timestep={s.physics.timestep} motion={s.motion.type} wall={wall:.2f}s sim={sm.get('makespan')}")
-    print(f"timestep={s.physics.timestep} motion={s.motion.type}")
-    print("  carries:", len(drifts), "steps:", n_steps)
-    print("  drift_mm:", " ".join(f"{1e3 * x:.3f}" for x in drifts), f"max={1e3 * max(drifts, default=math.nan):.3f}")
-    print("  rot_deg:", " ".join(f"{x:.3f}" for x in rots), f"max={max(rots, default=math.nan):.3f}")
-    keys = ("limit_ratio_jerk", "limit_ratio_velocity", "limit_ratio_acceleration", "tracking_error_max",
-            "mujoco_warnings", "robot_hand_contacts")
-    print("  " + " ".join(f"{k}={sm.get(k)}" for k in keys))
-    pos = np.array(r.extra["physics"]["final_cube_positions"])
-    spot = np.array(r.extra["physics"]["tower_spots"][0])
-    print("  tower z err mm:", np.round(1e3 * (pos[:, 2] - spot[2] - np.arange(len(pos)) * 0.045), 2).tolist()
-          if args.towers == 1 else "")
+        rots.append(max(math.degrees(math.acos(min(1.0, (float(np.trace(q0.T @ q)) - 1) / 2))) for _, q in seq))
+    print(f"timestep {s.physics.timestep} s, motion {s.motion.type}, {args.towers} tower(s), wall {wall:.1f} s")
+    print(f"  carries: {len(drifts)}; drift (mm): " + " ".join(f"{1e3 * x:.3f}" for x in drifts)
+          + f"; max {1e3 * max(drifts, default=math.nan):.3f}")
+    print("  rotation (deg): " + " ".join(f"{x:.3f}" for x in rots) + f"; max {max(rots, default=math.nan):.3f}")
+    if result is not None:
+        keys = ("limit_ratio_velocity", "limit_ratio_acceleration", "limit_ratio_jerk", "tracking_error_max",
+                "mujoco_warnings", "robot_hand_contacts")
+        print("  " + ", ".join(f"{k} {result.summary.get(k)}" for k in keys))
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ import pytest
 from cell_support import jerk_limited, sample, warnings_of
 
 from jahir_sim.cell import GRIPPER_CLOSED, GRIPPER_OPEN, Cell, CellConfig, build_cell
-from jahir_sim.cell.builder import ESCAPEMENT_GAP
+from jahir_sim.cell.builder import ESCAPEMENT_GAP, PAD_DAMPING_STEP, PAD_TIMECONST, pad_solref
 from jahir_sim.cell.escapement import Escapement
 from jahir_sim.cell.sensors import LightBarrier
 from jahir_sim.episode.plan import GRIP_DEPTH
@@ -175,3 +175,34 @@ def test_hand_takes_sleeping_cube_from_slide_and_next_cube_slides_in(cell: Cell)
     assert abs(up_chute) < 2e-3 and abs(normal) < 2e-3
     assert abs(across) < 0.004
     assert warnings_of(data) == {}
+
+
+def _delivery_drift(cell: Cell) -> float:
+    """The largest distance (m) the cube moves in the TCP frame over the test's 1.5 s delivery."""
+    m, h = cell.model, cell.handles
+    data = cell.make_data()
+    pick_from_slide(cell, data)
+    lifted = _cube_in_tcp(cell, data, 0)
+    ho = data.site_xpos[h.site["handover"]].copy()
+    q_ho = h.ik_tcp(m, data, _tcp_target(ho + np.array([GRIP_DEPTH, 0, 0]), np.array([-1.0, 0, 0]),
+                                         np.array([0, 1.0, 0])), h.arm_q(data))
+    drift: list[float] = []
+    _move(cell, data, q_ho, 1.5, 0.6, lambda d: drift.append(float(np.linalg.norm(_cube_in_tcp(cell, d, 0) - lifted))))
+    return max(drift)
+
+
+def test_the_pads_keep_their_damping_past_the_refsafe_clamp() -> None:
+    """At 5 ms steps MuJoCo's refsafe would make the pads' 4 ms contact a 10 ms one; `pad_solref` gives
+    it in direct form with the damping capped at PAD_DAMPING_STEP/timestep, and the carried cube
+    drifts less than with the clamped contact (measured 3.16 against 4.47 mm; 1.21 mm at 2 ms, where
+    the pads are gripper.xml's)."""
+    assert pad_solref(0.002) == [PAD_TIMECONST, 1.0]
+    k, b = pad_solref(0.005)
+    assert k == pytest.approx(-1 / 0.01**2) and b == pytest.approx(-PAD_DAMPING_STEP / 0.005)
+    direct = build_cell(CellConfig(timestep=0.005))
+    clamped = build_cell(CellConfig(timestep=0.005))
+    for side in ("left", "right"):
+        clamped.model.geom_solref[mujoco.mj_name2id(clamped.model, mujoco.mjtObj.mjOBJ_GEOM,
+                                                    f"gripper/finger_{side}_pad")] = [PAD_TIMECONST, 1.0]
+    d_direct, d_clamped = _delivery_drift(direct), _delivery_drift(clamped)
+    assert d_direct < 3.5e-3 and d_direct < 0.8 * d_clamped, (d_direct, d_clamped)

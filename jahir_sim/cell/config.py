@@ -103,7 +103,7 @@ class CellConfig(BaseModel):
     barrier_shift_xy: tuple[float, float] = (0.0, 0.0)
     robot_base_xy: tuple[float, float] = (0.50, 0.0)
     hand_rest: tuple[float, float, float] = (-0.50, -0.20, 0.06)
-    timestep: float = Field(default=0.005, gt=0.0, le=0.005)
+    timestep: float = Field(default=0.002, gt=0.0, le=0.005)
     sensor_history: int = Field(default=5, ge=1, le=1000)
     sleep: bool = True
 
