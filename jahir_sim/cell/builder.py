@@ -387,23 +387,14 @@ def _barrier(spec: mujoco.MjSpec, cfg: CellConfig, handover: FloatArray) -> None
 
 
 def pad_solref(timestep: float) -> list[float]:
-    """The gripper pads' contact solref at a physics timestep: the 4 ms critically damped contact of
-    gripper.xml (stiffness 1/tc², damping 2/tc) while tc ≥ 2·timestep. Beyond, MuJoCo's refsafe
-    makes it a 2·timestep contact (10 ms at 5 ms steps), with 2.5× less damping, and the damping is
-    what holds the carried cube in place (`scripts/grasp_drift.py`, the largest drift of the cube in
-    the TCP frame while carried in a one-tower nominal episode, 2 ms steps: the 4 ms pads 1.0 mm,
-    10 ms pads 4.0 mm, direct (-6250, -500), i.e. 10 ms stiffness with 4 ms damping, 1.06 mm; at 5 ms
-    solimp, impratio, noslip and the gripper's force change the clamped contact's 3.6 mm by < 0.25 mm,
-    the pads' size not at all). So past the clamp
-    the contact is given in MuJoCo's direct form (-stiffness, -damping), which refsafe leaves alone:
-    the stiffness refsafe would give, 1/(2·timestep)², and the damping 2/tc capped at
-    PAD_DAMPING_STEP/timestep. The damping acts explicitly (the reference acceleration is −b·v at the
-    step's start), so b·timestep < 2 bounds it. At 5 ms: b = 400, or 350 with 1.5× the stiffness,
-    dropped the cube at the first grasp; 340 raised the simulated jerk to 1.71 in one carry; 300 to
-    7.0 once in the six-tower nominal; 250 (the cap, 1.25/timestep) keeps it at 1.450 in every shipped
-    scenario and cuts the clamped contact's drift by ~30 % (episode 2.6 against 3.6 mm, and the
-    min-jerk episode's cube, lost with the clamp, held; test_cell_grasp's delivery 3.2 against 4.5 mm;
-    1.2 mm at 2 ms, where this returns gripper.xml's solref). docs/benchmarks.md, "The grasp at 5 ms"."""
+    """The gripper pads' contact solref at a physics timestep: gripper.xml's 4 ms critically damped
+    contact (stiffness 1/tc², damping 2/tc) while tc ≥ 2·timestep. Beyond, MuJoCo's refsafe would make
+    it a 2·timestep contact with 2.5× less damping at 5 ms, and the damping is what holds the carried
+    cube (`scripts/grasp_drift.py`), so past the clamp the contact is given in MuJoCo's direct form
+    (−stiffness, −damping), which refsafe leaves alone: the stiffness refsafe would give, 1/(2·timestep)²,
+    and the damping 2/tc capped at PAD_DAMPING_STEP/timestep (it acts explicitly: b·timestep < 2; more
+    than 1.25 raised the simulated jerk or dropped cubes at 5 ms). The measurements:
+    docs/benchmarks.md, "The grasp at 5 ms"."""
     if PAD_TIMECONST >= 2 * timestep:
         return [PAD_TIMECONST, 1.0]
     return [-1.0 / (2 * timestep) ** 2, -min(2.0 / PAD_TIMECONST, PAD_DAMPING_STEP / timestep)]
