@@ -1026,12 +1026,15 @@ class PhysicsEpisode:
             self._cubes_changed = True
         if self.tracker is not None:
             self.tracker.take(tick, self.grasp_xpos)
-        if beam_at_rest:  # the beam was clear at every physics step of the tick
-            self.blocked = blocked = False
-        else:
-            barrier = self.barrier
-            self.blocked = blocked = barrier.last_blocked(data)
-            self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
+        if beam_at_rest:  # the beam was clear at every physics step of the tick: nothing fires
+            self.blocked = False
+            gate = self.gate
+            if not gate.armed or gate.count:  # what `gate.update(False)` does (it returns False)
+                gate.armed, gate.count = True, 0
+            return
+        barrier = self.barrier
+        self.blocked = blocked = barrier.last_blocked(data)
+        self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
         if self.gate.update(blocked):
             self._barrier_fired(t)
 
@@ -1072,6 +1075,8 @@ class PhysicsEpisode:
         if decide:
             _online_decide(self.tracker, robot, t, self.obs.event)
         what = robot.advance(t)
+        if what is None and not self.leaving and not self.arriving:
+            return  # nothing started, nothing to see
         if what == "ready":
             self.work.refill_chute(self.tick)
             self._cubes_changed = True
