@@ -336,11 +336,12 @@ class HandoverTask(control.Task):
         module has seen. The step's samples are scanned once each (they only grow within a step)."""
         tr = ep.tracker
         assert tr is not None
-        t_s, p = tr.sample_times, tr.samples  # the tracker's own lists (no arrays built per tick; p flat)
+        n_all = tr.flush()  # the samples taken so far, made
+        t_s, p = tr._t, tr._pos  # the tracker's own lists (`sample_times`, `samples`: no arrays per tick; p flat)
         if t_s is not self._ts:  # a new step (`StepTracker.begin` makes new lists)
             self._ts, self._scan_n, self._ok_i, self._feats, self._feats_n = t_s, 0, -1, None, 0
             self._reset_module()
-        limit, n, n_all, i = elapsed - self._latency + 1e-9, self._scan_n, tr.n, self._ok_i
+        limit, n, i = elapsed - self._latency + 1e-9, self._scan_n, self._ok_i
         while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
             if p[3 * n] == p[3 * n]:  # not NaN (lost)
                 i = n

@@ -104,6 +104,8 @@ NEAR_RADIUS = 0.02  # m: "at the start of the return reach"
 RETURN_A = 0.03  # m from `up`: the return reach has begun
 RETURN_B = 0.10  # m from `up`: second point of the fit
 MAX_WINDOW = 25
+#: `StepTracker.flush` makes runs of at least this many samples at once in numpy (shorter: in Python)
+BLOCK_MIN = 24
 SUSTAIN = 3  # samples the hand must stay RETURN_A above `up` to count as the return reach
 SIGMA_T = 0.05  # s: timing error of a detected tray visit
 SIGMA_C = 0.06  # s: sd of the beam crossing predicted from the return reach
@@ -579,7 +581,7 @@ class StepTracker:
         self.detector: Detector | None = None
         self.next_i = 0
         self._due = 0
-        self.n = 0
+        self._n = 0  # the step's samples processed (`n`: after `flush`)
         self.w = policy.settings.window
         # the step's samples: times since the pick, positions (NaN rows lost), smoothed; Python lists
         # (appending is cheaper than writing numpy rows), as arrays through `t_s`, `pos`, `sm`. The
@@ -589,6 +591,9 @@ class StepTracker:
         self._t: list[float] = []
         self._pos: list[float] = []
         self._sm: list[float] = []
+        # the hand positions the samples not yet processed read (flat, as `_pos`): `take` only stores
+        # them, `flush` makes the samples (noise, losses, smoothing) when something reads the tracker
+        self._raw: list[float] = []
         self.csum: list[float] = [0.0, 0.0, 0.0]  # running sums of the step's samples (flat, as `_pos`)
         self.cnt: list[int] = [0]  # (lost ones as 0) and counts
         self.curve: list[tuple[float, float]] = []  # (t, P(r, Δ)) at the ticks the robot considered
@@ -611,8 +616,8 @@ class StepTracker:
         self.detector = Detector(self.outline, self.policy.settings, bolts)
         self.next_i = math.ceil(t_pick * self.rate - 1e-9)
         self._due = self._due_tick(self.next_i)  # the tick of sample next_i
-        self.n = 0
-        self._t, self._pos, self._sm = [], [], []
+        self._n = 0
+        self._t, self._pos, self._sm, self._raw = [], [], [], []
         self._post_key = None  # a new step, a new prior
         self.csum = [0.0, 0.0, 0.0]
         self.cnt = [0]
@@ -621,19 +626,48 @@ class StepTracker:
 
     def take(self, tick: int, hand_pos: FloatArray) -> None:
         """After control tick `tick` (the pick tick included): the samples taken at it (`hand_pos`:
-        the tracked point of the hand, its grasp site)."""
+        the tracked point of the hand, its grasp site). Only the position is kept here (once per
+        sample): the samples are made from it when the tracker is read (`flush`)."""
         if self.outline is None or self._due > tick:
             return
-        hx, hy, hz = hand_pos.tolist()
-        # the loop's state and lists bound locally: it runs at every control tick of the episode
-        rate, dt, t_pick, w = self.rate, self.dt, self.t_pick, self.w
+        hand = hand_pos.tolist()
+        raw, rate, dt = self._raw, self.rate, self.dt
+        i = self.next_i
+        while True:
+            raw += hand
+            i += 1
+            due = math.floor(i / rate / dt + 1e-9)  # `_due_tick(i)`, the tick of sample i
+            if due > tick:
+                break
+        self.next_i, self._due = i, due
+
+    def flush(self) -> int:
+        """Make the samples whose positions `take` kept (in order: the same samples, bit for bit, as
+        making each at its tick); the step's sample count. Short runs one sample at a time in Python
+        floats (`_make`), longer ones (the ticks no one read, e.g. the delivery's) at once in numpy
+        (`_make_block`) when the stream gives its noise by blocks (`TrackerStream.noise_rows`)."""
+        raw = self._raw
+        if raw:
+            m = len(raw) // 3
+            if m >= BLOCK_MIN and hasattr(self.stream, "noise_rows"):
+                self._make_block(raw, m)
+            else:
+                self._make(raw, m)
+            raw.clear()
+        return self._n
+
+    def _make(self, raw: list[float], m: int) -> None:
+        """The next m samples from the positions `raw` (flat), one at a time."""
+        # the loop's state and lists bound locally
+        rate, t_pick, w = self.rate, self.t_pick, self.w
         times, xyz, sm, cs, cnt = self._t, self._pos, self._sm, self.csum, self.cnt
         sample, nan = self.stream.sample_one, math.nan
         need = 0 if w is None else max(1, w // 2)
-        i, j = self.next_i, self.n
-        while True:
+        j = self._n
+        i = self.next_i - m
+        for q in range(0, 3 * m, 3):
             times.append(i / rate - t_pick)
-            got = sample(i, hx, hy, hz)
+            got = sample(i, raw[q], raw[q + 1], raw[q + 2])
             # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
             # in Python floats: the same IEEE operations as numpy's, without its per-call cost
             k = 3 * j
@@ -657,43 +691,88 @@ class StepTracker:
             else:
                 sm += (nan, nan, nan)
             i, j = i + 1, j + 1
-            due = math.floor(i / rate / dt + 1e-9)  # `_due_tick(i)`, the tick of sample i
-            if due > tick:
-                break
-        self.next_i, self.n, self._due = i, j, due
+        self._n = j
+
+    def _make_block(self, raw: list[float], m: int) -> None:
+        """`_make` in numpy: the same IEEE operations element by element (the running sums are
+        sequential accumulations, the window a difference of two of them over the count), so the
+        same numbers bit for bit (tests/test_online.py)."""
+        j0, i0 = self._n, self.next_i - m
+        noise, lost = self.stream.noise_rows(i0, i0 + m)
+        pos = np.asarray(raw, dtype=np.float64).reshape(m, 3) + noise
+        pos[lost] = np.nan
+        self._t += (np.arange(i0, i0 + m) / self.rate - self.t_pick).tolist()
+        self._pos += pos.ravel().tolist()
+        w = self.w
+        cs, cnt = self.csum, self.cnt
+        # the running sums and counts from the window's first row before the block on
+        first = 0 if w is None else max(0, j0 - w + 1)
+        vals = np.where(lost[:, None], 0.0, pos)
+        sums = np.empty((j0 - first + 1 + m, 3))
+        sums[: j0 - first + 1] = np.reshape(cs[3 * first :], (-1, 3))
+        np.add.accumulate(np.concatenate((sums[j0 - first : j0 - first + 1], vals)), axis=0,
+                          out=sums[j0 - first :])
+        counts = np.empty(j0 - first + 1 + m, dtype=np.int64)
+        counts[: j0 - first + 1] = cnt[first:]
+        np.add.accumulate(np.concatenate((counts[j0 - first : j0 - first + 1], (~lost).astype(np.int64))),
+                          out=counts[j0 - first :])
+        cs += sums[j0 - first + 1 :].ravel().tolist()
+        cnt += counts[j0 - first + 1 :].tolist()
+        if w is None:
+            self._sm += [math.nan] * (3 * m)
+        else:
+            j = np.arange(j0, j0 + m)
+            lo = np.where(j >= w - 1, j - w + 1, 0) - first  # rows of `sums`, `counts`
+            hi = j + 1 - first
+            count = counts[hi] - counts[lo]
+            sm = (sums[hi] - sums[lo]) / np.maximum(count, 1)[:, None]
+            sm[count < max(1, w // 2)] = np.nan
+            self._sm += sm.ravel().tolist()
+        self._n = j0 + m
 
     def _due_tick(self, i: int) -> int:
         """The control tick at which sample i is taken."""
         return math.floor(i / self.rate / self.dt + 1e-9)
 
     @property
+    def n(self) -> int:
+        """The step's samples so far."""
+        return self.flush()
+
+    @property
     def t_s(self) -> FloatArray:
         """The step's sample times since the pick (n,)."""
+        self.flush()
         return np.array(self._t, dtype=np.float64)
 
     @property
     def pos(self) -> FloatArray:
         """The step's samples (n, 3), NaN rows lost."""
+        self.flush()
         return np.array(self._pos, dtype=np.float64).reshape(-1, 3)
 
     @property
     def sm(self) -> FloatArray:
         """The step's smoothed samples (n, 3): `_smooth(pos, window)`, row by row."""
+        self.flush()
         return np.array(self._sm, dtype=np.float64).reshape(-1, 3)
 
     @property
     def sample_times(self) -> list[float]:
         """`t_s` as the tracker's own list (not a copy: read it, don't change it)."""
+        self.flush()
         return self._t
 
     @property
     def samples(self) -> list[float]:
         """`pos` as the tracker's own flat list x0, y0, z0, x1, … (not a copy)."""
+        self.flush()
         return self._pos
 
     @property
     def smoothed(self) -> list[float]:
         """`sm` as the tracker's own flat list (not a copy)."""
+        self.flush()
         return self._sm
 
     def seen_features(self, r: float) -> Features:
@@ -703,6 +782,7 @@ class StepTracker:
         return self._features(r)
 
     def _features(self, r: float) -> Features:
+        self.flush()
         n = bisect.bisect_right(self._t, r - self.policy.settings.tracker.latency + 1e-9)
         det = self.detector
         if det is None or n < det.n:  # (the module's updates only move forward: not in a run)

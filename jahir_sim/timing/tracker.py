@@ -118,6 +118,20 @@ class TrackerStream:
         flat, k = got[0], 3 * j
         return x + flat[k], y + flat[k + 1], z + flat[k + 2]
 
+    def noise_rows(self, i0: int, i1: int) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """The noise (n, 3) of samples i0..i1−1 and which are lost (n,): what `sample_one` adds."""
+        parts: list[tuple[FloatArray, NDArray[np.bool_]]] = []
+        i = i0
+        while i < i1:
+            c, j = divmod(i, CHUNK)
+            take = min(CHUNK - j, i1 - i)
+            noise, lost = self._chunk(c)
+            parts.append((noise[j : j + take], lost[j : j + take]))
+            i += take
+        if len(parts) == 1:
+            return parts[0]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
     def observe_one(self, i: int, position: FloatArray, out: FloatArray) -> None:
         """Sample i of the true position (3,) into `out` (3,): what `observe` gives, without arrays."""
         c, j = divmod(i, CHUNK)
