@@ -57,6 +57,7 @@ from jahir_sim.episode.physics import PhysicsEpisode, RobotController, scenario_
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.online import (
     RETURN_A,
+    TRAY_EXIT,
     TRAY_RADIUS,
     Features,
     OnlinePolicy,
@@ -163,7 +164,23 @@ class HandoverTask(control.Task):
         self.online = OnlinePolicy(self.params, 1, self.settings)
         episode = scenario_episode(self.scenario, seed, policy=self.online, decision_ticks=self.decision_ticks)
         assert isinstance(episode, PhysicsEpisode)
+        tr = episode.tracker
+        if tr is not None:  # a step's outline depends on the scenario and (bolts, tower cubes) only
+            tr.outline_of = self._outline_cache(tr.outline_of)
         return episode
+
+    def _outline_cache(self, outline_of: Any) -> Any:
+        """`outline_of` (the human's `StepOutline` of a step: frozen, from the scenario's plan, the
+        bolts and the tower's cubes) made once per (bolts, tower cubes) for all the task's episodes."""
+        cache: dict[tuple[int, int], Any] = self.__dict__.setdefault("_outlines", {})
+
+        def cached(bolts: int, tower_cubes: int) -> Any:
+            got = cache.get((bolts, tower_cubes))
+            if got is None:
+                got = cache[(bolts, tower_cubes)] = outline_of(bolts, tower_cubes)
+            return got
+
+        return cached
 
     @property
     def random(self) -> np.random.RandomState:
@@ -184,7 +201,7 @@ class HandoverTask(control.Task):
         self._vel: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._cost = 0.0
         self._ts: list[float] | None = None  # the step's `StepTracker.sample_times` (a new list each step)
-        self._scan_n, self._ok_i = 0, -1
+        self._scan_n, self._ok_i, self._vel_j = 0, -1, 0
         self._feats: Features | None = None
         self._feats_n = 0
         self._reset_module()
@@ -336,12 +353,14 @@ class HandoverTask(control.Task):
         module has seen. The step's samples are scanned once each (they only grow within a step)."""
         tr = ep.tracker
         assert tr is not None
-        n_all = tr.flush()  # the samples taken so far, made
+        limit = elapsed - self._latency + 1e-9
+        n_all = tr.flush_until(limit)  # the samples seen by now made (those taken since: later)
         t_s, p = tr._t, tr._pos  # the tracker's own lists (`sample_times`, `samples`: no arrays per tick; p flat)
         if t_s is not self._ts:  # a new step (`StepTracker.begin` makes new lists)
             self._ts, self._scan_n, self._ok_i, self._feats, self._feats_n = t_s, 0, -1, None, 0
+            self._vel_j = 0
             self._reset_module()
-        limit, n, i = elapsed - self._latency + 1e-9, self._scan_n, self._ok_i
+        n, i = self._scan_n, self._ok_i
         while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
             if p[3 * n] == p[3 * n]:  # not NaN (lost)
                 i = n
@@ -350,7 +369,13 @@ class HandoverTask(control.Task):
         if i != self._ok_i:
             self._ok_i = i
             self._pos = (x, y, z) = (p[3 * i], p[3 * i + 1], p[3 * i + 2])
-            j = bisect.bisect_right(t_s, t_s[i] - VELOCITY_SPAN + 1e-9, 0, i) - 1
+            # bisect_right(t_s, t_s[i] − VELOCITY_SPAN + 1e-9, 0, i) − 1, from where the last one ended
+            # (i only grows within a step, and so does the bound)
+            bound, j = t_s[i] - VELOCITY_SPAN + 1e-9, self._vel_j
+            while j < i and t_s[j] <= bound:
+                j += 1
+            self._vel_j = j
+            j -= 1
             while j >= 0 and math.isnan(p[3 * j]):
                 j -= 1
             if j >= 0:  # (p[i] − p[j]) / Δt coordinate by coordinate: the same IEEE operations as numpy's
@@ -369,8 +394,8 @@ class HandoverTask(control.Task):
         prefix); kept as the same object while unchanged. tests/test_env_physics.py checks it against
         computing `features` afresh every time."""
         feats, seen = self._feats, self._feats_n
-        if feats is None or (n > seen and _may_change(tr.smoothed, seen, n, self._near or self._thresholds(tr), feats,
-                                                      tr.bolts)):
+        if feats is None or (n > seen and _may_change(tr._sm, seen, n, self._near or self._thresholds(tr), feats,
+                                                      tr.bolts, tr.detector.inside)):
             got = tr.seen_features(elapsed)
             if feats is None or _content(got) != _content(feats):
                 self._feats = feats = got
@@ -384,7 +409,7 @@ class HandoverTask(control.Task):
         if near is None:
             tray = tr.outline.tray
             near = self._near = (float(tray[0]), float(tray[1]), float(tray[2]), (1.01 * TRAY_RADIUS) ** 2,
-                                 float(tr.outline.up[2]), 0.99 * RETURN_A)
+                                 float(tr.outline.up[2]), 0.99 * RETURN_A, (0.99 * TRAY_EXIT) ** 2)
         return near
 
 
@@ -392,20 +417,29 @@ def _content(f: Features) -> tuple[Any, ...]:
     return (f.tray, f.tray_seen, f.return_a, f.return_b, f.return_seen)
 
 
-def _may_change(sm: Sequence[float], lo: int, hi: int, near: tuple[float, ...], feats: Features, bolts: int) -> bool:
+def _may_change(sm: Sequence[float], lo: int, hi: int, near: tuple[float, ...], feats: Features, bolts: int,
+                inside: bool = False) -> bool:
     """Whether smoothed samples lo..hi−1 (`sm`: the tracker's flat list x0, y0, z0, x1, …), after those
     before lo gave `feats`, could change `features`. It is
     causal: a tray visit is found at a sample within TRAY_RADIUS of the tray (its hysteresis state
     becomes 1 only there), and while fewer than `bolts` visits are found nothing else counts; after
     them the return reach is found at a sample RETURN_A above `up` (its sustained run and the second
-    point need such samples); once its `return_seen` is known nothing changes. NaN rows count as
-    neither (as in `features`). The thresholds here (`near`: the tray's x, y, z, the squared radius,
-    up's z and the rise; `HandoverTask._thresholds`) are 1 % wider than its: a sample at a threshold
-    recomputes rather than being missed through rounding."""
+    point need such samples); once its `return_seen` is known nothing changes. `inside`: the
+    hysteresis state of the tracker's `Detector` where it stopped (every sample since was looked at
+    here with that state): while it is "at the tray", a new visit needs a sample beyond TRAY_EXIT
+    first. NaN rows count as neither (as in `features`). The thresholds here (`near`: the tray's x,
+    y, z, the squared radius, up's z, the rise and the squared exit radius;
+    `HandoverTask._thresholds`) are 1 % wider than its: a sample at a threshold recomputes rather
+    than being missed through rounding."""
     if feats.return_seen < math.inf:
         return False
-    tx, ty, tz, r2, up, rise = near
+    tx, ty, tz, r2, up, rise, exit2 = near
     if len(feats.tray) < bolts:
+        if inside:
+            for k in range(3 * lo, 3 * hi, 3):
+                if (sm[k] - tx) ** 2 + (sm[k + 1] - ty) ** 2 + (sm[k + 2] - tz) ** 2 > exit2:
+                    return True
+            return False
         for k in range(3 * lo, 3 * hi, 3):
             if (sm[k] - tx) ** 2 + (sm[k + 1] - ty) ** 2 + (sm[k + 2] - tz) ** 2 < r2:
                 return True

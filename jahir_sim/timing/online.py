@@ -656,6 +656,15 @@ class StepTracker:
             raw.clear()
         return self._n
 
+    def flush_until(self, r: float) -> int:
+        """`flush` if a sample not yet made was taken at or before r (s since the pick; the times of
+        `sample_times`), else nothing; the samples made. A reader that needs the samples up to r only
+        (the learning environment: those seen `latency` s late) so makes them a few at a time."""
+        m = len(self._raw) // 3
+        if m and (self.next_i - m) / self.rate - self.t_pick <= r:
+            return self.flush()
+        return self._n
+
     def _make(self, raw: list[float], m: int) -> None:
         """The next m samples from the positions `raw` (flat), one at a time."""
         # the loop's state and lists bound locally
