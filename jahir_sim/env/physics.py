@@ -46,6 +46,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, cast
 
+import dm_env
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import engine, index, wrapper
@@ -67,7 +68,7 @@ from jahir_sim.timing.online import (
     start_rule,
 )
 
-__all__ = ["CellPhysics", "HandoverTask", "episode_seed", "make_physics_env"]
+__all__ = ["CellPhysics", "HandoverEnvironment", "HandoverTask", "episode_seed", "make_physics_env"]
 
 #: ticks the online_* observations are evaluated for at once (`HandoverTask._module`): the first
 #: window of a step's features and prior, and the longest (each window run through doubles the next)
@@ -456,4 +457,34 @@ def make_physics_env(scenario: Scenario, seed: int | None = None, decision_ticks
     task = HandoverTask(scenario, first, int(decision_ticks))
     physics = CellPhysics(wrapper.MjData(task.new_episode(first).data))
     n_sub = round(scenario.physics.control_dt / physics.timestep())
-    return control.Environment(physics, task, n_sub_steps=n_sub * int(decision_ticks), legacy_step=False)
+    return HandoverEnvironment(physics, task, n_sub_steps=n_sub * int(decision_ticks), legacy_step=False)
+
+
+_TIME_STEP = dm_env.TimeStep
+_MID, _LAST = dm_env.StepType.MID, dm_env.StepType.LAST
+
+
+class HandoverEnvironment(control.Environment):
+    """dm_control's `control.Environment`, its `step` written out for the learning loop: the very
+    calls (task's `before_step`, physics' `step`, task's `after_step`, `get_reward`,
+    `get_observation`, the step limit, `get_termination`) and time steps as dm_control's, with the
+    attributes bound once and each `TimeStep` made as the tuple it is (without the named tuple's
+    Python-level `__new__`): it runs at every decision tick."""
+
+    def step(self, action: Any) -> dm_env.TimeStep:
+        if self._reset_next_step:  # type: ignore[has-type]  # (dm_control has no annotations)
+            return self.reset()
+        task, physics = self._task, self._physics
+        task.before_step(action, physics)
+        physics.step(self._n_sub_steps)
+        task.after_step(physics)
+        reward = task.get_reward(physics)
+        observation = task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
+        self._step_count += 1
+        discount = 1.0 if self._step_count >= self._step_limit else task.get_termination(physics)
+        if discount is not None:
+            self._reset_next_step = True
+            return tuple.__new__(_TIME_STEP, (_LAST, reward, discount, observation))
+        return tuple.__new__(_TIME_STEP, (_MID, reward, 1.0, observation))

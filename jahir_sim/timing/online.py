@@ -75,7 +75,7 @@ import bisect
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -83,7 +83,7 @@ from numpy.typing import NDArray
 from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
 from jahir_sim.timing.policies import Forecast
 from jahir_sim.timing.special import log_ndtr
-from jahir_sim.timing.tracker import TrackerSpec
+from jahir_sim.timing.tracker import CHUNK, TrackerSpec
 
 __all__ = [
     "MAX_WINDOW",
@@ -670,13 +670,29 @@ class StepTracker:
         # the loop's state and lists bound locally
         rate, t_pick, w = self.rate, self.t_pick, self.w
         times, xyz, sm, cs, cnt = self._t, self._pos, self._sm, self.csum, self.cnt
-        sample, nan = self.stream.sample_one, math.nan
+        nan = math.nan
         need = 0 if w is None else max(1, w // 2)
         j = self._n
         i = self.next_i - m
+        stream = self.stream
+        rows = getattr(stream, "rows", None)  # a `TrackerStream`: its block's noise read here
+        c_at, flat, lost, jb = -1, cast(list[float], []), cast(list[bool], []), 0
         for q in range(0, 3 * m, 3):
             times.append(i / rate - t_pick)
-            got = sample(i, raw[q], raw[q + 1], raw[q + 2])
+            got: tuple[float, float, float] | None
+            if rows is None:
+                got = stream.sample_one(i, raw[q], raw[q + 1], raw[q + 2])
+            else:  # `TrackerStream.sample_one`, its block looked up once
+                if i // CHUNK != c_at:
+                    c_at = i // CHUNK
+                    flat, lost = rows(c_at)
+                    jb = i - c_at * CHUNK
+                if lost[jb]:
+                    got = None
+                else:
+                    b3 = 3 * jb
+                    got = (raw[q] + flat[b3], raw[q + 1] + flat[b3 + 1], raw[q + 2] + flat[b3 + 2])
+                jb += 1
             # `_smooth` one row at a time, with the very same arithmetic (running sums, then the window),
             # in Python floats: the same IEEE operations as numpy's, without its per-call cost
             k = 3 * j

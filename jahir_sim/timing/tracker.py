@@ -101,18 +101,24 @@ class TrackerStream:
                 out[:, sl][:, got[1][j : j + take]] = np.nan
             i += take
 
-    def sample_one(self, i: int, x: float, y: float, z: float) -> tuple[float, float, float] | None:
-        """`observe_one` in Python floats (the same additions): sample i of the position (x, y, z),
-        None if it is lost. The block's noise is kept as Python floats too (converted once a block),
-        in one flat list (x0, y0, z0, x1, …): a list per row would be 4096 lists that Python's
-        garbage collector tracks and scans for as long as the block is in use."""
-        c, j = divmod(i, CHUNK)
+    def rows(self, c: int) -> tuple[list[float], list[bool]]:
+        """Block c's noise as Python floats in one flat list (x0, y0, z0, x1, …) and its losses as a
+        list: what `sample_one` adds (converted once a block; the block before is kept too)."""
         got = self._rows.get(c)
         if got is None:
             noise, lost = self._chunk(c)
             got = (noise.ravel().tolist(), lost.tolist())
             self._rows = {k: v for k, v in self._rows.items() if k == c - 1}
             self._rows[c] = got
+        return got
+
+    def sample_one(self, i: int, x: float, y: float, z: float) -> tuple[float, float, float] | None:
+        """`observe_one` in Python floats (the same additions): sample i of the position (x, y, z),
+        None if it is lost. The block's noise is kept as Python floats too (converted once a block),
+        in one flat list (x0, y0, z0, x1, …): a list per row would be 4096 lists that Python's
+        garbage collector tracks and scans for as long as the block is in use."""
+        c, j = divmod(i, CHUNK)
+        got = self._rows.get(c) or self.rows(c)
         if got[1][j]:
             return None
         flat, k = got[0], 3 * j
