@@ -83,7 +83,7 @@ from numpy.typing import NDArray
 from jahir_sim.timing.kalman import KalmanParams, KalmanTimer
 from jahir_sim.timing.policies import Forecast
 from jahir_sim.timing.special import log_ndtr
-from jahir_sim.timing.tracker import CHUNK, TrackerSpec
+from jahir_sim.timing.tracker import CHUNK, TrackerSpec, TrackerStream
 
 __all__ = [
     "MAX_WINDOW",
@@ -645,11 +645,11 @@ class StepTracker:
         """Make the samples whose positions `take` kept (in order: the same samples, bit for bit, as
         making each at its tick); the step's sample count. Short runs one sample at a time in Python
         floats (`_make`), longer ones (the ticks no one read, e.g. the delivery's) at once in numpy
-        (`_make_block`) when the stream gives its noise by blocks (`TrackerStream.noise_rows`)."""
+        (`_make_block`) when the stream is a `TrackerStream` (its noise by blocks: `noise_rows`)."""
         raw = self._raw
         if raw:
             m = len(raw) // 3
-            if m >= BLOCK_MIN and hasattr(self.stream, "noise_rows"):
+            if m >= BLOCK_MIN and isinstance(self.stream, TrackerStream):
                 self._make_block(raw, m)
             else:
                 self._make(raw, m)
@@ -675,7 +675,7 @@ class StepTracker:
         j = self._n
         i = self.next_i - m
         stream = self.stream
-        rows = getattr(stream, "rows", None)  # a `TrackerStream`: its block's noise read here
+        rows = stream.rows if isinstance(stream, TrackerStream) else None  # its block's noise read here
         c_at, flat, lost, jb = -1, cast(list[float], []), cast(list[bool], []), 0
         for q in range(0, 3 * m, 3):
             times.append(i / rate - t_pick)
