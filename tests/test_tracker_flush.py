@@ -34,22 +34,28 @@ def _bits(values: list[float]) -> list[int]:
     return np.asarray(values, dtype=np.float64).view(np.int64).tolist()
 
 
+#: flush points of `late` (samples between flushes) and which run crosses the stream's block boundary:
+#: short runs (Python) and long ones (numpy), the boundary in a long one; runs of 5, in a short one
+GAPS = {"mixed": ([1, 2, BLOCK_MIN - 1, BLOCK_MIN, 3, 150, 1, 1, 37, BLOCK_MIN + 1, 250, 5], 5),
+        "short": ([5] * 100, 40)}
+
+
+@pytest.mark.parametrize("pattern", sorted(GAPS))
 @pytest.mark.parametrize("overrides", [("tracker.noise=0.02", "tracker.dropout=0.3"),  # a 16-sample window
                                        ("tracker.noise=0.005", "tracker.dropout=0.0"),  # window 1
                                        ("tracker.noise=0.05", "tracker.dropout=0.1")])  # too noisy: no window
-def test_samples_made_in_blocks_equal_those_made_at_each_tick(overrides: tuple[str, ...]) -> None:
+def test_samples_made_in_blocks_equal_those_made_at_each_tick(overrides: tuple[str, ...], pattern: str) -> None:
     each, late = _tracker(*overrides), _tracker(*overrides)
     rng = np.random.default_rng(5)
-    t_pick = 40.5  # sample 4050 on: the step's samples cross the stream's block boundary at 4096
-    assert int(t_pick * each.rate) < CHUNK < int(t_pick * each.rate) + 600
+    gaps, at = GAPS[pattern]
+    i0 = CHUNK - sum(gaps[:at]) - gaps[at] // 2  # run `at` crosses the stream's block boundary
+    t_pick = i0 / each.rate
     tick0 = round(t_pick / each.dt)
     for tr in (each, late):
         tr.begin(t_pick, 3, 2)
     pos = np.array([0.4, 0.1, 0.9])
-    # flush points of `late`: short runs (Python), long ones (numpy), single samples
-    gaps = [1, 2, BLOCK_MIN - 1, BLOCK_MIN, 3, 150, 1, 1, 37, BLOCK_MIN + 1, 250, 5]
     flush_at = set(np.cumsum(gaps).tolist())
-    blocks = 0
+    blocks, crossed = 0, False
     for q in range(sum(gaps)):
         pos = pos + rng.normal(0.0, 0.01, 3)
         for tr in (each, late):
@@ -58,8 +64,10 @@ def test_samples_made_in_blocks_equal_those_made_at_each_tick(overrides: tuple[s
         if q + 1 in flush_at:
             pending = len(late._raw) // 3
             blocks += pending >= BLOCK_MIN
+            crossed |= late.next_i - pending < CHUNK < late.next_i
             assert late.flush() == q + 1
-    assert blocks >= 4  # the numpy path was taken, across the block boundary too
+    # the numpy path was taken (or not), a run crossed the stream's block boundary
+    assert blocks == sum(g >= BLOCK_MIN for g in gaps) and blocks == (4 if pattern == "mixed" else 0) and crossed
     assert late.n == each.n == sum(gaps)
     for name in ("_t", "_pos", "_sm", "csum"):
         assert _bits(getattr(late, name)) == _bits(getattr(each, name)), name

@@ -104,8 +104,9 @@ NEAR_RADIUS = 0.02  # m: "at the start of the return reach"
 RETURN_A = 0.03  # m from `up`: the return reach has begun
 RETURN_B = 0.10  # m from `up`: second point of the fit
 MAX_WINDOW = 25
-#: `StepTracker.flush` makes runs of at least this many samples at once in numpy (shorter: in Python)
-BLOCK_MIN = 24
+#: `StepTracker.flush` makes runs of at least this many samples at once in numpy (shorter: in Python,
+#: cheaper below ~100 samples with the caches warm)
+BLOCK_MIN = 64
 SUSTAIN = 3  # samples the hand must stay RETURN_A above `up` to count as the return reach
 SIGMA_T = 0.05  # s: timing error of a detected tray visit
 SIGMA_C = 0.06  # s: sd of the beam crossing predicted from the return reach
