@@ -62,10 +62,10 @@ from jahir_sim.timing.online import (
     TRAY_RADIUS,
     Features,
     OnlinePolicy,
+    _log_survival_ratio,
     _posterior,
+    _rule,
     on_update_grid,
-    probability,
-    start_rule,
 )
 
 __all__ = ["CellPhysics", "HandoverEnvironment", "HandoverTask", "episode_seed", "make_physics_env"]
@@ -73,6 +73,8 @@ __all__ = ["CellPhysics", "HandoverEnvironment", "HandoverTask", "episode_seed",
 #: ticks the online_* observations are evaluated for at once (`HandoverTask._module`): the first
 #: window of a step's features and prior, and the longest (each window run through doubles the next)
 MODULE_WINDOW, MODULE_WINDOW_MAX = 256, 4096
+#: a window's ticks made observation values (np.float64 scalars) this many at a time
+MODULE_ROWS = 32
 
 #: the flags' np.float64 values (immutable scalars: shared by every observation)
 _ONE, _ZERO = np.float64(1.0), np.float64(0.0)
@@ -320,9 +322,17 @@ class HandoverTask(control.Task):
         if win is None or win[0] is not prior or not win[1] <= n < win[2]:
             if win is not None and win[0] is prior and n >= win[2]:  # run through: the next one twice as long
                 self._win_len = min(2 * self._win_len, MODULE_WINDOW_MAX)
-            win = self._win = (prior, n, n + self._win_len,
-                               list(zip(*self._module_window(prior, tr.outline, n, self._win_len), strict=True)))
-        return win[3][n - win[1]]  # (P, P_hold, remaining, sd, start) at tick n
+            win = self._win = (prior, n, n + self._win_len, self._module_window(prior, tr.outline, n, self._win_len),
+                               {})
+        # (P, P_hold, remaining, sd, start) at tick n: the window's rows made np.float64 scalars
+        # `MODULE_ROWS` ticks at a time, when first read (the features often change before its end)
+        off = n - win[1]
+        rows = win[4].get(off // MODULE_ROWS)
+        if rows is None:
+            lo = off - off % MODULE_ROWS
+            rows = win[4][off // MODULE_ROWS] = list(zip(*(list(a[lo : lo + MODULE_ROWS]) for a in win[3]),
+                                                         strict=True))
+        return rows[off % MODULE_ROWS]
 
     def _prior(self) -> Any:
         """`self.online.prior(0)`, made again only when the policy has forecast a new step
@@ -336,17 +346,18 @@ class HandoverTask(control.Task):
             got = self._prior_cache = (on.last, on.prior(0))
         return got[1]
 
-    def _module_window(self, prior: Any, outline: Any, n: int, size: int) -> tuple[list[np.float64], ...]:
-        """The module's quantities at ticks n, ..., n + size − 1 (r = tick · dt since the pick), as lists
-        of np.float64 scalars (made here at once, not one by one at each tick)."""
+    def _module_window(self, prior: Any, outline: Any, n: int, size: int) -> tuple[np.ndarray, ...]:
+        """The module's quantities at ticks n, ..., n + size − 1 (r = tick · dt since the pick), as
+        float64 arrays: `start_rule`, `probability` and `_posterior` from one posterior (what each of
+        them computes first: the same values)."""
         st, known = self.settings, self._known
         assert known is not None
         r = np.asarray(np.arange(n, n + size) * st.control_dt, dtype=np.float64)
-        ok, p = start_rule(prior, known, outline, st, r)
-        p_hold = (probability(prior, known, outline, st, r, st.deliver + st.max_hold)
-                  if math.isfinite(st.max_hold) else np.ones(r.shape))
         m, sd = _posterior(prior, known, outline, st, r)
-        return list(p), list(np.asarray(p_hold, dtype=np.float64)), list(m - r), list(sd), list(ok.astype(np.float64))
+        ok, p = _rule(m, sd, known, st, r)  # `start_rule`
+        p_hold = (_log_survival_ratio(m, sd, r, st.deliver + st.max_hold)  # `probability`
+                  if math.isfinite(st.max_hold) else np.ones(r.shape))
+        return p, np.asarray(p_hold, dtype=np.float64), m - r, sd, ok.astype(np.float64)
 
     def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[int, bool]:
         """The tracker's latest sample seen at `elapsed` (lost ones skipped) into `_pos`, the velocity
