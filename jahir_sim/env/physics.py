@@ -46,6 +46,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, cast
 
+import dm_env
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import engine, index, wrapper
@@ -57,20 +58,23 @@ from jahir_sim.episode.physics import PhysicsEpisode, RobotController, scenario_
 from jahir_sim.scenario import Scenario
 from jahir_sim.timing.online import (
     RETURN_A,
+    TRAY_EXIT,
     TRAY_RADIUS,
     Features,
     OnlinePolicy,
+    _log_survival_ratio,
     _posterior,
+    _rule,
     on_update_grid,
-    probability,
-    start_rule,
 )
 
-__all__ = ["CellPhysics", "HandoverTask", "episode_seed", "make_physics_env"]
+__all__ = ["CellPhysics", "HandoverEnvironment", "HandoverTask", "episode_seed", "make_physics_env"]
 
 #: ticks the online_* observations are evaluated for at once (`HandoverTask._module`): the first
 #: window of a step's features and prior, and the longest (each window run through doubles the next)
 MODULE_WINDOW, MODULE_WINDOW_MAX = 256, 4096
+#: a window's ticks made observation values (np.float64 scalars) this many at a time
+MODULE_ROWS = 32
 
 #: the flags' np.float64 values (immutable scalars: shared by every observation)
 _ONE, _ZERO = np.float64(1.0), np.float64(0.0)
@@ -163,7 +167,23 @@ class HandoverTask(control.Task):
         self.online = OnlinePolicy(self.params, 1, self.settings)
         episode = scenario_episode(self.scenario, seed, policy=self.online, decision_ticks=self.decision_ticks)
         assert isinstance(episode, PhysicsEpisode)
+        tr = episode.tracker
+        if tr is not None:  # a step's outline depends on the scenario and (bolts, tower cubes) only
+            tr.outline_of = self._outline_cache(tr.outline_of)
         return episode
+
+    def _outline_cache(self, outline_of: Any) -> Any:
+        """`outline_of` (the human's `StepOutline` of a step: frozen, from the scenario's plan, the
+        bolts and the tower's cubes) made once per (bolts, tower cubes) for all the task's episodes."""
+        cache: dict[tuple[int, int], Any] = self.__dict__.setdefault("_outlines", {})
+
+        def cached(bolts: int, tower_cubes: int) -> Any:
+            got = cache.get((bolts, tower_cubes))
+            if got is None:
+                got = cache[(bolts, tower_cubes)] = outline_of(bolts, tower_cubes)
+            return got
+
+        return cached
 
     @property
     def random(self) -> np.random.RandomState:
@@ -184,7 +204,7 @@ class HandoverTask(control.Task):
         self._vel: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._cost = 0.0
         self._ts: list[float] | None = None  # the step's `StepTracker.sample_times` (a new list each step)
-        self._scan_n, self._ok_i = 0, -1
+        self._scan_n, self._ok_i, self._vel_j = 0, -1, 0
         self._feats: Features | None = None
         self._feats_n = 0
         self._reset_module()
@@ -302,9 +322,17 @@ class HandoverTask(control.Task):
         if win is None or win[0] is not prior or not win[1] <= n < win[2]:
             if win is not None and win[0] is prior and n >= win[2]:  # run through: the next one twice as long
                 self._win_len = min(2 * self._win_len, MODULE_WINDOW_MAX)
-            win = self._win = (prior, n, n + self._win_len,
-                               list(zip(*self._module_window(prior, tr.outline, n, self._win_len), strict=True)))
-        return win[3][n - win[1]]  # (P, P_hold, remaining, sd, start) at tick n
+            win = self._win = (prior, n, n + self._win_len, self._module_window(prior, tr.outline, n, self._win_len),
+                               {})
+        # (P, P_hold, remaining, sd, start) at tick n: the window's rows made np.float64 scalars
+        # `MODULE_ROWS` ticks at a time, when first read (the features often change before its end)
+        off = n - win[1]
+        rows = win[4].get(off // MODULE_ROWS)
+        if rows is None:
+            lo = off - off % MODULE_ROWS
+            rows = win[4][off // MODULE_ROWS] = list(zip(*(list(a[lo : lo + MODULE_ROWS]) for a in win[3]),
+                                                         strict=True))
+        return rows[off % MODULE_ROWS]
 
     def _prior(self) -> Any:
         """`self.online.prior(0)`, made again only when the policy has forecast a new step
@@ -318,17 +346,18 @@ class HandoverTask(control.Task):
             got = self._prior_cache = (on.last, on.prior(0))
         return got[1]
 
-    def _module_window(self, prior: Any, outline: Any, n: int, size: int) -> tuple[list[np.float64], ...]:
-        """The module's quantities at ticks n, ..., n + size − 1 (r = tick · dt since the pick), as lists
-        of np.float64 scalars (made here at once, not one by one at each tick)."""
+    def _module_window(self, prior: Any, outline: Any, n: int, size: int) -> tuple[np.ndarray, ...]:
+        """The module's quantities at ticks n, ..., n + size − 1 (r = tick · dt since the pick), as
+        float64 arrays: `start_rule`, `probability` and `_posterior` from one posterior (what each of
+        them computes first: the same values)."""
         st, known = self.settings, self._known
         assert known is not None
         r = np.asarray(np.arange(n, n + size) * st.control_dt, dtype=np.float64)
-        ok, p = start_rule(prior, known, outline, st, r)
-        p_hold = (probability(prior, known, outline, st, r, st.deliver + st.max_hold)
-                  if math.isfinite(st.max_hold) else np.ones(r.shape))
         m, sd = _posterior(prior, known, outline, st, r)
-        return list(p), list(np.asarray(p_hold, dtype=np.float64)), list(m - r), list(sd), list(ok.astype(np.float64))
+        ok, p = _rule(m, sd, known, st, r)  # `start_rule`
+        p_hold = (_log_survival_ratio(m, sd, r, st.deliver + st.max_hold)  # `probability`
+                  if math.isfinite(st.max_hold) else np.ones(r.shape))
+        return p, np.asarray(p_hold, dtype=np.float64), m - r, sd, ok.astype(np.float64)
 
     def _tracked(self, ep: PhysicsEpisode, elapsed: float) -> tuple[int, bool]:
         """The tracker's latest sample seen at `elapsed` (lost ones skipped) into `_pos`, the velocity
@@ -336,11 +365,14 @@ class HandoverTask(control.Task):
         module has seen. The step's samples are scanned once each (they only grow within a step)."""
         tr = ep.tracker
         assert tr is not None
-        t_s, p = tr.sample_times, tr.samples  # the tracker's own lists (no arrays built per tick; p flat)
+        limit = elapsed - self._latency + 1e-9
+        n_all = tr.flush_until(limit)  # the samples seen by now made (those taken since: later)
+        t_s, p = tr._t, tr._pos  # the tracker's own lists (`sample_times`, `samples`: no arrays per tick; p flat)
         if t_s is not self._ts:  # a new step (`StepTracker.begin` makes new lists)
             self._ts, self._scan_n, self._ok_i, self._feats, self._feats_n = t_s, 0, -1, None, 0
+            self._vel_j = 0
             self._reset_module()
-        limit, n, n_all, i = elapsed - self._latency + 1e-9, self._scan_n, tr.n, self._ok_i
+        n, i = self._scan_n, self._ok_i
         while n < n_all and t_s[n] <= limit:  # the samples seen by now (times increase)
             if p[3 * n] == p[3 * n]:  # not NaN (lost)
                 i = n
@@ -349,7 +381,13 @@ class HandoverTask(control.Task):
         if i != self._ok_i:
             self._ok_i = i
             self._pos = (x, y, z) = (p[3 * i], p[3 * i + 1], p[3 * i + 2])
-            j = bisect.bisect_right(t_s, t_s[i] - VELOCITY_SPAN + 1e-9, 0, i) - 1
+            # bisect_right(t_s, t_s[i] − VELOCITY_SPAN + 1e-9, 0, i) − 1, from where the last one ended
+            # (i only grows within a step, and so does the bound)
+            bound, j = t_s[i] - VELOCITY_SPAN + 1e-9, self._vel_j
+            while j < i and t_s[j] <= bound:
+                j += 1
+            self._vel_j = j
+            j -= 1
             while j >= 0 and math.isnan(p[3 * j]):
                 j -= 1
             if j >= 0:  # (p[i] − p[j]) / Δt coordinate by coordinate: the same IEEE operations as numpy's
@@ -368,8 +406,8 @@ class HandoverTask(control.Task):
         prefix); kept as the same object while unchanged. tests/test_env_physics.py checks it against
         computing `features` afresh every time."""
         feats, seen = self._feats, self._feats_n
-        if feats is None or (n > seen and _may_change(tr.smoothed, seen, n, self._near or self._thresholds(tr), feats,
-                                                      tr.bolts)):
+        if feats is None or (n > seen and _may_change(tr._sm, seen, n, self._near or self._thresholds(tr), feats,
+                                                      tr.bolts, tr.detector.inside)):
             got = tr.seen_features(elapsed)
             if feats is None or _content(got) != _content(feats):
                 self._feats = feats = got
@@ -383,7 +421,7 @@ class HandoverTask(control.Task):
         if near is None:
             tray = tr.outline.tray
             near = self._near = (float(tray[0]), float(tray[1]), float(tray[2]), (1.01 * TRAY_RADIUS) ** 2,
-                                 float(tr.outline.up[2]), 0.99 * RETURN_A)
+                                 float(tr.outline.up[2]), 0.99 * RETURN_A, (0.99 * TRAY_EXIT) ** 2)
         return near
 
 
@@ -391,20 +429,29 @@ def _content(f: Features) -> tuple[Any, ...]:
     return (f.tray, f.tray_seen, f.return_a, f.return_b, f.return_seen)
 
 
-def _may_change(sm: Sequence[float], lo: int, hi: int, near: tuple[float, ...], feats: Features, bolts: int) -> bool:
+def _may_change(sm: Sequence[float], lo: int, hi: int, near: tuple[float, ...], feats: Features, bolts: int,
+                inside: bool = False) -> bool:
     """Whether smoothed samples lo..hi−1 (`sm`: the tracker's flat list x0, y0, z0, x1, …), after those
     before lo gave `feats`, could change `features`. It is
     causal: a tray visit is found at a sample within TRAY_RADIUS of the tray (its hysteresis state
     becomes 1 only there), and while fewer than `bolts` visits are found nothing else counts; after
     them the return reach is found at a sample RETURN_A above `up` (its sustained run and the second
-    point need such samples); once its `return_seen` is known nothing changes. NaN rows count as
-    neither (as in `features`). The thresholds here (`near`: the tray's x, y, z, the squared radius,
-    up's z and the rise; `HandoverTask._thresholds`) are 1 % wider than its: a sample at a threshold
-    recomputes rather than being missed through rounding."""
+    point need such samples); once its `return_seen` is known nothing changes. `inside`: the
+    hysteresis state of the tracker's `Detector` where it stopped (every sample since was looked at
+    here with that state): while it is "at the tray", a new visit needs a sample beyond TRAY_EXIT
+    first. NaN rows count as neither (as in `features`). The thresholds here (`near`: the tray's x,
+    y, z, the squared radius, up's z, the rise and the squared exit radius;
+    `HandoverTask._thresholds`) are 1 % wider than its: a sample at a threshold recomputes rather
+    than being missed through rounding."""
     if feats.return_seen < math.inf:
         return False
-    tx, ty, tz, r2, up, rise = near
+    tx, ty, tz, r2, up, rise, exit2 = near
     if len(feats.tray) < bolts:
+        if inside:
+            for k in range(3 * lo, 3 * hi, 3):
+                if (sm[k] - tx) ** 2 + (sm[k + 1] - ty) ** 2 + (sm[k + 2] - tz) ** 2 > exit2:
+                    return True
+            return False
         for k in range(3 * lo, 3 * hi, 3):
             if (sm[k] - tx) ** 2 + (sm[k + 1] - ty) ** 2 + (sm[k + 2] - tz) ** 2 < r2:
                 return True
@@ -421,4 +468,34 @@ def make_physics_env(scenario: Scenario, seed: int | None = None, decision_ticks
     task = HandoverTask(scenario, first, int(decision_ticks))
     physics = CellPhysics(wrapper.MjData(task.new_episode(first).data))
     n_sub = round(scenario.physics.control_dt / physics.timestep())
-    return control.Environment(physics, task, n_sub_steps=n_sub * int(decision_ticks), legacy_step=False)
+    return HandoverEnvironment(physics, task, n_sub_steps=n_sub * int(decision_ticks), legacy_step=False)
+
+
+_TIME_STEP = dm_env.TimeStep
+_MID, _LAST = dm_env.StepType.MID, dm_env.StepType.LAST
+
+
+class HandoverEnvironment(control.Environment):
+    """dm_control's `control.Environment`, its `step` written out for the learning loop: the very
+    calls (task's `before_step`, physics' `step`, task's `after_step`, `get_reward`,
+    `get_observation`, the step limit, `get_termination`) and time steps as dm_control's, with the
+    attributes bound once and each `TimeStep` made as the tuple it is (without the named tuple's
+    Python-level `__new__`): it runs at every decision tick."""
+
+    def step(self, action: Any) -> dm_env.TimeStep:
+        if self._reset_next_step:  # type: ignore[has-type]  # (dm_control has no annotations)
+            return self.reset()
+        task, physics = self._task, self._physics
+        task.before_step(action, physics)
+        physics.step(self._n_sub_steps)
+        task.after_step(physics)
+        reward = task.get_reward(physics)
+        observation = task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
+        self._step_count += 1
+        discount = 1.0 if self._step_count >= self._step_limit else task.get_termination(physics)
+        if discount is not None:
+            self._reset_next_step = True
+            return tuple.__new__(_TIME_STEP, (_LAST, reward, discount, observation))
+        return tuple.__new__(_TIME_STEP, (_MID, reward, 1.0, observation))

@@ -101,22 +101,42 @@ class TrackerStream:
                 out[:, sl][:, got[1][j : j + take]] = np.nan
             i += take
 
-    def sample_one(self, i: int, x: float, y: float, z: float) -> tuple[float, float, float] | None:
-        """`observe_one` in Python floats (the same additions): sample i of the position (x, y, z),
-        None if it is lost. The block's noise is kept as Python floats too (converted once a block),
-        in one flat list (x0, y0, z0, x1, …): a list per row would be 4096 lists that Python's
-        garbage collector tracks and scans for as long as the block is in use."""
-        c, j = divmod(i, CHUNK)
+    def rows(self, c: int) -> tuple[list[float], list[bool]]:
+        """Block c's noise as Python floats in one flat list (x0, y0, z0, x1, …) and its losses as a
+        list: what `sample_one` adds (converted once a block; the block before is kept too)."""
         got = self._rows.get(c)
         if got is None:
             noise, lost = self._chunk(c)
             got = (noise.ravel().tolist(), lost.tolist())
             self._rows = {k: v for k, v in self._rows.items() if k == c - 1}
             self._rows[c] = got
+        return got
+
+    def sample_one(self, i: int, x: float, y: float, z: float) -> tuple[float, float, float] | None:
+        """`observe_one` in Python floats (the same additions): sample i of the position (x, y, z),
+        None if it is lost. The block's noise is kept as Python floats too (converted once a block),
+        in one flat list (x0, y0, z0, x1, …): a list per row would be 4096 lists that Python's
+        garbage collector tracks and scans for as long as the block is in use."""
+        c, j = divmod(i, CHUNK)
+        got = self._rows.get(c) or self.rows(c)
         if got[1][j]:
             return None
         flat, k = got[0], 3 * j
         return x + flat[k], y + flat[k + 1], z + flat[k + 2]
+
+    def noise_rows(self, i0: int, i1: int) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """The noise (n, 3) of samples i0..i1−1 and which are lost (n,): what `sample_one` adds."""
+        parts: list[tuple[FloatArray, NDArray[np.bool_]]] = []
+        i = i0
+        while i < i1:
+            c, j = divmod(i, CHUNK)
+            take = min(CHUNK - j, i1 - i)
+            noise, lost = self._chunk(c)
+            parts.append((noise[j : j + take], lost[j : j + take]))
+            i += take
+        if len(parts) == 1:
+            return parts[0]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
     def observe_one(self, i: int, position: FloatArray, out: FloatArray) -> None:
         """Sample i of the true position (3,) into `out` (3,): what `observe` gives, without arrays."""
