@@ -482,10 +482,10 @@ class _HandClearance:
     every cube but the one it holds, sampled (every HAND_EVERY ticks) with the poses in `data`.
 
     Pairs are screened by bounds of their distance (the hand geoms' bounding spheres against the
-    large static geoms' boxes and capsules, against the others' bounding spheres); those whose bound
-    is below 0 get `mj_geomDistance` (only a penetration counts, so the figure is 0 m while nothing
-    overlaps). The loop logs the samples' poses (`_PoseLog`), evaluated a chunk at a time; read
-    `penetration` after `flush`.
+    static geoms' shapes, `_StaticBounds`, the hand screened as one ball first; against the moving
+    ones' bounding spheres); those whose bound is below 0 get `mj_geomDistance` (only a penetration
+    counts, so the figure is 0 m while nothing overlaps). The loop logs the samples' poses
+    (`_PoseLog`), evaluated a chunk at a time; read `penetration` after `flush`.
     """
 
     def __init__(self, m: mujoco.MjModel, hand_body: int) -> None:
