@@ -129,3 +129,42 @@ def test_static_bounds_are_lower_bounds_of_the_exact_distance() -> None:
     assert sorted(zip(*(x.tolist() for x in found), strict=True)) == sorted(
         zip(*(x.tolist() for x in expected), strict=True))
     assert len(expected[0]) > 10
+
+
+def test_pair_bounds_are_lower_bounds_of_the_exact_distance() -> None:
+    """The robot–hand distance's shape bounds of moving pairs (a capsule, a box, a cylinder, an
+    ellipsoid by its bounding sphere, at random poses): at most `mj_geomDistance`, and tighter than
+    the bounding spheres' gaps for most separated pairs (the reason the runner uses them)."""
+    xml = """<mujoco><worldbody>
+      <body name="a" mocap="true"><geom name="capsule" type="capsule" size="0.01 0.04"/></body>
+      <body name="b" mocap="true"><geom name="box" type="box" size="0.08 0.03 0.005"/></body>
+      <body name="c" mocap="true"><geom name="cylinder" type="cylinder" size="0.03 0.09"/></body>
+      <body name="d" mocap="true"><geom name="ellipsoid" type="ellipsoid" size="0.02 0.05 0.03"/></body>
+    </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(11)
+    n, geoms = 300, [0, 1, 2, 3]
+    xpos, xmat = np.empty((n, 4, 3)), np.empty((n, 4, 9))
+    exact = np.empty((n, 4, 4))
+    for i in range(n):
+        d.mocap_pos[:] = rng.uniform(-0.12, 0.12, (4, 3))
+        q = rng.normal(size=(4, 4))
+        d.mocap_quat[:] = q / np.linalg.norm(q, axis=1, keepdims=True)
+        mujoco.mj_kinematics(m, d)
+        xpos[i], xmat[i] = d.geom_xpos, d.geom_xmat
+        for a in geoms:
+            for b in geoms:
+                exact[i, a, b] = mujoco.mj_geomDistance(m, d, a, b, 1.0, None) if a != b else np.nan
+    rows, ka, kb = (x.ravel() for x in np.meshgrid(np.arange(n), geoms, geoms, indexing="ij"))
+    pairs = ka != kb
+    rows, ka, kb = rows[pairs], ka[pairs], kb[pairs]
+    rb = m.geom_rbound[geoms]
+    gap = np.linalg.norm(xpos[rows, ka] - xpos[rows, kb], axis=1) - rb[ka] - rb[kb]
+    bound = episode._pair_bounds(episode._Shapes(m, geoms), rb, xpos, xmat, gap, rows, ka, kb)
+    dist = exact[rows, ka, kb]
+    assert np.all(bound <= dist), float((bound - dist).max())
+    assert np.all(bound >= gap - episode.BOUND_SLACK - 1e-15)  # never looser than the spheres
+    apart = dist > 0.01
+    assert apart.sum() > 500 and (bound[apart] > gap[apart]).mean() > 0.5
+    assert (dist < 0).sum() > 50  # overlapping pairs are bounded too

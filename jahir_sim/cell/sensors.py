@@ -433,9 +433,15 @@ class TickReadings:
         self._both = np.concatenate([self._weights, np.ones(len(beam))])
         self._rest_sum = -float(len(beam))
 
-    def read(self) -> tuple[bool, bool]:
-        now = self._history.take(self._idx)  # (`take`: faster than indexing, the same values)
-        if float(self._both.dot(now)) == self._rest_sum:
+    def at_rest(self) -> bool:
+        """Both at rest (one gather and one product)."""
+        # (`take`: faster than indexing, the same values)
+        return float(self._both.dot(self._history.take(self._idx))) == self._rest_sum
+
+    def read(self, check: bool = True) -> tuple[bool, bool]:
+        """(contacts at rest, beam at rest); `check=False`: `at_rest()` was False already."""
+        now = self._history.take(self._idx)
+        if check and float(self._both.dot(now)) == self._rest_sum:
             return True, True
         n = self._split
         return bool(self._weights.dot(now[:n]) == 0.0), now[n:].tobytes() == self._rest_beam

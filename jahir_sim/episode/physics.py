@@ -94,6 +94,8 @@ SLIDE_QUEUE = 5
 DISTANCE_EVERY = 5
 NEAR = 0.35
 EXACT = 0.02
+#: the shape bounds' margin for MuJoCo's own distance computation (its convex solver's tolerance is far below)
+BOUND_SLACK = 1e-4
 #: The hand's clearance from the scenery and the human's body is sampled every this many ticks.
 HAND_EVERY = 20
 SHELF_Y = 0.48
@@ -380,7 +382,9 @@ class _Distance:
 
     Geom pairs (hand geoms without the barrier's sensor × arm and gripper geoms) are screened by
     bounding spheres; pairs within EXACT get `mj_geomDistance`, the others count with their
-    bounding-sphere gap, a lower bound of their distance. The loop logs the samples' poses
+    bounding-sphere gap, a lower bound of their distance. Of the pairs within EXACT, those whose
+    shape bound (`_pair_bounds`) shows they can neither lower the minimum nor overlap are not
+    evaluated (the figures are the same as with all of them). The loop logs the samples' poses
     (`_PoseLog`); they are evaluated a chunk at a time, and read after `flush`.
     """
 
@@ -390,6 +394,7 @@ class _Distance:
         self.na = len(hand)
         self.rsum = m.geom_rbound[hand][:, None] + m.geom_rbound[robot][None, :]
         self._hand_list, self._robot_list = hand, robot
+        self.shapes, self.rbound = _Shapes(m, hand + robot), m.geom_rbound[hand + robot]  # by the log's index
         self.sites = grasp_site, tcp_site
         self._data: mujoco.MjData | None = None
         self._gx = self._tx = np.zeros(3)
@@ -408,35 +413,48 @@ class _Distance:
     def flush(self) -> None:
         """Evaluate the logged samples: each sample's lowest gap if it is ≥ EXACT, else the exact
         distances of its pairs within EXACT."""
-        log = self.log
+        log, na = self.log, self.na
         if log.n == 0:
             return
-        gap = _sphere_gaps(log.xpos[: log.n], self.na, self.rsum)
+        gap = _sphere_gaps(log.xpos[: log.n], na, self.rsum)
         lower = gap.reshape(log.n, -1).min(axis=1)
         far = lower >= EXACT
         if far.any():
             self.minimum = min(self.minimum, float(lower[far].min()))
         hand_ids, robot_ids = self._hand_list, self._robot_list
-        rows, ia, ib = np.nonzero((gap < EXACT) & ~far[:, None, None])
-        for r, a, b in zip(rows.tolist(), ia.tolist(), ib.tolist(), strict=True):
-            dist = log.exact(r, hand_ids[a], robot_ids[b], EXACT)
-            self.minimum = min(self.minimum, dist)
-            if dist < 0.0:
-                self.contacts += 1
+        near = (gap < EXACT) & ~far[:, None, None]
+        rows, ia, ib = np.nonzero(near)
+        if len(rows):
+            bound = _pair_bounds(self.shapes, self.rbound, log.xpos, log.xmat, gap[near], rows, ia, ib + na)
+            # a pair whose bound is ≥ the minimum so far and ≥ 0 can neither lower the minimum (its
+            # distance, or EXACT, is ≥ its bound) nor be an overlap, and the minimum only falls: only
+            # the others are evaluated, the samples in the order of their lowest bound (that lowers the
+            # minimum soonest) and each one's pairs in the order of theirs: the same figures, exactly
+            keep = (bound < self.minimum) | (bound < 0.0)
+            rows, ia, ib, bound = rows[keep], ia[keep], ib[keep], bound[keep]
+            lowest = np.full(log.n, math.inf)
+            np.minimum.at(lowest, rows, bound)
+            order = np.lexsort((bound, rows, lowest[rows]))
+            for low, bnd, r, a, b in zip(*(x[order].tolist() for x in (lowest[rows], bound, rows, ia, ib)),
+                                         strict=True):
+                if low >= self.minimum and low >= 0.0:
+                    break  # this sample's and every later one's pairs
+                if bnd >= self.minimum and bnd >= 0.0:
+                    continue
+                dist = log.exact(r, hand_ids[a], robot_ids[b], EXACT)
+                self.minimum = min(self.minimum, dist)
+                if dist < 0.0:
+                    self.contacts += 1
         log.clear()
 
+class _Shapes:
+    """Lower bounds of the signed distance (< 0: inside) from points to geoms, given the points in each
+    geom's own frame: a box's and a sphere's own, a capsule's, a cylinder's by the capsule about its
+    axis (which contains it); other types by their bounding sphere. `bound(local, g)`: points `local`
+    (..., 3) in the frames of geoms `g` (indices into `geoms`, broadcast against local[..., 0])."""
 
-class _StaticBounds:
-    """Lower bounds of the signed distance (< 0: inside) from points to static geoms (world poses fixed):
-    a box's and a sphere's own, a capsule's, a cylinder's by the capsule about its axis (which contains
-    it); other types by their bounding sphere."""
-
-    def __init__(self, m: mujoco.MjModel, geoms: Sequence[int], pos: FloatArray, mat: FloatArray) -> None:
+    def __init__(self, m: mujoco.MjModel, geoms: Sequence[int]) -> None:
         ids = list(geoms)
-        self.k = len(ids)
-        self.pos, self.rot = pos.copy(), mat.reshape(-1, 3, 3).copy()  # columns: the geoms' axes
-        self.rot_all = np.concatenate(list(self.rot), axis=1)  # (3, 3k): local = Rᵀ (p − c) = p R − c R
-        self.offset = np.einsum("gi,gij->gj", self.pos, self.rot).ravel()
         kinds, size = m.geom_type[ids], m.geom_size[ids]
         self.box = kinds == int(mujoco.mjtGeom.mjGEOM_BOX)
         axial = np.isin(kinds, [int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)])
@@ -444,17 +462,43 @@ class _StaticBounds:
         # boxes: |max(|x| − h, 0)| + min(max(|x| − h), 0); round ones: |x − clamp(x, −l, l)| − r with
         # l = (0, 0, half-length) along a capsule's or cylinder's axis, 0 for a sphere and the rest
         self.half = np.where(self.box[:, None], size, 0.0)
-        self.length = np.zeros((self.k, 3))
+        self.length = np.zeros((len(ids), 3))
         self.length[axial, 2] = size[axial, 1]
         self.radius = np.where(axial | sphere, size[:, 0], m.geom_rbound[ids])
 
-    def _bound(self, local: FloatArray, g: NDArray[np.intp] | slice) -> FloatArray:
-        """Bounds of points `local` (..., 3) in the frames of geoms `g` (broadcast against local[..., 0])."""
+    def bound(self, local: FloatArray, g: NDArray[np.intp] | slice) -> FloatArray:
         q = np.abs(local) - self.half[g]
         box = np.sqrt(np.square(np.maximum(q, 0.0)).sum(axis=-1)) + np.minimum(q.max(axis=-1), 0.0)
         off = local - np.clip(local, -self.length[g], self.length[g])
         round_ = np.sqrt(np.square(off).sum(axis=-1)) - self.radius[g]
         return np.where(self.box[g], box, round_)
+
+
+def _pair_bounds(shapes: _Shapes, rbound: FloatArray, xpos: FloatArray, xmat: FloatArray, gap: FloatArray,
+                 rows: NDArray[np.intp], ka: NDArray[np.intp], kb: NDArray[np.intp]) -> FloatArray:
+    """Lower bounds of the distances of geom pairs (ka, kb: indices into `shapes`' geoms, whose poses
+    `xpos` (n, k, 3), `xmat` (n, k, 9) are logged; rows: the samples), less BOUND_SLACK: the largest
+    of their bounding-sphere `gap` and each geom's shape bound (`_Shapes`) to the other's centre less
+    the other's bounding radius `rbound` (the other lies within that ball, and a signed distance
+    changes by at most the distance moved)."""
+    ca, cb = xpos[rows, ka], xpos[rows, kb]
+    # each centre in the other geom's frame: local = Rᵀ (p − c), the columns of R its axes
+    in_a = np.einsum("pi,pij->pj", cb - ca, xmat[rows, ka].reshape(-1, 3, 3))
+    in_b = np.einsum("pi,pij->pj", ca - cb, xmat[rows, kb].reshape(-1, 3, 3))
+    shape = np.maximum(shapes.bound(in_a, ka) - rbound[kb], shapes.bound(in_b, kb) - rbound[ka])
+    return np.maximum(gap, shape) - BOUND_SLACK
+
+
+class _StaticBounds:
+    """`_Shapes`' bounds from points in the world frame to static geoms (world poses fixed)."""
+
+    def __init__(self, m: mujoco.MjModel, geoms: Sequence[int], pos: FloatArray, mat: FloatArray) -> None:
+        self.k = len(geoms)
+        self.pos, self.rot = pos.copy(), mat.reshape(-1, 3, 3).copy()  # columns: the geoms' axes
+        self.rot_all = np.concatenate(list(self.rot), axis=1)  # (3, 3k): local = Rᵀ (p − c) = p R − c R
+        self.offset = np.einsum("gi,gij->gj", self.pos, self.rot).ravel()
+        self.shapes = _Shapes(m, geoms)
+        self._bound = self.shapes.bound
 
     def __call__(self, points: FloatArray) -> FloatArray:
         """(n, a, k) bounds for points (n, a, 3), every geom."""
@@ -514,10 +558,7 @@ class _HandClearance:
         self.rsum = m.geom_rbound[hand][:, None] + m.geom_rbound[other][None, :]
         self._hand_list, self._other_list, self._static_list = hand, other, static
         self.hand_r = m.geom_rbound[hand]
-        # the hand is one rigid body: all its geoms lie within `reach` of its first geom's centre
-        if len({int(m.geom_bodyid[g]) for g in hand}) != 1:
-            raise ValueError("the hand's geoms must belong to one body")
-        self.reach = float(max(np.linalg.norm(m.geom_pos[g] - m.geom_pos[hand[0]]) + m.geom_rbound[g] for g in hand))
+        self.reach = _reach(m, hand)
         self._bounds: _StaticBounds | None = None
         self._held = np.empty(_PoseLog.CHUNK, dtype=np.intp)  # each sample's held cube's column (-1: none)
         self.minimum = 0.0
@@ -619,6 +660,21 @@ def scenario_episode(scenario: Scenario, seed: int, observers: Sequence[Any] = (
         tracker=tracker,
         decision_ticks=decision_ticks,
     )
+
+
+def _mocap_writes(plan: StepPlan) -> tuple[int, list[int]]:
+    """The plan's rows and, for each, what `_tick` writes (1: the position, 2: the orientation,
+    3: both): the first row in full, then only what differs from the row before (the hand holds still
+    or keeps its orientation for much of a step; nothing else writes its mocap pose meanwhile)."""
+    pos, quat = plan.mocap, plan.quat
+    n = int(pos.shape[0])
+    moves = np.ones(n, dtype=np.int64)
+    moves[1:] = (pos[1:] != pos[:-1]).any(axis=1)
+    if quat is not None:
+        turns = np.ones(n, dtype=np.int64)
+        turns[1:] = (quat[1:] != quat[:-1]).any(axis=1)
+        moves += 2 * turns
+    return n, moves.tolist()
 
 
 def _dist2(a: FloatArray, b: FloatArray) -> float:
@@ -887,6 +943,7 @@ class PhysicsEpisode:
         self.distance = _Distance(m, h.hand_body_id, self.grasp_site, tcp_site)
         self.hand_clearance = _HandClearance(m, h.hand_body_id)
         self.barrier = LightBarrier(m)
+        self.feeder = self.work.feeder
         if self.n_sub > self.barrier.samples:
             raise ValueError(f"a control tick of {self.n_sub} physics steps is longer than the light barrier's "
                              f"history ({self.barrier.samples} steps); use a shorter physics.control_dt")
@@ -946,6 +1003,11 @@ class PhysicsEpisode:
         self._robot_cubes_key: tuple[int, int, int] = (-1, -1, -1)
         self._cubes_changed = True  # `_robot_cubes` may have changed since the last tick
         self._action_ticks: frozenset[int] = frozenset()  # the step plan's release and bolt ticks
+        self._hand_rows = 0  # the step plan's rows (`_mocap_writes`)
+        # `_watch`'s periods (the observers' only if there are any) and the first tick it has work at
+        self._watch_periods = (DISTANCE_EVERY, HAND_EVERY, *((self.obs.record_every,) if self.obs.tick_hooks else ()))
+        self._watch_next = min(self._watch_periods)
+        self._hand_writes: list[int] = []  # ... and what each row writes
         self._decide_online = self.tracker is not None and self.decision_ticks is None
 
     # --- the control tick ---------------------------------------------------------------------------
@@ -972,18 +1034,33 @@ class PhysicsEpisode:
 
     def _tick(self) -> None:
         """One control tick: 1. commands, 2. MuJoCo, 3. the hand and the senses, 4. the robot,
-        5. the human takes the cube, 6. observers and the distance checks."""
+        5. the human takes the cube, 6. observers and the distance checks.
+
+        This runs ~4·10⁴ times an episode: the commands are written here, and the shortcuts below skip
+        `_sense`, `_robot_phase` and `_watch` (which do the whole of their part) only where they would
+        do nothing."""
         tick = self.tick
         if tick >= self.ticks_max:
             raise RuntimeError(f"episode did not finish within {self.ticks_max * self.dt:.0f} s of simulated time")
-        self._write_commands(tick)
+        robot = self.robot
+        # 1. the robot's ctrl row, the escapement's and the hand's mocap rows for the tick ending at (tick + 1)·dt
+        robot.write(self.ctrl, tick)
+        if robot.drop_stop:
+            self.feeder.drop_stop()
+        if tick < self.feeder.end:  # a cycle of the escapement runs
+            self.feeder.write(tick)
+        sp = self.step_plan
+        if sp is not None:
+            i = tick - sp.tick0
+            if i < self._hand_rows:
+                w = self._hand_writes[i]  # only the rows that differ from the one before
+                if w & 1:
+                    self.mocap_pos[self.mid] = sp.mocap[i]
+                if w & 2:
+                    self.mocap_quat[self.mid] = sp.quat[i]  # type: ignore[index]
         if self._cubes_changed:  # a pick, a release or a refill: the cube sensors follow the robot's cubes
-            self._cubes_changed = False
-            key = (self.cube_next, self.work.slide_next, self.cube_in_hand if self.held_geom >= 0 else -1)
-            if key != self._robot_cubes_key:
-                self._robot_cubes_key = key
-                self.cube_contacts.skip_cubes(self._robot_cubes())
-                self.readings.rebuild()
+            self._follow_cubes()
+        # 2. MuJoCo
         t_step = _clock()
         _mj_step(self.m, self.data, self.n_sub)
         self.step_time += _clock() - t_step
@@ -991,32 +1068,46 @@ class PhysicsEpisode:
         self.t = t = tick * self.dt
         self.qsim[tick] = self.arm_qpos
         self.vsim[tick] = self.arm_qvel
-        self._sense(tick, t)
-        self._robot_phase(t)
-        if self.robot.state == RobotController.AT_HANDOVER and self.t_fire < math.inf:
+        # 3. the senses (`_sense`): the shortcut is the tick with nothing in contact, nothing in the
+        # beam, no hand action and no tracker
+        rest = self.readings.at_rest()
+        if rest and self.tracker is None and (sp is None or tick not in self._action_ticks):
+            self.blocked = False
+            gate = self.gate
+            if not gate.armed or gate.count:  # what `gate.update(False)` does (it returns False)
+                gate.armed, gate.count = True, 0
+        else:
+            self._sense(tick, t, rest)
+        # 4. the robot (`_robot_phase`): nothing to do while a table plays or it holds, unless a
+        # delivery is due, its start or arrival is to be seen, or the online policy decides
+        if (robot.row == robot.end_row or self.leaving or self.arriving or self._decide_online
+                or (robot.state == RobotController.READY and t >= robot.t_start - 1e-9)):
+            self._robot_phase(t)
+        # 5. the human takes the cube
+        if robot.state == RobotController.AT_HANDOVER and self.t_fire < math.inf:
             self._maybe_take(tick, t)
-        self._watch(tick, t)
+        # 6. observers and the distance checks at their ticks (`_watch`); the end: the last step's
+        # barrier has fired and the robot is back at its ready pose
+        if tick >= self._watch_next:
+            self._watch(tick, t)
+        if self.k == self.n_steps - 1 and self.t_fire < math.inf and robot.t_ready < math.inf:
+            self.done = True
 
-    def _write_commands(self, tick: int) -> None:
-        """1. The robot's ctrl row and the hand's mocap row for the tick ending at (tick + 1)·dt."""
-        robot = self.robot
-        robot.write(self.ctrl, tick)
-        if robot.drop_stop:
-            self.work.feeder.drop_stop()
-        self.work.feeder.write(tick)
-        step_plan = self.step_plan
-        if step_plan is not None:
-            i = tick - step_plan.tick0
-            if i < step_plan.mocap.shape[0]:
-                self.mocap_pos[self.mid] = step_plan.mocap[i]
-                if step_plan.quat is not None:
-                    self.mocap_quat[self.mid] = step_plan.quat[i]
+    def _follow_cubes(self) -> None:
+        """The cube sensors follow the robot's cubes (after a pick, a release or a refill)."""
+        self._cubes_changed = False
+        key = (self.cube_next, self.work.slide_next, self.cube_in_hand if self.held_geom >= 0 else -1)
+        if key != self._robot_cubes_key:
+            self._robot_cubes_key = key
+            self.cube_contacts.skip_cubes(self._robot_cubes())
+            self.readings.rebuild()
 
-    def _sense(self, tick: int, t: float) -> None:
+    def _sense(self, tick: int, t: float, rest: bool | None = None) -> None:
         """3. The hand's actions (release, bolts), the tracker's samples, the light barrier and the
-        sensors' counts of this tick's physics steps."""
+        sensors' counts of this tick's physics steps (`rest`: `readings.at_rest()` if known)."""
         data, sp = self.data, self.step_plan
-        contacts_at_rest, beam_at_rest = self.readings.read()  # at rest: the full reads would add nothing
+        # at rest, the full reads would add nothing
+        contacts_at_rest, beam_at_rest = (True, True) if rest else self.readings.read(rest is None)
         if not contacts_at_rest:
             self.cube_contacts.count()
             self.scenery.update()
@@ -1181,10 +1272,11 @@ class PhysicsEpisode:
         self.step_plan = self.agent.plan_step(tick, float(self.dur[k]), int(self.u[k]), self.tower_cubes, offset,
                                               turn, line, self.pause_fraction)
         self._action_ticks = frozenset((self.step_plan.release_tick, *self.step_plan.bolt_ticks))
+        self._hand_rows, self._hand_writes = _mocap_writes(self.step_plan)
 
     def _watch(self, tick: int, t: float) -> None:
-        """6. Observers at the recording rate, the robot–hand distance and the hand's clearance; the
-        end: the last step's barrier has fired and the robot is back at its ready pose."""
+        """6. Observers at the recording rate, the robot–hand distance and the hand's clearance, each
+        at the ticks that are multiples of its period; `_watch_next`: the next such tick."""
         if tick % self.obs.record_every == 0:
             for fn in self.obs.tick_hooks:
                 fn(t, self.data, self.blocked)
@@ -1192,8 +1284,7 @@ class PhysicsEpisode:
             self.distance.update(self.data)
         if tick % HAND_EVERY == 0:
             self.hand_clearance.update(self.data, self.held_geom)
-        if self.k == self.n_steps - 1 and self.t_fire < math.inf and self.robot.t_ready < math.inf:
-            self.done = True
+        self._watch_next = min((tick // p + 1) * p for p in self._watch_periods)
 
     # --- the end ------------------------------------------------------------------------------------
 
@@ -1465,6 +1556,15 @@ def _emit_step(hooks: list[Any], ev: dict[str, Any], k: int, u: FloatArray, dur:
     step = step_record(k, joins, u[k], dur[k], lambda name: ev[name][0, k], costs)
     for fn in hooks:
         fn(step, n_steps)
+
+
+def _reach(m: mujoco.MjModel, geoms: Sequence[int]) -> float:
+    """The radius about the first geom's centre within which the geoms of one rigid body lie (with
+    their bounding spheres): a ball that screens them all at once."""
+    if len({int(m.geom_bodyid[g]) for g in geoms}) != 1:
+        raise ValueError("the hand's geoms must belong to one body")
+    first = m.geom_pos[geoms[0]]
+    return float(max(np.linalg.norm(m.geom_pos[g] - first) + m.geom_rbound[g] for g in geoms))
 
 
 def _distance_geoms(m: mujoco.MjModel, hand_body: int) -> tuple[list[int], list[int]]:

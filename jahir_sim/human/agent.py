@@ -47,12 +47,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from jahir_sim.robot.motion import quintic
+from jahir_sim.robot.motion import minjerk_s, quintic
 
 if TYPE_CHECKING:
     import mujoco
@@ -391,9 +391,9 @@ class HumanAgent:
         ends: dict[str, float] = {}
         for (name, a, b, d), ts in zip(times, starts[:-1], strict=True):
             ends[name] = t0 + float(ts) + d
-            sel = (tt >= ts) & (tt < ts + d) if d > 0 else np.zeros(n, dtype=bool)
-            if sel.any():
-                sv = quintic((tt[sel] - ts) / d)[0]
+            sel = _during(tt, ts, d)
+            if sel.start < sel.stop:
+                sv = minjerk_s((tt[sel] - ts) / d)
                 pos[sel] = a + (b - a) * sv[:, None]
                 if name == "carry":
                     quat[sel] = _slerp(_IDENTITY, q_turn, sv)
@@ -402,7 +402,7 @@ class HumanAgent:
                 elif turned:
                     quat[sel] = q_turn
             turned = (turned or name == "carry") and name != "up"
-        pos[tt >= starts[-1]] = g.handover
+        pos[_after(tt, starts[-1])] = g.handover
         return self._step_plan(tick0, pos, quat, ends, bolts, t0 + float(starts[-2]) + g.crossing_time, f_paced,
                                keep_quat=turn is not None)
 
@@ -501,19 +501,32 @@ class HumanAgent:
         ends: dict[str, float] = {}
         for (name, a, b, d, turn), ts in zip(times, starts[:-1], strict=True):
             ends[name] = t0 + float(ts) + d
-            sel = (tt >= ts) & (tt < ts + d) if d > 0 else np.zeros(n, dtype=bool)
+            sel = _during(tt, ts, d)
             target = level if turn == "level" else (g.slide_quat if turn == "chute" else orient)
-            if sel.any():
-                sv = quintic((tt[sel] - ts) / d)[0]
+            if sel.start < sel.stop:
+                sv = minjerk_s((tt[sel] - ts) / d)
                 pos[sel] = a + (b - a) * sv[:, None]
                 quat[sel] = _slerp(orient, target, sv)
             orient = target
-        pos[tt >= starts[-1]] = start
-        quat[tt >= starts[-1]] = g.slide_quat
+        pos[_after(tt, starts[-1])] = start
+        quat[_after(tt, starts[-1])] = g.slide_quat
         return self._step_plan(tick0, pos, quat, ends, bolts, t0 + float(starts[-1]), f, keep_quat=True)
 
 
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def _during(tt: NDArray[np.floating[Any]], ts: float, d: float) -> slice:
+    """The samples of the ascending times `tt` in [ts, ts + d) (none if d ≤ 0), as a slice:
+    `(tt >= ts) & (tt < ts + d)` without a mask over every sample."""
+    if d <= 0:
+        return slice(0, 0)
+    return slice(int(np.searchsorted(tt, ts, side="left")), int(np.searchsorted(tt, ts + d, side="left")))
+
+
+def _after(tt: NDArray[np.floating[Any]], ts: float) -> slice:
+    """The samples of the ascending times `tt` at or after ts: `tt >= ts` as a slice."""
+    return slice(int(np.searchsorted(tt, ts, side="left")), None)
 
 
 def visible_factor(flexible: float, room: float, duration: float, line: float | None, pause_fraction: float) -> float:

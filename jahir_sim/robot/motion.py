@@ -416,11 +416,20 @@ def quintic(tau: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatAr
     t_raw = np.asarray(tau, dtype=np.float64)
     inside = (t_raw >= 0.0) & (t_raw <= 1.0)
     t = np.clip(t_raw, 0.0, 1.0)
-    s = t**3 * (10.0 + t * (-15.0 + 6.0 * t))
+    s = _minjerk_s(t)
     ds = 30.0 * t**2 * (1.0 - t) ** 2
     dds = 60.0 * t * (1.0 - t) * (1.0 - 2.0 * t)
     ddds = 60.0 * (1.0 - 6.0 * t + 6.0 * t**2)
     return s, np.where(inside, ds, 0.0), np.where(inside, dds, 0.0), np.where(inside, ddds, 0.0)
+
+
+def minjerk_s(tau: ArrayLike) -> FloatArray:
+    """`quintic(tau)[0]` alone: s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ of τ clipped to [0, 1] (the same operations)."""
+    return _minjerk_s(np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0))
+
+
+def _minjerk_s(t: FloatArray) -> FloatArray:
+    return np.asarray(t**3 * (10.0 + t * (-15.0 + 6.0 * t)), dtype=np.float64)
 
 
 def _skew(w: FloatArray) -> FloatArray:
