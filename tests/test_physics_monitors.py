@@ -168,3 +168,40 @@ def test_pair_bounds_are_lower_bounds_of_the_exact_distance() -> None:
     apart = dist > 0.01
     assert apart.sum() > 500 and (bound[apart] > gap[apart]).mean() > 0.5
     assert (dist < 0).sum() > 50  # overlapping pairs are bounded too
+
+
+def test_the_barrier_keeps_the_hands_reach_only_while_the_hand_is_still(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`LightBarrier.foreign_steps` with the runner's hand-pose counter (the hand's ray casts kept while
+    the hand has not moved and holds nothing) counts what a fresh barrier without it counts, at every
+    tick of a one-tower episode with the beam broken — and it does keep them at some."""
+    from jahir_sim.cell.sensors import LightBarrier
+
+    original = LightBarrier.foreign_steps
+    human = LightBarrier._human
+    seen = {"ticks": 0, "counted": 0, "kept": 0, "casts": 0}
+    fresh: dict[int, LightBarrier] = {}
+
+    def casting(self: LightBarrier, *args: Any) -> float:
+        seen["casts"] += 1
+        return human(self, *args)
+
+    def checked(self: LightBarrier, data: mujoco.MjData, n: int, held: int = -1, pose: int | None = None) -> int:
+        c0 = seen["casts"]
+        got = original(self, data, n, held, pose)
+        c1 = seen["casts"]
+        ref = fresh.get(id(data))
+        if ref is None:
+            ref = fresh[id(data)] = LightBarrier(self._model)
+            ref.bind(data, n)
+        assert original(ref, data, n, held) == got  # without the counter: cast at every call
+        seen["ticks"] += 1
+        seen["counted"] += got
+        seen["kept"] += c1 - c0 < seen["casts"] - c1  # the runner's barrier cast fewer rays than the fresh one
+        return got
+
+    monkeypatch.setattr(LightBarrier, "foreign_steps", checked)
+    monkeypatch.setattr(LightBarrier, "_human", casting)
+    scenario = load_scenario(SCENARIOS / "nominal.toml", ["task.towers=1"])
+    summary = episode.run_physics_episode(scenario, scenario.seed).summary
+    assert seen["ticks"] > 300 and summary["barrier_blocked_by_robot_steps"] == seen["counted"] == 0
+    assert seen["kept"] > 100

@@ -104,6 +104,12 @@ class LightBarrier:
             if n_steps > n:
                 raise ValueError(f"the barrier keeps {n} physics steps of history; a tick of {n_steps} is too long")
         self._bound, self._n_steps = data, n_steps
+        # the hand's reach into the beam from either end, for the caller's hand pose `_reach_pose`
+        bodies = {int(b) for b in self._model.geom_bodyid[self._model.geom_group == HAND_GROUP]}
+        if len(bodies) != 1:
+            raise ValueError(f"the geoms of group {HAND_GROUP} must be the hand's, of one body (got bodies "
+                             f"{sorted(bodies)})")
+        self._reach_pose, self._reach = -1, [math.nan, math.nan]
         self._sensordata, self._history = data.sensordata, data.history
         n = self._hist[0][2]
         self._idx = np.concatenate([np.arange(adr + n, adr + 2 * n) for _, adr, n in self._hist])
@@ -152,9 +158,12 @@ class LightBarrier:
                 best = y
         return float(best)
 
-    def foreign_steps(self, data: mujoco.MjData, n_steps: int, held_geom: int = -1) -> int:
+    def foreign_steps(self, data: mujoco.MjData, n_steps: int, held_geom: int = -1,
+                      hand_pose: int | None = None) -> int:
         """How many of the last `n_steps` physics steps had something other than the hand (or the
-        geom `held_geom`) in the beam.
+        geom `held_geom`) in the beam. `hand_pose`: a number the caller changes whenever it moves the
+        hand; while it stays the same and the hand holds nothing, the hand's reach into the beam is
+        that of the last call (only the hand's geoms are in HAND_GROUP, checked at `bind`).
 
         The hand is a mocap body, posed once per control tick, so within a tick its reach into the
         beam from either end is fixed: a reading nearer than the hand (from the emitter or from the
@@ -172,8 +181,16 @@ class LightBarrier:
             if not hit_fwd and not hit_back:
                 return 0
             # a reading below these is nearer than the hand (or its cube) from that end: something else
-            near_fwd = self._human(data, self._start, self._dir, held_geom) - SAME_HIT if hit_fwd else -math.inf
-            near_back = self._human(data, self._end, self._back, held_geom) - SAME_HIT if hit_back else -math.inf
+            if hand_pose is None or held_geom >= 0 or hand_pose != self._reach_pose:
+                self._reach_pose = -1 if hand_pose is None or held_geom >= 0 else hand_pose
+                self._reach = [math.nan, math.nan]
+            reach = self._reach
+            if hit_fwd and reach[0] != reach[0]:  # (NaN: not cast for this pose yet)
+                reach[0] = self._human(data, self._start, self._dir, held_geom)
+            if hit_back and reach[1] != reach[1]:
+                reach[1] = self._human(data, self._end, self._back, held_geom)
+            near_fwd = reach[0] - SAME_HIT if hit_fwd else -math.inf
+            near_back = reach[1] - SAME_HIT if hit_back else -math.inf
             if (not hit_fwd or min(hit_fwd) >= near_fwd) and (not hit_back or min(hit_back) >= near_back):
                 return 0  # only the hand in the beam
             return sum(1 for x, y in zip(fwd, back, strict=True)

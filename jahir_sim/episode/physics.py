@@ -964,6 +964,7 @@ class PhysicsEpisode:
         # ARRIVE_TOL of the hand-over site
         self.tcp_xpos, self.tcp_xmat = data.site_xpos[tcp_site], data.site_xmat[tcp_site]
         self.handover_xpos = data.site_xpos[h.site["handover"]].copy()
+        self.handover = self.handover_xpos.tolist()
 
     def _allocate(self) -> None:
         """The records of the simulated arm (qpos, qvel after every tick: limit ratios and tracking
@@ -996,7 +997,6 @@ class PhysicsEpisode:
         self.robot_steps = 0  # physics steps with something else than the hand or its cube in the beam
         self.grasp_gaps: list[float] = []
         self.ready_tcp = np.zeros(3)
-        self.grasp_buf = np.zeros(3)
         self.leaving = self.arriving = False
         self.t_arrived = math.nan
         self.blocked = False
@@ -1004,6 +1004,7 @@ class PhysicsEpisode:
         self._cubes_changed = True  # `_robot_cubes` may have changed since the last tick
         self._action_ticks: frozenset[int] = frozenset()  # the step plan's release and bolt ticks
         self._hand_rows = 0  # the step plan's rows (`_mocap_writes`)
+        self._hand_pose = 0  # counts the hand's moves (the barrier keeps the hand's reach while it is still)
         # `_watch`'s periods (the observers' only if there are any) and the first tick it has work at
         self._watch_periods = (DISTANCE_EVERY, HAND_EVERY, *((self.obs.record_every,) if self.obs.tick_hooks else ()))
         self._watch_next = min(self._watch_periods)
@@ -1054,10 +1055,12 @@ class PhysicsEpisode:
             i = tick - sp.tick0
             if i < self._hand_rows:
                 w = self._hand_writes[i]  # only the rows that differ from the one before
-                if w & 1:
-                    self.mocap_pos[self.mid] = sp.mocap[i]
-                if w & 2:
-                    self.mocap_quat[self.mid] = sp.quat[i]  # type: ignore[index]
+                if w:
+                    self._hand_pose += 1
+                    if w & 1:
+                        self.mocap_pos[self.mid] = sp.mocap[i]
+                    if w & 2:
+                        self.mocap_quat[self.mid] = sp.quat[i]  # type: ignore[index]
         if self._cubes_changed:  # a pick, a release or a refill: the cube sensors follow the robot's cubes
             self._follow_cubes()
         # 2. MuJoCo
@@ -1125,7 +1128,7 @@ class PhysicsEpisode:
             return
         barrier = self.barrier
         self.blocked = blocked = barrier.last_blocked(data)
-        self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom)
+        self.robot_steps += barrier.foreign_steps(data, self.n_sub, self.held_geom, self._hand_pose)
         if self.gate.update(blocked):
             self._barrier_fired(t)
 
@@ -1185,21 +1188,21 @@ class PhysicsEpisode:
             self.obs.event(t, "delivery_start", f"cube {self.cube_next + 1}")
             if k >= 0:
                 self.ev["t_robot_start"][0, k] = t
-        near = ARRIVE_TOL * ARRIVE_TOL
-        if self.arriving and not self.leaving and _dist2(self._grasp_point(), self.handover_xpos) <= near:
+        if self.arriving and not self.leaving and self._grasp_to_handover2() <= ARRIVE_TOL * ARRIVE_TOL:
             self.arriving = False
             self.t_arrived = t
             self.obs.event(t, "arrival", f"cube {self.cube_next + 1} at the hand-over position")
             if k >= 0:
                 self.ev["t_robot_arrive"][0, k] = t
 
-    def _grasp_point(self) -> FloatArray:
-        """Where the gripper holds a cube's centre: GRIP_DEPTH beyond the TCP along the tool axis."""
-        b, p, r = self.grasp_buf, self.tcp_xpos, self.tcp_xmat
-        b[0] = p[0] + GRIP_DEPTH * r[2]
-        b[1] = p[1] + GRIP_DEPTH * r[5]
-        b[2] = p[2] + GRIP_DEPTH * r[8]
-        return b
+    def _grasp_to_handover2(self) -> float:
+        """The squared distance from the hand-over site to where the gripper holds a cube's centre:
+        GRIP_DEPTH beyond the TCP along the tool axis (in Python floats: the same IEEE operations)."""
+        p, r, h = self.tcp_xpos.tolist(), self.tcp_xmat.tolist(), self.handover
+        dx = p[0] + GRIP_DEPTH * r[2] - h[0]
+        dy = p[1] + GRIP_DEPTH * r[5] - h[1]
+        dz = p[2] + GRIP_DEPTH * r[8] - h[2]
+        return dx * dx + dy * dy + dz * dz
 
     def _finger_gap(self, cube: int) -> float:
         """The fingers' distance to the cube's faces now (m; < 0: inside it)."""
