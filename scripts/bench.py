@@ -155,6 +155,17 @@ class _DrawnRows:
         return self._kept[key]
 
 
+def _clock_cost(calls: int = 200_000) -> float:
+    """Seconds a `time.thread_time()` call costs more than a `time.perf_counter()` call (median of 5)."""
+    def per_call(clock: Callable[[], float]) -> float:
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            clock()
+        return (time.perf_counter() - t0) / calls
+
+    return statistics.median(per_call(time.thread_time) - per_call(time.perf_counter) for _ in range(5))
+
+
 def _timing_per_worker(batch: int, repeats: int) -> None:
     root = Path(__file__).resolve().parents[1] / "scenarios"
     _timing_one(root / "policy_kalman.toml", batch, repeats)
@@ -328,6 +339,11 @@ def main() -> None:
           f"   wall {bare_wall:.3f} s")
     print(f"  episode / its mj_step  {cpu / in_loop:8.3f}×   (target ≤ 1.10×; CPU time, two clock system calls a "
           f"tick included)")
+    # what the CPU clock itself costs the loop: two calls a tick, measured here against perf_counter
+    clock_cost = _clock_cost()
+    ticks = steps / n_sub
+    print(f"    (thread_time costs {clock_cost * 1e6:.2f} µs a call more than perf_counter here: two a tick are "
+          f"{2 * clock_cost * ticks / in_loop:.3f} of that ratio, part of it inside the mj_step intervals)")
     by_wall = [w / m for w, m in zip(wall_profiles, wall_steps, strict=True)]
     print(f"  episode / its mj_step  {statistics.median(by_wall):8.3f}×   by the runner's own wall clock "
           f"(range {min(by_wall):.3f}–{max(by_wall):.3f}; a quiet machine's figure)")
