@@ -447,6 +447,7 @@ class _Distance:
                     self.contacts += 1
         log.clear()
 
+
 class _Shapes:
     """Lower bounds of the signed distance (< 0: inside) from points to geoms, given the points in each
     geom's own frame: a box's and a sphere's own, a capsule's, a cylinder's by the capsule about its
@@ -1004,11 +1005,11 @@ class PhysicsEpisode:
         self._cubes_changed = True  # `_robot_cubes` may have changed since the last tick
         self._action_ticks: frozenset[int] = frozenset()  # the step plan's release and bolt ticks
         self._hand_rows = 0  # the step plan's rows (`_mocap_writes`)
+        self._hand_writes: list[int] = []  # ... and what each row writes
         self._hand_pose = 0  # counts the hand's moves (the barrier keeps the hand's reach while it is still)
         # `_watch`'s periods (the observers' only if there are any) and the first tick it has work at
         self._watch_periods = (DISTANCE_EVERY, HAND_EVERY, *((self.obs.record_every,) if self.obs.tick_hooks else ()))
         self._watch_next = min(self._watch_periods)
-        self._hand_writes: list[int] = []  # ... and what each row writes
         self._decide_online = self.tracker is not None and self.decision_ticks is None
 
     # --- the control tick ---------------------------------------------------------------------------
