@@ -457,8 +457,8 @@ class TickReadings:
 
     def read(self, check: bool = True) -> tuple[bool, bool]:
         """(contacts at rest, beam at rest); `check=False`: `at_rest()` was False already."""
-        now = self._history.take(self._idx)
-        if check and float(self._both.dot(now)) == self._rest_sum:
+        if check and self.at_rest():
             return True, True
+        now = self._history.take(self._idx)
         n = self._split
         return bool(self._weights.dot(now[:n]) == 0.0), now[n:].tobytes() == self._rest_beam

@@ -434,9 +434,9 @@ class _Distance:
             rows, ia, ib, bound = rows[keep], ia[keep], ib[keep], bound[keep]
             lowest = np.full(log.n, math.inf)
             np.minimum.at(lowest, rows, bound)
-            order = np.lexsort((bound, rows, lowest[rows]))
-            for low, bnd, r, a, b in zip(*(x[order].tolist() for x in (lowest[rows], bound, rows, ia, ib)),
-                                         strict=True):
+            low_of = lowest[rows]  # each pair's sample's lowest bound
+            order = np.lexsort((bound, rows, low_of))
+            for low, bnd, r, a, b in zip(*(x[order].tolist() for x in (low_of, bound, rows, ia, ib)), strict=True):
                 if low >= self.minimum and low >= 0.0:
                     break  # this sample's and every later one's pairs
                 if bnd >= self.minimum and bnd >= 0.0:
